@@ -4,12 +4,16 @@ title: "cvib-book: identifying and damping a vibrating robot end-effector"
 author: the cvib-book contributors
 copyright: "2026"
 only_build_toc_files: true
-exclude_patterns: [_build, "**.ipynb_checkpoints", "README.md"]
+exclude_patterns: [_build, _generated, _ext, "**.ipynb_checkpoints", "README.md", conftest.py]
 
 execute:
-  # Every notebook is executed on a clean build (cache keyed by its code cells); a cell
-  # error fails the build (see also nb_execution_raise_on_error below).
-  execute_notebooks: cache
+  # The build renders the outputs committed in the notebooks and does not execute them
+  # again: `pytest` (nbval) has just re-executed every notebook and checked that a fresh run
+  # reproduces those outputs (printed numbers, tables, glued values and figures), so CI
+  # executes each notebook once. After changing a notebook, re-execute it in place
+  # (`jupyter nbconvert --to notebook --execute --inplace book/NN.ipynb`); pages that opt in
+  # with `mystnb: execution_mode: force` (the status page) are executed by the build.
+  execute_notebooks: "off"
   timeout: 300
   allow_errors: false
 
@@ -40,7 +44,31 @@ html:
   home_page_in_navbar: true
 
 sphinx:
+  extra_extensions:
+    - sphinx_exercise
+    # MathJax 3 served from the build itself (_static/mathjax): pages typeset offline
+    - sphinx-mathjax-offline
+    - sphinx.ext.autodoc
+    - numpydoc
+  local_extensions:
+    cvib_apidoc: _ext
   config:
+    # no widget JavaScript (require.js, the widget manager) from a CDN: the static pages
+    # have no kernel, so no live widget can run on them (cvib.static_explorers' operable
+    # figures, plain HTML with a small inline script, stand in)
+    nb_ipywidgets_js: {}
+    # cvib.report.table objects carry a MyST {table} (caption, label, units) as text/markdown
+    nb_render_markdown_format: myst
+    nb_mime_priority_overrides: [["html", "text/markdown", 5]]
+    # API reference (book/api.md): numpydoc docstrings, no network (no intersphinx)
+    autodoc_typehints: none
+    autodoc_member_order: bysource
+    numpydoc_show_class_members: false
+    numpydoc_class_members_toctree: false
+    numpydoc_xref_param_type: false
+    # third-party names stay plain text (no intersphinx: the build has no network)
+    nitpick_ignore_regex:
+      - ["py:.*", "(numpy|np|scipy|control|pandas|pd|matplotlib|joblib|ipywidgets|dask)\\..*"]
     nb_execution_raise_on_error: true
     nb_execution_show_tb: true
     bibtex_reference_style: label

@@ -1,14 +1,54 @@
-# Table of contents (book/_toc.yml is a symbolic link to this file). One chapter per
-# section of the paper, numbered.
+# Table of contents (book/_toc.yml is a symbolic link to this file). Chapters are numbered
+# continuously across the numbered parts (Jupyter Book's multitoc numbering), so a figure is
+# "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
+#   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-05),
+#   Beyond the paper (numbered: 06_disturbance_model, 07_uncertainty, 08_subspace_accuracy),
+#   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
+# A part needs at least one chapter: add a part's block when its first page exists.
 format: jb-book
 root: intro
-options:
-  numbered: true
-chapters:
-  - file: 01_beam_model
-  - file: 02_identification_theory
-  - file: 03_identification_experiment
-  - file: 04_lqg_control
-  - file: 05_replication_report
-  - file: references
-  - file: status
+parts:
+  - caption: Warm-up
+    numbered: true
+    chapters:
+      - file: 00_one_mode
+  - caption: The replication
+    numbered: true
+    chapters:
+      - file: 01_beam_model
+      - file: 02_identification_theory
+      - file: 03_identification_experiment
+      - file: 04_lqg_control
+      - file: 05_replication_report
+  - caption: Beyond the paper
+    numbered: true
+    chapters:
+      - file: 06_disturbance_model
+      - file: 07_uncertainty
+      - file: 08_subspace_accuracy
+  - caption: Appendices
+    chapters:
+      - file: theory_lqr_kalman
+      - file: theory_subspace
+      - file: notation
+      - file: glossary
+      - file: api
+        sections:
+          - file: api/paper
+          - file: api/signals
+          - file: api/beam
+          - file: api/rig
+          - file: api/subspace
+          - file: api/metrics
+          - file: api/analysis
+          - file: api/lqg
+          - file: api/sweeps
+          - file: api/protocol
+          - file: api/plots
+          - file: api/diagrams
+          - file: api/widgets
+          - file: api/static_explorers
+          - file: api/studies
+          - file: api/report
+      - file: references
+      - file: status

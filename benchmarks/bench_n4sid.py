@@ -63,7 +63,17 @@ def identify(tool: str, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     if tool == "cvib":
         import cvib
 
-        return np.asarray(cvib.n4sid(u, y, ORDER, dt=1.0, horizon=HORIZON).model.A)
+        fit = cvib.n4sid(
+            u,
+            y,
+            ORDER,
+            dt=1.0,
+            horizon=HORIZON,
+            weighting="n4sid",
+            estimator="states",
+            feedthrough=False,
+        )  # the paper's eq. (8), as in the published table (not the new defaults)
+        return np.asarray(fit.model.A)
     if tool == "nfoursid":
         import pandas as pd
         from nfoursid.nfoursid import NFourSID

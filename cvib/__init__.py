@@ -8,10 +8,10 @@ Identification and Vibration Control of End-Effector for Industrial Robots* (App
 
 # Modules, bottom of the stack first: the paper's numbers, metrics, signals and the beam;
 # the virtual rig and N4SID; the identification sweeps and comparisons; LQG design.
-from . import analysis, beam, lqg, metrics, paper, rig, signals, sweeps
+from . import analysis, beam, lqg, metrics, paper, protocol, rig, signals, subspace, sweeps
 from .beam import CantileverBeam, PiezoPatch
-from .n4sid import IdentifiedModel, n4sid
 from .rig import Record, run_experiment
+from .subspace import IdentifiedModel, n4sid
 
 __version__ = "0.1.0"
 __all__ = [
@@ -26,8 +26,10 @@ __all__ = [
     "metrics",
     "n4sid",
     "paper",
+    "protocol",
     "rig",
     "run_experiment",
     "signals",
+    "subspace",
     "sweeps",
 ]

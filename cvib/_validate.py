@@ -22,6 +22,7 @@ __all__ = [
     "check_integer",
     "check_positive",
     "check_real",
+    "check_rng",
     "check_signal",
     "check_square",
     "check_symmetric_psd",
@@ -75,6 +76,23 @@ def check_integer(name: str, value: Any, *, minimum: int | None = None) -> int:
     if minimum is not None and value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
     return value
+
+
+def check_rng(name: str, value: Any, *, allow_none: bool = False) -> np.random.Generator:
+    """Return a ``numpy.random.Generator`` from a Generator or a non-negative int seed.
+
+    ``None`` (fresh entropy from the operating system) only when ``allow_none``.
+    """
+    if isinstance(value, np.random.Generator):
+        return value
+    if value is None and allow_none:
+        return np.random.default_rng()
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        expected = "a numpy.random.Generator or an int seed" + (" or None" if allow_none else "")
+        raise TypeError(f"{name} must be {expected}, got {type(value).__name__}")
+    if value < 0:
+        raise ValueError(f"{name} must be a non-negative int seed, got {value}")
+    return np.random.default_rng(int(value))
 
 
 def check_choice(name: str, value: Any, choices: Iterable[str]) -> str:

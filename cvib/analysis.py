@@ -30,7 +30,7 @@ import pandas as pd
 import scipy.optimize
 import scipy.signal
 
-from ._lti import evaluate
+from ._lti import _is_discrete, check_system, frequency_response
 from ._validate import (
     check_array,
     check_choice,
@@ -49,28 +49,8 @@ __all__ = [
     "hinf_norm",
     "infer_sample_time",
     "modal_table",
-    "output_error_bd",
     "pole_frequencies",
 ]
-
-
-def _check_system(name: str, sys: object) -> control.StateSpace:
-    if isinstance(sys, control.TransferFunction):
-        sys = control.ss(sys)
-    if not isinstance(sys, control.StateSpace):
-        raise TypeError(
-            f"{name} must be a control.StateSpace or TransferFunction, got {type(sys).__name__}"
-        )
-    if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError(
-            f"{name} must be single-input single-output, got {sys.ninputs} input(s) and "
-            f"{sys.noutputs} output(s)"
-        )
-    return sys
-
-
-def _is_discrete(sys: control.StateSpace) -> bool:
-    return control.isdtime(sys, strict=True)
 
 
 def pole_frequencies(poles: Sequence[complex] | np.ndarray, dt: float | None = None):
@@ -90,6 +70,19 @@ def pole_frequencies(poles: Sequence[complex] | np.ndarray, dt: float | None = N
         ``|s| / 2π`` in Hz and ``-Re(s) / |s|`` (dimensionless; 1 for a real stable pole,
         negative when unstable). A pole at ``z = 0`` has infinite frequency and damping 1;
         a pole at the origin of the s-plane has frequency 0 and damping 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cvib.analysis import pole_frequencies
+    >>> wn, zeta = 2 * np.pi * 32.8, 0.01
+    >>> s = -zeta * wn + 1j * wn * np.sqrt(1 - zeta**2)
+    >>> f, z = pole_frequencies([s])
+    >>> round(float(f[0]), 6), round(float(z[0]), 6)
+    (32.8, 0.01)
+    >>> f, z = pole_frequencies(np.exp([s * 0.005]), dt=0.005)  # the same pole, sampled
+    >>> round(float(f[0]), 6), round(float(z[0]), 6)
+    (32.8, 0.01)
     """
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
     if dt is None:
@@ -119,11 +112,17 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
     pandas.DataFrame
         Columns ``pole`` (complex, z- or s-plane), ``magnitude``, ``angle_deg`` (of ``z``,
         NaN for continuous systems), ``frequency_hz``, ``damping`` sorted by frequency.
+
+    Examples
+    --------
+    >>> import cvib
+    >>> from cvib.analysis import modal_table
+    >>> table = modal_table(cvib.paper.published_model(0.005))
+    >>> i = table["damping"].idxmin()  # the lightly damped first mode
+    >>> round(float(table.loc[i, "frequency_hz"]), 1), round(float(table.loc[i, "damping"]), 4)
+    (33.3, 0.0128)
     """
-    if not isinstance(sys, control.StateSpace | control.TransferFunction):
-        raise TypeError(
-            f"sys must be a control.StateSpace or TransferFunction, got {type(sys).__name__}"
-        )
+    sys = check_system("sys", sys)
     poles = np.asarray(sys.poles(), dtype=complex)
     poles = poles[poles.imag >= -1e-12 * np.maximum(1.0, np.abs(poles))]
     dt = sys.dt if _is_discrete(sys) else None
@@ -196,6 +195,14 @@ def infer_sample_time(
     -----
     Only the principal branch of the logarithm is used: a mode above the Nyquist frequency
     ``1 / (2 dt)`` would appear aliased and is not considered.
+
+    Examples
+    --------
+    >>> import cvib
+    >>> A = cvib.paper.published_matrices()["A"]
+    >>> inference = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
+    >>> inference.dt, round(float(inference.table["frequency_hz"].iloc[-1]), 1)
+    (0.005, 33.3)
     """
     A = check_array("A", A, ndim=2)
     if A.shape[0] != A.shape[1]:
@@ -227,41 +234,6 @@ def infer_sample_time(
     return SampleTimeInference(dt=best, target_hz=target_hz, table=table, pole=z)
 
 
-def frequency_response(sys: control.StateSpace, f_hz: np.ndarray) -> np.ndarray:
-    """Complex frequency response of a SISO system at frequencies ``f_hz`` (Hz).
-
-    For a discrete system ``G(e^{j 2π f dt})``, for a continuous one ``G(j 2π f)``.
-
-    Parameters
-    ----------
-    sys : control.StateSpace or control.TransferFunction
-        SISO system.
-    f_hz : array_like
-        Frequencies in Hz (>= 0).
-
-    Returns
-    -------
-    numpy.ndarray of complex
-        Same shape as ``f_hz``; units those of the system's output per input.
-    """
-    sys = _check_system("sys", sys)
-    f = check_array("f_hz", f_hz, ndim=(0, 1))
-    if np.any(f < 0):
-        raise ValueError("f_hz must be >= 0")
-    w = 2 * np.pi * np.atleast_1d(f)
-    if _is_discrete(sys):
-        nyquist = 1.0 / (2 * sys.dt)
-        if np.any(np.atleast_1d(f) > nyquist * (1 + 1e-9)):
-            raise ValueError(
-                f"f_hz must not exceed the Nyquist frequency {nyquist:g} Hz of the system"
-            )
-        x = np.exp(1j * w * sys.dt)
-    else:
-        x = 1j * w
-    out = evaluate(sys, x)[:, 0, 0]
-    return out.reshape(np.shape(f)) if np.ndim(f) else out[0]
-
-
 def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
     """H∞ norm of a stable SISO system and the frequency (Hz) where it is reached.
 
@@ -289,8 +261,17 @@ def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
     ------
     ValueError
         If the system is unstable (the H∞ norm is then infinite).
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from cvib.analysis import hinf_norm
+    >>> wn, zeta = 2 * np.pi * 30.0, 0.01  # resonance peak 1 / (2 ζ √(1 - ζ²)) near 30 Hz
+    >>> norm, f_peak = hinf_norm(control.tf([wn**2], [1.0, 2 * zeta * wn, wn**2]))
+    >>> round(norm, 3), round(f_peak, 2)
+    (50.003, 30.0)
     """
-    sys = _check_system("sys", sys)
+    sys = check_system("sys", sys, siso=True)
     poles = sys.poles()
     discrete = _is_discrete(sys)
     unstable = np.any(np.abs(poles) >= 1) if discrete else np.any(np.real(poles) >= 0)
@@ -361,7 +342,22 @@ class ModelComparison:
     relative_error: float
 
     def summary(self) -> pd.DataFrame:
-        """The scalar invariants in a two-column table (``a``, ``b``) indexed by quantity."""
+        """The scalar invariants in a two-column table (``a``, ``b``) indexed by quantity.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Rows: DC gain, H∞ norm and its frequency (Hz), then each mode's frequency (Hz)
+            and damping ratio.
+
+        Examples
+        --------
+        >>> import cvib
+        >>> from cvib.analysis import compare_models
+        >>> m = cvib.paper.published_model(0.005)
+        >>> compare_models(m, m).summary().loc["DC gain"].round(4).tolist()
+        [-0.0299, -0.0299]
+        """
         rows = {
             "DC gain": (self.dc_gain_a, self.dc_gain_b),
             "H∞ norm": (self.hinf_a, self.hinf_b),
@@ -393,9 +389,20 @@ def compare_models(
     Returns
     -------
     ModelComparison
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> from cvib.analysis import compare_models
+    >>> a = cvib.paper.published_model(0.005)
+    >>> T = np.array([[1.0, 2.0, 0, 0], [0, 1.0, 0, 0], [0, 0, 3.0, 0], [0, 0, 1.0, 1.0]])
+    >>> b = control.similarity_transform(a, T)  # another basis, the same system
+    >>> cmp = compare_models(a, b)
+    >>> bool(cmp.relative_error < 1e-9), bool(np.allclose(cmp.dc_gain_a, cmp.dc_gain_b))
+    (True, True)
     """
-    a = _check_system("a", a)
-    b = _check_system("b", b)
+    a = check_system("a", a, siso=True)
+    b = check_system("b", b, siso=True)
     if f_hz is None:
         nyq = [1.0 / (2 * s.dt) for s in (a, b) if _is_discrete(s)]
         top = min(nyq) if nyq else 500.0
@@ -549,110 +556,3 @@ def h1_estimate(
     return FRFEstimate(
         f_hz=f, response=h, coherence=coh, nperseg=nperseg, n_segments=int(n_segments)
     )
-
-
-def _unit_responses(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
-    """``C X_k`` and ``C A^k`` for ``X_{k+1} = A X_k + I u_k``, ``X_0 = 0`` (shape (N, n)).
-
-    Through the eigen-decomposition ``A = V Λ V⁻¹`` (one first-order recursion per
-    eigenvalue, :func:`scipy.signal.lfilter`) when ``V`` is well conditioned, otherwise by
-    a plain loop.
-    """
-    n, N = A.shape[0], u.size
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
-        Vi = np.linalg.inv(V)
-        cv = (C @ V)[0]  # (n,)
-        modal = np.empty((N, n), dtype=complex)
-        powers = np.empty((N, n), dtype=complex)
-        k = np.arange(N)
-        for m, lm in enumerate(lam):
-            modal[:, m] = scipy.signal.lfilter([0.0, 1.0], [1.0, -lm], u.astype(complex))
-            powers[:, m] = lm**k
-        g = (modal * cv) @ Vi  # (N, n): C X_k e_i
-        p = (powers * cv) @ Vi  # (N, n): C A^k e_i
-        return g.real, p.real
-    g = np.empty((N, n))
-    p = np.empty((N, n))
-    X = np.zeros((n, n))
-    P = np.eye(n)
-    for k in range(N):
-        g[k] = C @ X
-        p[k] = C @ P
-        X = A @ X
-        X[np.diag_indices(n)] += u[k]
-        P = A @ P
-    return g, p
-
-
-def output_error_bd(
-    sys: control.StateSpace,
-    u: np.ndarray,
-    y: np.ndarray,
-    *,
-    feedthrough: bool = False,
-) -> control.StateSpace:
-    r"""Re-estimate ``B`` (and ``D``) of a discrete SISO model by output-error least squares.
-
-    With ``A`` and ``C`` fixed, the simulated output
-
-    .. math::
-
-        \hat y_k = C A^k x_0 + \sum_{j<k} C A^{k-1-j} B u_j + D u_k
-
-    is linear in ``(x_0, B, D)``, so minimising ``Σ (y_k − ŷ_k)²`` is one linear least
-    squares problem (the step SLICOT IB01CD and MATLAB's subspace routines use for ``B, D``).
-    Unlike the state-sequence regression of N4SID, it does not need the input to be
-    persistently exciting of order ``2 · horizon``: a band-limited input (a 0–100 Hz chirp
-    sampled at 1 kHz) determines ``B`` as long as it excites every mode of ``A``.
-
-    Parameters
-    ----------
-    sys : control.StateSpace
-        Discrete SISO model whose ``A`` and ``C`` are kept.
-    u : array_like, shape (N,)
-        Input record (e.g. V before the ×30 amplifier).
-    y : array_like, shape (N,)
-        Measured output record (e.g. µm), same length.
-    feedthrough : bool, default False
-        Estimate ``D`` too; otherwise ``D = 0``.
-
-    Returns
-    -------
-    control.StateSpace
-        ``(A, B_new, C, D_new)`` with the sample time of ``sys``.
-
-    Examples
-    --------
-    >>> import numpy as np, control
-    >>> true = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.5]], [[1.0, 0.0]], 0, 0.01)
-    >>> wrong_b = control.ss(true.A, [[5.0], [-2.0]], true.C, 0, 0.01)
-    >>> u = np.sin(0.2 * np.arange(400))
-    >>> y = control.forced_response(true, U=u).outputs
-    >>> fixed = output_error_bd(wrong_b, u, y)
-    >>> np.allclose(fixed.B, true.B)
-    True
-    """
-    sys = _check_system("sys", sys)
-    if not _is_discrete(sys):
-        raise ValueError("sys must be a discrete-time system (dt > 0)")
-    u = check_signal("u", u, min_length=2)
-    y = check_signal("y", y, min_length=2)
-    if u.shape != y.shape:
-        raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
-    if not isinstance(feedthrough, bool):
-        raise TypeError(f"feedthrough must be a bool, got {type(feedthrough).__name__}")
-    A, _, C, _ = (np.asarray(m, dtype=float) for m in control.ssdata(sys))
-    n = A.shape[0]
-    g, p = _unit_responses(A, C, u)
-    cols = [g, p] + ([u[:, None]] if feedthrough else [])
-    Phi = np.hstack(cols)
-    if Phi.shape[0] < Phi.shape[1]:
-        raise ValueError(f"u and y must have at least {Phi.shape[1]} samples, got {u.size}")
-    scale = np.linalg.norm(Phi, axis=0)
-    scale[scale == 0] = 1.0
-    theta, *_ = np.linalg.lstsq(Phi / scale, y, rcond=None)
-    theta = theta / scale
-    B = theta[:n].reshape(n, 1)
-    D = np.array([[theta[2 * n] if feedthrough else 0.0]])
-    return control.ss(A, B, C, D, sys.dt)

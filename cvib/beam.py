@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from . import paper
 from ._validate import check_integer, check_positive, check_real
 
 __all__ = [
@@ -99,19 +100,27 @@ SENSOR_FROM_TIP = 0.010
 #: typical value for a clamped steel strip with bonded patches (reported ranges 0.5–2 %).
 DAMPING_RATIOS = (0.013, 0.010, 0.010)
 
-#: Table 1 of the paper: elastic constants c^E in N/m², piezoelectric constants in C/m²,
-#: dielectric constant ε₁₁ in C/(V·m).
-TABLE1 = {
-    "c11": 12.6e10,
-    "c12": 5.5e10,
-    "c13": 5.3e10,
-    "c33": 11.7e10,
-    "c44": 3.53e10,
-    "e31": -6.5,
-    "e33": 23.3,
-    "e15": 17.0,
-    "eps11": 1.51e-8,
-}
+#: The SI units :data:`TABLE1` holds, by symbol group (as ``data/paper/table1_piezo.csv``).
+_TABLE1_UNITS = {"c": "N/m^2", "e": "C/m^2", "eps": "C/(V m)"}
+
+
+def _table1() -> dict[str, float]:
+    """Table 1 from :func:`cvib.paper.table1` as ``{symbol in lower case: value in SI}``."""
+    table = {}
+    for row in paper.table1().itertuples(index=False):
+        symbol = str(row.symbol).lower()
+        group = "eps" if symbol.startswith("eps") else symbol[0]
+        unit = _TABLE1_UNITS[group]
+        if row.unit != unit:  # pragma: no cover - guards the data file
+            raise ValueError(f"Table 1 gives {row.symbol} in {row.unit}, expected {unit}")
+        table[symbol] = float(row.value)
+    return table
+
+
+#: Table 1 of the paper, read from :func:`cvib.paper.table1`: elastic constants c^E in
+#: N/m² (``c11, c12, c13, c33, c44``), piezoelectric constants in C/m² (``e31, e33, e15``),
+#: dielectric constant ε₁₁ in C/(V·m) (``eps11``).
+TABLE1 = _table1()
 
 
 def cantilever_roots(n_modes: int) -> np.ndarray:
@@ -129,6 +138,15 @@ def cantilever_roots(n_modes: int) -> np.ndarray:
     -------
     numpy.ndarray
         ``[1.8751…, 4.6941…, 7.8548…, …]``.
+
+    Examples
+    --------
+    >>> import math
+    >>> roots = cantilever_roots(3)
+    >>> roots.round(4).tolist()
+    [1.8751, 4.6941, 7.8548]
+    >>> [round(math.cos(x) * math.cosh(x), 9) for x in roots]
+    [-1.0, -1.0, -1.0]
     """
     n_modes = check_integer("n_modes", n_modes, minimum=1)
 

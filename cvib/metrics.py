@@ -3,9 +3,9 @@
 Both functions compare a measured output ``y`` with a model output ``y_hat`` of the same
 shape, channel by channel (columns of a 2-D array). They do not care whether ``y_hat`` is a
 *simulation* (the model driven by the input alone, e.g.
-:meth:`cvib.n4sid.IdentifiedModel.simulate`) or a *k-step-ahead prediction* (the model
+:meth:`cvib.subspace.IdentifiedModel.simulate`) or a *k-step-ahead prediction* (the model
 corrected by the measured output up to ``k`` samples earlier,
-:meth:`cvib.n4sid.IdentifiedModel.predict`): say which one you report, because a one-step
+:meth:`cvib.subspace.IdentifiedModel.predict`): say which one you report, because a one-step
 prediction fit of a slowly sampled system is close to 100 % whatever the model.
 
 Definitions (``N`` samples, one channel)::
@@ -67,6 +67,13 @@ def rmse(y: Any, y_hat: Any) -> float | np.ndarray:
     ------
     ValueError
         If the shapes differ, or either array holds NaN or inf.
+
+    Examples
+    --------
+    >>> rmse([0.0, 0.0, 0.0, 0.0], [1.0, -1.0, 1.0, -1.0])
+    1.0
+    >>> rmse([[0.0, 1.0], [0.0, 1.0]], [[3.0, 1.0], [-3.0, 1.0]]).tolist()  # per channel
+    [3.0, 0.0]
     """
     y, y_hat = _pair(y, y_hat)
     value = np.sqrt(np.mean((y - y_hat) ** 2, axis=0))
@@ -96,6 +103,12 @@ def nrmse_fit(y: Any, y_hat: Any) -> float | np.ndarray:
     ValueError
         If the shapes differ, either array holds NaN or inf, or a channel of `y` is constant
         (the fit is undefined: ``‖y − mean(y)‖ = 0``).
+
+    Examples
+    --------
+    >>> y = [1.0, -1.0, 1.0, -1.0]
+    >>> nrmse_fit(y, y), nrmse_fit(y, [0.0, 0.0, 0.0, 0.0]), nrmse_fit(y, [0.5, -0.5, 0.5, -0.5])
+    (100.0, 0.0, 50.0)
     """
     y, y_hat = _pair(y, y_hat)
     spread = np.linalg.norm(y - np.mean(y, axis=0), axis=0)

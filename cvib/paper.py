@@ -65,12 +65,38 @@ def geometry() -> dict[str, Any]:
 
     Values the paper does not give are ``None``; each entry carries ``value`` and ``unit``
     (and where useful ``stated``, a summary of the paper's wording).
+
+    Returns
+    -------
+    dict
+        Nested ``{part: {quantity: {"value", "unit", ...}}}`` as in ``geometry.json``.
+
+    Examples
+    --------
+    >>> g = geometry()
+    >>> g["beam"]["length_total"]["value"], g["beam"]["length_total"]["unit"]
+    (250.0, 'mm')
+    >>> g["sensor"]["distance_from_tip"]["value"], g["patch_dimensions"]["value"]
+    (10.0, None)
     """
     return _read_json("geometry.json")
 
 
 def table1() -> pd.DataFrame:
-    """Table 1: the piezo ceramic's constants, columns ``quantity, symbol, value, unit``."""
+    """Table 1: the piezo ceramic's constants, columns ``quantity, symbol, value, unit``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Nine rows: elastic constants in N/m^2, piezoelectric constants in C/m^2, the
+        dielectric constant in C/(V m).
+
+    Examples
+    --------
+    >>> t = table1()
+    >>> t.loc[t.symbol == "e31", ["value", "unit"]].to_dict("records")
+    [{'value': -6.5, 'unit': 'C/m^2'}]
+    """
     return pd.read_csv(DATA_DIR / "table1_piezo.csv")
 
 
@@ -79,6 +105,17 @@ def table2() -> pd.DataFrame:
 
     ``f0_hz``/``f1_hz`` are the chirp band (NaN for noise and PRBS); the RMSE's unit is not
     stated in the paper.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Nine rows in the paper's order.
+
+    Examples
+    --------
+    >>> t = table2()
+    >>> len(t), t.loc[0, "signal"], float(t.loc[0, "fs_hz"]), float(t.loc[0, "rmse"])
+    (9, 'white Gaussian noise', 1000.0, 33.6493)
     """
     frame = pd.read_csv(DATA_DIR / "table2_rmse.csv")
     frame["fs_hz"] = frame["fs_hz"].astype(float)
@@ -86,7 +123,21 @@ def table2() -> pd.DataFrame:
 
 
 def published_matrices() -> dict[str, np.ndarray]:
-    """The final identified matrices of §3.2 as 2-D float arrays ``A, B, C, D``."""
+    """The final identified matrices of §3.2 as 2-D float arrays ``A, B, C, D``.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``A`` (4, 4), ``B`` (4, 1), ``C`` (1, 4), ``D`` (1, 1), as printed.
+
+    Examples
+    --------
+    >>> m = published_matrices()
+    >>> {k: v.shape for k, v in m.items()}
+    {'A': (4, 4), 'B': (4, 1), 'C': (1, 4), 'D': (1, 1)}
+    >>> m["B"].ravel().tolist()
+    [-0.0061, -0.0034, -0.0288, 0.0157]
+    """
     raw = _read_json("published_model.json")
     return {key: np.array(raw[key], dtype=float) for key in ("A", "B", "C", "D")}
 
@@ -104,6 +155,15 @@ def published_model(dt: float) -> control.StateSpace:
     -------
     control.StateSpace
         Four states, one input (exciter voltage), one output (sensor displacement).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sys = published_model(0.005)
+    >>> sys.dt, sys.nstates, sys.ninputs, sys.noutputs
+    (0.005, 4, 1, 1)
+    >>> bool(np.all(np.abs(sys.poles()) < 1))  # a stable discrete model
+    True
     """
     dt = check_positive("dt", dt)
     m = published_matrices()
@@ -111,7 +171,19 @@ def published_model(dt: float) -> control.StateSpace:
 
 
 def claims() -> dict[str, Any]:
-    """The paper's headline numbers, ``name -> value`` (units in :func:`claim_units`)."""
+    """The paper's headline numbers, ``name -> value`` (units in :func:`claim_units`).
+
+    Returns
+    -------
+    dict
+        Floats, ints or ``[low, high]`` lists, as printed in the paper.
+
+    Examples
+    --------
+    >>> c = claims()
+    >>> c["suppression_percentage_35hz"], c["amplifier_gain"], c["moving_average_length"]
+    (95.0, 30.0, 265)
+    """
     return {
         key: entry["value"]
         for key, entry in _read_json("claims.json").items()
@@ -120,7 +192,18 @@ def claims() -> dict[str, Any]:
 
 
 def claim_units() -> dict[str, str]:
-    """Units of :func:`claims`, ``name -> unit``."""
+    """Units of :func:`claims`, ``name -> unit``.
+
+    Returns
+    -------
+    dict of str
+
+    Examples
+    --------
+    >>> u = claim_units()
+    >>> u["first_natural_frequency"], u["suppression_band_edge"], u["fig9_max_difference_prbs"]
+    ('Hz', 'Hz', 'mm')
+    """
     return {
         key: entry["unit"]
         for key, entry in _read_json("claims.json").items()

@@ -11,6 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
+from ._validate import check_integer, check_positive
+
 __all__ = [
     "beam_geometry",
     "bode_hz",
@@ -57,6 +59,13 @@ def lqg_block_diagram(*, estimator: str = "current", integral: bool = False):
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> fig = lqg_block_diagram(estimator="predictor")
+    >>> any("k|k-1" in t.get_text() for t in fig.axes[0].texts)
+    True
+    >>> plt.close(fig)
     """
     fig, ax = plt.subplots(figsize=(9.0, 3.8))
     ax.set_xlim(0, 10)
@@ -132,7 +141,7 @@ def bode_hz(
         Frequencies in Hz.
     responses : dict
         ``label -> complex array`` of the same length as ``f_hz`` (for instance from
-        :func:`cvib.lqg.freqresp` or :func:`cvib.lqg.sensitivity`).
+        :func:`cvib.analysis.frequency_response` or :func:`cvib.lqg.sensitivity`).
     title : str, optional
         Figure title.
     db : bool, optional
@@ -145,6 +154,16 @@ def bode_hz(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> f = np.linspace(1.0, 100.0, 50)
+    >>> fig = bode_hz(f, {"1 / (1 + j f / 10)": 1 / (1 + 1j * f / 10)}, marks={"corner": 10})
+    >>> len(fig.axes), fig.axes[0].get_ylabel(), fig.axes[1].get_ylabel()
+    (2, 'magnitude (dB)', 'phase (°)')
+    >>> round(float(fig.axes[0].lines[0].get_ydata()[-1]), 1)  # 20 log10 |H(100 Hz)|, dB
+    -20.0
+    >>> plt.close(fig)
     """
     f = np.asarray(f_hz, dtype=float)
     nrows = 2 if phase else 1
@@ -200,6 +219,20 @@ def disturbance_response(result, *, title: str | None = None, t_max: float | Non
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    Any object with the fields of a ``SuppressionResult`` will do:
+
+    >>> from types import SimpleNamespace
+    >>> t = np.arange(0.0, 2.0, 0.005)
+    >>> run = SimpleNamespace(t=t, y_open=20 * np.sin(2 * np.pi * 35 * t),
+    ...                       y_closed=np.sin(2 * np.pi * 35 * t),
+    ...                       open_amplitude=20.0, closed_amplitude=1.0)
+    >>> fig = disturbance_response(run, t_max=0.5)
+    >>> [line.get_label() for line in fig.axes[0].lines[:2]]
+    ['open loop', 'closed loop (LQG)']
+    >>> plt.close(fig)
     """
     t_max = 1.0 if t_max is None else float(t_max)
     k = result.t <= t_max
@@ -237,6 +270,15 @@ def residual_traces(traces: dict, *, paper_max: dict | None = None, unit: str = 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> fig = residual_traces({"noise": (t, 0.5 * np.sin(6 * t)), "PRBS": (t, -t)},
+    ...                       paper_max={"PRBS": 4.92})
+    >>> len(fig.axes), fig.axes[1].texts[0].get_text()
+    (2, 'PRBS:  max |e| = 1 µm   (paper: 4.92)')
+    >>> plt.close(fig)
     """
     n = len(traces)
     fig, axes = plt.subplots(n, 1, figsize=(7.5, 1.9 * n + 0.6), sharex=True, squeeze=False)
@@ -297,6 +339,15 @@ def frf_comparison(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> f = np.linspace(1.0, 100.0, 200)
+    >>> h = 1 / (1 - (f / 32.8) ** 2 + 0.026j * f / 32.8)
+    >>> fig = frf_comparison(f, {"one mode": h, "half": (f[:100], h[:100] / 2)}, band=100.0)
+    >>> len(fig.axes), fig.axes[0].get_ylabel()
+    (2, 'magnitude (dB re 1 µm/V)')
+    >>> plt.close(fig)
     """
     f = np.asarray(f_hz, dtype=float)
     nrows = 3 if estimate is not None else 2
@@ -357,6 +408,14 @@ def singular_value_plot(singular_values: dict, *, order: int | None = None, n_sh
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> fig = singular_value_plot({"record": [8.0, 4.0, 2.0, 1.0, 0.01, 0.005]}, order=4,
+    ...                           n_show=6)
+    >>> fig.axes[0].lines[0].get_ydata().tolist()  # σ_k / σ_1
+    [1.0, 0.5, 0.25, 0.125, 0.00125, 0.000625]
+    >>> plt.close(fig)
     """
     fig, ax = plt.subplots(figsize=(6.5, 3.4))
     for label, s in singular_values.items():
@@ -395,6 +454,13 @@ def beam_geometry(beam=None):
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> fig = beam_geometry()
+    >>> len(fig.axes)  # side view and top view
+    2
+    >>> plt.close(fig)
     """
     from matplotlib.patches import Rectangle
 
@@ -531,11 +597,20 @@ def mode_shapes(beam=None, n_modes: int = 3):
     Parameters
     ----------
     beam : cvib.beam.CantileverBeam, optional
+        Default ``CantileverBeam()``.
     n_modes : int, default 3
+        Number of modes drawn.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> fig = mode_shapes(n_modes=2)
+    >>> [line.get_label() for line in fig.axes[0].lines[:2]]
+    ['mode 1: 32.8 Hz', 'mode 2: 205.5 Hz']
+    >>> plt.close(fig)
     """
     from .beam import CantileverBeam
 
@@ -561,21 +636,51 @@ def mode_shapes(beam=None, n_modes: int = 3):
 
 
 def experiment_schematic(
-    *, sensor_rate_hz: float = 50_000.0, moving_average: int = 265, amplifier_gain: float = 30.0
+    *,
+    sensor_rate_hz: float | None = None,
+    moving_average: int | None = None,
+    amplifier_gain: float | None = None,
 ):
     """The experiment's signal chain (the paper's Fig. 6) as a block diagram.
 
+    Every number in the drawing is one of the arguments.
+
     Parameters
     ----------
-    sensor_rate_hz : float, default 50 000
-        Internal rate of the laser sensor shown in its block (Hz).
-    moving_average : int, default 265
-    amplifier_gain : float, default 30
+    sensor_rate_hz : float, optional
+        Internal rate of the laser sensor shown in its block, Hz (default
+        :data:`cvib.rig.SENSOR_RATE_HZ`).
+    moving_average : int, optional
+        Length of the sensor's moving average, internal samples (default
+        :data:`cvib.rig.MOVING_AVERAGE`, the paper's 265).
+    amplifier_gain : float, optional
+        Power amplifier gain, V/V (default :data:`cvib.rig.AMPLIFIER_GAIN`, the paper's 30).
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> fig = experiment_schematic(moving_average=100, amplifier_gain=20)
+    >>> texts = [t.get_text() for t in fig.axes[0].texts]
+    >>> "20 u (V)" in texts, any("100 samples (µm)" in t for t in texts)
+    (True, True)
+    >>> plt.close(fig)
     """
+    from . import rig
+
+    sensor_rate_hz = check_positive(
+        "sensor_rate_hz", rig.SENSOR_RATE_HZ if sensor_rate_hz is None else sensor_rate_hz
+    )
+    moving_average = check_integer(
+        "moving_average",
+        rig.MOVING_AVERAGE if moving_average is None else moving_average,
+        minimum=1,
+    )
+    amplifier_gain = check_positive(
+        "amplifier_gain", rig.AMPLIFIER_GAIN if amplifier_gain is None else amplifier_gain
+    )
     fig, ax = plt.subplots(figsize=(9.5, 3.9))
     ax.set_xlim(0, 10)
     ax.set_ylim(0, 4.2)
@@ -610,10 +715,12 @@ def experiment_schematic(
     box(4.65, 0.4, 1.6, 1.1, "PC: detrend\n→ record (t, u, y)\n→ N4SID", "#f6f0c8")
     box(2.45, 0.4, 1.35, 1.1, "controller\n(chapter 4)", "#f3e0f0")
     arrow((1.65, 3.15), (2.4, 3.15), "u (V)")
-    arrow((3.85, 3.15), (4.6, 3.15), "30 u (V)")
+    arrow((3.85, 3.15), (4.6, 3.15), f"{amplifier_gain:g} u (V)")
     arrow((6.3, 3.15), (7.2, 3.15), "w(x_s, t)")
     arrow((8.55, 2.55), (8.55, 1.55), None)
-    ax.text(8.65, 2.05, "mean of the last\n265 samples (µm)", fontsize=8, va="center")
+    ax.text(
+        8.65, 2.05, f"mean of the last\n{moving_average} samples (µm)", fontsize=8, va="center"
+    )
     arrow((7.2, 0.95), (6.3, 0.95), "y_k (µm)")
     arrow((4.6, 0.95), (3.85, 0.95), None, ls="--")
     arrow((3.1, 1.55), (5.0, 2.55), None, ls="--")

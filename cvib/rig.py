@@ -50,13 +50,20 @@ import pandas as pd
 import scipy.linalg
 import scipy.signal
 
-from ._validate import check_choice, check_integer, check_positive, check_real, check_signal
+from . import paper
+from ._validate import (
+    check_choice,
+    check_integer,
+    check_positive,
+    check_real,
+    check_rng,
+    check_signal,
+)
 from .beam import CantileverBeam
 
 __all__ = [
     "ALIASING_GAIN",
     "AMPLIFIER_GAIN",
-    "DATA_DIR",
     "DRIFT_UM_PER_S",
     "MOVING_AVERAGE",
     "NOISE_STD_UM",
@@ -71,10 +78,12 @@ __all__ = [
     "simulate",
 ]
 
-#: Power amplifier gain, V at the patch per V of command (paper §3.2).
-AMPLIFIER_GAIN = 30.0
-#: Length of the laser sensor's moving average, in internal samples (paper §3.2).
-MOVING_AVERAGE = 265
+#: Power amplifier gain, V at the patch per V of command (paper §3.2, read from
+#: :func:`cvib.paper.geometry`: 30).
+AMPLIFIER_GAIN = float(paper.geometry()["amplifier_gain"]["value"])
+#: Length of the laser sensor's moving average, in internal samples (paper §3.2, read from
+#: :func:`cvib.paper.geometry`: 265).
+MOVING_AVERAGE = int(paper.geometry()["moving_average_length"]["value"])
 #: Internal sample rate of the laser sensor in Hz. ASSUMPTION: the paper does not give it.
 #: 265 samples at the 1 kHz DAQ rate would average over 0.265 s and null every frequency
 #: above 3.8 Hz, which the measured 32.8 Hz mode rules out; laser triangulation sensors
@@ -93,9 +102,6 @@ DRIFT_UM_PER_S = 0.2
 #: Gain of the sensor filter at the highest simulated mode above which
 #: :func:`run_experiment` warns that this mode aliases (fs below twice its frequency).
 ALIASING_GAIN = 0.05
-
-#: Folder of the data sets the book generates (``data/generated`` at the top level).
-DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "generated"
 
 
 # ---------------------------------------------------------------------------------------
@@ -121,6 +127,11 @@ def sensor_rate_for(fs: float, sensor_rate: float | None = None) -> float:
     -------
     float
         ``M · fs`` in Hz.
+
+    Examples
+    --------
+    >>> sensor_rate_for(1000.0), sensor_rate_for(300.0), sensor_rate_for(300.0, 1000.0)
+    (50000.0, 50100.0, 900.0)
     """
     fs = check_positive("fs", fs)
     rate = SENSOR_RATE_HZ if sensor_rate is None else check_positive("sensor_rate", sensor_rate)
@@ -263,6 +274,18 @@ def simulate(
     -------
     numpy.ndarray
         Shape ``(n,)``, displacement at the sensor in µm.
+
+    Examples
+    --------
+    A held step of 30 V on the exciter settles at the static deflection of the modal model:
+
+    >>> import numpy as np
+    >>> from cvib.beam import CantileverBeam
+    >>> beam = CantileverBeam()
+    >>> y = simulate(np.full(20_000, 30.0), 1000.0, beam=beam)
+    >>> static = float(beam.state_space(3).dcgain()[0, 0]) * 30.0
+    >>> bool(abs(y[-2000:].mean() / static - 1) < 1e-3)
+    True
     """
     fs = check_positive("fs", fs)
     v = np.asarray(v, dtype=float)
@@ -454,7 +477,7 @@ def sensor_noise(
     std: float,
     moving_average: int,
     oversampling: int,
-    rng: np.random.Generator,
+    rng: np.random.Generator | int,
 ) -> np.ndarray:
     """Moving average of white sensor noise, read every ``oversampling`` internal samples.
 
@@ -468,20 +491,44 @@ def sensor_noise(
     Parameters
     ----------
     n : int
-        Number of DAQ samples.
+        Number of DAQ samples (>= 0).
     std : float
-        Noise standard deviation per internal sample (µm).
+        Noise standard deviation per internal sample (µm, >= 0).
     moving_average : int
-        ``N``, the number of internal samples averaged.
+        ``N``, the number of internal samples averaged (>= 1).
     oversampling : int
-        ``M``, internal samples per DAQ sample.
-    rng : numpy.random.Generator
+        ``M``, internal samples per DAQ sample (>= 1).
+    rng : numpy.random.Generator or int
+        Source of the noise (a Generator, or a non-negative int seed).
 
     Returns
     -------
     numpy.ndarray
         Shape ``(n,)``, µm; each value has standard deviation ``std / √N``.
+
+    Raises
+    ------
+    TypeError
+        For non-integer `n`, `moving_average` or `oversampling`, a non-number `std`, or an
+        `rng` that is neither a Generator nor an int.
+    ValueError
+        For a negative `n`, `std` or seed, or `moving_average` or `oversampling` below 1.
+
+    Examples
+    --------
+    >>> e = sensor_noise(100_000, std=1.0, moving_average=265, oversampling=50, rng=0)
+    >>> round(float(e.std() * 265**0.5), 2)  # std / √N per reading
+    1.0
+    >>> sensor_noise(4, std=1.0, moving_average=265, oversampling=0, rng=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: oversampling must be >= 1, got 0
     """
+    n = check_integer("n", n, minimum=0)
+    std = check_positive("std", std, strict=False)
+    moving_average = check_integer("moving_average", moving_average, minimum=1)
+    oversampling = check_integer("oversampling", oversampling, minimum=1)
+    rng = check_rng("rng", rng)
     q, r = divmod(moving_average, oversampling)
     m_rest = oversampling - r
     n_int = n + q  # intervals k − q … k, back to before the record starts
@@ -575,8 +622,9 @@ class Record:
         Parameters
         ----------
         path : str or pathlib.Path
-            File name with or without the ``.npz`` suffix; a bare name (no folder) goes to
-            :data:`DATA_DIR`.
+            File name with or without the ``.npz`` suffix, relative to the current
+            directory unless absolute (as :func:`numpy.save`); its folder is created if
+            needed. cvib never chooses a folder for you.
 
         Returns
         -------
@@ -604,8 +652,24 @@ class Record:
         Parameters
         ----------
         path : str or pathlib.Path
-            The ``.npz`` file (the suffix may be left out); a bare name is looked up in
-            ``data/generated/``.
+            The ``.npz`` file (the suffix may be left out), relative to the current
+            directory unless absolute.
+
+        Returns
+        -------
+        Record
+            The record as saved.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> rec = Record(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = rec.save(Path(tmp) / "demo")
+        ...     back = Record.load(path)
+        >>> path.name, back.y.tolist(), back.settings
+        ('demo.npz', [0.1, 0.2], {'k': 1})
         """
         path = _resolve(path)
         meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
@@ -618,8 +682,6 @@ def _resolve(path: str | Path) -> Path:
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
-    if path.parent == Path("."):
-        path = DATA_DIR / path
     return path
 
 
@@ -713,6 +775,17 @@ def run_experiment(
         attenuate below :data:`ALIASING_GAIN` (it aliases into the
         record). With the defaults this is silent at 1 kHz (the 575 Hz third mode is
         passed with gain 0.016) and warns at 200 Hz (the 205 Hz mode, gain 0.08).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.sin(2 * np.pi * 10.0 * np.arange(1000) / 1000.0)  # 10 Hz, 1 V before ×30
+    >>> rec = run_experiment(u, 1000.0, rng=0)
+    >>> len(rec), rec.settings["amplifier_gain"], rec.settings["seed"]
+    (1000, 30.0, 0)
+    >>> noise = rec.y - rec.y_true  # the sensor noise after the moving average, µm
+    >>> bool(0.03 < noise.std() < 0.09)  # about NOISE_STD_UM / √265 = 0.061 µm
+    True
     """
     fs = check_positive("fs", fs)
     u = check_signal("u", u)

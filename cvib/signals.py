@@ -46,6 +46,15 @@ def n_samples(duration: float, fs: float) -> int:
     Returns
     -------
     int
+
+    Examples
+    --------
+    >>> n_samples(20.0, 1000.0), n_samples(0.0125, 200.0)
+    (20000, 2)
+    >>> n_samples(0.001, 100.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: duration * fs must give at least one sample, got duration=0.001 s, fs=100 Hz
     """
     duration = check_positive("duration", duration)
     fs = check_positive("fs", fs)

@@ -13,9 +13,9 @@ from cvib.analysis import (
     hinf_norm,
     infer_sample_time,
     modal_table,
-    output_error_bd,
     pole_frequencies,
 )
+from cvib.subspace import output_error_bd
 
 
 def oscillator(f_hz, zeta, gain=1.0):
@@ -154,6 +154,26 @@ def test_compare_models_rejects_mimo():
     mimo = control.ss(np.eye(2) * 0.5, np.eye(2), np.eye(2), np.zeros((2, 2)), 0.01)
     with pytest.raises(ValueError, match="single-input"):
         compare_models(mimo, mimo)
+
+
+def test_unspecified_sample_time_is_refused_everywhere():
+    # dt=True used to be taken as 1 s by frequency_response and give a TypeError in hinf_norm
+    sys = control.ss([[0.5]], [[1.0]], [[1.0]], 0, True)
+    for call in (
+        lambda: frequency_response(sys, [1.0]),
+        lambda: hinf_norm(sys),
+        lambda: modal_table(sys),
+        lambda: compare_models(sys, sys),
+    ):
+        with pytest.raises(ValueError, match=r"has an unspecified sample time \(dt=True\)"):
+            call()
+
+
+def test_frequency_response_of_a_mimo_system_has_shape_k_p_m():
+    sys = control.ss(np.diag([0.5, 0.2]), np.eye(2), np.ones((3, 2)), 0, 0.01)
+    H = frequency_response(sys, [0.0, 10.0])
+    assert H.shape == (2, 3, 2)
+    np.testing.assert_allclose(H[0], np.ones((3, 2)) / [1 - 0.5, 1 - 0.2])
 
 
 def test_h1_estimate_recovers_a_filter_and_coherence_one_without_noise():

@@ -220,56 +220,65 @@ def test_discrete_is_zoh_of_the_continuous_model():
 
 
 def test_discrete_warns_about_aliasing():
-    with pytest.warns(UserWarning, match="aliases"):
+    with pytest.warns(UserWarning, match=r"mode \(575.3 Hz\): that mode aliases to 424.7 Hz"):
         BARE.discrete(1000.0, 3)  # third mode at ≈575 Hz > 500 Hz
-    with pytest.warns(UserWarning, match="aliases"):
+    with pytest.warns(UserWarning, match=r"mode \(205.5 Hz\): that mode aliases to 5.5 Hz"):
         BARE.discrete(200.0, 2)
 
 
+# Each pattern names the argument and what was expected (anchored at the message's start).
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "match"),
     [
-        ({"length_total": -0.25}, "length_total"),
-        ({"width": 0.0}, "width"),
-        ({"thickness": float("nan")}, "thickness"),
-        ({"youngs_modulus": -1.0}, "youngs_modulus"),
-        ({"clamped_length": 0.3}, "clamped_length"),
-        ({"sensor_from_tip": 0.3}, "sensor_from_tip"),
-        ({"sensor_from_tip": -0.01}, "sensor_from_tip"),
-        ({"damping_ratios": (0.01, -0.02)}, "damping_ratios"),
-        ({"exciter": PiezoPatch(position=0.2)}, "exciter"),
-        ({"control": PiezoPatch(position=0.01)}, "overlap"),
+        ({"length_total": -0.25}, r"^length_total must be > 0, got -0.25"),
+        ({"width": 0.0}, r"^width must be > 0, got 0"),
+        ({"thickness": float("nan")}, r"^thickness must be finite, got nan"),
+        ({"youngs_modulus": -1.0}, r"^youngs_modulus must be > 0, got -1"),
+        ({"clamped_length": 0.3}, r"^clamped_length must be shorter than length_total"),
+        ({"sensor_from_tip": 0.3}, r"^sensor_from_tip must put the sensor on the free length"),
+        ({"sensor_from_tip": -0.01}, r"^sensor_from_tip must be >= 0, got -0.01"),
+        ({"damping_ratios": (0.01, -0.02)}, r"^damping_ratios must be >= 0, got \(0.01, -0.02\)"),
+        ({"damping_ratios": (1.2,)}, r"^damping_ratios must be < 1"),
+        ({"exciter": PiezoPatch(position=0.2)}, r"^exciter patch must lie on the free length"),
+        (
+            {"control": PiezoPatch(position=0.01)},
+            r"^exciter \(.*\) and control \(.*\) patches overlap",
+        ),
     ],
 )
-def test_bad_beam_arguments(kwargs, name):
-    with pytest.raises(ValueError, match=name):
+def test_bad_beam_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
         CantileverBeam(**kwargs)
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "match"),
     [
-        ({"position": -0.005}, "position"),  # over the clamp
-        ({"length": 0.0}, "length"),
-        ({"thickness": -1e-4}, "thickness"),
-        ({"width": float("inf")}, "width"),
+        ({"position": -0.005}, r"^position must be >= 0, got -0.005"),  # over the clamp
+        ({"length": 0.0}, r"^length must be > 0, got 0"),
+        ({"thickness": -1e-4}, r"^thickness must be > 0, got -0.0001"),
+        ({"width": float("inf")}, r"^width must be finite, got inf"),
     ],
 )
-def test_bad_patch_arguments(kwargs, name):
-    with pytest.raises(ValueError, match=name):
+def test_bad_patch_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
         PiezoPatch(**kwargs)
 
 
-def test_bad_method_arguments():
-    with pytest.raises(ValueError, match="n_modes"):
-        BARE.natural_frequencies(0)
-    with pytest.raises(ValueError, match="k"):
-        BARE.mode_shape(0, 0.1)
-    with pytest.raises(ValueError, match="x"):
-        BARE.mode_shape(1, 0.5)
-    with pytest.raises(ValueError, match="fs"):
-        BARE.discrete(-1.0)
-    with pytest.raises(ValueError, match="force_at"):
-        BARE.state_space(3, force_at=1.0)
-    with pytest.raises(ValueError, match="n_ritz"):
-        PATCHED.natural_frequencies(20)
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: BARE.natural_frequencies(0), r"^n_modes must be >= 1, got 0"),
+        (lambda: BARE.mode_shape(0, 0.1), r"^k must be >= 1, got 0"),
+        (lambda: BARE.mode_shape(1, 0.5), r"^x must lie on the free length \[0, 0.22\] m"),
+        (lambda: BARE.discrete(-1.0), r"^fs must be > 0, got -1"),
+        (
+            lambda: BARE.state_space(3, force_at=1.0),
+            r"^force_at must lie on the free length \[0, 0.22\] m, got 1",
+        ),
+        (lambda: PATCHED.natural_frequencies(20), r"^n_modes must be <= n_ritz // 2 = 12"),
+    ],
+)
+def test_bad_method_arguments(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

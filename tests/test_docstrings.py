@@ -77,3 +77,58 @@ def test_public_object_is_documented(qualname):
     # only when it has none; otherwise each must be named.
     missing = [p for p in params if not _documented(doc, p)]
     assert not missing, f"{qualname}: parameters not documented: {missing}"
+
+
+# ---------------------------------------------------------------------------------------
+# Examples: every public function of a public module shows how it is called, and the
+# examples run (pyproject.toml: ``--doctest-modules`` over cvib/).
+# ---------------------------------------------------------------------------------------
+
+#: Public functions allowed to have no Examples section, each with its reason. Keep short.
+NO_EXAMPLES: dict[str, str] = {}
+
+
+def _public_functions():
+    for module in _public_modules():
+        for name in getattr(module, "__all__", []):
+            obj = getattr(module, name)
+            if inspect.isfunction(obj) and obj.__module__ == module.__name__:
+                yield f"{module.__name__}.{name}", obj
+
+
+FUNCTIONS = dict(_public_functions())
+
+
+def _has_examples(doc: str) -> bool:
+    return re.search(r"^Examples\n-{8}\n(?:.*\n)*?\s*>>> ", doc + "\n", flags=re.M) is not None
+
+
+def test_examples_finder_sees_both_cases():
+    assert _has_examples(inspect.getdoc(cvib.sweeps.grid))
+    assert not _has_examples("Summary.\n\nExamples\n--------\nNone given.\n")
+    assert not _has_examples("Summary.\n\n>>> 1 + 1\n2\n")  # a bare doctest is no section
+
+
+@pytest.mark.parametrize("qualname", sorted(FUNCTIONS))
+def test_public_function_has_an_examples_section(qualname):
+    if qualname in NO_EXAMPLES:
+        pytest.skip(NO_EXAMPLES[qualname])
+    doc = inspect.getdoc(FUNCTIONS[qualname]) or ""
+    assert _has_examples(doc), f"{qualname} has no numpydoc Examples section with a >>> line"
+
+
+def test_exemptions_name_existing_functions_with_reasons():
+    for qualname, reason in NO_EXAMPLES.items():
+        assert qualname in FUNCTIONS, f"exempt {qualname} is not a public function"
+        assert len(reason) > 20, f"give {qualname}'s exemption a real reason"
+
+
+def test_the_package_has_at_least_20_examples():
+    import doctest
+
+    finder = doctest.DocTestFinder()
+    examples = 0
+    for module in _public_modules():
+        for test in finder.find(module):
+            examples += len(test.examples)
+    assert examples >= 20, f"only {examples} docstring examples in cvib"

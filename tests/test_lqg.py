@@ -8,6 +8,7 @@ import scipy.linalg
 
 import cvib
 from cvib import lqg
+from cvib.analysis import frequency_response
 
 DT = 0.005
 
@@ -119,9 +120,9 @@ def test_controller_is_for_negative_feedback(estimator, feedthrough):
     f = np.array([1.0, 20.0, 30.0, 60.0])
     # closed loop d_y -> y is S, and equals the feedback interconnection's response
     S = lqg.sensitivity(d, f)
-    np.testing.assert_allclose(lqg.freqresp(d.closed_loop[0, 1], f), S, rtol=1e-9)
+    np.testing.assert_allclose(frequency_response(d.closed_loop[0, 1], f), S, rtol=1e-9)
     np.testing.assert_allclose(
-        lqg.freqresp(control.feedback(1, control.series(d.controller, m)), f), S, rtol=1e-9
+        frequency_response(control.feedback(1, control.series(d.controller, m)), f), S, rtol=1e-9
     )
 
 
@@ -154,7 +155,7 @@ def test_integral_action_rejects_a_constant_disturbance():
     dn = lqg.design(m, 10 * C.T @ C, 1.0, W, V)
 
     def dc(sys, i):
-        return lqg.freqresp(sys[0, i], [0.0])[0].real
+        return frequency_response(sys[0, i], [0.0])[0].real
 
     assert abs(dc(di.closed_loop, 0)) < 1e-9  # input disturbance d_u -> y
     assert abs(dc(di.closed_loop, 1)) < 1e-9  # output disturbance d_y -> y
@@ -189,11 +190,11 @@ def test_sensitivity_plus_complementary_is_one():
     )
 
 
-def test_freqresp_matches_python_control():
+def test_frequency_response_matches_python_control():
     m = published()
     f = np.array([0.5, 10.0, 33.0, 80.0])
     resp = control.frequency_response(m, 2 * np.pi * f)
-    np.testing.assert_allclose(lqg.freqresp(m, f), resp.complex.ravel(), rtol=1e-10)
+    np.testing.assert_allclose(frequency_response(m, f), resp.complex.ravel(), rtol=1e-10)
 
 
 def test_band_edge_is_where_abs_s_reaches_one():
@@ -232,8 +233,11 @@ def test_bode_integral_for_a_stable_and_an_unstable_plant(estimator):
     m = published()
     d = lqg.design(m, *weights(m), estimator=estimator)
     lhs, rhs = lqg.bode_integral(d)
-    assert rhs == pytest.approx(0.0, abs=1e-12) or rhs > 0
-    assert lhs == pytest.approx(rhs, abs=1e-6)
+    # stable plant (D = 0) and a stable controller: no unstable pole, S(∞) = 1, so the
+    # known value of the integral is 0 exactly
+    assert np.max(np.abs(np.linalg.eigvals(d.controller.A))) < 1
+    assert rhs == 0.0
+    assert lhs == pytest.approx(0.0, abs=1e-6)
     # unstable plant: a pole at z = 1.2 plus the oscillator
     unstable = control.ss([[1.2, 0.0], [0.1, 0.5]], [[1.0], [0.0]], [[1.0, 1.0]], 0, DT)
     d = lqg.design(unstable, np.eye(2), 1.0, np.eye(2), 1.0, estimator=estimator)
@@ -303,8 +307,14 @@ def test_continuous_or_non_statespace_model_is_rejected():
         lqg.design(cont, np.eye(2), 1.0, np.eye(2), 1.0)
     with pytest.raises(TypeError, match=r"model must be a control\.StateSpace"):
         lqg.design(np.eye(2), np.eye(2), 1.0, np.eye(2), 1.0)
-    with pytest.raises(ValueError, match="sys must be a discrete-time system"):
-        lqg.freqresp(cont, [1.0])
+    with pytest.raises(ValueError, match="model must be a discrete-time system"):
+        lqg.kalman_gains(cont, np.eye(2), 1.0)
+    unspecified = control.ss([[0.5]], [[1.0]], [[1.0]], 0, True)
+    with pytest.raises(ValueError, match=r"model has an unspecified sample time \(dt=True\)"):
+        lqg.design(unspecified, np.eye(1), 1.0, np.eye(1), 1.0)
+    d = lqg.design(published(), *weights(published()))
+    with pytest.raises(ValueError, match=r"plant has an unspecified sample time \(dt=True\)"):
+        lqg.sensitivity(d, [1.0], plant=unspecified)
 
 
 def test_not_stabilisable_or_not_detectable_is_rejected():
@@ -363,10 +373,203 @@ def test_lqg_figures_build():
         plots.lqg_block_diagram(),
         plots.lqg_block_diagram(estimator="predictor", integral=True),
         plots.bode_hz(f, {"S": lqg.sensitivity(d, f)}, marks={"35 Hz": 35.0}),
-        plots.bode_hz(f, {"C": lqg.freqresp(d.controller, f)}, db=False, phase=False),
+        plots.bode_hz(f, {"C": frequency_response(d.controller, f)}, db=False, phase=False),
         plots.disturbance_response(lqg.suppression(d, 35.0, 20.0), t_max=0.5),
     ]
     assert len(figs[2].axes) == 2 and len(figs[3].axes) == 1
     assert len(figs[4].axes[0].lines) >= 2
     for fig in figs:
         plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- margins
+def test_margins_against_the_loop_gain_at_the_crossovers():
+    m = published()
+    for est in ("predictor", "current"):
+        d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator=est)
+        mg = lqg.margins(d)
+        L_gc = complex(lqg.loop_gain(d, [mg.gain_crossover_hz])[0])
+        L_pc = complex(lqg.loop_gain(d, [mg.phase_crossover_hz])[0])
+        assert abs(L_gc) == pytest.approx(1.0, abs=1e-9)
+        assert mg.phase_margin == pytest.approx(np.degrees(np.angle(L_gc)) + 180.0, abs=1e-9)
+        assert L_pc.real < 0 and abs(L_pc.imag) < 1e-9 * abs(L_pc)
+        assert mg.gain_margin == pytest.approx(1.0 / abs(L_pc), rel=1e-9)
+        # the python-control value for the predictor loop (well conditioned there)
+        if est == "predictor":
+            gm, *_ = control.stability_margins(control.series(d.controller, m))
+            assert mg.gain_margin == pytest.approx(gm, rel=1e-8)
+
+
+def test_margins_include_a_phase_crossover_at_dc():
+    # L(z) = -2 (z + 0.5) / (z - 0.5) / 3: real and negative at z = 1 (|L| = 2)
+    plant = control.ss([[0.5]], [[1.0]], [[1.0]], 0, DT)
+    d = lqg.design(plant, np.eye(1), 1.0, np.eye(1), 1.0)
+    mg = lqg.margins(d)
+    L0 = complex(lqg.loop_gain(d, [0.0])[0])
+    if L0.real < 0:
+        assert mg.phase_crossover_hz == 0.0 or mg.gain_margin <= 1 / abs(L0)
+    assert np.isfinite(mg.peak_sensitivity)
+
+
+# ----------------------------------------------------------------------------- noise=fit
+def identified_with_noise(seed=1, n_samples=5000):
+    rng = np.random.default_rng(seed)
+    A = np.array([[0.9, 0.3], [-0.3, 0.9]])
+    B, C, K = np.array([1.0, 0.5]), np.array([1.0, 0.0]), np.array([0.5, 0.2])
+    u = rng.standard_normal(n_samples)
+    e = 0.3 * rng.standard_normal(n_samples)
+    x, y = np.zeros(2), np.empty(n_samples)
+    for k in range(n_samples):  # innovation form: w = K e, v = e (correlated)
+        y[k] = C @ x + e[k]
+        x = A @ x + B * u[k] + K * e[k]
+    return cvib.n4sid(u, y, 2, dt=0.01)
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_noise_fit_gives_the_identified_kalman_gain(estimator):
+    fit = identified_with_noise()
+    m = fit.model
+    assert np.max(np.abs(fit.S)) > 0  # correlated noise: the cross term matters
+    d = lqg.design(m, m.C.T @ m.C, 1.0, noise=fit, estimator=estimator)
+    np.testing.assert_allclose(d.L, fit.K, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(d.S, fit.S)
+    np.testing.assert_allclose(d.W, fit.Q)
+    np.testing.assert_allclose(d.V, fit.R)
+    Re = m.C @ d.P @ m.C.T + d.V
+    np.testing.assert_allclose(d.L, m.A @ d.M + d.S @ np.linalg.inv(Re), rtol=1e-10)
+    union = np.concatenate([d.regulator_poles, d.estimator_poles])
+    np.testing.assert_allclose(sorted_poles(d.closed_loop_poles), sorted_poles(union), atol=1e-8)
+
+
+def test_correlated_noise_closed_form_of_the_innovation_model():
+    # w = K e, v = e: W = K Re Kᵀ, V = Re, S = K Re. The state is then predicted exactly:
+    # P = 0, M = 0 (y[k] says nothing about x[k] beyond x̂[k|k-1]) and L = K.
+    A, C = np.array([[0.8, 0.2], [0.0, 0.5]]), np.array([[1.0, 1.0]])
+    K, Re = np.array([[0.4], [0.1]]), np.array([[2.0]])
+    m = control.ss(A, [[1.0], [0.0]], C, 0, DT)
+    L, M, P = lqg.kalman_gains(m, K @ Re @ K.T, Re, K @ Re)
+    np.testing.assert_allclose(P, 0.0, atol=1e-12)
+    np.testing.assert_allclose(M, 0.0, atol=1e-12)
+    np.testing.assert_allclose(L, K, atol=1e-12)
+
+
+def test_noise_errors_name_the_arguments():
+    fit = identified_with_noise(n_samples=2000)
+    m = fit.model
+    Q = m.C.T @ m.C
+    with pytest.raises(ValueError, match=r"give either noise= .* or W and V, not both"):
+        lqg.design(m, Q, 1.0, np.eye(2), noise=fit)
+    with pytest.raises(TypeError, match="noise must be an IdentifiedModel"):
+        lqg.design(m, Q, 1.0, noise=(np.eye(2), 1.0))
+    with pytest.raises(TypeError, match=r"design\(\) needs V, or noise="):
+        lqg.design(m, Q, 1.0, np.eye(2))
+    other = control.ss(m.A, m.B, m.C, m.D, 0.02)
+    with pytest.raises(ValueError, match=r"noise does not match model: noise.model has .*0\.01 s"):
+        lqg.design(other, Q, 1.0, noise=fit)
+    bigger = published()
+    with pytest.raises(ValueError, match=r"noise does not match model.*\(2, 1, 1.*\(4, 1, 1"):
+        lqg.design(bigger, bigger.C.T @ bigger.C, 1.0, noise=fit)
+    basis = control.ss(2 * np.eye(2) @ m.A @ np.eye(2) / 2 + 1e-3, m.B, m.C, m.D, 0.01)
+    with pytest.raises(ValueError, match=r"noise.model.A differs from model.A"):
+        lqg.design(basis, Q, 1.0, noise=fit)
+
+
+# ----------------------------------------------------------------------------- disturbance
+def test_disturbance_model_nulls_s_and_suppresses_99_percent_on_the_published_model():
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), disturbance_hz=(35.0,))
+    assert d.disturbance_hz == (35.0,) and d.disturbance_states == slice(4, 6)
+    assert d.controller.nstates == 6 and d.L.shape == (6, 1)
+    assert np.all(np.abs(d.closed_loop_poles) < 1)
+    # the controller has the oscillator's poles: the internal model
+    z0 = np.exp(2j * np.pi * 35.0 * DT)
+    assert np.min(np.abs(np.linalg.eigvals(d.controller.A) - z0)) < 1e-9
+    assert abs(lqg.sensitivity(d, [35.0])[0]) < 1e-9
+    for route in ("input", "output"):
+        r = lqg.suppression(d, 35.0, 20.0, disturbance=route)
+        assert r.percent >= 99.0
+    # the regulator subtracts the estimate: K on the disturbance states is C_d
+    np.testing.assert_allclose(d.K[:, d.disturbance_states], [[1.0, 0.0]])
+    # separation still holds on the augmented estimator
+    union = np.concatenate([d.regulator_poles, d.estimator_poles])
+    np.testing.assert_allclose(sorted_poles(d.closed_loop_poles), sorted_poles(union), atol=1e-7)
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_disturbance_model_at_two_frequencies_with_integral_action(estimator):
+    m = oscillator(30.0, 0.02)
+    Q = scipy.linalg.block_diag(10 * m.C.T @ m.C, 1e3)
+    d = lqg.design(
+        m,
+        Q,
+        1.0,
+        m.B @ m.B.T,
+        1e-3,
+        integral=True,
+        estimator=estimator,
+        disturbance_hz=(20.0, 45.0),
+        disturbance_noise=1.0,
+    )
+    assert d.controller.nstates == 2 + 4 + 1
+    assert np.all(np.abs(d.closed_loop_poles) < 1)
+    np.testing.assert_allclose(np.abs(lqg.sensitivity(d, [20.0, 45.0])), 0.0, atol=1e-9)
+    assert d.closed_loop.input_labels == ["d_u", "d_y", "r"]
+
+
+def test_damped_disturbance_model_is_a_finite_notch():
+    m = published()
+    args = (m, *lqg.output_weighting(m, 1e-3, 1e3))
+    sharp = lqg.design(*args, disturbance_hz=35.0, disturbance_noise=1e3)
+    damped = lqg.design(
+        *args, disturbance_hz=35.0, disturbance_noise=1e3, disturbance_damping=0.05
+    )
+    s_damped = abs(lqg.sensitivity(damped, [35.0])[0])
+    assert 1e-6 < s_damped < abs(lqg.sensitivity(lqg.design(*args), [35.0])[0])
+    assert abs(lqg.sensitivity(sharp, [35.0])[0]) < 1e-9
+    z = np.linalg.eigvals(damped.controller.A)
+    assert np.min(np.abs(np.abs(z) - np.exp(-0.05 * 2 * np.pi * 35.0 * DT))) < 1e-9
+
+
+def test_bode_integral_with_an_undamped_notch():
+    m = published()
+    d = lqg.design(
+        m, *lqg.output_weighting(m, 1e-3, 1e3), disturbance_hz=35.0, disturbance_noise=1e3
+    )
+    # the 35 Hz grid point sits exactly on the notch (ln|S| = -inf there); the controller's
+    # pole at z = 0.99996 makes ln|S| steep near 0 Hz, hence the fine grid
+    lhs, rhs = lqg.bode_integral(d, n_points=80001)
+    assert rhs == 0.0
+    assert lhs == pytest.approx(rhs, abs=1e-6)
+
+
+def test_disturbance_errors_name_the_argument():
+    m = published()
+    args = (m, *weights(m))
+    for bad in (0.0, -5.0, 100.0, 150.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match="disturbance_hz must hold finite frequencies"):
+            lqg.design(*args, disturbance_hz=(bad,))
+    with pytest.raises(ValueError, match="disturbance_hz must not repeat"):
+        lqg.design(*args, disturbance_hz=(35.0, 35.0))
+    with pytest.raises(TypeError, match="disturbance_hz must be a frequency in Hz"):
+        lqg.design(*args, disturbance_hz="35")
+    with pytest.raises(ValueError, match="disturbance_damping must be below 1"):
+        lqg.design(*args, disturbance_hz=35.0, disturbance_damping=1.0)
+    with pytest.raises(ValueError, match="disturbance_noise must be > 0"):
+        lqg.design(*args, disturbance_hz=35.0, disturbance_noise=0.0)
+    # a plant with a transmission zero at the disturbance frequency cannot see it
+    th = 2 * np.pi * 25.0 * DT
+    notch = control.ss(
+        [[0.0, 0.0], [1.0, 0.0]], [[1.0], [0.0]], [[-2 * np.cos(th), 1.0]], 1, DT
+    )  # y = u[k] - 2cos(θ) u[k-1] + u[k-2]
+    with pytest.raises(ValueError, match=r"disturbance_hz: the disturbance model at \[25.0\] Hz"):
+        lqg.design(notch, np.eye(2), 1.0, np.eye(2), 1.0, disturbance_hz=25.0)
+
+
+# ----------------------------------------------------------------------------- docstrings
+def test_shared_docstring_paragraphs_are_expanded():
+    for fn in (lqg.loop_gain, lqg.sensitivity, lqg.margins, lqg.bode_integral, lqg.band_edge):
+        doc = fn.__doc__
+        assert "%(" not in doc
+        assert "plant : control.StateSpace, optional" in doc
+        assert "the true beam's control" in doc
+    assert "(default 8001)" in lqg.margins.__doc__

@@ -112,13 +112,67 @@ def test_claims_and_units():
 
 @pytest.mark.parametrize("dt", [0, -0.001, float("nan"), float("inf")])
 def test_published_model_rejects_bad_dt(dt):
-    with pytest.raises(ValueError, match="dt"):
+    with pytest.raises(ValueError, match=r"^dt must be (> 0|finite), got"):
         paper.published_model(dt)
 
 
 def test_published_model_rejects_non_number():
-    with pytest.raises(TypeError, match="dt"):
+    with pytest.raises(TypeError, match=r"^dt must be a real number, got str"):
         paper.published_model("0.005")
+
+
+# ---------------------------------------------------------------------------------------
+# One source for the paper's numbers: the beam's and the rig's constants agree with it.
+# ---------------------------------------------------------------------------------------
+
+MM = 1e-3  # m per mm
+
+
+def test_beam_geometry_defaults_are_the_papers():
+    from cvib.beam import CantileverBeam
+
+    g, beam = paper.geometry(), CantileverBeam()
+    for name in ("length_total", "clamped_length", "thickness", "width"):
+        assert g["beam"][name]["unit"] == "mm"
+        assert getattr(beam, name) == pytest.approx(g["beam"][name]["value"] * MM, rel=1e-15)
+    assert g["sensor"]["distance_from_tip"]["unit"] == "mm"
+    assert beam.sensor_from_tip == pytest.approx(
+        g["sensor"]["distance_from_tip"]["value"] * MM, rel=1e-15
+    )
+    assert beam.free_length == pytest.approx(0.220, rel=1e-15)  # 250 − 30 mm vibrate
+
+
+def test_beam_table1_is_the_papers_table1():
+    from cvib.beam import TABLE1, PiezoPatch
+
+    t = paper.table1()
+    assert TABLE1 == {str(s).lower(): float(v) for s, v in zip(t.symbol, t.value, strict=True)}
+    patch = PiezoPatch(position=0.005)
+    for symbol, value in TABLE1.items():
+        assert getattr(patch, symbol) == value  # the patch's defaults are Table 1's
+    units = dict(zip(t.symbol.str.lower(), t.unit, strict=True))
+    assert units["c11"] == "N/m^2" and units["e31"] == "C/m^2" and units["eps11"] == "C/(V m)"
+
+
+def test_rig_constants_are_the_papers():
+    from cvib import rig
+
+    g, c = paper.geometry(), paper.claims()
+    assert rig.AMPLIFIER_GAIN == g["amplifier_gain"]["value"] == c["amplifier_gain"]
+    assert rig.MOVING_AVERAGE == g["moving_average_length"]["value"]
+    assert rig.MOVING_AVERAGE == c["moving_average_length"]
+    assert isinstance(rig.MOVING_AVERAGE, int) and isinstance(rig.AMPLIFIER_GAIN, float)
+    assert paper.claim_units()["amplifier_gain"] == "V/V"
+    # the defaults of the functions that take them
+    rec = rig.run_experiment(np.zeros(50), 1000.0, rng=0)
+    assert rec.settings["amplifier_gain"] == c["amplifier_gain"]
+    assert rec.settings["moving_average"] == c["moving_average_length"]
+
+
+def test_protocol_first_mode_is_the_papers():
+    from cvib import protocol
+
+    assert protocol.first_mode_hz() == paper.claims()["first_natural_frequency"]
 
 
 def test_package_exports_paper():

@@ -2,6 +2,7 @@
 
 import json
 import warnings
+from pathlib import Path
 
 import control
 import numpy as np
@@ -176,41 +177,83 @@ def test_record_save_load_and_frame(tmp_path):
 
 def test_aliasing_warning():
     u = signals.white_noise(0.5, 200.0, rng=0)
-    with pytest.warns(UserWarning, match="aliases"):
+    with pytest.warns(UserWarning, match=r"205.5 Hz mode, .* gain 0.081: it aliases to 5.5 Hz"):
         rig.run_experiment(u, 200.0, rng=0)  # 205 Hz mode, sensor gain 0.08
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         rig.run_experiment(signals.white_noise(0.5, 1000.0, rng=0), 1000.0, rng=0)
 
 
+# Each pattern names the argument and what was expected (anchored at the message's start).
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "match"),
     [
-        ({"u": np.array([0.0, np.nan, 1.0])}, "u"),
-        ({"u": np.array([0.0, np.inf])}, "u"),
-        ({"fs": 0.0}, "fs"),
-        ({"noise_std_um": -1.0}, "noise_std_um"),
-        ({"moving_average": 0}, "moving_average"),
-        ({"amplifier_gain": -30.0}, "amplifier_gain"),
-        ({"detrend": "quadratic"}, "detrend"),
-        ({"u_control": np.zeros(5)}, "u_control"),
-        ({"u_control": np.full(10, np.nan)}, "u_control"),
-        ({"disturbance_std": -0.1}, "disturbance_std"),
-        ({"sensor_rate": -1.0}, "sensor_rate"),
+        ({"u": np.array([0.0, np.nan, 1.0])}, r"^u must be finite: it holds 1 NaN or inf"),
+        ({"u": np.array([0.0, np.inf])}, r"^u must be finite: it holds 1 NaN or inf"),
+        ({"fs": 0.0}, r"^fs must be > 0, got 0"),
+        ({"noise_std_um": -1.0}, r"^noise_std_um must be >= 0, got -1"),
+        ({"moving_average": 0}, r"^moving_average must be >= 1, got 0"),
+        ({"amplifier_gain": -30.0}, r"^amplifier_gain must be > 0, got -30"),
+        ({"detrend": "quadratic"}, r"^detrend must be one of \('linear', 'constant', 'none'\)"),
+        ({"u_control": np.zeros(5)}, r"^u_control must have 10 samples like u, got 5"),
+        ({"u_control": np.full(10, np.nan)}, r"^u_control must be finite"),
+        ({"disturbance_std": -0.1}, r"^disturbance_std must be >= 0, got -0.1"),
+        ({"sensor_rate": -1.0}, r"^sensor_rate must be > 0, got -1"),
     ],
 )
-def test_bad_arguments(kwargs, name):
+def test_bad_arguments(kwargs, match):
     args = {"u": np.zeros(10), "fs": 1000.0} | kwargs
     u, fs = args.pop("u"), args.pop("fs")
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=match):
         rig.run_experiment(u, fs, rng=0, **args)
 
 
 def test_record_validation():
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"^y must have 3 samples like t, got 4"):
         rig.Record(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(4), fs=1.0)
-    with pytest.raises(ValueError, match="fs"):
+    with pytest.raises(ValueError, match=r"^fs must be > 0, got -1"):
         rig.Record(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(3), fs=-1.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"oversampling": 0}, ValueError, r"^oversampling must be >= 1, got 0"),
+        ({"moving_average": 0}, ValueError, r"^moving_average must be >= 1, got 0"),
+        ({"std": -1.0}, ValueError, r"^std must be >= 0, got -1"),
+        ({"n": -1}, ValueError, r"^n must be >= 0, got -1"),
+        ({"n": 10.0}, TypeError, r"^n must be an integer, got float"),
+        ({"rng": -3}, ValueError, r"^rng must be a non-negative int seed, got -3"),
+        ({"rng": 0.5}, TypeError, r"^rng must be a numpy.random.Generator or an int seed"),
+        ({"rng": None}, TypeError, r"^rng must be a numpy.random.Generator or an int seed"),
+    ],
+)
+def test_sensor_noise_validates_arguments(kwargs, error, match):
+    args = {"n": 10, "std": 1.0, "moving_average": 265, "oversampling": 50, "rng": 0} | kwargs
+    with pytest.raises(error, match=match):
+        rig.sensor_noise(args.pop("n"), **args)
+
+
+def test_sensor_noise_takes_an_int_seed_like_a_generator():
+    kw = {"std": 1.0, "moving_average": 265, "oversampling": 50}
+    a = rig.sensor_noise(50, rng=7, **kw)
+    b = rig.sensor_noise(50, rng=np.random.default_rng(7), **kw)
+    np.testing.assert_array_equal(a, b)
+    assert rig.sensor_noise(0, rng=7, **kw).shape == (0,)
+    np.testing.assert_array_equal(rig.sensor_noise(5, rng=7, **{**kw, "std": 0.0}), np.zeros(5))
+
+
+def test_record_save_writes_where_the_caller_says(tmp_path, monkeypatch):
+    rec = rig.Record(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
+    monkeypatch.chdir(tmp_path)
+    path = rec.save("bare")  # a bare name: the current directory, as numpy.save
+    assert path == Path("bare.npz") and (tmp_path / "bare.npz").exists()
+    assert (tmp_path / "bare.json").exists()
+    back = rig.Record.load("bare")
+    np.testing.assert_array_equal(back.y, rec.y)
+    nested = rec.save(tmp_path / "sub" / "dir" / "rec.npz")
+    assert nested == tmp_path / "sub" / "dir" / "rec.npz" and nested.exists()
+    assert not hasattr(rig, "DATA_DIR")
 
 
 # ---------------------------------------------------------------------------------------
@@ -300,31 +343,31 @@ def test_sampled_plant_warns_like_run_experiment():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "match"),
     [
-        ({"fs": 0.0}, "fs"),
-        ({"fs": np.nan}, "fs"),
-        ({"n_modes": 0}, "n_modes"),
-        ({"moving_average": 0}, "moving_average"),
-        ({"amplifier_gain": -30.0}, "amplifier_gain"),
-        ({"amplifier_gain": 0.0}, "amplifier_gain"),
-        ({"sensor_rate": -1.0}, "sensor_rate"),
+        ({"fs": 0.0}, r"^fs must be > 0, got 0"),
+        ({"fs": np.nan}, r"^fs must be finite, got nan"),
+        ({"n_modes": 0}, r"^n_modes must be >= 1, got 0"),
+        ({"moving_average": 0}, r"^moving_average must be >= 1, got 0"),
+        ({"amplifier_gain": -30.0}, r"^amplifier_gain must be > 0, got -30"),
+        ({"amplifier_gain": 0.0}, r"^amplifier_gain must be > 0, got 0"),
+        ({"sensor_rate": -1.0}, r"^sensor_rate must be > 0, got -1"),
     ],
 )
-def test_sampled_plant_bad_arguments(kwargs, name):
+def test_sampled_plant_bad_arguments(kwargs, match):
     args = {"fs": 1000.0} | kwargs
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=match):
         rig.sampled_plant(args.pop("fs"), **args)
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("kwargs", "match"),
     [
-        ({"beam": "steel"}, "beam"),
-        ({"n_modes": 2.0}, "n_modes"),
-        ({"moving_average": 26.5}, "moving_average"),
+        ({"beam": "steel"}, r"^beam must be a CantileverBeam, got str"),
+        ({"n_modes": 2.0}, r"^n_modes must be an integer, got float"),
+        ({"moving_average": 26.5}, r"^moving_average must be an integer, got float"),
     ],
 )
-def test_sampled_plant_wrong_types(kwargs, name):
-    with pytest.raises(TypeError, match=name):
+def test_sampled_plant_wrong_types(kwargs, match):
+    with pytest.raises(TypeError, match=match):
         rig.sampled_plant(1000.0, **kwargs)

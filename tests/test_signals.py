@@ -26,10 +26,24 @@ def test_white_noise_is_seeded_and_has_its_std():
     assert abs(a.mean()) < 0.3 * 0.02
 
 
+def _windows(p, width):
+    """The distinct runs of ``width`` consecutive chips in ``p``."""
+    return {tuple(p[k : k + width]) for k in range(p.size - width + 1)}
+
+
 def test_prbs_levels_and_default_order_does_not_repeat():
     p = signals.prbs(2.0, 1000.0, amplitude=0.7, rng=3)
     assert set(np.unique(p)) == {-0.7, 0.7}
-    # default order 11: period 2047 chips covers the 2000 samples
+    # Default order 11 (period 2047 chips covers the 2000 samples): a maximum-length sequence
+    # shows each 11-chip state once per period, so within the record no run of 11 repeats
+    # and no shift of the record matches itself.
+    assert len(_windows(p, 11)) == p.size - 10
+    assert not any(np.array_equal(p[lag:], p[:-lag]) for lag in range(1, p.size - 11))
+    # The same check does see a repetition: order 10 (period 1023) does repeat in 2000 chips.
+    with pytest.warns(UserWarning, match="period 1023 chips"):
+        short = signals.prbs(2.0, 1000.0, amplitude=0.7, order=10, rng=3)
+    assert np.array_equal(short[1023:], short[: 2000 - 1023])
+    assert len(_windows(short, 11)) < short.size - 10
 
 
 @pytest.mark.parametrize("order", [5, 8, 10])
@@ -101,23 +115,35 @@ def test_sine_values():
 
 
 @pytest.mark.parametrize(
-    ("call", "name"),
+    ("call", "match"),
     [
-        (lambda: signals.white_noise(-1.0, 100.0), "duration"),
-        (lambda: signals.white_noise(1.0, 0.0), "fs"),
-        (lambda: signals.white_noise(1.0, 100.0, std=-1.0), "std"),
-        (lambda: signals.white_noise(1.0, float("nan")), "fs"),
-        (lambda: signals.prbs(1.0, 100.0, clock_period=0.001), "clock_period"),
-        (lambda: signals.prbs(1.0, 100.0, order=40), "order"),
-        (lambda: signals.prbs(1.0, 100.0, amplitude=0.0), "amplitude"),
-        (lambda: signals.chirp(1.0, 100.0, f0=-1.0, f1=10.0), "f0"),
-        (lambda: signals.chirp(1.0, 100.0, f0=0.0, f1=float("inf")), "f1"),
-        (lambda: signals.sine(1.0, 100.0, frequency=float("nan")), "frequency"),
-        (lambda: signals.white_noise(0.001, 100.0), "at least one sample"),
+        (lambda: signals.white_noise(-1.0, 100.0), r"^duration must be > 0, got -1"),
+        (lambda: signals.white_noise(1.0, 0.0), r"^fs must be > 0, got 0"),
+        (lambda: signals.white_noise(1.0, 100.0, std=-1.0), r"^std must be >= 0, got -1"),
+        (lambda: signals.white_noise(1.0, float("nan")), r"^fs must be finite, got nan"),
+        (
+            lambda: signals.prbs(1.0, 100.0, clock_period=0.001),
+            r"^clock_period must be at least one sample \(1 / fs = 0.01 s\), got 0.001 s",
+        ),
+        (lambda: signals.prbs(1.0, 100.0, order=40), r"^order must be <= 32, got 40"),
+        (lambda: signals.prbs(1.0, 100.0, amplitude=0.0), r"^amplitude must be > 0, got 0"),
+        (lambda: signals.chirp(1.0, 100.0, f0=-1.0, f1=10.0), r"^f0 must be >= 0, got -1"),
+        (
+            lambda: signals.chirp(1.0, 100.0, f0=0.0, f1=float("inf")),
+            r"^f1 must be finite, got inf",
+        ),
+        (
+            lambda: signals.sine(1.0, 100.0, frequency=float("nan")),
+            r"^frequency must be finite, got nan",
+        ),
+        (
+            lambda: signals.white_noise(0.001, 100.0),
+            r"^duration \* fs must give at least one sample, got duration=0.001 s, fs=100 Hz",
+        ),
     ],
 )
-def test_bad_arguments_name_the_argument(call, name):
-    with pytest.raises(ValueError, match=name):
+def test_bad_arguments_name_the_argument(call, match):
+    with pytest.raises(ValueError, match=match):
         call()
 
 

@@ -1,4 +1,4 @@
-"""cvib.n4sid against SLICOT's published IB01AD / IB01BD example results.
+"""cvib.n4sid against SLICOT's published IB01AD / IB01BD / IB01CD example results.
 
 Data and results: ``data/external/slicot-ib01/`` (SLICOT Reference, BSD-3-Clause). The
 example has one input, one output, 1000 samples, 15 block rows and no mean removed.
@@ -65,7 +65,7 @@ def read_ib01():
 def fit():
     u, y = read_ib01()
     return cvib.n4sid(
-        u, y, dt=1.0, horizon=15, weighting="moesp", feedthrough=True, estimator="shift"
+        u, y, 4, dt=1.0, horizon=15, weighting="moesp", feedthrough=True, estimator="shift"
     )
 
 
@@ -125,3 +125,47 @@ def test_frequency_response_matches_ib01bd(fit):
     ours = response(*(np.asarray(x) for x in (fit.model.A, fit.model.B, fit.model.C, fit.model.D)))
     theirs = response(A_IB01BD, B_IB01BD, C_IB01BD, D_IB01BD)
     assert np.max(np.abs(ours - theirs)) / np.max(np.abs(theirs)) < 0.015
+
+
+def read_ib01cd_results():
+    """A, C, B, D as printed in IB01CD.res (4 decimals)."""
+    text = (DATA / "IB01CD.res").read_text()
+
+    def block(title, rows):
+        values = text.split(title)[1].split("\n\n")[0].split()
+        return np.array([float(v) for v in values]).reshape(rows, -1)
+
+    return (
+        block("state matrix A is", 4),
+        block("input matrix B is", 4),
+        block("output matrix C is", 1),
+        block("input-output matrix D is", 1),
+    )
+
+
+def test_output_error_estimator_matches_ib01cd():
+    # IB01CD: A, C from the MOESP observability matrix (as IB01BD), then B, D (and x0) by
+    # output-error least squares on the whole record, which is what estimator="output-error"
+    # does. Rounding the printed A, B, C to 4 decimals alone moves the frequency response by
+    # up to 2.1e-3 of its peak (95th percentile): the agreement found, 1.2e-3, is at that
+    # level; D agrees to its printed precision.
+    A, B, C, D = read_ib01cd_results()
+    np.testing.assert_array_equal(A, A_IB01BD)  # the same A, C as IB01BD
+    np.testing.assert_array_equal(C, C_IB01BD)
+    assert D[0, 0] == -0.0018
+    u, y = read_ib01()
+    fit = cvib.n4sid(
+        u, y, 4, dt=1.0, horizon=15, weighting="moesp", feedthrough=True, estimator="output-error"
+    )
+    z = np.exp(1j * np.linspace(0.0, np.pi, 64))
+
+    def response(A, B, C, D):
+        return np.array([(C @ np.linalg.solve(zk * np.eye(4) - A, B) + D)[0, 0] for zk in z])
+
+    ours = response(*(np.asarray(x) for x in (fit.model.A, fit.model.B, fit.model.C, fit.model.D)))
+    theirs = response(A, B, C, D)
+    assert np.max(np.abs(ours - theirs)) / np.max(np.abs(theirs)) < 2e-3
+    assert fit.model.D[0, 0] == pytest.approx(-0.0018, abs=5e-5)
+    # IB01CD's B is closer to ours than IB01BD's (N4SID-regression) B is
+    ours_bd = response(A_IB01BD, B_IB01BD, C_IB01BD, D_IB01BD)
+    assert np.max(np.abs(ours - theirs)) < np.max(np.abs(ours - ours_bd))

@@ -30,7 +30,10 @@ def test_grid_is_the_cartesian_product_last_axis_fastest():
 
 @pytest.mark.parametrize(
     ("axes", "error", "match"),
-    [({"a": []}, ValueError, "axis 'a'"), ({"a": "abc"}, TypeError, "axis 'a'")],
+    [
+        ({"a": []}, ValueError, "^axis 'a' must hold at least one value"),
+        ({"a": "abc"}, TypeError, "^axis 'a' must be an iterable of values, got 'abc'"),
+    ],
 )
 def test_grid_rejects_bad_axes(axes, error, match):
     with pytest.raises(error, match=match):
@@ -47,7 +50,7 @@ def test_run_seed_depends_on_content_not_key_order():
 
 
 def test_run_seed_rejects_negative_seed():
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(ValueError, match=r"^seed must be >= 0, got -1"):
         run_seed({"x": 1}, -1)
 
 
@@ -98,15 +101,20 @@ def test_sweep_progress_bar_goes_to_stderr(capsys):
 @pytest.mark.parametrize(
     ("kwargs", "error", "match"),
     [
-        ({"settings": []}, ValueError, "settings"),
-        ({"settings": [{"n": 1, "rng": 0}]}, ValueError, "reserved key 'rng'"),
-        ({"settings": [3]}, TypeError, r"settings\[0\]"),
-        ({"seeds": []}, ValueError, "seeds"),
-        ({"seeds": 5}, TypeError, "seeds"),
-        ({"seeds": [1, 1]}, ValueError, "distinct"),
-        ({"n_jobs": 0}, ValueError, "n_jobs"),
-        ({"backend": "dask"}, ValueError, "backend"),
-        ({"progress": 1}, TypeError, "progress"),
+        ({"settings": []}, ValueError, r"^settings must hold at least one setting, got none"),
+        (
+            {"settings": [{"n": 1, "rng": 0}]},
+            ValueError,
+            r"^settings\[0\] must not use the reserved key 'rng'",
+        ),
+        ({"settings": [3]}, TypeError, r"^settings\[0\] must be a mapping, got int"),
+        ({"seeds": []}, ValueError, r"^seeds must hold at least one seed, got none"),
+        ({"seeds": 5}, TypeError, r"^seeds must be an iterable of integers, e.g. range\(5\)"),
+        ({"seeds": [1, 1]}, ValueError, r"^seeds must be distinct, got \[1, 1\]"),
+        ({"n_jobs": 0}, ValueError, r"^n_jobs must be a positive integer or -1, got 0"),
+        ({"backend": "spark"}, ValueError, r"backend must be one of .*'loky'.*got 'spark'"),
+        ({"backend": 3}, TypeError, "backend must be a joblib backend name"),
+        ({"progress": 1}, TypeError, r"^progress must be a bool, got int"),
     ],
 )
 def test_sweep_validates_arguments(kwargs, error, match):
@@ -120,7 +128,7 @@ def test_sweep_rejects_result_name_clash():
     def clash(n, rng):
         return {"n": n}
 
-    with pytest.raises(ValueError, match="collide"):
+    with pytest.raises(ValueError, match=r"result name\(s\) \['n'\] that collide with setting"):
         sweep(clash, [{"n": 1}], progress=False)
 
 
@@ -130,38 +138,30 @@ def test_sweep_seed_keys_give_common_random_numbers():
     assert frame.loc[1, "mean"] == pytest.approx(2.0 * frame.loc[0, "mean"])
     apart = sweep(draw, settings, seeds=[0], progress=False)
     assert apart.loc[1, "mean"] != pytest.approx(2.0 * apart.loc[0, "mean"])
-    with pytest.raises(TypeError, match="seed_keys"):
+    with pytest.raises(TypeError, match=r"^seed_keys must be an iterable of key names, not a"):
         sweep(draw, settings, progress=False, seed_keys="n")
 
 
-def test_excitation_kinds_have_the_common_rms():
-    from cvib.sweeps import excitation
+def test_backends_lists_the_registered_joblib_backends():
+    from joblib.parallel import BACKENDS
 
-    for kind, extra in (("noise", {}), ("prbs", {}), ("chirp", {"f0": 0.0, "f1": 50.0})):
-        u = excitation(kind, 20.0, 1000.0, rms=0.5, rng=3, **extra)
-        assert u.shape == (20000,)
-        assert np.sqrt(np.mean(u**2)) == pytest.approx(0.5, rel=0.02)
-    with pytest.raises(ValueError, match="f0 and f1"):
-        excitation("chirp", 1.0, 100.0)
-    with pytest.raises(ValueError, match="kind"):
-        excitation("sine", 1.0, 100.0)
+    from cvib.sweeps import backends
+
+    names = backends()
+    assert set(BACKENDS) <= set(names) and "dask" in names
+    assert list(names) == sorted(names)
 
 
-def test_identification_trial_recovers_the_first_mode_and_is_seeded():
-    from cvib.beam import CantileverBeam
-    from cvib.sweeps import identification_metrics, identification_trial
+def test_sweep_on_threads_equals_sequential():
+    settings = [{"n": 10}, {"n": 20}]
+    seq = sweep(draw, settings, seeds=range(2), progress=False)
+    thr = sweep(draw, settings, seeds=range(2), n_jobs=2, backend="threading", progress=False)
+    pd.testing.assert_frame_equal(seq, thr)
 
-    kw = {"signal": "prbs", "fs": 200.0, "duration": 8.0, "validation_duration": 4.0}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the 205 Hz mode aliases at 200 Hz (rig warning)
-        trial = identification_trial(rng=5, **kw)
-        again = identification_metrics(rng=5, **kw)
-    m = trial.metrics()
-    f1 = CantileverBeam().natural_frequencies(1)[0]
-    assert m["f1_hz"] == pytest.approx(f1, rel=1e-3)
-    assert m["zeta1"] == pytest.approx(CantileverBeam().damping_ratios[0], rel=0.05)
-    assert m["fit_percent"] > 95
-    assert m == again
-    np.testing.assert_allclose(trial.error, trial.validation.y - trial.y_sim)
-    with pytest.raises(ValueError, match="bd"):
-        identification_trial(rng=5, bd="magic", **kw)
+
+def test_sweeps_holds_only_the_generic_machinery():
+    import cvib.sweeps
+
+    assert cvib.sweeps.__all__ == ["backends", "grid", "run_seed", "sweep"]
+    for name in ("identification_trial", "excitation", "FIRST_MODE_HZ", "TrialResult"):
+        assert not hasattr(cvib.sweeps, name), f"{name} belongs to cvib.protocol"

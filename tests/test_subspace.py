@@ -1,8 +1,7 @@
-"""Tests of cvib.n4sid: exact recovery, consistency, diagnostics and argument checking."""
+"""cvib.subspace (the function cvib.n4sid): exact recovery, consistency, defaults, errors."""
 
 from __future__ import annotations
 
-import sys
 import warnings
 
 import control
@@ -13,10 +12,16 @@ import scipy.signal
 
 import cvib
 from cvib import n4sid
-from cvib.analysis import output_error_bd
-from cvib.n4sid import IdentifiedModel, select_order, suggest_horizon
+from cvib.subspace import (
+    IdentifiedModel,
+    default_horizon,
+    output_error_bd,
+    select_order,
+    slowest_resonance,
+    suggest_horizon,
+)
 
-N4 = sys.modules["cvib.n4sid"]  # the module (cvib.n4sid the attribute is the function)
+N4 = cvib.subspace  # the module; cvib.n4sid is the function
 
 
 # --------------------------------------------------------------------------------------
@@ -90,7 +95,7 @@ def test_noise_free_recovers_truth(order, io, weighting, seed):
     A, B, C, D = random_stable(order, io, io, rng)
     u = rng.standard_normal((1500, io))
     y = simulate(A, B, C, D, u)
-    estimators = ("states", "shift", "output-error") if io == 1 else ("states", "shift")
+    estimators = ("states", "shift", "output-error")
     for estimator in estimators:
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # clean data: no warning is acceptable
@@ -320,17 +325,21 @@ def test_output_error_estimator_equals_two_step_refit():
     for name in ("K", "noise_covariance", "Q", "R", "S", "singular_values"):
         np.testing.assert_allclose(getattr(oe, name), getattr(shift, name), rtol=1e-12)
     # without feedthrough D stays zero
-    no_d = n4sid(u, y, 4, dt=0.01, horizon=10, estimator="output-error")
+    no_d = n4sid(u, y, 4, dt=0.01, horizon=10, estimator="output-error", feedthrough=False)
     np.testing.assert_array_equal(no_d.model.D, np.zeros((1, 1)))
 
 
-@pytest.mark.parametrize(("n_in", "n_out"), [(2, 1), (1, 2)])
-def test_output_error_estimator_is_siso_only(n_in, n_out):
+@pytest.mark.parametrize(("n_in", "n_out"), [(2, 1), (1, 2), (2, 3)])
+def test_output_error_bd_mimo_recovers_b_d_with_initial_state(n_in, n_out):
     rng = np.random.default_rng(17)
+    A, B, C, D = random_stable(4, n_in, n_out, rng)
     u = rng.standard_normal((400, n_in))
-    y = rng.standard_normal((400, n_out))
-    with pytest.raises(ValueError, match=r"estimator.*single-input single-output"):
-        n4sid(u, y, 2, dt=1.0, horizon=5, estimator="output-error")
+    y = simulate(A, B, C, D, u, x0=rng.standard_normal(4))
+    wrong = control.ss(A, np.ones_like(B), C, np.zeros_like(D), 1.0)
+    fixed = output_error_bd(wrong, u, y, feedthrough=True)
+    np.testing.assert_allclose(fixed.B, B, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(fixed.D, D, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(output_error_bd(wrong, u, y).D, np.zeros((n_out, n_in)))
 
 
 # --------------------------------------------------------------------------------------
@@ -413,6 +422,7 @@ def test_identified_model_is_frozen(second_order):
 # --------------------------------------------------------------------------------------
 # stability, order and horizon helpers
 # --------------------------------------------------------------------------------------
+@pytest.mark.filterwarnings("ignore:no candidate gave a stable model")
 def test_stable_option_gives_stable_model():
     rng = np.random.default_rng(11)
     u = rng.standard_normal((300, 1))
@@ -439,27 +449,61 @@ def test_suggest_horizon():
     assert suggest_horizon(100.0, 0.005, periods=1.0) == 2
 
 
-def test_default_horizon():
+def beam_record(n_samples=20000, fs=1000.0, f_hz=30.0, zeta=0.02, seed=0):
+    """A lightly damped 2nd-order 'beam' driven by white noise, 1 % output noise."""
+    wn = 2 * np.pi * f_hz
+    sys_ = control.ss(control.tf([wn**2], [1, 2 * zeta * wn, wn**2])).sample(1.0 / fs)
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n_samples)
+    y = control.forced_response(sys_, U=u).outputs
+    return u, y + 0.01 * np.std(y) * rng.standard_normal(n_samples), sys_
+
+
+def test_default_horizon_from_the_slowest_resonance():
+    u, y, _ = beam_record()
+    assert slowest_resonance(u, y, dt=0.001) == pytest.approx(30.0, abs=0.5)
+    assert default_horizon(u, y, dt=0.001) == suggest_horizon(30.0, 0.001) == 84
+    assert n4sid(u, y, 2, dt=0.001, feedthrough=False).horizon == 84
+    # the same beam sampled slower needs fewer block rows; bounded below by 10 and 2·order
+    u, y, _ = beam_record(n_samples=4000, fs=200.0)
+    assert default_horizon(u, y, dt=0.005) == suggest_horizon(30.0, 0.005) == 17
+    u, y, _ = beam_record(n_samples=4000, fs=50.0, f_hz=20.0)
+    assert default_horizon(u, y, dt=0.02) == 10  # 2.5 periods are only 7 samples: 10
+    assert default_horizon(u, y, dt=0.02, order=8) == 16
+
+
+def test_default_horizon_without_resonance_and_for_short_records():
     rng = np.random.default_rng(12)
-    u, y = rng.standard_normal(500), rng.standard_normal(500)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        assert n4sid(u, y, dt=1.0).horizon == 10
-        assert n4sid(u, y, 8, dt=1.0).horizon == 16
-        assert n4sid(u[:60], y[:60], 2, dt=1.0).horizon == 10  # 60 >= 2·10·2 + 19
-        assert n4sid(u[:40], y[:40], 2, dt=1.0).horizon == 6  # shortened
+    u = rng.standard_normal(500)
+    y = np.convolve(u, [0.0, 1.0, 0.5])[:500]  # FIR: no resonance
+    assert slowest_resonance(u, y, dt=1.0) is None
+    assert default_horizon(u, y, dt=1.0) == 10
+    assert default_horizon(u, y, dt=1.0, order=8) == 16
+    assert default_horizon(u[:60], y[:60], dt=1.0, order=2) == 10  # 60 >= 2·10·2 + 19
+    assert default_horizon(u[:40], y[:40], dt=1.0, order=2) == 6  # shortened to the record
+    assert slowest_resonance(u[:40], y[:40], dt=1.0) is None  # too short to tell
+
+
+def test_too_long_horizon_is_shortened_with_a_warning():
+    with pytest.warns(UserWarning, match=r"horizon=10 is too long for 30 samples.*shortened to 5"):
+        fit = n4sid(GOOD_U[:30], GOOD_Y[:30], 2, dt=1.0, horizon=10, feedthrough=False)
+    assert fit.horizon == 5
+    with pytest.raises(ValueError, match="too few samples"):
+        n4sid(GOOD_U[:8], GOOD_Y[:8], 2, dt=1.0, horizon=10)
+
+
+def test_constant_input_is_an_error_naming_u():
+    with pytest.raises(ValueError, match=r"u is constant \(input channel\(s\) \[1\]\)"):
+        n4sid(np.c_[GOOD_U, np.ones(200)], GOOD_Y, 2, dt=1.0)
 
 
 # --------------------------------------------------------------------------------------
 # warnings
 # --------------------------------------------------------------------------------------
 @pytest.mark.filterwarnings("ignore:the identified A is unstable")
-@pytest.mark.parametrize(
-    "u",
-    [np.sin(0.3 * np.arange(400)), np.ones(400)],
-    ids=["sine", "constant"],
-)
-def test_warns_not_persistently_exciting(u):
+@pytest.mark.filterwarnings("ignore:order 2 lies in the noise floor")
+def test_warns_not_persistently_exciting():
+    u = np.sin(0.3 * np.arange(400))
     y = np.convolve(u, [0.0, 1.0, 0.5])[:400] + 0.01 * np.random.default_rng(0).standard_normal(
         400
     )
@@ -490,7 +534,7 @@ GOOD_Y = np.convolve(GOOD_U, [0.0, 1.0, 0.5])[:200]
         ({"u": np.r_[np.nan, GOOD_U[1:]]}, ValueError, "u must be finite"),
         ({"y": np.r_[GOOD_Y[:-1], np.inf]}, ValueError, "y must be finite"),
         ({"y": GOOD_Y[:-1]}, ValueError, "same number of samples"),
-        ({"u": GOOD_U[:30], "y": GOOD_Y[:30], "horizon": 10}, ValueError, "too few samples"),
+        ({"u": GOOD_U[:8], "y": GOOD_Y[:8], "horizon": 10}, ValueError, "too few samples"),
         ({"order": 10, "horizon": 5}, ValueError, "order must be < horizon"),
         ({"order": 0}, ValueError, "order must be >= 1"),
         ({"order": 2.0}, TypeError, "order must be an integer"),
@@ -503,6 +547,8 @@ GOOD_Y = np.convolve(GOOD_U, [0.0, 1.0, 0.5])[:200]
         ({"method": "svd"}, ValueError, "method must be one of"),
         ({"horizon": 0}, ValueError, "horizon must be >= 1"),
         ({"feedthrough": 1}, TypeError, "feedthrough must be a bool"),
+        ({"feedthrough": "yes"}, ValueError, "feedthrough must be one of"),
+        ({"u": np.ones(200)}, ValueError, "u is constant"),
         ({"u": np.zeros((200, 2, 2))}, ValueError, "u must have 1 or 2 dimension"),
         ({"u": ["a"] * 200}, TypeError, "u must be array-like"),
     ],
@@ -525,16 +571,139 @@ def test_bad_input_to_helpers(second_order):
         suggest_horizon(0.0, 0.001)
 
 
-@pytest.mark.parametrize("n_samples", [1, 5, 64, 65, 1000])
-def test_blocked_state_recursion_matches_loop(n_samples):
-    rng = np.random.default_rng(15)
-    A = np.array([[0.99, 0.1], [-0.1, 0.99]])
-    B = rng.standard_normal((2, 2))
-    u = rng.standard_normal((n_samples, 2))
-    x0 = np.array([1.0, -2.0])
-    X = np.empty((n_samples, 2))
-    x = x0.copy()
-    for k in range(n_samples):
-        X[k] = x
-        x = A @ x + B @ u[k]
-    np.testing.assert_allclose(N4._states(A, B, u, x0), X, rtol=0, atol=1e-12)
+# --------------------------------------------------------------------------------------
+# the defaults (issue 14): a stable model that validates, on every simulated case
+# --------------------------------------------------------------------------------------
+def _case_white_siso(rng):
+    A, B, C, D = random_stable(4, 1, 1, rng)
+    return control.ss(A, B, C, D, 1.0), lambda n: rng.standard_normal((n, 1)), 0.05
+
+
+def _case_band_limited(rng):
+    return lightly_damped_4th_order(), lambda n: low_pass_noise(n, rng)[:, None], 0.01
+
+
+def _case_beam_1khz(rng):
+    _, _, plant = beam_record()
+    return plant, lambda n: rng.standard_normal((n, 1)), 0.1
+
+
+def _case_mimo(rng):
+    A, B, C, D = random_stable(6, 2, 2, rng)
+    return control.ss(A, B, C, D, 1.0), lambda n: rng.standard_normal((n, 2)), 0.05
+
+
+@pytest.mark.parametrize(
+    ("case", "n_samples", "threshold"),
+    [
+        (_case_white_siso, 3000, 95.0),
+        (_case_band_limited, 4000, 95.0),
+        (_case_beam_1khz, 20000, 95.0),
+        (_case_mimo, 3000, 95.0),
+    ],
+    ids=["white-siso", "band-limited", "beam-1khz", "mimo-2x2"],
+)
+def test_defaults_give_a_stable_model_that_validates(case, n_samples, threshold):
+    rng = np.random.default_rng(30)
+    plant, draw, noise = case(rng)
+
+    def record(n):
+        u = draw(n)
+        y = control.forced_response(plant, U=u.T).outputs.T.reshape(n, -1)
+        return u, y + noise * np.std(y, axis=0) * rng.standard_normal(y.shape)
+
+    u, y = record(n_samples)
+    uv, _ = record(n_samples // 2)
+    fit = n4sid(u, y, dt=float(plant.dt))
+    assert np.max(np.abs(fit.poles)) < 1.0
+    truth = np.asarray(control.forced_response(plant, U=uv.T).outputs).T.reshape(len(uv), -1)
+    assert np.all(fit.fit(uv, truth) >= threshold), fit.order_selection
+    assert fit.order_selection["chosen"].sum() == 1
+
+
+@pytest.mark.filterwarnings("ignore:order 4 lies in the noise floor")
+def test_order_selection_table_and_criterion():
+    rng = np.random.default_rng(31)
+    A, B, C, D = random_stable(4, 1, 1, rng)
+    u = rng.standard_normal(3000)
+    y = simulate(A, B, C, D, u[:, None])[:, 0] + 0.05 * rng.standard_normal(3000)
+    fit = n4sid(u, y, dt=1.0)
+    table = fit.order_selection
+    assert list(table["order"]) == list(range(1, len(table) + 1))
+    assert {"singular value", "log10 gap", "largest gap", "max |pole|", "stable"} <= set(table)
+    scores = table[["fit, D = 0 (%)", "fit, D free (%)"]].to_numpy()
+    misfit = 100 - scores
+    best = np.nanmin(misfit)
+    chosen = table.index[table["chosen"]][0]
+    col = int(table["chosen, D free"].iloc[chosen])
+    # the chosen one passes the stated criterion and no smaller order does
+    limit = (1 + 1 / np.sqrt(750)) * best + N4.ORDER_FIT_TOLERANCE  # 750 held-back samples
+    assert misfit[chosen, col] <= limit
+    earlier = np.nan_to_num(misfit[:chosen], nan=np.inf)
+    assert np.all(earlier > limit)
+    assert fit.order <= 4 and np.any(fit.model.D)  # this system has a feedthrough
+    # given both order and feedthrough: no table
+    assert n4sid(u, y, 4, dt=1.0, feedthrough=True).order_selection is None
+
+
+def test_unstable_warning_names_the_cause_and_the_fix():
+    # band-limited input with the paper's eq. (8) options: B from the states goes wrong
+    plant = lightly_damped_4th_order()
+    rng = np.random.default_rng(32)
+    u = low_pass_noise(4000, rng)
+    y = control.forced_response(plant, U=u).outputs + 0.05 * rng.standard_normal(4000)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = n4sid(u, y, 8, dt=1.0, horizon=20, weighting="n4sid", estimator="states")
+    messages = " ".join(str(w.message) for w in caught)
+    assert "persistently exciting" in messages
+    if np.max(np.abs(fit.poles)) >= 1:
+        assert "band-limited input" in messages and 'estimator="output-error"' in messages
+    # the warnings point at the caller, not at cvib's internals
+    assert all(w.filename == __file__ for w in caught)
+
+
+def test_diagnosis_names_each_likely_cause_and_its_fix():
+    # horizon too short: 5 block rows at 1 kHz against a 10 Hz mode (2.5 periods: 250 rows)
+    u, y, _ = beam_record(n_samples=20000, f_hz=10.0, zeta=0.01)
+    u2, y2 = u[:, None], y[:, None]
+    sub = N4._subspace(u2, y2, 5, "moesp", "auto", warn=False)
+    text = N4._likely_causes(sub, u2, y2, 0.001, 2, "output-error")
+    assert "horizon too short" in text
+    # the suggested horizon is 2.5 periods of the resonance found (9.77 Hz: one 0.49 Hz bin)
+    assert 250 <= int(text.split("pass horizon=")[1].split()[0]) <= 260
+    # order too high: order 7 for a noisy 2nd-order system
+    rng = np.random.default_rng(13)
+    A, B, C, D = random_stable(2, 1, 1, rng)
+    u2 = rng.standard_normal((2000, 1))
+    y2 = simulate(A, B, C, D, u2) + 0.5 * rng.standard_normal((2000, 1))
+    sub = N4._subspace(u2, y2, 10, "moesp", "auto", warn=False)
+    text = N4._likely_causes(sub, u2, y2, 1.0, 7, "output-error")
+    assert "order too high" in text and "order=None" in text
+    # band-limited input with the state regression: the fix is the default estimator
+    u2 = low_pass_noise(4000, rng)[:, None]
+    y2 = control.forced_response(lightly_damped_4th_order(), U=u2[:, 0]).outputs[:, None]
+    sub = N4._subspace(u2, y2, 20, "n4sid", "auto", warn=False)
+    text = N4._likely_causes(sub, u2, y2, 1.0, 4, "states")
+    assert "band-limited input" in text and 'estimator="output-error"' in text
+
+
+def test_kernels_run_with_one_blas_thread():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+
+    def blas_threads():
+        info = threadpoolctl.threadpool_info()
+        return [i["num_threads"] for i in info if i["user_api"] == "blas"]
+
+    inside = N4._one_blas_thread(blas_threads)()
+    assert inside and set(inside) == {1}
+    assert N4.n4sid.__wrapped__ is not N4.n4sid  # n4sid itself is wrapped
+    assert N4.output_error_bd.__wrapped__ is not N4.output_error_bd
+
+
+def test_output_error_on_an_unstable_a_says_so_instead_of_failing_in_lapack():
+    unstable = control.ss([[1.2, 0.3], [-0.3, 1.2]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    u = np.random.default_rng(0).standard_normal(5000)
+    y = np.random.default_rng(1).standard_normal(5000)
+    with pytest.raises(ValueError, match=r"needs a stable A.*spectral radius 1\.237.*stable=True"):
+        output_error_bd(unstable, u, y)

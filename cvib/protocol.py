@@ -1,0 +1,505 @@
+"""The paper's identification protocol (§3.2): excite the virtual rig, identify, validate.
+
+One run of :func:`identification_trial` draws an excitation record (:func:`excitation`:
+white noise, a PRBS or a chirp, as in the paper's Table 2), drives the virtual rig with it
+(:func:`cvib.rig.run_experiment`), identifies a subspace model (:func:`cvib.n4sid`) and scores
+the model's *simulation* of a fresh validation record (:class:`TrialResult`).
+:func:`identification_metrics` is the same run reduced to a dict of scalars, the shape that
+:func:`cvib.sweeps.sweep` collects into a DataFrame; :func:`identification_records` and
+:func:`identify_records` are its two halves (make the records once, identify them often).
+
+The first natural frequency the paper measured (:func:`first_mode_hz`, read from
+:func:`cvib.paper.claims`) sets the default horizon and picks the mode that is scored.
+
+Examples
+--------
+>>> from cvib import protocol
+>>> protocol.first_mode_hz()
+32.8
+>>> m = protocol.identification_metrics(
+...     signal="prbs", fs=500.0, duration=4.0, validation_duration=2.0, rng=1
+... )
+>>> round(m["f1_hz"], 1), m["fit_percent"] > 90
+(32.8, True)
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import metrics, paper, rig, signals
+from ._validate import check_choice, check_integer, check_positive
+from .analysis import pole_frequencies
+from .subspace import n4sid, suggest_horizon
+
+__all__ = [
+    "ESTIMATORS",
+    "EXCITATIONS",
+    "TrialResult",
+    "excitation",
+    "first_mode_hz",
+    "identification_metrics",
+    "identification_records",
+    "identification_trial",
+    "identify_records",
+]
+
+#: Excitation kinds understood by :func:`excitation`.
+EXCITATIONS = ("noise", "prbs", "chirp")
+
+#: How :func:`identification_trial` obtains the model (the ``estimator`` of :func:`cvib.n4sid`).
+ESTIMATORS = ("output-error", "shift", "states")
+
+
+def first_mode_hz() -> float:
+    """The first natural frequency the paper measured, in Hz (§2, Fig. 5).
+
+    Read from :func:`cvib.paper.claims` (``first_natural_frequency``). It sets the default
+    horizon of :func:`identification_trial` and picks the pole pair that
+    :meth:`TrialResult.metrics` scores.
+
+    Returns
+    -------
+    float
+        Frequency in Hz.
+
+    Examples
+    --------
+    >>> first_mode_hz()
+    32.8
+    """
+    return float(paper.claims()["first_natural_frequency"])
+
+
+def excitation(
+    kind: str,
+    duration: float,
+    fs: float,
+    *,
+    rms: float = 1.0,
+    f0: float | None = None,
+    f1: float | None = None,
+    rng: np.random.Generator | int | None = None,
+) -> np.ndarray:
+    """One excitation record of the paper's Table 2, scaled to a common RMS.
+
+    Parameters
+    ----------
+    kind : {"noise", "prbs", "chirp"}
+        White Gaussian noise (std ``rms``), a maximum-length PRBS clocked every sample
+        (±``rms``) or a linear chirp ``f0 → f1`` Hz (amplitude ``√2 · rms``).
+    duration : float
+        Length in s.
+    fs : float
+        Sample rate in Hz.
+    rms : float, default 1.0
+        RMS of the command in V, before the ×30 amplifier. Equal RMS gives every signal the
+        same power, so that only its spectrum differs.
+    f0, f1 : float, optional
+        Chirp band in Hz (required for ``"chirp"``, ignored otherwise).
+    rng : numpy.random.Generator or int, optional
+        Randomness of noise and PRBS (the chirp is deterministic).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``round(duration · fs)`` samples in V (before the amplifier).
+
+    Raises
+    ------
+    ValueError
+        For an unknown `kind`, a chirp without `f0` and `f1`, or a non-positive `duration`,
+        `fs` or `rms`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = excitation("chirp", 2.0, 500.0, rms=0.5, f0=0.0, f1=100.0)
+    >>> u.shape, round(float(np.sqrt(np.mean(u**2))), 2)
+    ((1000,), 0.5)
+    >>> excitation("prbs", 0.01, 1000.0, rng=0).tolist()
+    [-1.0, 1.0, 1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0]
+    """
+    kind = check_choice("kind", kind, EXCITATIONS)
+    rms = check_positive("rms", rms)
+    if kind == "noise":
+        return signals.white_noise(duration, fs, std=rms, rng=rng)
+    if kind == "prbs":
+        return signals.prbs(duration, fs, amplitude=rms, rng=rng)
+    if f0 is None or f1 is None:
+        raise ValueError("a chirp needs its band: pass f0 and f1 in Hz")
+    return signals.chirp(duration, fs, f0=f0, f1=f1, amplitude=np.sqrt(2.0) * rms)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One identification run of the protocol (see :func:`identification_trial`).
+
+    Parameters
+    ----------
+    identified : cvib.subspace.IdentifiedModel
+        The subspace model identified on the first record.
+    identification : cvib.rig.Record
+        The identification record (u in V before the amplifier, y in µm).
+    validation : cvib.rig.Record
+        The fresh validation record (same excitation kind, new noise and new random signal).
+    y_sim : numpy.ndarray
+        The model's *simulated* output on the validation record (µm), its initial state
+        estimated by least squares from the measured output.
+    """
+
+    identified: Any
+    identification: Any
+    validation: Any
+    y_sim: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        """Measured minus simulated validation output, µm."""
+        return self.validation.y - self.y_sim
+
+    def metrics(self) -> dict[str, float]:
+        """Scalar scores: RMSE and max |error| (µm), fit (%), first-mode Hz and damping.
+
+        Returns
+        -------
+        dict
+            ``rmse_um``, ``max_abs_error_um``, ``fit_percent`` (simulation,
+            :func:`cvib.metrics.nrmse_fit`; inf, inf and −inf when the simulation of an
+            unstable model diverged, which :func:`identification_trial` warns about),
+            ``y_rms_um`` (RMS of the measured validation output), ``f1_hz`` and ``zeta1``
+            of the identified complex pole pair nearest :func:`first_mode_hz` (NaN if the
+            model has no complex pair), ``block_rows`` (the horizon used).
+
+        Examples
+        --------
+        >>> trial = identification_trial("prbs", 500.0, duration=4.0,
+        ...                              validation_duration=2.0, rng=0)
+        >>> sorted(trial.metrics())  # doctest: +NORMALIZE_WHITESPACE
+        ['block_rows', 'f1_hz', 'fit_percent', 'max_abs_error_um', 'rmse_um', 'y_rms_um',
+         'zeta1']
+        """
+        y = self.validation.y
+        poles = self.identified.poles
+        pairs = poles[poles.imag > 0]
+        if pairs.size:
+            f, z = pole_frequencies(pairs, self.identified.dt)
+            k = int(np.argmin(np.abs(f - first_mode_hz())))
+            f1, zeta1 = float(f[k]), float(z[k])
+        else:
+            f1 = zeta1 = float("nan")
+        if np.all(np.isfinite(self.y_sim)):
+            scores = {
+                "rmse_um": float(metrics.rmse(y, self.y_sim)),
+                "max_abs_error_um": float(np.max(np.abs(self.error))),
+                "fit_percent": float(metrics.nrmse_fit(y, self.y_sim)),
+            }
+        else:  # diverged simulation (see identification_trial's warning)
+            scores = {"rmse_um": np.inf, "max_abs_error_um": np.inf, "fit_percent": -np.inf}
+        return {
+            **scores,
+            "y_rms_um": float(np.sqrt(np.mean(y**2))),
+            "f1_hz": f1,
+            "zeta1": zeta1,
+            "block_rows": int(self.identified.horizon),
+        }
+
+
+def identification_trial(
+    signal: str,
+    fs: float,
+    *,
+    rng: np.random.Generator | int | None,
+    f0: float | None = None,
+    f1: float | None = None,
+    duration: float = 20.0,
+    validation_duration: float = 10.0,
+    order: int = 4,
+    horizon: int | None = None,
+    rms: float = 1.0,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+    rig_options: Mapping[str, Any] | None = None,
+) -> TrialResult:
+    """The paper's §3.2 protocol once: excite, preprocess, identify, validate.
+
+    1. An excitation record (:func:`excitation`) of ``duration`` s drives the virtual rig
+       (:func:`cvib.rig.run_experiment`), which applies the ×30 amplifier, the sensor's
+       moving average, the sampling at ``fs`` and the mean and trend removal.
+    2. :func:`cvib.n4sid` identifies an ``order``-state model, ``D = 0``, with ``horizon``
+       block rows (default :func:`cvib.subspace.suggest_horizon` for :func:`first_mode_hz`:
+       2.5 periods of the first mode), by the chosen ``estimator``.
+    3. A fresh record of ``validation_duration`` s (same kind of excitation, new random
+       signal and new sensor noise) is *simulated* by the model from its input alone, the
+       initial state estimated by least squares; the RMSE is taken on that simulation.
+
+    It is :func:`identify_records` (step 2) applied to :func:`identification_records`
+    (steps 1 and 3): call those two to identify the same records in several ways.
+
+    Parameters
+    ----------
+    signal : {"noise", "prbs", "chirp"}
+        Excitation kind.
+    fs : float
+        Sample rate in Hz of excitation and measurement (> 0).
+    rng : numpy.random.Generator or int
+        Source of every random number of the run (split into independent streams for the
+        two excitations and the two rig runs).
+    f0, f1 : float, optional
+        Chirp band in Hz.
+    duration, validation_duration : float, default 20.0, 10.0
+        Record lengths in s.
+    order : int, default 4
+        Model order (the paper's 4).
+    horizon : int, optional
+        Block rows; default from the first mode (see above).
+    rms : float, default 1.0
+        Command RMS in V before the amplifier (see :func:`excitation`).
+    weighting : {"moesp", "n4sid", "cva"}, default "moesp"
+        SVD weighting of :func:`cvib.n4sid`.
+    estimator : {"output-error", "shift", "states"}, default "output-error"
+        How the system matrices are obtained (the ``estimator`` of :func:`cvib.n4sid`):
+        ``"output-error"``, ``A, C`` from the shift invariance of the observability
+        matrix and ``B`` by output-error least squares on the whole record (needs only that
+        every mode be excited); ``"shift"``, the same ``A, C`` with ``B`` from the
+        projected data; ``"states"``, the state-sequence regression of the paper's eq. (8)
+        for all of ``A, B, C``. The last two break down when the input is not persistently
+        exciting of order ``2 · horizon`` (a 0–100 Hz chirp sampled at 1 kHz).
+    rig_options : mapping, optional
+        Extra keywords for :func:`cvib.rig.run_experiment` (e.g. ``noise_std_um``).
+
+    Returns
+    -------
+    TrialResult
+
+    Raises
+    ------
+    TypeError
+        For a non-number `fs`, a non-integer `order`, a non-mapping `rig_options`.
+    ValueError
+        For an unknown `signal` or `estimator`, a non-positive `fs`, `order` < 1.
+
+    Warns
+    -----
+    UserWarning
+        When the simulation of the identified model diverges (its scores are then inf).
+
+    Examples
+    --------
+    >>> trial = identification_trial("noise", 500.0, duration=4.0, validation_duration=2.0,
+    ...                              rng=0)
+    >>> trial.identified.model.nstates, trial.identified.horizon, len(trial.y_sim)
+    (4, 39, 1000)
+    >>> round(trial.metrics()["f1_hz"], 1)
+    32.8
+    """
+    check_integer("order", order, minimum=1)  # fail before the records are made
+    check_choice("estimator", estimator, ESTIMATORS)
+    records = identification_records(
+        signal,
+        fs,
+        rng=rng,
+        f0=f0,
+        f1=f1,
+        duration=duration,
+        validation_duration=validation_duration,
+        rms=rms,
+        rig_options=rig_options,
+    )
+    return identify_records(
+        *records, order=order, horizon=horizon, weighting=weighting, estimator=estimator
+    )
+
+
+def identification_records(
+    signal: str,
+    fs: float,
+    *,
+    rng: np.random.Generator | int | None,
+    f0: float | None = None,
+    f1: float | None = None,
+    duration: float = 20.0,
+    validation_duration: float = 10.0,
+    rms: float = 1.0,
+    rig_options: Mapping[str, Any] | None = None,
+) -> tuple[rig.Record, rig.Record]:
+    """Steps 1 and 3 of :func:`identification_trial`: the identification and validation records.
+
+    The random streams are those of :func:`identification_trial` (``rng`` split into four:
+    the two excitations and the two rig runs), so that
+    ``identify_records(*identification_records(..., rng=s), ...)`` is
+    ``identification_trial(..., rng=s, ...)``. Keep the records to identify them again with
+    other options (order, horizon, weighting, estimator) on the very same data.
+
+    Parameters
+    ----------
+    signal : {"noise", "prbs", "chirp"}
+        Excitation kind.
+    fs : float
+        Sample rate in Hz of excitation and measurement (> 0).
+    rng : numpy.random.Generator or int
+        Source of every random number of the two records.
+    f0, f1 : float, optional
+        Chirp band in Hz.
+    duration, validation_duration : float, default 20.0, 10.0
+        Record lengths in s.
+    rms : float, default 1.0
+        Command RMS in V before the amplifier (see :func:`excitation`).
+    rig_options : mapping, optional
+        Extra keywords for :func:`cvib.rig.run_experiment` (e.g. ``noise_std_um``).
+
+    Returns
+    -------
+    identification, validation : cvib.rig.Record
+        u in V before the amplifier, y in µm.
+
+    Raises
+    ------
+    TypeError
+        For a non-number `fs` or a non-mapping `rig_options`.
+    ValueError
+        For an unknown `signal` or a non-positive `fs`.
+
+    Examples
+    --------
+    >>> ident, valid = identification_records("prbs", 500.0, duration=4.0,
+    ...                                       validation_duration=2.0, rng=0)
+    >>> len(ident), len(valid), ident.fs
+    (2000, 1000, 500.0)
+    """
+    signal = check_choice("signal", signal, EXCITATIONS)
+    fs = check_positive("fs", fs)
+    if rig_options is not None and not isinstance(rig_options, Mapping):
+        raise TypeError(
+            f"rig_options must be a mapping of run_experiment keywords, "
+            f"got {type(rig_options).__name__}"
+        )
+    gen = np.random.default_rng(rng)
+    r_u, r_rig, r_uv, r_rigv = gen.spawn(4)
+    options = dict(rig_options or {})
+    u_id = excitation(signal, duration, fs, rms=rms, f0=f0, f1=f1, rng=r_u)
+    note = {"kind": signal, "f0": f0, "f1": f1, "rms": rms}
+    rec_id = rig.run_experiment(u_id, fs, rng=r_rig, signal=note, **options)
+    u_val = excitation(signal, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv)
+    rec_val = rig.run_experiment(u_val, fs, rng=r_rigv, signal=note, **options)
+    return rec_id, rec_val
+
+
+def identify_records(
+    identification: rig.Record,
+    validation: rig.Record,
+    *,
+    order: int = 4,
+    horizon: int | None = None,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+) -> TrialResult:
+    """Step 2 of :func:`identification_trial`: identify on one record, simulate the other.
+
+    Parameters
+    ----------
+    identification, validation : cvib.rig.Record
+        Records at the same sample rate (e.g. from :func:`identification_records`).
+    order : int, default 4
+        Model order (the paper's 4).
+    horizon : int, optional
+        Block rows; default :func:`cvib.subspace.suggest_horizon` for :func:`first_mode_hz`
+        at the records' sample rate.
+    weighting : {"moesp", "n4sid", "cva"}, default "moesp"
+        SVD weighting of :func:`cvib.n4sid`.
+    estimator : {"output-error", "shift", "states"}, default "output-error"
+        See :func:`identification_trial`.
+
+    Returns
+    -------
+    TrialResult
+
+    Raises
+    ------
+    TypeError
+        For records that are not :class:`cvib.rig.Record`, a non-integer `order`.
+    ValueError
+        For records at different sample rates, `order` < 1, an unknown `estimator`.
+
+    Warns
+    -----
+    UserWarning
+        When the simulation of the identified model diverges (its scores are then inf).
+
+    Examples
+    --------
+    >>> records = identification_records("noise", 500.0, duration=4.0,
+    ...                                  validation_duration=2.0, rng=0)
+    >>> fits = {n: identify_records(*records, order=n).metrics()["fit_percent"] > 90
+    ...         for n in (2, 4)}
+    >>> fits
+    {2: True, 4: True}
+    """
+    for name, rec in (("identification", identification), ("validation", validation)):
+        if not isinstance(rec, rig.Record):
+            raise TypeError(f"{name} must be a cvib.rig.Record, got {type(rec).__name__}")
+    if identification.fs != validation.fs:
+        raise ValueError(
+            f"identification and validation must share a sample rate, got "
+            f"{identification.fs:g} Hz and {validation.fs:g} Hz"
+        )
+    order = check_integer("order", order, minimum=1)
+    estimator = check_choice("estimator", estimator, ESTIMATORS)
+    fs = identification.fs
+    if horizon is None:
+        horizon = suggest_horizon(first_mode_hz(), 1.0 / fs)
+    identified = n4sid(
+        identification.u,
+        identification.y,
+        order,
+        dt=1.0 / fs,
+        horizon=horizon,
+        weighting=weighting,
+        estimator=estimator,
+        feedthrough=False,
+    )
+    try:
+        with np.errstate(all="ignore"):
+            y_sim = np.asarray(identified.simulate(validation.u, validation.y), dtype=float)
+    except np.linalg.LinAlgError:
+        y_sim = np.full(validation.y.shape, np.inf)
+    if not np.all(np.isfinite(y_sim)):
+        rho = float(np.max(np.abs(identified.poles)))
+        warnings.warn(
+            f"the simulation of the identified model diverged (spectral radius {rho:.4g}): "
+            "its RMSE is reported as inf",
+            stacklevel=2,
+        )
+        y_sim = np.full(validation.y.shape, np.inf)
+    return TrialResult(identified, identification, validation, y_sim)
+
+
+def identification_metrics(**kwargs: Any) -> dict[str, float]:
+    """:func:`identification_trial` reduced to :meth:`TrialResult.metrics` (for a sweep).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :func:`identification_trial`.
+
+    Returns
+    -------
+    dict
+        See :meth:`TrialResult.metrics`.
+
+    Examples
+    --------
+    >>> from cvib.sweeps import grid, sweep
+    >>> frame = sweep(identification_metrics,
+    ...               grid(signal=["prbs"], fs=[500.0], duration=[4.0],
+    ...                    validation_duration=[2.0]),
+    ...               seeds=[0, 1], progress=False)
+    >>> frame[["seed", "block_rows"]].to_dict("list")
+    {'seed': [0, 1], 'block_rows': [39, 39]}
+    """
+    return identification_trial(**kwargs).metrics()

@@ -1,0 +1,571 @@
+"""Monte Carlo studies of the whole chain: identify, design, run on the true beam.
+
+Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settings plus an
+``rng``, a flat dict of scalars back):
+
+- :func:`identify_design_run`: one chain of the book's "Beyond the paper" part. A chirp
+  drives the virtual rig (:func:`cvib.rig.run_experiment`), a 4th-order subspace model is
+  identified from the record (:func:`cvib.n4sid`), LQG controllers are designed on that
+  model (:func:`cvib.lqg.design`: plain or with a 35 Hz disturbance model, with hand-picked
+  noise covariances or the identified noise model), and each controller is closed, unchanged,
+  around the *true* control channel of the beam (:func:`cvib.rig.sampled_plant`).
+- :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
+  identification of a known two-mode beam (:func:`two_mode_beam`), for a record length, an
+  SNR, a horizon, a weighting and an estimator.
+
+They pass every identification option explicitly (order, horizon, weighting, estimator,
+``feedthrough=False``), so that a change of :func:`cvib.n4sid`'s defaults does not change a
+stored study; only ``horizon=None`` asks for the default, to test it.
+
+Examples
+--------
+>>> from cvib import studies
+>>> row = studies.accuracy_run(n_samples=20_000, snr_db=20.0, horizon=20, rng=0)
+>>> abs(row["f1_err_pct"]) < 0.1, abs(row["zeta1_err_pct"]) < 10
+(True, True)
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable
+from typing import Any
+
+import control
+import numpy as np
+import pandas as pd
+import scipy.signal
+
+from . import lqg, rig, signals
+from ._validate import check_choice, check_integer, check_positive, check_real
+from .analysis import pole_frequencies
+from .beam import CantileverBeam
+from .subspace import n4sid, suggest_horizon
+
+__all__ = [
+    "DESIGNS",
+    "DISTURBANCE_HZ",
+    "HAND_Q",
+    "HAND_W",
+    "NOISE_MODELS",
+    "TWO_MODE_HZ",
+    "TWO_MODE_ZETA",
+    "VARIANTS",
+    "accuracy_run",
+    "identify_design_run",
+    "long_form",
+    "rig_accuracy_run",
+    "summarize",
+    "true_first_mode",
+    "two_mode_beam",
+    "two_mode_record",
+]
+
+#: Controller structures: plain LQG, and LQG with an undamped 35 Hz disturbance model.
+DESIGNS = ("lqg", "dm")
+#: Where the Kalman filter's noise covariances come from: hand-picked ``W = w BBᵀ, V = 1``
+#: (:func:`cvib.lqg.output_weighting`) or the identified noise model (``noise=fit``).
+NOISE_MODELS = ("hand", "fit")
+#: The four controllers of one chain, ``"<design>-<noise>"``.
+VARIANTS = tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS)
+#: Hand-picked weights ``q`` and ``w`` of :func:`cvib.lqg.output_weighting` (``Q = q CᵀC``,
+#: ``R = 1``, ``W = w BBᵀ``, ``V = 1``): the design chapter 4 runs on the true beam.
+HAND_Q = 0.1
+HAND_W = 0.1
+#: Frequency of the disturbance (Hz) the chain scores, and of the disturbance model.
+DISTURBANCE_HZ = 35.0
+#: The two-mode beam of the accuracy study: frequencies (Hz) and damping ratio of both modes.
+#: ASSUMPTION: the beam's 32.8 Hz and the paper's measured 195 Hz, ζ = 1 % for both.
+TWO_MODE_HZ = (32.8, 195.0)
+TWO_MODE_ZETA = 0.01
+
+
+def true_first_mode(beam: CantileverBeam | None = None) -> tuple[float, float]:
+    """First natural frequency (Hz) and damping ratio of the virtual rig's beam.
+
+    Parameters
+    ----------
+    beam : CantileverBeam, optional
+        Default ``CantileverBeam()``, the rig's beam.
+
+    Returns
+    -------
+    (float, float)
+        ``f₁`` in Hz and ``ζ₁`` (dimensionless).
+
+    Examples
+    --------
+    >>> f1, zeta1 = true_first_mode()
+    >>> round(f1, 1), zeta1
+    (32.8, 0.013)
+    """
+    beam = CantileverBeam() if beam is None else beam
+    return float(beam.natural_frequencies(1)[0]), float(beam.damping_ratios[0])
+
+
+def _first_pair(poles: np.ndarray, dt: float, f_ref: float) -> tuple[float, float]:
+    pairs = poles[poles.imag > 0]
+    if not pairs.size:
+        return math.nan, math.nan
+    f, z = pole_frequencies(pairs, dt)
+    k = int(np.argmin(np.abs(f - f_ref)))
+    return float(f[k]), float(z[k])
+
+
+def _design(fit, variant: str, q: float, w: float):
+    """One of :data:`VARIANTS` on the identified model ``fit``."""
+    structure, noise = variant.split("-")
+    model = fit.model
+    Q, R, W, V = lqg.output_weighting(model, q, w)
+    extra: dict[str, Any] = {"estimator": "current"}
+    if structure == "dm":
+        extra["disturbance_hz"] = (DISTURBANCE_HZ,)
+    if noise == "fit":
+        return lqg.design(model, Q, R, noise=fit, **extra)
+    return lqg.design(model, Q, R, W, V, **extra)
+
+
+def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
+    """Spectral radius, |S(35 Hz)| and band edge of ``dsg`` on the true beam."""
+    loop = control.feedback(true_ctrl, dsg.controller)
+    rho = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+    out = {"rho": rho, "unstable": bool(rho >= 1.0)}
+    if rho >= 1.0:  # no steady state: suppression and band are undefined
+        return out | {"s35": math.nan, "edge_hz": math.nan}
+    s35 = float(abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ], plant=true_ctrl)[0]))
+    edge = math.nan
+    if s35 < 1.0:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            edge = float(lqg.band_edge(dsg, plant=true_ctrl, f_ref=f_ref, n_points=401))
+    return out | {"s35": s35, "edge_hz": edge}
+
+
+def identify_design_run(
+    fs: float,
+    duration: float,
+    noise_std_um: float,
+    *,
+    rng: np.random.Generator | int | None,
+    variants: Iterable[str] = VARIANTS,
+    order: int = 4,
+    horizon: int | None = None,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+    chirp_hz: tuple[float, float] = (0.0, 100.0),
+    rms: float = 1.0,
+    q: float = HAND_Q,
+    w: float = HAND_W,
+) -> dict[str, Any]:
+    """One chain: identify on the virtual rig, design on the model, run on the true beam.
+
+    1. A linear chirp ``chirp_hz`` (RMS ``rms`` V before the ×30 amplifier) of ``duration``
+       s at ``fs`` drives the exciter of the virtual rig (:func:`cvib.rig.run_experiment`,
+       sensor noise ``noise_std_um`` per internal sample, every other setting the rig's).
+    2. :func:`cvib.n4sid` identifies an ``order``-state model with the options given (all
+       explicit, ``D = 0``; ``horizon`` None means :func:`cvib.subspace.suggest_horizon`
+       for the true first mode, 2.5 of its periods).
+    3. For each of ``variants`` a controller is designed on the model
+       (:func:`cvib.lqg.design`, ``Q = q CᵀC``, ``R = 1``, the current estimator):
+       ``"lqg-hand"`` with ``W = w BBᵀ``, ``V = 1``; ``"lqg-fit"`` with the identified noise
+       model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
+       :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``).
+    4. Each controller is closed around the true control channel (control patch → beam
+       with 3 modes → averaged sensor, sampled at ``fs``: :func:`cvib.rig.sampled_plant`).
+       With the disturbance entering anywhere upstream of the sensor, its steady
+       suppression ratio is ``|S(35 Hz)|`` of that loop.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate of identification and control, Hz.
+    duration : float
+        Identification record length, s.
+    noise_std_um : float
+        Sensor noise std per internal sample, µm (the rig's default 1.0; the DAQ sees it
+        divided by √265 after the moving average).
+    rng : numpy.random.Generator or int
+        Source of the sensor noise (the chirp is deterministic).
+    variants : iterable of str, default :data:`VARIANTS`
+        Which controllers to design.
+    order, horizon, weighting, estimator
+        Options of :func:`cvib.n4sid` (defaults: 4, 2.5 periods of f₁, ``"moesp"``,
+        ``"output-error"``).
+    chirp_hz : (float, float), default (0, 100)
+        Chirp band, Hz (the upper end is clipped to the Nyquist frequency).
+    rms : float, default 1.0
+        Chirp RMS in V before the amplifier.
+    q, w : float, default :data:`HAND_Q`, :data:`HAND_W`
+        Weights of :func:`cvib.lqg.output_weighting`.
+
+    Returns
+    -------
+    dict
+        ``identified`` (False if :func:`cvib.n4sid` failed: then every model number is NaN,
+        every loop counts as unstable and its ``error`` says why), ``f1_hz``, ``zeta1`` (the
+        identified pair nearest the true f₁), ``f1_err_pct``,
+        ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` used, and for each
+        variant ``v``: ``v:rho`` (spectral radius of the true loop), ``v:unstable``,
+        ``v:s35`` (``|S|`` at 35 Hz, NaN if unstable), ``v:edge_hz`` (upper edge of the
+        band around 35 Hz where ``|S| < 1``, on a grid of 401 frequencies refined by root
+        finding; NaN if unstable or no band), ``v:s35_model`` (``|S|`` at 35 Hz on the model the
+        controller was designed for) and ``v:error`` (empty, or why the design failed; the
+        loop then counts as unstable).
+
+    Examples
+    --------
+    >>> row = identify_design_run(200.0, 20.0, 1.0, rng=0, variants=("lqg-hand",))
+    >>> round(row["f1_hz"], 1), row["lqg-hand:unstable"], round(row["lqg-hand:s35"], 1)
+    (32.8, False, 0.3)
+    """
+    fs = check_positive("fs", fs)
+    duration = check_positive("duration", duration)
+    noise_std_um = check_positive("noise_std_um", noise_std_um, strict=False)
+    order = check_integer("order", order, minimum=1)
+    variants = tuple(check_choice("variants", v, VARIANTS) for v in variants)
+    f_true, zeta_true = true_first_mode()
+    dt = 1.0 / fs
+    f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
+        u = signals.chirp(duration, fs, f0=f0, f1=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
+        rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
+        true_ctrl = rig.sampled_plant(fs)[0, 1]
+    if horizon is None:
+        horizon = suggest_horizon(f_true, dt)
+    try:
+        fit = n4sid(
+            rec.u,
+            rec.y,
+            order,
+            dt=dt,
+            horizon=horizon,
+            weighting=weighting,
+            estimator=estimator,
+            feedthrough=False,
+        )
+    except (ValueError, np.linalg.LinAlgError) as exc:  # no model: the chain fails here
+        why = f"no model: {type(exc).__name__}: {exc}"[:160]
+        nan = math.nan
+        row = {"identified": False, "f1_hz": nan, "zeta1": nan, "f1_err_pct": nan}
+        row |= {"zeta1_err_pct": nan, "horizon": int(horizon)}
+        for v in variants:
+            res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
+            row |= {f"{v}:{k}": val for k, val in (res | {"s35_model": nan, "error": why}).items()}
+        return row
+    f_id, z_id = _first_pair(fit.poles, dt, f_true)
+    row: dict[str, Any] = {
+        "identified": True,
+        "f1_hz": f_id,
+        "zeta1": z_id,
+        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
+        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
+        "horizon": int(fit.horizon),
+    }
+    for v in variants:
+        try:
+            dsg = _design(fit, v, q, w)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            nan = math.nan
+            res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
+            res["s35_model"] = nan
+            res["error"] = f"{type(exc).__name__}: {exc}"[:160]
+        else:
+            res = _true_loop(dsg, true_ctrl, DISTURBANCE_HZ)
+            s35_model = abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ])[0])
+            res |= {"s35_model": float(s35_model), "error": ""}
+        row |= {f"{v}:{k}": val for k, val in res.items()}
+    return row
+
+
+def long_form(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per (chain, variant) from the wide frame of :func:`identify_design_run`.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Rows of a sweep of :func:`identify_design_run` (columns ``"<variant>:<metric>"``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The chain's own columns, plus ``design`` (:data:`DESIGNS`), ``noise``
+        (:data:`NOISE_MODELS`) and the metrics without their prefix; ``suppression_pct``
+        is ``100 (1 − |S(35 Hz)|)``; ``outcome`` is ``"no model"`` (the identification
+        failed), ``"no design"`` (the design raised, e.g. an unstable mode of the model
+        that the input cannot move), ``"unstable"`` (on the true beam) or ``"stable"``.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> wide = pd.DataFrame({"seed": [0], "lqg-hand:s35": [0.25], "lqg-hand:rho": [0.9]})
+    >>> long_form(wide)[["design", "noise", "suppression_pct", "outcome"]].to_dict("records")
+    [{'design': 'lqg', 'noise': 'hand', 'suppression_pct': 75.0, 'outcome': 'stable'}]
+    """
+    if not isinstance(frame, pd.DataFrame):
+        raise TypeError(f"frame must be a pandas DataFrame, got {type(frame).__name__}")
+    tagged = [c for c in frame.columns if ":" in c]
+    base = frame.drop(columns=tagged)
+    parts = []
+    for v in VARIANTS:
+        cols = [c for c in tagged if c.startswith(f"{v}:")]
+        if not cols:
+            continue
+        part = frame[cols].rename(columns=lambda c: c.split(":", 1)[1])
+        structure, noise = v.split("-")
+        part = pd.concat([base, part], axis=1).assign(design=structure, noise=noise)
+        parts.append(part)
+    if not parts:
+        raise ValueError("frame has no '<variant>:<metric>' columns of identify_design_run")
+    out = pd.concat(parts, ignore_index=True)
+    out["suppression_pct"] = 100.0 * (1.0 - out["s35"])
+    none = pd.Series(False, index=out.index)
+    identified = out["identified"].astype(bool) if "identified" in out else ~none
+    failed = out["error"].fillna("").astype(str) != "" if "error" in out else none
+    unstable = out["unstable"].astype(bool) if "unstable" in out else none
+    out["outcome"] = np.select(
+        [~identified, failed, unstable], ["no model", "no design", "unstable"], "stable"
+    )
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Accuracy of subspace identification on a known two-mode beam
+# --------------------------------------------------------------------------------------
+def two_mode_beam(
+    fs: float = 1000.0,
+    frequencies_hz: tuple[float, ...] = TWO_MODE_HZ,
+    zeta: float = TWO_MODE_ZETA,
+) -> control.StateSpace:
+    """Discrete (ZOH) model of a cantilever's tip force → tip displacement, two modes.
+
+    ``G(s) = Σ_k ω₁² / (s² + 2 ζ ω_k s + ω_k²)``: mass-normalised modes with equal tip
+    participation (as for a uniform cantilever, whose normalised mode shapes are all ±2 at
+    the tip), scaled to unit static gain of the first mode.
+
+    Parameters
+    ----------
+    fs : float, default 1000
+        Sample rate, Hz.
+    frequencies_hz : tuple of float, default :data:`TWO_MODE_HZ`
+        Natural frequencies, Hz (below the Nyquist frequency).
+    zeta : float, default :data:`TWO_MODE_ZETA`
+        Damping ratio of every mode.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete, ``dt = 1 / fs``, ``2 · len(frequencies_hz)`` states.
+
+    Examples
+    --------
+    >>> sysd = two_mode_beam(1000.0)
+    >>> sysd.nstates, sysd.dt
+    (4, 0.001)
+    """
+    fs = check_positive("fs", fs)
+    zeta = check_positive("zeta", zeta)
+    freqs = [check_positive("frequencies_hz", f) for f in frequencies_hz]
+    if not freqs or max(freqs) >= 0.5 * fs:
+        raise ValueError(f"frequencies_hz must be below the Nyquist frequency {0.5 * fs:g} Hz")
+    w1 = 2 * np.pi * freqs[0]
+    A = np.zeros((2 * len(freqs), 2 * len(freqs)))
+    B = np.zeros((2 * len(freqs), 1))
+    C = np.zeros((1, 2 * len(freqs)))
+    for k, f in enumerate(freqs):
+        wk = 2 * np.pi * f
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0.0, 1.0], [-(wk**2), -2 * zeta * wk]]
+        B[2 * k + 1, 0] = w1**2
+        C[0, 2 * k] = 1.0
+    return control.c2d(control.ss(A, B, C, 0.0), 1.0 / fs, method="zoh")
+
+
+def two_mode_record(
+    n_samples: int,
+    snr_db: float,
+    *,
+    rng: np.random.Generator | int | None,
+    fs: float = 1000.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """White input through :func:`two_mode_beam`, white output noise at ``snr_db``.
+
+    Parameters
+    ----------
+    n_samples : int
+        Record length (>= 100).
+    snr_db : float
+        ``10 log10(var(y₀) / var(e))`` of the noise-free output ``y₀`` and the noise ``e``.
+    rng : numpy.random.Generator or int
+        Source of input and noise.
+    fs : float, default 1000
+        Sample rate, Hz.
+
+    Returns
+    -------
+    (u, y) : tuple of numpy.ndarray
+        Input (unit variance) and noisy output, ``n_samples`` each.
+
+    Examples
+    --------
+    >>> u, y = two_mode_record(1000, 20.0, rng=0)
+    >>> u.shape, y.shape
+    ((1000,), (1000,))
+    """
+    n_samples = check_integer("n_samples", n_samples, minimum=100)
+    snr_db = check_real("snr_db", snr_db)
+    gen = np.random.default_rng(rng)
+    sysd = two_mode_beam(fs)
+    A, B, C, D = (np.asarray(m, float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
+    num, den = scipy.signal.ss2tf(A, B, C, D)
+    u = gen.standard_normal(n_samples)
+    y0 = scipy.signal.lfilter(num[0], den, u)
+    e = gen.standard_normal(n_samples) * np.std(y0) * 10.0 ** (-snr_db / 20.0)
+    return u, y0 + e
+
+
+def accuracy_run(
+    n_samples: int,
+    snr_db: float,
+    horizon: int | None,
+    *,
+    rng: np.random.Generator | int | None,
+    weighting: str = "n4sid",
+    estimator: str = "states",
+    fs: float = 1000.0,
+    order: int = 4,
+) -> dict[str, Any]:
+    """First-mode errors of one identification of :func:`two_mode_beam` by :func:`cvib.n4sid`.
+
+    Parameters
+    ----------
+    n_samples : int
+        Record length.
+    snr_db : float
+        Output SNR in dB (:func:`two_mode_record`).
+    horizon : int or None
+        Block rows; None leaves the choice to :func:`cvib.n4sid`'s default.
+    rng : numpy.random.Generator or int
+        Source of the record.
+    weighting, estimator : str, default "n4sid", "states"
+        Options of :func:`cvib.n4sid` (the paper's eq. (8) is ``"states"``).
+    fs : float, default 1000
+        Sample rate, Hz.
+    order : int, default 4
+        Model order (the true one).
+
+    Returns
+    -------
+    dict
+        ``f1_err_pct`` and ``zeta1_err_pct`` (relative errors of the identified pair
+        nearest 32.8 Hz, %; NaN if the model has no complex pair) and ``horizon`` used.
+
+    Examples
+    --------
+    >>> row = accuracy_run(20_000, 20.0, 20, rng=0)
+    >>> abs(row["f1_err_pct"]) < 0.1, row["horizon_used"]
+    (True, 20)
+    """
+    u, y = two_mode_record(n_samples, snr_db, rng=rng, fs=fs)
+    opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
+    if horizon is not None:
+        opts["horizon"] = check_integer("horizon", horizon, minimum=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # poor excitation / noise floor notes
+        fit = n4sid(u, y, order, dt=1.0 / fs, **opts)
+    f_id, z_id = _first_pair(fit.poles, 1.0 / fs, TWO_MODE_HZ[0])
+    return {
+        "f1_err_pct": 100.0 * (f_id / TWO_MODE_HZ[0] - 1.0),
+        "zeta1_err_pct": 100.0 * (z_id / TWO_MODE_ZETA - 1.0),
+        "horizon_used": int(fit.horizon),
+    }
+
+
+def rig_accuracy_run(
+    horizon: int | None,
+    *,
+    rng: np.random.Generator | int | None,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+    fs: float = 1000.0,
+    duration: float = 20.0,
+    noise_std_um: float = rig.NOISE_STD_UM,
+    order: int = 4,
+) -> dict[str, Any]:
+    """First-mode errors of one identification on the virtual rig (chirp 0–100 Hz).
+
+    The chirp of :func:`identify_design_run` (1 V RMS before the amplifier) through the
+    rig's beam (3 modes) and the sensor's moving average; errors against
+    :func:`true_first_mode`.
+
+    Parameters
+    ----------
+    horizon : int or None
+        Block rows; None leaves the choice to :func:`cvib.n4sid`'s default.
+    rng : numpy.random.Generator or int
+        Source of the sensor noise.
+    weighting, estimator : str, default "moesp", "output-error"
+        Options of :func:`cvib.n4sid`.
+    fs, duration, noise_std_um : float, default 1000 Hz, 20 s, the rig's 1 µm
+        Sample rate, record length and sensor noise per internal sample.
+    order : int, default 4
+        Model order.
+
+    Returns
+    -------
+    dict
+        ``f1_err_pct``, ``zeta1_err_pct`` (%) and ``horizon_used``.
+
+    Examples
+    --------
+    >>> row = rig_accuracy_run(40, rng=0, duration=5.0)
+    >>> abs(row["f1_err_pct"]) < 0.5, row["horizon_used"]
+    (True, 40)
+    """
+    fs = check_positive("fs", fs)
+    f_true, zeta_true = true_first_mode()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        u = signals.chirp(duration, fs, f0=0.0, f1=min(100.0, 0.5 * fs), amplitude=2**0.5)
+    opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
+    if horizon is not None:
+        opts["horizon"] = check_integer("horizon", horizon, minimum=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
+        fit = n4sid(rec.u, rec.y, order, dt=1.0 / fs, **opts)
+    f_id, z_id = _first_pair(fit.poles, 1.0 / fs, f_true)
+    return {
+        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
+        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
+        "horizon_used": int(fit.horizon),
+    }
+
+
+def summarize(values: Iterable[float], *, quantiles: Iterable[float] = (0.05, 0.5, 0.95)):
+    """Quantiles of the finite values and the count of the others (NaN = undefined).
+
+    Parameters
+    ----------
+    values : iterable of float
+    quantiles : iterable of float, default (0.05, 0.5, 0.95)
+
+    Returns
+    -------
+    dict
+        ``q05``, ``q50``, ``q95`` (names from the quantiles, NaN when no finite value) and
+        ``n_undefined``.
+
+    Examples
+    --------
+    >>> summarize([1.0, 2.0, 3.0, float("nan")])
+    {'q05': 1.1, 'q50': 2.0, 'q95': 2.9, 'n_undefined': 1}
+    """
+    x = np.asarray(list(values), dtype=float)
+    finite = x[np.isfinite(x)]
+    out: dict[str, float] = {}
+    for p in quantiles:
+        key = f"q{round(100 * p):02d}"
+        out[key] = float(np.quantile(finite, p)) if finite.size else math.nan
+    out["n_undefined"] = int(x.size - finite.size)
+    return out

@@ -1,0 +1,1639 @@
+r"""Subspace identification (N4SID / MOESP / CVA) of discrete state-space models.
+
+The model identified is the innovation form of the paper's eqs. (1)–(2)::
+
+    x[k+1] = A x[k] + B u[k] + K e[k]
+    y[k]   = C x[k] + D u[k] + e[k],        E[e eᵀ] = noise_covariance
+
+with ``K`` the *predictor* (innovation-form) Kalman gain, the gain of the one-step predictor
+``x̂[k+1|k] = A x̂[k|k-1] + B u[k] + K (y[k] − C x̂[k|k-1] − D u[k])``:
+``K = (A P Cᵀ + S)(C P Cᵀ + R)⁻¹`` with ``P`` the stabilising solution of the filter Riccati
+equation. With ``S = 0`` this is the ``L`` that ``control.dlqe`` returns; the current-form
+(filter) gain would be ``P Cᵀ (C P Cᵀ + R)⁻¹`` instead.
+
+Algorithm. References: [VODM] P. Van Overschee, B. De Moor, *Subspace Identification for
+Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB code);
+[VV] M. Verhaegen, V. Verdult, *Filtering and System Identification*, Cambridge 2007.
+:func:`n4sid` runs these steps, one private function each:
+
+1. :func:`_hankel_factor`. Block Hankel matrices of ``2 i`` block rows (``i`` =
+   ``horizon``) of inputs and outputs, ``U_{0|2i-1}`` and ``Y_{0|2i-1}``, split into past
+   ``U_p, Y_p`` and future ``U_f, Y_f`` halves (the paper's eq. (6)). They are never formed:
+   only the triangular factor ``R`` of ``H = [U_{0|2i-1}; Y_{0|2i-1}]ᵀ = Q R`` is computed
+   ([VODM] chapter 6, Figure 6.1, p. 169; [VV] p. 329), either by a sequential Householder
+   QR over blocks of samples (``method="qr"``) or from the correlation matrix ``HᵀH``
+   assembled from lagged products of the signals and factored by Cholesky
+   (``method="correlation"``, like SLICOT IB01MD's ``ALG='C'``). Every row-space operation
+   is then carried out on the rows of ``L = Rᵀ``: inner products between Hankel rows equal
+   inner products between rows of ``L``, so projections and singular values are exact, and
+   memory is ``O(((m+l) i)²)``, independent of the number of samples.
+2. :func:`_oblique_projections`. ``O_i = Y_f /_{U_f} W_p`` with ``W_p = [U_p; Y_p]`` and its
+   shifted twin ``O_{i-1} = Y_f⁻ /_{U_f⁻} W_p⁺`` ([VODM] eq. (6.1), p. 166), computed as the
+   ``W_p`` part of the least-squares regression of ``Y_f`` on ``[W_p; U_f]`` with a
+   rank-revealing (SVD) solve.
+3. :func:`_weighted_svd`. ``W₁ O_i W₂ = U S Vᵀ`` ([VODM] chapter 4, combined algorithm 1,
+   Figure 4.6, p. 121): ``"n4sid"``: ``W₁ = I, W₂ = I``; ``"moesp"``: ``W₁ = I,
+   W₂ = Π_{U_f⊥}`` (PI/PO-MOESP, [VV] §9.6; these are the singular values SLICOT IB01AD
+   prints); ``"cva"``: ``W₁ = ((Y_f/U_f⊥)(Y_f/U_f⊥)ᵀ)^{-1/2}, W₂ = Π_{U_f⊥}``. The order
+   ``n`` is the number of singular values kept; the extended observability matrix of the
+   paper's eq. (5) is ``Γ_i = W₁⁻¹ U₁ S₁^{1/2}``.
+4. :func:`_system_matrices`. ``estimator="states"`` (the paper's eq. (8)): state sequences
+   ``X_i = Γ_i^† O_i`` and ``X_{i+1} = Γ_{i-1}^† O_{i-1}`` (the paper's eq. (7);
+   deterministic version: [VODM] algorithm 1, p. 52), then the least squares
+   ``[X_{i+1}; Y_{i|i}] = [A B; C D] [X_i; U_{i|i}] + [ρ_w; ρ_v]``.
+   ``estimator="shift"``: ``A, C`` from the shift invariance of ``Γ_i``
+   (``Γ_{i-1} A = Γ_i`` without its first block row, ``C`` = its first block row; [VV]
+   §9.2, as SLICOT IB01BD with ``METH='M'`` or ``'C'``), then ``B, D`` from the regression
+   on the orthogonal projections ``Z_i = Y_f / [W_p; U_f]``, ``Z_{i+1}`` and eq. (4.53),
+   p. 119 of [VODM] (their combined algorithm 1, Figure 4.6, p. 121; see
+   :func:`_bd_from_projections`).
+   ``estimator="output-error"`` (default): ``A, C`` (and the residuals of step 5) exactly
+   as with ``"shift"``, then ``B, D`` by output-error least squares on the whole record
+   with ``A, C`` fixed (:func:`output_error_bd`): ``ŷ[k] = C A^k x₀ + Σ_{q<k} C A^(k-1-q)
+   B u[q] + D u[k]`` is linear in ``(x₀, B, D)``, so ``Σ ‖y − ŷ‖²`` is minimised by one
+   linear least-squares solve, and ``x₀`` is discarded. This is the step SLICOT IB01CD
+   and MATLAB's ``n4sid`` offer; unlike the regressions above it needs only that the input
+   excite every mode of ``A``, not that it be persistently exciting of order ``2 i``.
+5. :func:`_noise_model`. Residual covariances ``[Q S; Sᵀ R] = ρ ρᵀ / j`` of the regression
+   and ``K`` from the discrete Riccati equation of the innovation form
+   (``scipy.linalg.solve_discrete_are`` with the cross term ``S``). For ``"shift"`` and
+   ``"output-error"`` ``ρ`` is the residual of the *unstructured* regression of the
+   left-hand side of [VODM] Figure 4.6 on ``U_f``, which does not involve ``B, D``; so
+   ``"output-error"`` has the same ``Q, R, S, K`` as ``"shift"``, and only its
+   deterministic part differs.
+
+Defaults (chosen for measured records, see :func:`n4sid`): MOESP weighting, ``A, C`` by
+shift invariance and ``B, D`` by output error; the horizon from the slowest resonance seen
+in the data (:func:`default_horizon`); the order and the feedthrough from the validation fit
+on a held-back tail of the record (:func:`n4sid`, ``order=None``). The paper's own method,
+eq. (8), is ``weighting="n4sid", estimator="states", feedthrough=False`` with an explicit
+horizon.
+
+Example
+-------
+>>> import numpy as np, control, cvib
+>>> rng = np.random.default_rng(0)
+>>> true = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[1.0], [0.0]], [[1.0, 0.5]], [[0.0]], 1.0)
+>>> u = rng.standard_normal(2000)
+>>> y = control.forced_response(true, U=u).outputs
+>>> fit = cvib.n4sid(u, y, 2, dt=1.0)
+>>> np.allclose(np.sort_complex(np.linalg.eigvals(fit.model.A)),
+...             np.sort_complex(np.linalg.eigvals(true.A)))
+True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import control
+import numpy as np
+import pandas as pd
+import scipy.linalg
+import scipy.signal
+from threadpoolctl import threadpool_limits
+
+from ._lti import check_system, observability_rows, state_trajectory
+from ._validate import check_array, check_choice, check_integer, check_positive
+
+__all__ = [
+    "IdentifiedModel",
+    "default_horizon",
+    "n4sid",
+    "output_error_bd",
+    "select_order",
+    "slowest_resonance",
+    "suggest_horizon",
+]
+
+WEIGHTINGS = ("n4sid", "moesp", "cva")
+ESTIMATORS = ("states", "shift", "output-error")
+METHODS = ("auto", "qr", "correlation")
+
+#: ``method="auto"`` uses the sequential QR while ``n_samples · p²`` (``p = 2 i (m + l)``,
+#: the number of Hankel rows) stays below this many multiply-adds, the lagged-product
+#: correlation above it. A choice of speed against rounding: see :func:`n4sid`.
+AUTO_QR_LIMIT = 2.0e8
+
+#: Samples per block in the sequential QR and the lagged products (memory ~ block · p · 8 B).
+BLOCK_SAMPLES = 8192
+
+#: A singular value of the weighted projection below this multiple of the median of the
+#: singular values beyond it is said to lie in the noise floor (warning).
+NOISE_FLOOR_FACTOR = 1.5
+
+#: Reciprocal condition number of the input block Hankel matrix below which the input is
+#: called not persistently exciting (warning).
+PE_RCOND = 1e-8
+
+#: What the output-error step's error for an unstable ``A`` (whose responses grow as
+#: ``|λ|^N`` over the record) advises.
+_OE_FIX = 'pass stable=True, a lower order, or estimator="shift"'
+
+#: Default horizon: bounds and fallback. The horizon spans :data:`HORIZON_PERIODS` periods
+#: of the slowest resonance found in the data (:func:`default_horizon`), at least
+#: :data:`MIN_HORIZON` block rows, at most :data:`MAX_HORIZON` (cost grows as its square)
+#: and at most ``n_samples / (HORIZON_SAMPLES_PER_ROW · (m + l))`` (enough Hankel columns
+#: per row for the statistics). With no resonance found it is :data:`MIN_HORIZON`.
+HORIZON_PERIODS = 2.5
+MIN_HORIZON = 10
+MAX_HORIZON = 100
+HORIZON_SAMPLES_PER_ROW = 20
+
+#: A spectral peak counts as a resonance when it stands this many dB above its surroundings
+#: (``scipy.signal.find_peaks`` prominence of the H1 magnitude in dB) at a frequency where
+#: the input has power within :data:`INPUT_BAND_DB` of its maximum.
+RESONANCE_PROMINENCE_DB = 6.0
+INPUT_BAND_DB = 30.0
+#: An input with power within :data:`INPUT_BAND_DB` of its peak at less than this fraction
+#: of the frequencies is called band-limited in the warnings' diagnosis.
+BAND_LIMITED_COVERAGE = 0.5
+
+#: Automatic order and feedthrough (``order=None`` or ``feedthrough="auto"``): the last
+#: :data:`VALIDATION_FRACTION` of the record is held back; candidates ``1 …
+#: min(MAX_AUTO_ORDER, horizon · l − 1)`` are identified on the rest and simulated on it.
+#: Chosen: the smallest order (``D = 0`` before ``D`` free) whose held-back misfit
+#: ``100 − fit`` (percent) is at most ``1 + 1/√(n_val · l)`` times the best stable
+#: candidate's (a difference within the relative sampling scatter of a misfit estimated from
+#: ``n_val · l`` values is not counted) plus :data:`ORDER_FIT_TOLERANCE` percentage points.
+VALIDATION_FRACTION = 0.25
+MAX_AUTO_ORDER = 12
+ORDER_FIT_TOLERANCE = 0.05
+#: Long records: the candidates' B, D are fitted on the last this-many samples before the
+#: held-back part and scored on its first this-many samples (A, C use the whole first part).
+SELECTION_SAMPLES = 10_000
+#: Fewest held-back samples for which the validation is run (else: largest gap only).
+MIN_VALIDATION_SAMPLES = 50
+#: Candidates tried on the whole record, best first, until one gives a stable model.
+MAX_ORDER_ATTEMPTS = 3
+#: A held-back simulation fit (percent) below this gives a "fits poorly" warning.
+POOR_FIT_PERCENT = 50.0
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _one_blas_thread(func: _F) -> _F:
+    """Run ``func`` with one BLAS thread (threadpoolctl).
+
+    cvib's kernels are small dense products, QR factors and SVDs (a few hundred rows);
+    OpenBLAS threads cost more than they gain on them, and far more on a busy machine
+    (benchmarks/README.md, "BLAS threads"). The limit is undone on return.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """A discrete state-space model identified by :func:`n4sid`, with its diagnostics.
+
+    The model is the innovation form ``x[k+1] = A x + B u + K e``, ``y = C x + D u + e``.
+
+    **Names.** Here, in identification, ``K`` is the (predictor) *Kalman gain* and ``Q``,
+    ``R``, ``S`` are the *noise covariances* of the identified model. In control
+    (:func:`cvib.lqg.design`, ``LQGDesign``) ``K`` is the *regulator* gain and ``Q``, ``R``
+    are the *weights* of the LQ cost; there the Kalman gains are ``L`` and ``M`` and the
+    covariances ``W``, ``V``, ``S``. ``cvib.lqg.design(fit.model, Q, R, noise=fit)`` uses
+    ``W = fit.Q``, ``V = fit.R``, ``S = fit.S``, so that its predictor gain ``L`` equals
+    this ``K``.
+
+    Parameters
+    ----------
+    model : control.StateSpace
+        The deterministic part ``(A, B, C, D)`` with sample time ``dt`` (s).
+    order : int
+        State dimension ``n``.
+    singular_values : ndarray, shape (horizon · n_outputs,)
+        Singular values of the weighted oblique projection ``W₁ O_i W₂`` (unscaled: they grow
+        as the square root of the number of Hankel columns; divide by ``sqrt(n_columns)``
+        for a record-length-free scale). With ``weighting="moesp"`` they are the ones
+        SLICOT IB01AD prints.
+    horizon : int
+        Number of block rows ``i`` of the past and of the future Hankel matrices.
+    weighting : str
+        ``"n4sid"``, ``"moesp"`` or ``"cva"``.
+    K : ndarray, shape (n, n_outputs)
+        Predictor (innovation-form) Kalman gain (not a regulator gain).
+    noise_covariance : ndarray, shape (n_outputs, n_outputs)
+        Covariance of the innovation ``e`` (output units squared, e.g. µm²).
+    Q : ndarray, shape (n, n)
+        Covariance of the state residual ``ρ_w`` of the regression (process noise; not an
+        LQ weight).
+    R : ndarray, shape (n_outputs, n_outputs)
+        Covariance of the output residual ``ρ_v`` (measurement noise; not an LQ weight).
+    S : ndarray, shape (n, n_outputs)
+        Cross-covariance of ``ρ_w`` and ``ρ_v``.
+    estimator : str
+        ``"states"`` (the paper's eq. (8)), ``"shift"`` (shift invariance of ``Γ``) or
+        ``"output-error"`` (``A, C`` as ``"shift"``, ``B, D`` by output-error least squares).
+    n_columns : int
+        Number of Hankel columns ``j = n_samples − 2 i + 1`` used.
+    order_selection : pandas.DataFrame or None
+        With ``order=None`` or ``feedthrough="auto"``: the table of the candidates, one row
+        per order, computed on the first 75 % of the record: ``order``, ``singular value``,
+        ``log10 gap`` (to the next one), ``largest gap`` (the order :func:`select_order`
+        picks), ``max |pole|``, ``stable``, ``fit, D = 0 (%)`` and ``fit, D free (%)`` (the
+        simulation fit on the held-back last 25 %; NaN when unstable or not tried),
+        ``chosen`` and ``chosen, D free``. None when order and feedthrough were both given
+        or the record was too short to hold data back.
+    """
+
+    model: control.StateSpace
+    order: int
+    singular_values: np.ndarray
+    horizon: int
+    weighting: str
+    K: np.ndarray
+    noise_covariance: np.ndarray
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    S: np.ndarray = field(repr=False)
+    estimator: str = "states"
+    n_columns: int = 0
+    order_selection: pd.DataFrame | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def dt(self) -> float:
+        """Sample time in s."""
+        return float(self.model.dt)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``A`` (discrete poles, dimensionless)."""
+        return np.linalg.eigvals(self.model.A)
+
+    def predictor(self) -> control.StateSpace:
+        """The one-step predictor as a state-space system.
+
+        Returns
+        -------
+        control.StateSpace
+            ``x̂[k+1] = (A − K C) x̂ + [B − K D, K] [u; y]``, ``ŷ = C x̂ + [D, 0] [u; y]``:
+            inputs ``[u, y]``, output the one-step prediction of ``y``.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+        >>> u = np.random.default_rng(1).standard_normal(300)
+        >>> y = control.forced_response(sys, U=u).outputs
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
+        >>> fit.predictor().ninputs, fit.predictor().noutputs
+        (2, 1)
+        """
+        A, B, C, D = _matrices(self.model)
+        K = self.K
+        n_y = C.shape[0]
+        return control.ss(
+            A - K @ C,
+            np.hstack([B - K @ D, K]),
+            C,
+            np.hstack([D, np.zeros((n_y, n_y))]),
+            self.dt,
+        )
+
+    def simulate(self, u: Any, y: Any = None, *, x0: Any = None) -> np.ndarray:
+        """Simulate the deterministic model (no output feedback) from an input record.
+
+        Parameters
+        ----------
+        u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+            Input, sampled at :attr:`dt` (same units as in identification).
+        y : array_like, optional
+            Measured output of the same length. When given, the initial state is estimated
+            by least squares so that the simulation matches `y` best (what MATLAB's
+            ``compare`` does); when omitted, the initial state is `x0` (default zero).
+        x0 : array_like, shape (n,), optional
+            Initial state, used only when `y` is None.
+
+        Returns
+        -------
+        ndarray
+            Simulated output, shape ``(n_samples,)`` for a single output, else
+            ``(n_samples, n_outputs)``.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.8]], [[1.0]], [[2.0]], [[0.0]], 0.01)
+        >>> u = np.random.default_rng(2).standard_normal(400)
+        >>> y = control.forced_response(sys, U=u, X0=[3.0]).outputs  # off a zero state
+        >>> fit = cvib.n4sid(u, y, 1, dt=0.01, horizon=5, feedthrough=False)
+        >>> bool(np.allclose(fit.simulate(u, y), y, atol=1e-8))  # x0 estimated from y
+        True
+        """
+        A, B, C, D = _matrices(self.model)
+        u2 = _as_columns("u", u, B.shape[1])
+        target = None if y is None else _as_columns("y", y, C.shape[0], length=len(u2))
+        if target is None and x0 is not None:
+            x0 = check_array("x0", x0, shape=(A.shape[0],))
+        out, _ = _simulate(A, B, C, D, u2, target, x0)
+        return out[:, 0] if out.shape[1] == 1 else out
+
+    def predict(self, u: Any, y: Any, steps: int = 1) -> np.ndarray:
+        """k-step-ahead prediction of the output with the Kalman predictor.
+
+        ``ŷ[t | t − steps]``: the one-step predictor (gain :attr:`K`) uses ``y`` up to
+        ``t − steps``, then the model runs open loop (known input) for ``steps − 1`` samples.
+        The predictor's initial state is estimated by least squares from the data. For the
+        first ``steps − 1`` samples, which have no output that old, the prediction is the
+        open-loop response from that initial state.
+
+        Parameters
+        ----------
+        u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+            Input record.
+        y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+            Measured output record.
+        steps : int, default 1
+            Prediction horizon in samples, ``>= 1``.
+
+        Returns
+        -------
+        ndarray
+            Predicted output, same shape convention as :meth:`simulate`.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> # innovation form: x+ = 0.9 x + u + 0.6 e, y = x + e (inputs u and e)
+        >>> sys = control.ss([[0.9]], [[1.0, 0.6]], [[1.0]], [[0.0, 1.0]], 1.0)
+        >>> rng = np.random.default_rng(3)
+        >>> u, e = rng.standard_normal(4000), 0.5 * rng.standard_normal(4000)
+        >>> y = control.forced_response(sys, U=[u, e]).outputs.reshape(-1)
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
+        >>> round(float(fit.model.C[0, 0] * fit.K[0, 0]), 1)  # C K: the 0.6 of the noise model
+        0.6
+        >>> bool(fit.fit(u, y, steps=1) > fit.fit(u, y, steps=5))
+        True
+        """
+        steps = check_integer("steps", steps, minimum=1)
+        A, B, C, D = _matrices(self.model)
+        u2 = _as_columns("u", u, B.shape[1])
+        y2 = _as_columns("y", y, C.shape[0], length=len(u2))
+        K = self.K
+        # one-step predictor with estimated initial state: states x̂[t|t-1], t = 0..N-1
+        Ap, Bp = A - K @ C, np.hstack([B - K @ D, K])
+        uy = np.hstack([u2, y2])
+        _, x0 = _simulate(
+            Ap, Bp, C, np.hstack([D, np.zeros((C.shape[0], C.shape[0]))]), uy, y2, None
+        )
+        X = state_trajectory(Ap, Bp, uy, x0)  # (N, n), X[t] = x̂[t|t-1]
+        bu = u2 @ B.T
+        for _ in range(steps - 1):  # X[t] <- A X[t-1] + B u[t-1]: one more open-loop step
+            new = np.empty_like(X)
+            new[0] = x0
+            new[1:] = X[:-1] @ A.T + bu[:-1]
+            X = new
+        out = X @ C.T + u2 @ D.T
+        return out[:, 0] if out.shape[1] == 1 else out
+
+    def fit(self, u: Any, y: Any, steps: int | None = None) -> float | np.ndarray:
+        """Percentage fit (:func:`cvib.metrics.nrmse_fit`) of simulation or prediction.
+
+        Parameters
+        ----------
+        u : array_like
+            Input record.
+        y : array_like
+            Measured output record.
+        steps : int, optional
+            None (default) for the simulation fit (initial state estimated), else the fit of
+            the ``steps``-ahead prediction.
+
+        Returns
+        -------
+        float or ndarray
+            Fit in percent (one value per output channel for several outputs).
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+        >>> u = np.random.default_rng(4).standard_normal(300)
+        >>> y = control.forced_response(sys, U=u).outputs
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
+        >>> round(float(fit.fit(u, y)), 6)
+        100.0
+        """
+        from .metrics import nrmse_fit
+
+        y_hat = self.simulate(u, y) if steps is None else self.predict(u, y, steps)
+        y_arr = np.asarray(y, dtype=float)
+        return nrmse_fit(y_arr.reshape(y_hat.shape), y_hat)
+
+
+# --------------------------------------------------------------------------------------
+# Public helpers
+# --------------------------------------------------------------------------------------
+def suggest_horizon(slowest_frequency: float, dt: float, *, periods: float = 2.5) -> int:
+    """Number of block rows whose time span covers a few periods of the slowest mode.
+
+    A lightly damped mode is identified well only when the future horizon ``i · dt`` spans
+    a good part of its period; this returns ``ceil(periods / (slowest_frequency · dt))``
+    (at least 2). For the beam's 32.8 Hz mode at 1 kHz it gives 77 block rows.
+
+    Parameters
+    ----------
+    slowest_frequency : float
+        Frequency of the slowest mode to identify, in Hz (``> 0``).
+    dt : float
+        Sample time in s (``> 0``).
+    periods : float, default 2.5
+        How many periods of that mode the horizon should span.
+
+    Returns
+    -------
+    int
+        Suggested ``horizon`` for :func:`n4sid`.
+
+    Examples
+    --------
+    >>> from cvib.subspace import suggest_horizon
+    >>> suggest_horizon(32.8, 0.001), suggest_horizon(32.8, 0.005)
+    (77, 16)
+    """
+    f = check_positive("slowest_frequency", slowest_frequency)
+    dt = check_positive("dt", dt)
+    periods = check_positive("periods", periods)
+    return max(2, math.ceil(periods / (f * dt) - 1e-9))
+
+
+def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
+    """Frequency of the slowest resonance the data show, in Hz, or None.
+
+    The H1 estimate ``|S_uy / S_uu|`` (Welch, about 8 segments, summed over all
+    input-output pairs) is searched for peaks standing at least
+    :data:`RESONANCE_PROMINENCE_DB` (6 dB) above their surroundings, at frequencies where the
+    input has power within :data:`INPUT_BAND_DB` (30 dB) of its maximum; the lowest such peak
+    above 0 Hz is returned.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        Input record.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Output record, same length.
+    dt : float
+        Sample time in s (``> 0``).
+
+    Returns
+    -------
+    float or None
+        The resonance frequency in Hz; None if no peak qualifies (e.g. a first-order
+        system) or the record has fewer than 64 samples.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from cvib.subspace import slowest_resonance
+    >>> wn, zeta = 2 * np.pi * 30.0, 0.02
+    >>> beam = control.ss(control.tf([wn**2], [1, 2 * zeta * wn, wn**2])).sample(0.001)
+    >>> u = np.random.default_rng(0).standard_normal(20000)
+    >>> y = control.forced_response(beam, U=u).outputs
+    >>> round(slowest_resonance(u, y, dt=0.001))
+    30
+    """
+    dt = check_positive("dt", dt)
+    u2 = _as_columns("u", u)
+    y2 = _as_columns("y", y, length=len(u2))
+    n_samples = len(u2)
+    if n_samples < 64:
+        return None
+    nperseg = min(n_samples, max(64, 2 ** int(np.log2(n_samples / 8))))
+    kw = {"fs": 1.0 / dt, "nperseg": nperseg}
+    f, s_uu = scipy.signal.welch(u2, axis=0, **kw)  # (k, m)
+    gain = np.zeros(len(f))
+    for s in range(u2.shape[1]):
+        for o in range(y2.shape[1]):
+            _, s_uy = scipy.signal.csd(u2[:, s], y2[:, o], **kw)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gain += np.where(s_uu[:, s] > 0, np.abs(s_uy / s_uu[:, s]) ** 2, 0.0)
+    power = s_uu.sum(axis=1)
+    band = power >= power.max() * 10 ** (-INPUT_BAND_DB / 10) if power.max() > 0 else power > 0
+    band &= (f > 0) & (gain > 0)
+    if not np.any(band):
+        return None
+    db = 10 * np.log10(np.maximum(gain, np.max(gain) * 1e-30))
+    db[0] = db[1]  # the DC bin is no neighbour: a low-pass response has no peak at f[1]
+    peaks, _ = scipy.signal.find_peaks(db, prominence=RESONANCE_PROMINENCE_DB)
+    peaks = peaks[band[peaks]]
+    return float(f[peaks[0]]) if peaks.size else None
+
+
+def default_horizon(u: Any, y: Any, *, dt: float, order: int | None = None) -> int:
+    """The horizon :func:`n4sid` uses when none is given, from the data.
+
+    ``suggest_horizon(f, dt, periods=2.5)`` for the slowest resonance ``f`` of
+    :func:`slowest_resonance` (so that the horizon spans 2.5 of its periods), bounded below
+    by ``max(10, 2 · order)`` and above by 100 and by ``n_samples / (20 · (m + l))``, and in
+    any case by the record length (``n_samples − 2 i + 1 >= 2 i (m + l)`` Hankel columns);
+    ``max(10, 2 · order)`` when the data show no resonance.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        Input record.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Output record, same length.
+    dt : float
+        Sample time in s (``> 0``).
+    order : int, optional
+        Model order, if known.
+
+    Returns
+    -------
+    int
+        Number of block rows.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from cvib.subspace import default_horizon
+    >>> wn, zeta = 2 * np.pi * 30.0, 0.02
+    >>> beam = control.ss(control.tf([wn**2], [1, 2 * zeta * wn, wn**2])).sample(0.001)
+    >>> u = np.random.default_rng(0).standard_normal(20000)
+    >>> y = control.forced_response(beam, U=u).outputs
+    >>> default_horizon(u, y, dt=0.001)  # 2.5 periods of 30 Hz at 1 kHz
+    84
+    """
+    dt = check_positive("dt", dt)
+    u2 = _as_columns("u", u)
+    y2 = _as_columns("y", y, length=len(u2))
+    if order is not None:
+        order = check_integer("order", order, minimum=1)
+    return _default_horizon(u2, y2, dt, order)
+
+
+def _default_horizon(u2: np.ndarray, y2: np.ndarray, dt: float, order: int | None) -> int:
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    low = max(MIN_HORIZON, 2 * order if order is not None else 0)
+    f_res = slowest_resonance(u2, y2, dt=dt)
+    i = low if f_res is None else suggest_horizon(f_res, dt, periods=HORIZON_PERIODS)
+    i = max(low, min(i, MAX_HORIZON, n_samples // (HORIZON_SAMPLES_PER_ROW * (m + l))))
+    i = min(i, _longest_horizon(n_samples, m, l))
+    if order is not None:
+        i = max(i, order // l + 1)
+    return i
+
+
+def _longest_horizon(n_samples: int, m: int, l: int) -> int:  # noqa: E741
+    """Largest i with at least as many Hankel columns as rows: N − 2i + 1 >= 2i(m + l)."""
+    return (n_samples + 1) // (2 * (m + l) + 2)
+
+
+def select_order(singular_values: Any, *, max_order: int | None = None) -> int:
+    """Order from singular values: the index of the largest logarithmic gap.
+
+    Returns the ``n`` (``1 <= n <= max_order``) that maximises ``σ_n / σ_{n+1}``, the rule
+    SLICOT IB01AD applies with ``TOL < 0``. Zero singular values count as ``1e-300``.
+    :func:`n4sid` with ``order=None`` checks this rule against a held-back validation fit.
+
+    Parameters
+    ----------
+    singular_values : array_like
+        Singular values in decreasing order (at least 2).
+    max_order : int, optional
+        Largest order allowed; default ``len(singular_values) - 1``.
+
+    Returns
+    -------
+    int
+        The chosen order.
+
+    Examples
+    --------
+    >>> from cvib.subspace import select_order
+    >>> select_order([10.0, 9.0, 1.0, 0.9, 0.8])
+    2
+    """
+    s = check_array("singular_values", singular_values, ndim=1, min_length=2)
+    top = len(s) - 1 if max_order is None else check_integer("max_order", max_order, minimum=1)
+    top = min(top, len(s) - 1)
+    logs = np.log(np.maximum(s, 1e-300))
+    gaps = logs[:top] - logs[1 : top + 1]
+    return int(np.argmax(gaps)) + 1
+
+
+# --------------------------------------------------------------------------------------
+# Output-error B, D
+# --------------------------------------------------------------------------------------
+@_one_blas_thread
+def output_error_bd(
+    sys: control.StateSpace,
+    u: Any,
+    y: Any,
+    *,
+    feedthrough: bool = False,
+) -> control.StateSpace:
+    r"""Re-estimate ``B`` (and ``D``) of a discrete model by output-error least squares.
+
+    With ``A`` and ``C`` fixed, the simulated output
+
+    .. math::
+
+        \hat y_k = C A^k x_0 + \sum_{q<k} C A^{k-1-q} B u_q + D u_k
+
+    is linear in ``(x_0, B, D)``, so minimising ``Σ_k ‖y_k − ŷ_k‖²`` over all outputs is one
+    linear least squares problem (the step SLICOT IB01CD and MATLAB's subspace routines use
+    for ``B, D``); ``x_0`` is estimated with them and discarded. Unlike the state-sequence
+    regression of N4SID, it does not need the input to be persistently exciting of order
+    ``2 · horizon``: a band-limited input (a 0–100 Hz chirp sampled at 1 kHz) determines
+    ``B`` as long as it excites every mode of ``A``. Any number of inputs and outputs.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Discrete model (``dt > 0``) whose ``A`` and ``C`` are kept.
+    u : array_like, shape (N,) or (N, n_inputs)
+        Input record (e.g. V before the ×30 amplifier).
+    y : array_like, shape (N,) or (N, n_outputs)
+        Measured output record (e.g. µm), same length.
+    feedthrough : bool, default False
+        Estimate ``D`` too; otherwise ``D = 0``.
+
+    Returns
+    -------
+    control.StateSpace
+        ``(A, B_new, C, D_new)`` with the sample time of ``sys``.
+
+    Raises
+    ------
+    TypeError
+        `sys` not a state-space or transfer function, `feedthrough` not a bool.
+    ValueError
+        A continuous `sys`, `u` or `y` of the wrong width or length, too few samples for
+        the number of unknowns, an unstable ``A`` whose responses overflow over the record.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from cvib.subspace import output_error_bd
+    >>> true = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.5]], [[1.0, 0.0]], 0, 0.01)
+    >>> wrong_b = control.ss(true.A, [[5.0], [-2.0]], true.C, 0, 0.01)
+    >>> u = np.sin(0.2 * np.arange(400))
+    >>> y = control.forced_response(true, U=u).outputs
+    >>> fixed = output_error_bd(wrong_b, u, y)
+    >>> np.allclose(fixed.B, true.B)
+    True
+    """
+    sys = check_system("sys", sys, discrete=True)
+    if not isinstance(feedthrough, (bool, np.bool_)):
+        raise TypeError(f"feedthrough must be a bool, got {type(feedthrough).__name__}")
+    A, _, C, _ = _matrices(sys)
+    u2 = _as_columns("u", u, sys.ninputs)
+    y2 = _as_columns("y", y, sys.noutputs)
+    if len(u2) != len(y2):
+        raise ValueError(f"u and y must have the same length, got {len(u2)} and {len(y2)}")
+    n, m, l = A.shape[0], u2.shape[1], C.shape[0]  # noqa: E741
+    n_par = n * m + n + (l * m if feedthrough else 0)
+    if len(u2) * l < n_par:
+        raise ValueError(
+            f"u and y must have at least {-(-n_par // l)} samples for {n_par} unknowns, "
+            f"got {len(u2)}"
+        )
+    B, D = _output_error_solve(_output_error_regressors(A, C, u2), u2, y2, bool(feedthrough))
+    return control.ss(A, B, C, D, sys.dt)
+
+
+def _output_error_regressors(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Columns of the output-error least squares, shape ``(N · l, n · m + n)``.
+
+    Column ``r · m + s`` is the output ``C x_k`` of ``x_{k+1} = A x_k + e_r u_s[k]``
+    (the response to ``B[r, s] = 1``), column ``n · m + r`` the free response ``C A^k e_r``.
+    Rows are sample-major, output-minor.
+    """
+    n, (N, m), l = A.shape[0], u2.shape, C.shape[0]  # noqa: E741
+    cols = np.empty((N, l, n * m + n))
+    eye = np.eye(n)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for r in range(n):
+            for s in range(m):
+                cols[:, :, r * m + s] = state_trajectory(A, eye[:, [r]], u2[:, [s]]) @ C.T
+        cols[:, :, n * m :] = observability_rows(A, C, N)
+    if not np.all(np.isfinite(cols)):
+        radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+        raise ValueError(
+            "the output-error step for B, D needs a stable A: the A it was given has "
+            f"spectral radius {radius:.4g}, so its responses over {N} samples overflow; "
+            f"{_OE_FIX}"
+        )
+    return cols.reshape(N * l, n * m + n)
+
+
+def _output_error_solve(
+    regressors: np.ndarray, u2: np.ndarray, y2: np.ndarray, feedthrough: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """B, D (x₀ dropped) from the regressors of :func:`_output_error_regressors`."""
+    (N, m), l = u2.shape, y2.shape[1]  # noqa: E741
+    n = regressors.shape[1] // (m + 1)
+    if feedthrough:  # column for D[o, s]: u_s[k] in the rows of output o
+        d_cols = np.zeros((N, l, l * m))
+        for o in range(l):
+            d_cols[:, o, o * m : (o + 1) * m] = u2
+        Phi = np.hstack([regressors, d_cols.reshape(N * l, l * m)])
+    else:
+        Phi = regressors
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = np.linalg.norm(Phi, axis=0)
+    scale[scale == 0] = 1.0
+    try:
+        theta, *_ = np.linalg.lstsq(Phi / scale, y2.reshape(-1), rcond=None)
+    except np.linalg.LinAlgError:  # responses so large that LAPACK's SVD gives up
+        raise ValueError(
+            "the output-error least squares for B, D failed: the responses of the A it was "
+            f"given grow too large over {N} samples (an unstable A); {_OE_FIX}"
+        ) from None
+    theta = theta / scale
+    B = theta[: n * m].reshape(n, m)
+    D = theta[n * m + n :].reshape(l, m) if feedthrough else np.zeros((l, m))
+    return B, D
+
+
+# --------------------------------------------------------------------------------------
+# n4sid
+# --------------------------------------------------------------------------------------
+@_one_blas_thread
+def n4sid(
+    u: Any,
+    y: Any,
+    order: int | None = None,
+    *,
+    dt: float,
+    horizon: int | None = None,
+    weighting: str = "moesp",
+    feedthrough: bool | str = "auto",
+    stable: bool = False,
+    estimator: str = "output-error",
+    method: str = "auto",
+) -> IdentifiedModel:
+    """Identify a discrete state-space model from input/output data by subspace methods.
+
+    See the module docstring for the algorithm and the page of Van Overschee & De Moor
+    (1996) that each step follows. The data are used as given: remove means and trends
+    before calling. The call runs with one BLAS thread (its kernels are too small to gain
+    from more; see benchmarks/README.md).
+
+    The defaults are chosen to work on measured records (tests/test_measured.py): MOESP
+    weighting, ``A, C`` by shift invariance and ``B, D`` by output error, which stay right
+    for band-limited inputs (sweeps, chirps) where the state regression of the paper's
+    eq. (8) returns a wrong ``B`` or an unstable ``A``; a horizon from the data; the order
+    and the feedthrough from a held-back validation fit. The paper's method is
+    ``weighting="n4sid", estimator="states", feedthrough=False`` with a given `horizon`.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        Input samples (e.g. V before the ×30 amplifier), taken every `dt` seconds.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Output samples (e.g. µm), same length as `u`.
+    order : int, optional
+        State dimension ``n`` (``1 <= n < horizon · n_outputs``). None (default): the last
+        25 % of the record is held back, models of orders ``1 … min(12, horizon · l − 1)``
+        are identified on the rest and simulated on it (initial state fitted), and the
+        smallest order whose held-back misfit ``100 − fit`` (%) is at most
+        ``1 + 1/√n_val`` times the best stable candidate's (+ 0.05) is chosen, ``n_val``
+        the number of held-back values (unstable candidates are out); the model is then
+        identified on the whole record with that order. The table
+        is :attr:`IdentifiedModel.order_selection`; its ``largest gap`` column marks the
+        order :func:`select_order` (largest singular-value gap) would pick. On long
+        records the candidates' ``B, D`` use the last 10 000 samples before the held-back
+        part and are scored on its first 10 000 (``A, C`` always use all of the first
+        75 %). Records too short to hold back 50 samples use the largest gap alone.
+    dt : float
+        Sample time in s (``> 0``).
+    horizon : int, optional
+        Number of block rows ``i`` of the past and the future (the "block rows" of SLICOT,
+        ``i`` of Van Overschee & De Moor). Default :func:`default_horizon`: 2.5 periods of
+        the slowest resonance in the data, between ``max(10, 2 · order)`` and 100. A
+        horizon too long for the record is shortened, with a warning.
+    weighting : {"moesp", "n4sid", "cva"}, default "moesp"
+        Weighting matrices of the SVD (module docstring, step 3).
+    feedthrough : bool or "auto", default "auto"
+        Estimate ``D`` (True) or set ``D = 0`` (False). ``"auto"``: decided from the data
+        by the same held-back fit as `order` (``D = 0`` is preferred at equal fit within
+        the tolerance); on a record too short to hold data back, ``D = 0``.
+    stable : bool, default False
+        If the estimated ``A`` has an eigenvalue on or outside the unit circle, replace it by
+        the shift-invariance estimate with a zero block appended,
+        ``A = Γ_i^† [Γ_i without its first block row; 0]``, which is stable (Maciejowski,
+        1995), and re-estimate ``B, D`` and the noise model for it.
+    estimator : {"output-error", "shift", "states"}, default "output-error"
+        How the system matrices are obtained (module docstring, step 4). ``"states"``: the
+        state-sequence least squares of the paper's eq. (8). ``"shift"``: ``A, C`` from the
+        shift invariance of ``Γ_i`` (as SLICOT IB01BD), ``B`` and ``D`` then by least squares
+        on the projected data with ``A, C`` fixed. ``"output-error"``: ``A, C`` as
+        ``"shift"``, ``B`` and ``D`` by output-error least squares on the whole record
+        (:func:`output_error_bd`, SLICOT IB01CD). The first two need an input persistently
+        exciting of order ``2 · horizon``; without one (a band-limited input) they can
+        return a badly wrong ``B`` (and ``D``). ``"output-error"`` has the same ``K`` and
+        noise covariances as ``"shift"``.
+    method : {"auto", "qr", "correlation"}, default "auto"
+        How the triangular factor of the Hankel data is computed. ``"qr"``: sequential
+        Householder QR of blocks of Hankel columns, ``O(n_samples · p²)`` flops for
+        ``p = 2 · horizon · (n_inputs + n_outputs)``, accurate to rounding error.
+        ``"correlation"``: the correlation matrix from lagged products of the signals
+        (``O(n_samples · horizon · (n_inputs + n_outputs)²)``) and its Cholesky factor
+        (eigen-decomposition if it is singular); it squares the condition number, so
+        "noise-free" directions come out at ``~1e-8`` rather than ``~1e-16`` relative, far
+        below any statistical error of a noisy record. ``"auto"`` picks ``"qr"`` when
+        ``n_samples · p² <= AUTO_QR_LIMIT`` (2e8), else ``"correlation"``. Memory is
+        ``O(p² + BLOCK_SAMPLES · p)`` either way.
+
+    Returns
+    -------
+    IdentifiedModel
+        The model, singular values, Kalman gain, noise covariances and (automatic order
+        or feedthrough) the order-selection table.
+
+    Raises
+    ------
+    TypeError
+        For arguments of the wrong type (e.g. a float `order`, a non-string `weighting`).
+    ValueError
+        NaN or inf in the data, `u` and `y` of different lengths, a constant input channel
+        of `u`, a record too short for any horizon that fits `order`,
+        ``order >= horizon · n_outputs``, ``dt <= 0``, an unknown `weighting`, `estimator`
+        or `method`.
+
+    Warns
+    -----
+    UserWarning
+        A horizon shortened to fit the record; input not persistently exciting of order
+        ``2 · horizon``; the chosen order's singular value inside the noise floor; an
+        unstable identified ``A`` or a poor held-back fit, with the likely cause
+        (band-limited input, order too high, horizon too short) and the option that fixes
+        it; with ``order=None``, a held-back fit still improving at the largest candidate
+        order (12); a Riccati equation without a stabilising solution (``K`` set to zero).
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 0.01)
+    >>> u = np.random.default_rng(1).standard_normal(500)
+    >>> y = control.forced_response(sys, U=u).outputs
+    >>> m = cvib.n4sid(u, y, dt=0.01)
+    >>> m.order, round(float(m.model.A[0, 0]), 6), float(m.model.D[0, 0])
+    (1, 0.5, 0.0)
+
+    The paper's eq. (8) estimator, as the book's replication chapters call it:
+
+    >>> eq8 = cvib.n4sid(u, y, 1, dt=0.01, horizon=10, weighting="n4sid",
+    ...                  estimator="states", feedthrough=False)
+    >>> round(float(eq8.model.A[0, 0]), 6)
+    0.5
+    """
+    dt = check_positive("dt", dt)
+    weighting = check_choice("weighting", weighting, WEIGHTINGS)
+    estimator = check_choice("estimator", estimator, ESTIMATORS)
+    method = check_choice("method", method, METHODS)
+    if isinstance(feedthrough, str):
+        feedthrough = check_choice("feedthrough", feedthrough, ("auto",))
+    elif not isinstance(feedthrough, (bool, np.bool_)):
+        raise TypeError(f'feedthrough must be a bool or "auto", got {type(feedthrough).__name__}')
+    else:
+        feedthrough = bool(feedthrough)
+    if not isinstance(stable, (bool, np.bool_)):
+        raise TypeError(f"stable must be a bool, got {type(stable).__name__}")
+    u2 = _as_columns("u", u)
+    y2 = _as_columns("y", y)
+    if len(u2) != len(y2):
+        raise ValueError(
+            f"u and y must have the same number of samples, got {len(u2)} and {len(y2)}"
+        )
+    flat = np.ptp(u2, axis=0) == 0
+    if np.any(flat):
+        raise ValueError(
+            f"u is constant (input channel(s) {np.flatnonzero(flat).tolist()}): a constant "
+            "input excites no dynamics, so B cannot be identified; use a varying input "
+            "(noise, PRBS, chirp) or remove the channel"
+        )
+    if order is not None:
+        order = check_integer("order", order, minimum=1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = _n4sid(u2, y2, dt, order, horizon, weighting, estimator, feedthrough, stable, method)
+    for message in dict.fromkeys((w.category, str(w.message)) for w in caught):
+        warnings.warn(message[1], message[0], stacklevel=3)  # at the caller of n4sid
+    return fit
+
+
+def _n4sid(u2, y2, dt, order, horizon, weighting, estimator, feedthrough, stable, method):
+    """n4sid after argument checking; its warnings are re-issued by :func:`n4sid`."""
+    i = _horizon(u2, y2, dt, order, horizon)
+    if order is not None and feedthrough != "auto":
+        fit, _ = _identify(u2, y2, dt, i, order, weighting, estimator, feedthrough, stable, method)
+        return fit
+    table, ranked = _select_order(
+        u2, y2, i, order, weighting, estimator, feedthrough, stable, method
+    )
+    # the preferred candidate, or the next ones if it is unstable on the whole record
+    for attempt, (n, with_d) in enumerate(ranked[:MAX_ORDER_ATTEMPTS]):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fit, sub = _identify(u2, y2, dt, i, n, weighting, estimator, with_d, stable, method)
+        stable_fit = np.max(np.abs(fit.poles)) < 1.0
+        if stable_fit or attempt == min(len(ranked), MAX_ORDER_ATTEMPTS) - 1:
+            break
+    if attempt > 0 and stable_fit:
+        warnings.warn(
+            f"order {ranked[0][0]}, the best on the held-back data, gives an unstable model "
+            f"on the whole record; order {n} (the next candidate) is used",
+            UserWarning,
+            stacklevel=2,
+        )
+    for w in caught:
+        warnings.warn(w.message, w.category, stacklevel=2)
+    if table is not None:
+        table["chosen"] = table["order"] == n
+        table["chosen, D free"] = table["chosen"] & with_d
+        fit = _replace(fit, order_selection=table)
+        _warn_if_poor(fit, sub, u2, y2, table)
+    return fit
+
+
+def _replace(fit: IdentifiedModel, **changes: Any) -> IdentifiedModel:
+    return dataclasses.replace(fit, **changes)
+
+
+def _horizon(
+    u2: np.ndarray, y2: np.ndarray, dt: float, order: int | None, horizon: int | None
+) -> int:
+    """The horizon: given (shortened with a warning if the record is too short) or default."""
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    i_max = _longest_horizon(n_samples, m, l)
+    if horizon is None:
+        i = _default_horizon(u2, y2, dt, order)
+    else:
+        i = check_integer("horizon", horizon, minimum=1)
+        if i > i_max and i_max >= 1 and (order is None or order < i_max * l):
+            warnings.warn(
+                f"horizon={i} is too long for {n_samples} samples (n_samples − 2·horizon + 1 "
+                f"Hankel columns must be >= 2·horizon·(n_inputs + n_outputs)): shortened to "
+                f"{i_max}; pass a longer record or horizon <= {i_max}",
+                stacklevel=2,
+            )
+            i = i_max
+    p = 2 * i * (m + l)
+    j = n_samples - 2 * i + 1
+    if i < 1 or j < p:
+        raise ValueError(
+            f"too few samples for horizon={i}: n_samples − 2·horizon + 1 = {j} Hankel columns "
+            f"must be >= 2·horizon·(n_inputs + n_outputs) = {p}; need n_samples >= "
+            f"{p + 2 * i - 1} or a smaller horizon"
+        )
+    if order is not None and order >= i * l:
+        raise ValueError(
+            f"order must be < horizon·n_outputs = {i * l}, got order={order}; increase horizon "
+            f"(this record allows at most {i_max} block rows)"
+        )
+    return i
+
+
+@dataclass(frozen=True)
+class _Subspace:
+    """What steps 1–3 give, for any order: the Hankel rows, projections and the SVD."""
+
+    rows: _HankelRows
+    Oi: np.ndarray
+    Oim1: np.ndarray
+    Us: np.ndarray
+    sv: np.ndarray
+    W1inv: np.ndarray | None
+    excited: bool
+
+    @functools.cached_property
+    def Zi(self) -> np.ndarray:
+        """Orthogonal projection ``Z_i = Y_f / [W_p; U_f]`` (order-independent)."""
+        r, i = self.rows, self.rows.i
+        return _project(r.y(i, 2 * i), np.vstack([r.u(0, i), r.y(0, i), r.u(i, 2 * i)]))
+
+    @functools.cached_property
+    def Zip1(self) -> np.ndarray:
+        """``Z_{i+1} = Y_f⁻ / [W_p⁺; U_f⁻]`` (order-independent)."""
+        r, i = self.rows, self.rows.i
+        return _project(
+            r.y(i + 1, 2 * i), np.vstack([r.u(0, i + 1), r.y(0, i + 1), r.u(i + 1, 2 * i)])
+        )
+
+
+def _subspace(
+    u2: np.ndarray, y2: np.ndarray, i: int, weighting: str, method: str, *, warn: bool
+) -> _Subspace:
+    rows = _hankel_factor(u2, y2, i, method)
+    excited = _check_excitation(rows.u(0, 2 * i), i, warn=warn)
+    Oi, Oim1 = _oblique_projections(rows)
+    Us, sv, W1inv = _weighted_svd(Oi, rows, weighting)
+    return _Subspace(rows, Oi, Oim1, Us, sv, W1inv, excited)
+
+
+def _identify(
+    u2: np.ndarray,
+    y2: np.ndarray,
+    dt: float,
+    i: int,
+    order: int,
+    weighting: str,
+    estimator: str,
+    feedthrough: bool,
+    stable: bool,
+    method: str,
+) -> tuple[IdentifiedModel, _Subspace]:
+    """Steps 1–5 of the module docstring for one order on the whole record."""
+    sub = _subspace(u2, y2, i, weighting, method, warn=True)
+    _check_noise_floor(sub.sv, order)
+    A, B, C, D, residual = _system_matrices(sub, order, estimator, feedthrough, stable)
+    K, Re, Qc, Rc, Sc = _noise_model(A, C, residual, sub.rows)
+    spectral_radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+    if spectral_radius >= 1.0:
+        causes = _likely_causes(sub, u2, y2, dt, order, estimator)
+        warnings.warn(
+            f"the identified A is unstable (largest |eigenvalue| = {spectral_radius:.6g}); "
+            f"likely cause: {causes}; or pass stable=True",
+            stacklevel=2,
+        )
+    model = control.ss(A, B, C, D, dt)
+    if estimator == "output-error":
+        # B, D (x0 discarded) by output-error least squares with A, C fixed (SLICOT IB01CD);
+        # Q, R, S and K above do not depend on B, D (see _bd_from_projections)
+        with np.errstate(all="ignore"):
+            regressors = _output_error_regressors(A, C, u2)
+        if np.all(np.isfinite(regressors)):
+            B, D = _output_error_solve(regressors, u2, y2, feedthrough)
+            model = control.ss(A, B, C, D, dt)
+        else:  # an unstable A overflows the simulated responses: keep the "shift" B, D
+            warnings.warn(
+                "the output-error B, D cannot be computed for this unstable A (its simulated "
+                'responses overflow); B, D are those of estimator="shift"',
+                stacklevel=2,
+            )
+    return IdentifiedModel(
+        model=model,
+        order=order,
+        singular_values=sub.sv,
+        horizon=i,
+        weighting=weighting,
+        K=K,
+        noise_covariance=Re,
+        Q=Qc,
+        R=Rc,
+        S=Sc,
+        estimator=estimator,
+        n_columns=sub.rows.n_columns,
+    ), sub
+
+
+def _select_order(
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    order: int | None,
+    weighting: str,
+    estimator: str,
+    feedthrough: bool | str,
+    stable: bool,
+    method: str,
+) -> tuple[pd.DataFrame | None, list[tuple[int, bool]]]:
+    """Candidates (order, D free), best first, by the held-back validation fit (n4sid)."""
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    n_tail = round(VALIDATION_FRACTION * n_samples)
+    n_head = n_samples - n_tail
+    i_head = min(i, _longest_horizon(n_head, m, l))
+    top = min(MAX_AUTO_ORDER, i_head * l - 1)
+    if n_tail < MIN_VALIDATION_SAMPLES or i_head < 2 or top < (order or 1):
+        if order is None:  # too short to hold data back: the largest gap of the whole record
+            sub = _subspace(u2, y2, i, weighting, method, warn=False)
+            order = select_order(sub.sv, max_order=min(MAX_AUTO_ORDER, i * l - 1))
+        return None, [(order, feedthrough is True)]
+    head = slice(0, n_head)
+    sub = _subspace(u2[head], y2[head], i_head, weighting, method, warn=False)
+    # B, D of the candidates from the last SELECTION_SAMPLES of the head, fit on the first
+    # SELECTION_SAMPLES of the tail (A, C always from the whole head)
+    head = slice(max(0, n_head - SELECTION_SAMPLES), n_head)
+    tail = slice(n_head, min(n_samples, n_head + SELECTION_SAMPLES))
+    orders = range(1, top + 1) if order is None else [order]
+    d_options = [False, True] if feedthrough == "auto" else [bool(feedthrough)]
+    gap_order = select_order(sub.sv, max_order=top)
+    rows = []
+    for n in orders:
+        A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable)
+        radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+        fits = {}
+        if radius < 1.0:
+            if estimator == "output-error":
+                regressors = _output_error_regressors(A, C, u2[head])
+            for with_d in d_options:
+                if estimator == "output-error":
+                    B, D = _output_error_solve(regressors, u2[head], y2[head], with_d)
+                elif with_d:
+                    A, B, C, D, _ = _system_matrices(sub, n, estimator, True, stable)
+                fits[with_d] = _held_back_fit(A, B, C, D, u2[tail], y2[tail])
+        rows.append(
+            {
+                "order": n,
+                "singular value": float(sub.sv[n - 1]),
+                "log10 gap": float(np.log10(max(sub.sv[n - 1], 1e-300) / max(sub.sv[n], 1e-300))),
+                "largest gap": n == gap_order,
+                "max |pole|": radius,
+                "stable": radius < 1.0,
+                "fit, D = 0 (%)": fits.get(False, np.nan),
+                "fit, D free (%)": fits.get(True, np.nan),
+            }
+        )
+    table = pd.DataFrame(rows)
+    scores = table[["fit, D = 0 (%)", "fit, D free (%)"]].to_numpy()
+    if np.all(np.isnan(scores)):
+        chosen = gap_order if order is None else order
+        d_text = "D free" if feedthrough is True else "D = 0"
+        how = f"largest singular-value gap, {d_text}" if order is None else f"as given, {d_text}"
+        warnings.warn(
+            "no candidate gave a stable model on the first "
+            f"{100 * (1 - VALIDATION_FRACTION):.0f} % of the record; order {chosen} ({how}) "
+            "is used — likely cause: the horizon or the excitation; pass order=, horizon= "
+            "and feedthrough= explicitly, or stable=True",
+            stacklevel=2,
+        )
+        return table, [(chosen, feedthrough is True)]
+    best_misfit = 100.0 - np.nanmax(scores)
+    misfit = 100.0 - np.nan_to_num(scores, nan=-np.inf)
+    ratio = 1.0 + 1.0 / np.sqrt((tail.stop - tail.start) * l)  # the misfit's sampling scatter
+    ok = misfit <= ratio * best_misfit + ORDER_FIT_TOLERANCE
+    # preferred: the accepted candidates (smallest order first, D = 0 before D free), then
+    # the other stable ones by decreasing fit
+    ranked = [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in np.argwhere(ok)]
+    rest = [(r, c) for r, c in np.argwhere(~ok & np.isfinite(misfit))]
+    rest.sort(key=lambda rc: misfit[rc[0], rc[1]])
+    ranked += [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in rest]
+    if order is None and ranked[0][0] == top == MAX_AUTO_ORDER:
+        warnings.warn(
+            f"the held-back fit still improves at order {top}, the largest candidate tried: "
+            "the system may need more states (a structure with many modes) — pass a larger "
+            "order= explicitly and compare fits",
+            stacklevel=2,
+        )
+    return table, ranked
+
+
+def _held_back_fit(A, B, C, D, u_tail, y_tail) -> float:
+    """Mean simulation fit (%) over the outputs on held-back data, initial state fitted."""
+    from .metrics import nrmse_fit
+
+    with np.errstate(all="ignore"):
+        y_hat, _ = _simulate(A, B, C, D, u_tail, y_tail, None)
+    if not np.all(np.isfinite(y_hat)):
+        return np.nan
+    return float(np.mean(nrmse_fit(y_tail, y_hat)))
+
+
+def _likely_causes(
+    sub: _Subspace, u2: np.ndarray, y2: np.ndarray, dt: float, order: int, estimator: str
+) -> str:
+    """The likely causes of a bad model, each with the option that fixes it."""
+    causes = []
+    i, l = sub.rows.i, sub.rows.l  # noqa: E741
+    coverage = _input_coverage(u2)
+    if not sub.excited or coverage < BAND_LIMITED_COVERAGE:
+        what = (
+            "not persistently exciting"
+            if not sub.excited
+            else (
+                f"power within {INPUT_BAND_DB:g} dB of its peak at only {100 * coverage:.0f} % "
+                "of the frequencies"
+            )
+        )
+        fix = (
+            'use estimator="output-error" with weighting="moesp" (the defaults)'
+            if estimator != "output-error"
+            else "use a smaller horizon or an input richer in frequencies"
+        )
+        causes.append(f"band-limited input ({what}) — {fix}")
+    elif estimator != "output-error":
+        causes.append(
+            f'estimator="{estimator}" (its regression needs a rich input and a long record) '
+            '— try estimator="output-error" with weighting="moesp" (the defaults)'
+        )
+    floor = float(np.median(sub.sv[order:])) if order < len(sub.sv) else 0.0
+    if floor > 0 and sub.sv[order - 1] < NOISE_FLOOR_FACTOR * floor:
+        gap = select_order(sub.sv, max_order=max(1, min(order, i * l - 1)))
+        causes.append(
+            f"order too high (singular value {order} in the noise floor) — pass a lower "
+            f"order (largest gap below it at {gap}) or order=None"
+        )
+    f_res = slowest_resonance(u2, y2, dt=dt)
+    if f_res is not None and i * dt * f_res < 1.0:
+        need = suggest_horizon(f_res, dt, periods=HORIZON_PERIODS)
+        longest = _longest_horizon(len(u2), sub.rows.m, l)
+        fix = (
+            f"pass horizon={need}"
+            if need <= longest
+            else f"use a longer record (this one allows at most {longest} block rows)"
+        )
+        causes.append(
+            f"horizon too short ({i} block rows span less than one period of the "
+            f"{f_res:.3g} Hz resonance) — {fix}"
+        )
+    return "; ".join(causes) if causes else "none recognised — check the order and the data"
+
+
+def _input_coverage(u2: np.ndarray) -> float:
+    """Fraction of the frequencies (0 … Nyquist) where the input has power within
+    :data:`INPUT_BAND_DB` of its peak (Welch estimate, summed over the inputs); 1 for
+    white noise, small for a sweep or a low-pass input."""
+    n_samples = len(u2)
+    nperseg = min(n_samples, max(16, 2 ** int(np.log2(max(n_samples, 2) / 8))))
+    _, s_uu = scipy.signal.welch(u2, axis=0, nperseg=nperseg)
+    power = s_uu.sum(axis=1)[1:]
+    if power.size == 0 or power.max() <= 0:
+        return 0.0
+    return float(np.mean(power >= power.max() * 10 ** (-INPUT_BAND_DB / 10)))
+
+
+def _warn_if_poor(
+    fit: IdentifiedModel, sub: _Subspace, u2: np.ndarray, y2: np.ndarray, table: pd.DataFrame
+) -> None:
+    if not table["chosen"].any():
+        return
+    row = table[table["chosen"]].iloc[0]
+    held_back = row["fit, D free (%)"] if row["chosen, D free"] else row["fit, D = 0 (%)"]
+    if np.isfinite(held_back) and held_back < POOR_FIT_PERCENT:
+        causes = _likely_causes(sub, u2, y2, fit.dt, fit.order, fit.estimator)
+        warnings.warn(
+            f"the model fits the held-back last {100 * VALIDATION_FRACTION:.0f} % of the "
+            f"record poorly ({held_back:.1f} % simulation fit); likely cause: {causes}",
+            stacklevel=2,
+        )
+
+
+# --------------------------------------------------------------------------------------
+# The steps of n4sid
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _HankelRows:
+    """Rows of the compressed block Hankel matrices (``L = Rᵀ`` of step 1)."""
+
+    L: np.ndarray
+    m: int
+    l: int  # noqa: E741
+    i: int
+    n_columns: int
+
+    def u(self, a: int, b: int) -> np.ndarray:
+        """``U_{a|b-1}``: input block rows a … b−1."""
+        return self.L[a * self.m : b * self.m]
+
+    def y(self, a: int, b: int) -> np.ndarray:
+        """``Y_{a|b-1}``: output block rows a … b−1."""
+        off = 2 * self.i * self.m
+        return self.L[off + a * self.l : off + b * self.l]
+
+
+def _hankel_factor(u2: np.ndarray, y2: np.ndarray, i: int, method: str) -> _HankelRows:
+    """Step 1: the triangular factor of the Hankel data, as rows ``L = Rᵀ``."""
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    p = 2 * i * (m + l)
+    if method == "auto":
+        method = "qr" if n_samples * p * p <= AUTO_QR_LIMIT else "correlation"
+    R = _r_factor_qr(u2, y2, i) if method == "qr" else _r_factor_correlation(u2, y2, i)
+    return _HankelRows(R.T, m, l, i, n_samples - 2 * i + 1)
+
+
+def _oblique_projections(rows: _HankelRows) -> tuple[np.ndarray, np.ndarray]:
+    """Step 2: ``O_i = Y_f /_{U_f} W_p`` and ``O_{i-1} = Y_f⁻ /_{U_f⁻} W_p⁺``."""
+    i = rows.i
+    Wp = np.vstack([rows.u(0, i), rows.y(0, i)])
+    Oi = _oblique(rows.y(i, 2 * i), rows.u(i, 2 * i), Wp)
+    Wp_plus = np.vstack([rows.u(0, i + 1), rows.y(0, i + 1)])
+    Oim1 = _oblique(rows.y(i + 1, 2 * i), rows.u(i + 1, 2 * i), Wp_plus)
+    return Oi, Oim1
+
+
+def _weighted_svd(
+    Oi: np.ndarray, rows: _HankelRows, weighting: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Step 3: left singular vectors, singular values of ``W₁ O_i W₂`` and ``W₁⁻¹``."""
+    i = rows.i
+    Uf, Yf = rows.u(i, 2 * i), rows.y(i, 2 * i)
+    if weighting == "n4sid":
+        weighted, W1inv = Oi, None
+    else:
+        weighted = Oi - _lstsq_rows(Oi, Uf) @ Uf  # O_i Π_{Uf⊥}
+        W1inv = None
+        if weighting == "cva":
+            Yperp = Yf - _lstsq_rows(Yf, Uf) @ Uf
+            W1, W1inv = _inv_sqrt(Yperp @ Yperp.T)
+            weighted = W1 @ weighted
+    Us, sv, _ = np.linalg.svd(weighted, full_matrices=False)
+    return Us, sv, W1inv
+
+
+def _system_matrices(
+    sub: _Subspace, n: int, estimator: str, feedthrough: bool, stable: bool
+) -> tuple[np.ndarray, ...]:
+    """Step 4: ``A, B, C, D`` and the residual ``[ρ_w; ρ_v]`` for order ``n``.
+
+    For ``"output-error"`` the ``B, D`` returned are those of ``"shift"``; the caller
+    replaces them by the output-error estimate (the residual does not depend on them).
+    """
+    rows, i, l = sub.rows, sub.rows.i, sub.rows.l  # noqa: E741
+    U1 = sub.Us[:, :n] * np.sqrt(sub.sv[:n])
+    Gam = U1 if sub.W1inv is None else sub.W1inv @ U1  # Γ_i, paper's eq. (5)
+    Gam_m = Gam[: (i - 1) * l]  # Γ_{i-1}
+    Uii, Yii = rows.u(i, i + 1), rows.y(i, i + 1)
+    if estimator == "states":
+        Xi = _lstsq_cols(Gam, sub.Oi)  # the paper's eq. (7)
+        Xip1 = _lstsq_cols(Gam_m, sub.Oim1)
+        A, B, C, D = _regress_states(Xi, Xip1, Uii, Yii, feedthrough)  # eq. (8)
+        residual = np.vstack([Xip1 - A @ Xi - B @ Uii, Yii - C @ Xi - D @ Uii])
+        from_projections = False
+    else:  # "shift" and "output-error"
+        A = _lstsq_cols(Gam_m, Gam[l:])
+        C = Gam[:l]
+        from_projections = True
+    if stable and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        A = _lstsq_cols(Gam, np.vstack([Gam[l:], np.zeros((l, n))]))
+        C = Gam[:l]
+        from_projections = True
+    if from_projections:
+        # B, D (and the residuals) as in [VODM] Figure 4.6 (p. 121): orthogonal projections
+        # Z_i = Y_f / [W_p; U_f], Z_{i+1} = Y_f⁻ / [W_p⁺; U_f⁻]
+        B, D, residual = _bd_from_projections(
+            A, C, Gam, sub.Zi, sub.Zip1, rows.u(i, 2 * i), Yii, rows.m, feedthrough
+        )
+    return A, B, C, D, residual
+
+
+def _noise_model(
+    A: np.ndarray, C: np.ndarray, residual: np.ndarray, rows: _HankelRows
+) -> tuple[np.ndarray, ...]:
+    """Step 5: covariances ``Q, R, S`` of the residual and the Kalman gain ``K``."""
+    n, j, i = A.shape[0], rows.n_columns, rows.i
+    rho_w, rho_v = residual[:n], residual[n:]
+    Qc = _sym(rho_w @ rho_w.T) / j
+    Rc = _sym(rho_v @ rho_v.T) / j
+    Sc = rho_w @ rho_v.T / j
+    Yii = rows.y(i, i + 1)
+    K, Re = _kalman_gain(A, C, Qc, Rc, Sc, scale=float(np.sum(Yii * Yii)) / j)
+    return K, Re, Qc, Rc, Sc
+
+
+# --------------------------------------------------------------------------------------
+# Internals
+# --------------------------------------------------------------------------------------
+def _as_columns(
+    name: str, value: Any, width: int | None = None, length: int | None = None
+) -> np.ndarray:
+    arr = check_array(name, value, ndim=(1, 2), min_length=1)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if width is not None and arr.shape[1] != width:
+        raise ValueError(f"{name} must have {width} channel(s), got shape {arr.shape}")
+    if length is not None and arr.shape[0] != length:
+        raise ValueError(f"{name} must have {length} samples like u, got {arr.shape[0]}")
+    return np.ascontiguousarray(arr)
+
+
+def _matrices(sys: control.StateSpace) -> tuple[np.ndarray, ...]:
+    return tuple(np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
+
+
+def _hankel_block(u: np.ndarray, y: np.ndarray, i: int, start: int, stop: int) -> np.ndarray:
+    """Rows ``start..stop-1`` of Hᵀ = [U_{0|2i-1}; Y_{0|2i-1}]ᵀ (lag-major, channel-minor)."""
+    h = 2 * i
+    us = np.lib.stride_tricks.sliding_window_view(u[start : stop + h - 1], h, axis=0)
+    ys = np.lib.stride_tricks.sliding_window_view(y[start : stop + h - 1], h, axis=0)
+    k = stop - start
+    # window views have shape (k, channels, h): make (k, h, channels) then flatten
+    return np.hstack([us.transpose(0, 2, 1).reshape(k, -1), ys.transpose(0, 2, 1).reshape(k, -1)])
+
+
+def _r_factor_qr(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
+    """Triangular factor of Hᵀ by sequential QR over blocks of Hankel columns."""
+    j = len(u) - 2 * i + 1
+    p = 2 * i * (u.shape[1] + y.shape[1])
+    block = max(BLOCK_SAMPLES, 2 * p)
+    R = np.zeros((0, p))
+    for start in range(0, j, block):
+        stop = min(j, start + block)
+        stacked = np.vstack([R, _hankel_block(u, y, i, start, stop)])
+        R = scipy.linalg.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][:p]
+    return R
+
+
+def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
+    """A factor F with FᵀF = HᵀH, from lagged products (the Hankel matrix is never formed)."""
+    z = np.hstack([u, y])  # (N, d)
+    n_s, d = z.shape
+    h = 2 * i
+    j = n_s - h + 1
+    # G4[r, s, r', s'] = Σ_{k<j} z[k+r, s] z[k+r', s'].  Row r = 0 by dot products:
+    G4 = np.empty((h, d, h, d))
+    head = z[:j]
+    for lag in range(h):
+        G4[0, :, lag, :] = head.T @ z[lag : lag + j]
+    for r in range(1, h):
+        G4[r, :, 0, :] = G4[0, :, r, :].T
+        # shift along the diagonal: add the sample entering, remove the one leaving
+        enter = z[j + r - 1]  # z[k + r] at k = j - 1 for the new window ...
+        leave = z[r - 1]
+        lags = np.arange(1, h)
+        G4[r, :, 1:, :] = (
+            G4[r - 1, :, :-1, :]
+            + enter[:, None, None] * z[j + lags - 1][None, :, :]
+            - leave[:, None, None] * z[lags - 1][None, :, :]
+        )
+    # reorder (lag, signal) -> [U lags x m channels, Y lags x l channels]
+    m = u.shape[1]
+    order = [r * d + s for r in range(h) for s in range(m)] + [
+        r * d + s for r in range(h) for s in range(m, d)
+    ]
+    G = G4.reshape(h * d, h * d)[np.ix_(order, order)]
+    G = _sym(G)
+    try:
+        return scipy.linalg.cholesky(G, lower=False, check_finite=False)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(G)
+        return np.sqrt(np.maximum(w, 0.0))[:, None] * V.T
+
+
+def _tol(s: np.ndarray, shape: tuple[int, int]) -> float:
+    return max(shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+
+
+def _lstsq_rows(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Θ minimising ‖Y − Θ Z‖_F (rows are Hankel rows), by a rank-revealing SVD of Z."""
+    if Z.shape[0] == 0:
+        return np.zeros((Y.shape[0], 0))
+    U, s, Vt = np.linalg.svd(Z, full_matrices=False)
+    keep = s > _tol(s, Z.shape)
+    return ((Y @ Vt[keep].T) / s[keep]) @ U[:, keep].T
+
+
+def _lstsq_cols(G: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """X minimising ‖rhs − G X‖_F, rank-revealing (G has full column rank in practice)."""
+    return _lstsq_rows(rhs.T, G.T).T
+
+
+def _oblique(Yf: np.ndarray, Uf: np.ndarray, Wp: np.ndarray) -> np.ndarray:
+    """Oblique projection Yf /_{Uf} Wp: the Wp part of the regression of Yf on [Wp; Uf]."""
+    theta = _lstsq_rows(Yf, np.vstack([Wp, Uf]))
+    return theta[:, : Wp.shape[0]] @ Wp
+
+
+def _inv_sqrt(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(G^{-1/2}, G^{1/2}) on the numerical range of a PSD matrix."""
+    w, V = np.linalg.eigh(_sym(G))
+    keep = w > max(G.shape) * np.finfo(float).eps * max(w.max(), 0.0)
+    r = np.sqrt(w[keep])
+    return (V[:, keep] / r) @ V[:, keep].T, (V[:, keep] * r) @ V[:, keep].T
+
+
+def _sym(M: np.ndarray) -> np.ndarray:
+    return (M + M.T) / 2
+
+
+def _regress_states(Xi, Xip1, Uii, Yii, feedthrough):
+    n, m = Xi.shape[0], Uii.shape[0]
+    Z = np.vstack([Xi, Uii])
+    top = _lstsq_rows(Xip1, Z)
+    A, B = top[:, :n], top[:, n:]
+    if feedthrough:
+        bottom = _lstsq_rows(Yii, Z)
+        C, D = bottom[:, :n], bottom[:, n:]
+    else:
+        C, D = _lstsq_rows(Yii, Xi), np.zeros((Yii.shape[0], m))
+    return A, B, C, D
+
+
+def _project(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Orthogonal projection Y / Z of the row space of Y on that of Z."""
+    return _lstsq_rows(Y, Z) @ Z
+
+
+def _block_toeplitz(markov: np.ndarray, r: int) -> np.ndarray:
+    """Lower block-Toeplitz H_r from Markov parameters markov[k] (D, CB, CAB, ...)."""
+    _, l, m = markov.shape  # noqa: E741
+    lag = np.arange(r)[:, None] - np.arange(r)[None, :]
+    H4 = np.where((lag >= 0)[:, :, None, None], markov[np.maximum(lag, 0)], 0.0)
+    return H4.transpose(0, 2, 1, 3).reshape(r * l, r * m)
+
+
+def _bd_from_projections(A, C, Gam, Zi, Zip1, Uf, Yii, m, feedthrough):
+    """B, D from the regression of [VODM] Figure 4.6 (p. 121) with A, C (and Γ_i) given.
+
+    ``[Γ_{i-1}^† Z_{i+1} − A Γ_i^† Z_i; Y_{i|i} − C Γ_i^† Z_i] = 𝒦 U_f + ρ`` in least
+    squares, where ``𝒦`` is linear in ``(B, D)`` ([VODM] eq. (4.53), p. 119):
+    ``𝒦 = [[B, Γ_{i-1}^† H_{i-1}] − A Γ_i^† H_i; [D, 0] − C Γ_i^† H_i]``. Returns B, D and
+    the residual ρ of the unstructured regression (used for the noise covariances).
+    """
+    n, l = A.shape[0], C.shape[0]  # noqa: E741
+    i = Gam.shape[0] // l
+    Gp = np.linalg.pinv(Gam)
+    Gmp = np.linalg.pinv(Gam[: (i - 1) * l])
+    Ti = Gp @ Zi
+    lhs = np.vstack([Gmp @ Zip1 - A @ Ti, Yii - C @ Ti])
+    kappa = _lstsq_rows(lhs, Uf)
+    residual = lhs - kappa @ Uf
+    CA = observability_rows(A, C, max(i - 1, 0))  # (i-1, l, n): C A^k
+
+    def kmap(B: np.ndarray, D: np.ndarray) -> np.ndarray:
+        markov = np.concatenate([D[None], CA @ B], axis=0)  # (i, l, m)
+        Hi = _block_toeplitz(markov, i)
+        Him = Hi[: (i - 1) * l, : (i - 1) * m]
+        top = np.hstack([B, Gmp @ Him]) - A @ Gp @ Hi
+        bottom = np.hstack([D, np.zeros((l, (i - 1) * m))]) - C @ Gp @ Hi
+        return np.vstack([top, bottom]).ravel()
+
+    n_par = n * m + (l * m if feedthrough else 0)
+    cols = []
+    for k in range(n_par):
+        theta = np.zeros(n * m + l * m)
+        theta[k] = 1.0
+        cols.append(kmap(theta[: n * m].reshape(n, m), theta[n * m :].reshape(l, m)))
+    Mmap = np.array(cols).T
+    theta = _lstsq_cols(Mmap, kappa.reshape(-1, 1))[:, 0]
+    B = theta[: n * m].reshape(n, m)
+    D = theta[n * m :].reshape(l, m) if feedthrough else np.zeros((l, m))
+    return B, D, residual
+
+
+def _kalman_gain(A, C, Q, R, S, *, scale):
+    """Innovation-form gain K and innovation covariance from the Riccati equation."""
+    n, l = A.shape[0], C.shape[0]  # noqa: E741
+    if np.trace(R) <= 1e-14 * max(scale, np.finfo(float).tiny):
+        return np.zeros((n, l)), R  # deterministic data: no noise model to speak of
+    try:
+        P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R, s=S)
+        Re = _sym(C @ P @ C.T + R)
+        K = np.linalg.solve(Re, (A @ P @ C.T + S).T).T
+        if np.max(np.abs(np.linalg.eigvals(A - K @ C))) >= 1.0:
+            raise np.linalg.LinAlgError("predictor not stable")
+        return K, Re
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        warnings.warn(
+            f"no stabilising solution of the Kalman Riccati equation ({exc}); K set to zero",
+            stacklevel=2,
+        )
+        return np.zeros((n, l)), R
+
+
+def _check_excitation(Urows: np.ndarray, i: int, *, warn: bool = True) -> bool:
+    """Whether the input is persistently exciting of order 2i (warn if not and `warn`)."""
+    s = np.linalg.svd(Urows, compute_uv=False)
+    if s[0] == 0 or s[-1] / s[0] < PE_RCOND:
+        if warn:
+            rank = int(np.sum(s > PE_RCOND * max(s[0], np.finfo(float).tiny)))
+            warnings.warn(
+                f"the input is not persistently exciting of order 2·horizon = {2 * i}: its "
+                f"block Hankel matrix has numerical rank {rank} of {len(s)} (a sine excites "
+                "order 2, a band-limited input fewer than its length); the B, D of "
+                'estimator="states" or "shift" are then unreliable — use '
+                'estimator="output-error" (the default), a richer input or a smaller horizon',
+                stacklevel=2,
+            )
+        return False
+    return True
+
+
+def _check_noise_floor(sv: np.ndarray, n: int) -> None:
+    if n >= len(sv):
+        return
+    floor = float(np.median(sv[n:]))
+    if floor > 0 and sv[n - 1] < NOISE_FLOOR_FACTOR * floor:
+        warnings.warn(
+            f"order {n} lies in the noise floor: singular value {n} is {sv[n - 1]:.4g}, less "
+            f"than {NOISE_FLOOR_FACTOR:g}× the median {floor:.4g} of those beyond it; the "
+            "extra states fit noise — consider a lower order or order=None",
+            stacklevel=2,
+        )
+
+
+def _simulate(A, B, C, D, u, target, x0):
+    """Output of (A, B, C, D) driven by u; x0 by least squares on `target` if given."""
+    n = A.shape[0]
+    N = len(u)
+    if target is None:
+        x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float)
+        return state_trajectory(A, B, u, x0) @ C.T + u @ D.T, x0
+    # forced response from 0, then the free responses C A^k of the n unit initial states
+    y0 = state_trajectory(A, B, u) @ C.T + u @ D.T
+    Obs = observability_rows(A, C, N).reshape(N * C.shape[0], n)  # rows C A^k
+    x0 = _lstsq_cols(Obs, (target - y0).reshape(-1, 1))[:, 0]
+    return y0 + (Obs @ x0).reshape(N, C.shape[0]), x0

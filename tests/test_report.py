@@ -1,0 +1,117 @@
+"""Tests for cvib.report: the verdict rules at and around their thresholds, and tables."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cvib import report
+
+
+def test_verdict_bands_at_their_edges():
+    assert report.verdict(102.0, 100.0, rel_tol=0.02) == "reproduced"
+    assert report.verdict(97.9, 100.0, rel_tol=0.02) == "not reproduced"
+    assert report.verdict(105.0, 100.0, rel_tol=0.02, partly_tol=0.05) == "partly"
+    assert report.verdict(105.1, 100.0, rel_tol=0.02, partly_tol=0.05) == "not reproduced"
+    assert report.verdict(-105.0, -100.0, rel_tol=0.06) == "reproduced"
+
+
+def test_verdict_checks_its_arguments():
+    with pytest.raises(ValueError, match="partly_tol"):
+        report.verdict(1.0, 1.0, rel_tol=0.1, partly_tol=0.05)
+    with pytest.raises(ValueError, match="paper must be non-zero"):
+        report.verdict(1.0, 0.0, rel_tol=0.1)
+    with pytest.raises(ValueError, match="rel_tol"):
+        report.verdict(1.0, 1.0, rel_tol=-0.1)
+    with pytest.raises(ValueError, match="ours must be finite"):
+        report.verdict(float("nan"), 1.0, rel_tol=0.1)
+    with pytest.raises(ValueError, match="expect"):
+        report.verdict(1.0, 1.0, rel_tol=0.1, expect="fine")
+
+
+def test_a_flipped_verdict_raises():
+    assert report.verdict(32.79, 32.8, rel_tol=0.01, expect="reproduced") == "reproduced"
+    with pytest.raises(report.VerdictChanged, match="the text says 'reproduced'"):
+        report.verdict(34.0, 32.8, rel_tol=0.01, expect="reproduced")
+    assert issubclass(report.VerdictChanged, AssertionError)
+
+
+def test_trend_direction_and_size():
+    assert report.trend(math.log(2.2), math.log(2.3), rel_tol=0.1) == "reproduced"
+    assert report.trend(math.log(1.2), math.log(2.3), rel_tol=0.1) == "partly"
+    assert report.trend(math.log(0.8), math.log(2.3), rel_tol=0.1) == "not reproduced"
+    assert report.trend(0.0, 1.0, rel_tol=0.1) == "not reproduced"
+
+
+def test_ranking():
+    paper = [14.3, 33.6, 29.3]  # chirp best, then PRBS, then noise
+    assert report.ranking([1.0, 3.0, 2.0], paper) == "reproduced"
+    assert report.ranking([1.0, 2.0, 3.0], paper) == "partly"
+    assert report.ranking([2.0, 3.0, 1.0], paper) == "not reproduced"
+    assert report.ranking([0.97, 0.90], [0.9, 0.8], smaller_is_better=False) == "reproduced"
+    with pytest.raises(ValueError, match="same length"):
+        report.ranking([1.0, 2.0], [1.0, 2.0, 3.0])
+
+
+def test_claim_and_consistency():
+    assert report.claim(True) == "reproduced"
+    assert report.claim(np.bool_(False), partly=True) == "partly"
+    assert report.claim(False) == "not reproduced"
+    with pytest.raises(TypeError, match="holds must be a bool"):
+        report.claim(1)
+    assert report.consistency(6.6, 32.8, rel_tol=0.05) == "contradiction"
+    assert report.consistency(32.9, 32.8, rel_tol=0.05) == "reproduced"
+
+
+@pytest.mark.parametrize(
+    ("value", "text"),
+    [
+        (1.26e11, "1.26 × 10¹¹"),
+        (12345.0, "12300"),
+        (9.999e4, "100000"),
+        (1e5, "1 × 10⁵"),
+        (2.5e-4, "2.5 × 10⁻⁴"),
+        (9.9996e10, "1 × 10¹¹"),
+        (-3.14159, "−3.14"),
+        (0.0, "0"),
+        (float("nan"), "—"),
+        (None, "—"),
+        ("text", "text"),
+        (True, "yes"),
+    ],
+)
+def test_fmt(value, text):
+    assert report.fmt(value) == text
+
+
+def test_table_drops_the_index_formats_numbers_and_explains_missing_values():
+    frame = pd.DataFrame(
+        {"E (Pa)": [1.26e11, np.nan], "source": ["paper", "none"]},
+        index=pd.Index(["C11", "C12"], name="symbol"),
+    )
+    with pytest.raises(ValueError, match="missing="):
+        report.table(frame, caption="Table 1.", label="tab-1")
+    t = report.table(frame, caption="Table 1.", label="tab-1", missing="not given")
+    assert t.header == ("symbol", "E (Pa)", "source")
+    assert t.rows == (("C11", "1.26 × 10¹¹", "paper"), ("C12", "—", "none"))
+    assert t.align == ("left", "right", "left")
+    md = t._repr_markdown_()
+    assert md.startswith(":::{table} Table 1.\n:name: tab-1\n")
+    assert "| C12 | — | none |" in md
+    assert "— = not given" in md
+    assert "<caption>Table 1.</caption>" in t._repr_html_()
+    assert repr(t) == "<Table tab-1: 2 rows × 3 columns>"
+
+
+def test_table_formats_and_checks():
+    frame = pd.DataFrame({"f (Hz)": [32.789, 205.47], "a|b": [1, 2]})
+    t = report.table(frame, caption="c", label="l", formats={"f (Hz)": ".1f"})
+    assert [r[0] for r in t.rows] == ["32.8", "205.5"]
+    assert "a\\|b" in t.to_markdown()
+    with pytest.raises(ValueError, match="not in frame"):
+        report.table(frame, caption="c", label="l", formats={"g": ".1f"})
+    with pytest.raises(ValueError, match="caption"):
+        report.table(frame, caption="two\nlines", label="l")
+    with pytest.raises(TypeError, match="DataFrame"):
+        report.table([[1]], caption="c", label="l")
