@@ -34,21 +34,22 @@ parts:
       - file: glossary
       - file: api
         sections:
-          - file: api/paper
           - file: api/signals
-          - file: api/beam
-          - file: api/rig
           - file: api/subspace
           - file: api/metrics
           - file: api/analysis
           - file: api/lqg
           - file: api/sweeps
-          - file: api/protocol
-          - file: api/plots
-          - file: api/diagrams
-          - file: api/widgets
-          - file: api/static_explorers
-          - file: api/studies
-          - file: api/report
+          - file: api/sim/beam
+          - file: api/sim/rig
+          - file: api/book/paper
+          - file: api/book/protocol
+          - file: api/book/studies
+          - file: api/book/report
+          - file: api/book/plots
+          - file: api/book/diagrams
+          - file: api/book/views
+          - file: api/book/widgets
+          - file: api/book/static_explorers
       - file: references
       - file: status

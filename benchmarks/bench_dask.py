@@ -5,7 +5,7 @@ Run from the repository's top level::
     python benchmarks/bench_dask.py            # a LocalCluster of 1, then 2 worker processes
     python benchmarks/bench_dask.py --scheduler tcp://scheduler:8786   # a real cluster
 
-It runs the same :func:`cvib.sweeps.sweep` of :func:`cvib.protocol.identification_metrics`
+It runs the same :func:`cvib.sweeps.sweep` of :func:`cvib.book.protocol.identification_metrics`
 (``--trials`` runs of the paper's protocol: white noise at ``--fs`` Hz, ``--duration`` s to
 identify, half of it to validate) with ``n_jobs=1`` in this process, on loky's two processes
 (``n_jobs=2``), then with ``backend="dask"`` on a ``LocalCluster`` of 1 and of 2 worker
@@ -32,7 +32,7 @@ import dask
 import distributed
 import pandas as pd
 
-from cvib import protocol
+from cvib.book import protocol
 from cvib.sweeps import sweep
 
 

@@ -1,10 +1,10 @@
 """Damping accuracy, time and memory on the two-mode beam: cvib against sippy-unipi and nfoursid.
 
-Case (DESIGN.md's "physical anchors"): :func:`cvib.studies.two_mode_beam` at 1 kHz (32.8 and
+Case (DESIGN.md's "physical anchors"): :func:`cvib.book.studies.two_mode_beam` at 1 kHz (32.8 and
 195 Hz, ζ = 1 %), white unit input, white output noise at 20 dB SNR, order 4 given, no
 feedthrough; 10, 20 and 40 block rows; N = 10⁵ samples (nfoursid, whose memory grows as N²,
 at N = 10⁴, with cvib and sippy-unipi repeated there for a like-for-like row). Seeds 0–4, the
-same records for every tool (:func:`cvib.studies.two_mode_record`).
+same records for every tool (:func:`cvib.book.studies.two_mode_record`).
 
 For each (tool, method, N, block rows): mean and RMS over seeds of the relative errors of
 the first mode's damping ratio and frequency (%), the median time of one identification
@@ -35,8 +35,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 import cvib
-from cvib import studies
+import cvib.book.studies
 from cvib.analysis import pole_frequencies
+from cvib.book import studies
 
 HERE = Path(__file__).resolve().parent
 FS = 1000.0

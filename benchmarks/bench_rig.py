@@ -6,9 +6,9 @@ Run from the repository's top level::
 
 It times, best of ``--repeat`` runs, for ``--samples`` samples at 1 kHz:
 
-* ``cvib.rig.simulate`` without and with the sensor's 265-sample moving average (the
+* ``cvib.sim.rig.simulate`` without and with the sensor's 265-sample moving average (the
   exact modal lfilter form), two inputs;
-* ``cvib.rig.run_experiment``, the whole chain (amplifier, beam, averaged sensor noise,
+* ``cvib.sim.rig.run_experiment``, the whole chain (amplifier, beam, averaged sensor noise,
   offset, drift, detrending);
 * as peers, on a tenth of the samples, the same discrete model run by
   ``scipy.signal.dlsim`` and ``control.forced_response`` (scaled ×10 in the table).
@@ -28,8 +28,9 @@ import numpy as np
 import scipy
 import scipy.signal
 
-from cvib import rig, signals
-from cvib.beam import CantileverBeam
+from cvib import signals
+from cvib.sim import rig
+from cvib.sim.beam import CantileverBeam
 
 
 def best_of(fn, repeat):

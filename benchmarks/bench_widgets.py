@@ -27,7 +27,7 @@ KERNEL_CODE = textwrap.dedent(
     import os, json, time
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     import numpy as np
-    from cvib import widgets
+    from cvib.book import views, widgets
 
     def timed(changes):
         out = []
@@ -63,7 +63,7 @@ KERNEL_CODE = textwrap.dedent(
     sig, rate, seed = box.children[0].children
     noise, order, length = box.children[1].children
     auto, rows = box.children[2].children
-    signals = list(widgets.IDENTIFICATION_SIGNALS)
+    signals = list(views.IDENTIFICATION_SIGNALS)
     changes = []
     for i in range(REPEAT):
         k = i % 7

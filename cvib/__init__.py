@@ -1,34 +1,54 @@
-"""cvib: the helper package of the cvib-book replication.
+"""cvib: subspace identification and LQG vibration control of lightly damped structures.
 
-A modal piezo-cantilever simulator, excitation signals, N4SID subspace identification and
-LQG design, working on ``control.StateSpace`` objects, to reproduce *Linear System
-Identification and Vibration Control of End-Effector for Industrial Robots* (Appl. Sci. 2020,
-10(23), 8537).
+The package has three layers, and imports point down the list, never up:
+
+- ``cvib`` (this package), the core a user with measured data calls: excitation
+  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
+  goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
+  :func:`modal_table`, :mod:`~cvib.analysis`), LQG design and loop analysis
+  (:func:`design`, :func:`sensitivity`, :func:`margins`, :mod:`~cvib.lqg`) and seeded
+  parameter sweeps (:mod:`~cvib.sweeps`);
+- :mod:`cvib.sim`, the virtual rig: the piezo cantilever and the simulated experiment;
+- :mod:`cvib.book`, the book's own code: the paper's numbers, its protocol, the studies,
+  verdicts, figures and explorers.
+
+Examples
+--------
+>>> import numpy as np
+>>> from cvib import design, n4sid
+>>> rng = np.random.default_rng(0)
+>>> u = rng.standard_normal(2000)
+>>> y = np.zeros_like(u)
+>>> for k in range(1, len(u)):  # a first-order plant, pole at z = 0.9
+...     y[k] = 0.9 * y[k - 1] + 0.5 * u[k - 1]
+>>> y += 0.01 * rng.standard_normal(len(u))
+>>> fit = n4sid(u, y, 1, dt=0.01, horizon=5, feedthrough=False)
+>>> round(float(fit.model.A[0, 0]), 3)
+0.9
+>>> ctrl = design(fit.model, 1.0, 1.0, noise=fit)  # Q = 1, R = 1, W and V from the fit
+>>> ctrl.controller.nstates
+1
 """
 
-# Modules, bottom of the stack first: the paper's numbers, metrics, signals and the beam;
-# the virtual rig and N4SID; the identification sweeps and comparisons; LQG design.
-from . import analysis, beam, lqg, metrics, paper, protocol, rig, signals, subspace, sweeps
-from .beam import CantileverBeam, PiezoPatch
-from .rig import Record, run_experiment
+from . import analysis, lqg, metrics, signals, subspace, sweeps
+from .analysis import h1_estimate, modal_table
+from .lqg import LQGDesign, design, margins, sensitivity
 from .subspace import IdentifiedModel, n4sid
 
 __version__ = "0.1.0"
 __all__ = [
-    "CantileverBeam",
     "IdentifiedModel",
-    "PiezoPatch",
-    "Record",
+    "LQGDesign",
     "__version__",
     "analysis",
-    "beam",
+    "design",
+    "h1_estimate",
     "lqg",
+    "margins",
     "metrics",
+    "modal_table",
     "n4sid",
-    "paper",
-    "protocol",
-    "rig",
-    "run_experiment",
+    "sensitivity",
     "signals",
     "subspace",
     "sweeps",

@@ -14,7 +14,7 @@ Examples
 --------
 >>> import cvib
 >>> from cvib.analysis import infer_sample_time
->>> A = cvib.paper.published_matrices()["A"]
+>>> A = cvib.book.paper.published_matrices()["A"]
 >>> infer_sample_time(A, 32.8, [0.001, 0.002, 0.005]).dt
 0.005
 """
@@ -117,7 +117,7 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
     --------
     >>> import cvib
     >>> from cvib.analysis import modal_table
-    >>> table = modal_table(cvib.paper.published_model(0.005))
+    >>> table = modal_table(cvib.book.paper.published_model(0.005))
     >>> i = table["damping"].idxmin()  # the lightly damped first mode
     >>> round(float(table.loc[i, "frequency_hz"]), 1), round(float(table.loc[i, "damping"]), 4)
     (33.3, 0.0128)
@@ -199,7 +199,7 @@ def infer_sample_time(
     Examples
     --------
     >>> import cvib
-    >>> A = cvib.paper.published_matrices()["A"]
+    >>> A = cvib.book.paper.published_matrices()["A"]
     >>> inference = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
     >>> inference.dt, round(float(inference.table["frequency_hz"].iloc[-1]), 1)
     (0.005, 33.3)
@@ -354,7 +354,7 @@ class ModelComparison:
         --------
         >>> import cvib
         >>> from cvib.analysis import compare_models
-        >>> m = cvib.paper.published_model(0.005)
+        >>> m = cvib.book.paper.published_model(0.005)
         >>> compare_models(m, m).summary().loc["DC gain"].round(4).tolist()
         [-0.0299, -0.0299]
         """
@@ -394,7 +394,7 @@ def compare_models(
     --------
     >>> import numpy as np, control, cvib
     >>> from cvib.analysis import compare_models
-    >>> a = cvib.paper.published_model(0.005)
+    >>> a = cvib.book.paper.published_model(0.005)
     >>> T = np.array([[1.0, 2.0, 0, 0], [0, 1.0, 0, 0], [0, 0, 3.0, 0], [0, 0, 1.0, 1.0]])
     >>> b = control.similarity_transform(a, T)  # another basis, the same system
     >>> cmp = compare_models(a, b)

@@ -43,7 +43,7 @@ stable with.
 Examples
 --------
 >>> import numpy as np, cvib
->>> plant = cvib.paper.published_model(0.005)
+>>> plant = cvib.book.paper.published_model(0.005)
 >>> C, B = plant.C, plant.B
 >>> d = cvib.lqg.design(plant, 1e-3 * C.T @ C, 1.0, 1e3 * B @ B.T, 1.0)
 >>> bool(np.all(np.abs(d.closed_loop_poles) < 1))
@@ -72,6 +72,7 @@ from ._validate import (
     check_square,
     check_symmetric_psd,
 )
+from .subspace import IdentifiedModel
 
 __all__ = [
     "LQGDesign",
@@ -150,18 +151,6 @@ def _uncontrollable_modes(A, B, threshold=1.0):
 
 def _fmt_poles(poles) -> str:
     return ", ".join(f"{complex(p):.4g}" for p in poles)
-
-
-def _identified_model_class():
-    """``IdentifiedModel`` of the identification module (imported lazily: it must never
-    import this module)."""
-    try:
-        from .subspace import IdentifiedModel
-    except ImportError:  # before the module rename n4sid -> subspace
-        import importlib
-
-        IdentifiedModel = importlib.import_module("cvib.n4sid").IdentifiedModel
-    return IdentifiedModel
 
 
 # --------------------------------------------------------------------------- design
@@ -304,7 +293,7 @@ class LQGDesign:
         Examples
         --------
         >>> import cvib
-        >>> m = cvib.paper.published_model(0.005)
+        >>> m = cvib.book.paper.published_model(0.005)
         >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
         >>> d.with_estimator("predictor").controller.D.item()
         0.0
@@ -425,7 +414,7 @@ def output_weighting(model, q: float, w: float) -> tuple[np.ndarray, ...]:
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> d.estimator
     'current'
@@ -621,7 +610,7 @@ def design(
     Examples
     --------
     >>> import numpy as np, cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> Q, R, W, V = cvib.lqg.output_weighting(m, 1e-3, 1e3)
     >>> d = cvib.lqg.design(m, Q, R, W, V, disturbance_hz=35.0)
     >>> d.disturbance_states, round(float(abs(cvib.lqg.sensitivity(d, [35.0])[0])), 9)
@@ -732,7 +721,7 @@ def _noise_covariances(model, W, V, noise):
         W = check_symmetric_psd("W", W, n)
         V = check_symmetric_psd("V", V, p, definite=True)
         return W, V, np.zeros((n, p))
-    identified = _identified_model_class()
+    identified = IdentifiedModel
     if not isinstance(noise, identified):
         raise TypeError(
             f"noise must be an IdentifiedModel (from cvib.n4sid), got {type(noise).__name__}"
@@ -941,7 +930,7 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     Examples
     --------
     >>> import numpy as np, cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> L = cvib.lqg.loop_gain(d, [10.0, 35.0])
     >>> bool(np.allclose(1 / (1 + L), cvib.lqg.sensitivity(d, [10.0, 35.0])))
@@ -975,7 +964,7 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     Examples
     --------
     >>> import numpy as np, cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> np.round(np.abs(cvib.lqg.sensitivity(d, [35.0, 50.0])), 3)
     array([0.265, 1.639])
@@ -1004,7 +993,7 @@ def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndar
     Examples
     --------
     >>> import numpy as np, cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> f = [5.0, 35.0, 80.0]
     >>> S, T = cvib.lqg.sensitivity(d, f), cvib.lqg.complementary_sensitivity(d, f)
@@ -1058,7 +1047,7 @@ def suppression_band(
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> [round(f, 1) for f in cvib.lqg.suppression_band(d, f_ref=32.8)]
     [22.3, 39.9]
@@ -1111,7 +1100,7 @@ def band_edge(
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> round(cvib.lqg.band_edge(d, f_ref=32.8), 1)
     39.9
@@ -1190,7 +1179,7 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> mg = cvib.lqg.margins(d)
     >>> round(mg.gain_margin, 2), round(mg.phase_margin), round(mg.peak_sensitivity, 2)
@@ -1276,7 +1265,7 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> tu
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> lhs, rhs = cvib.lqg.bode_integral(d)
     >>> f"{lhs:.1e} {rhs:.1e}"
@@ -1402,7 +1391,7 @@ def suppression(
     Examples
     --------
     >>> import cvib
-    >>> m = cvib.paper.published_model(0.005)
+    >>> m = cvib.book.paper.published_model(0.005)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> r = cvib.lqg.suppression(d, 35.0, 20.0, disturbance="input")
     >>> round(r.open_amplitude, 6), round(r.percent)

@@ -10,7 +10,7 @@ content* (not its position in the list), so results do not change when settings 
 removed or reordered, nor with the number of processes or the backend. Rows come back in a
 stable order: settings as given, seeds as given within each setting.
 
-The paper's identification protocol, the usual run function, is :mod:`cvib.protocol`.
+The paper's identification protocol, the usual run function, is :mod:`cvib.book.protocol`.
 
 Examples
 --------

@@ -1,6 +1,6 @@
 """Precompute the Monte Carlo studies of chapters 7 and 8 into data/generated/.
 
-Each study is a :func:`cvib.sweeps.sweep` of a run function of :mod:`cvib.studies` over a
+Each study is a :func:`cvib.sweeps.sweep` of a run function of :mod:`cvib.book.studies` over a
 list of settings (one factor at a time around a baseline) and seeds; the frame is written as
 CSV (floats at full precision, so that a rerun of any row matches it exactly) with a JSON
 sidecar holding the command, the settings, the seeds, the seed keys, the package versions,
@@ -33,7 +33,9 @@ import numpy as np
 import pandas as pd
 
 import cvib
-from cvib import studies, sweeps
+import cvib.book.studies
+from cvib import sweeps
+from cvib.book import studies
 
 OUT = Path(__file__).resolve().parent.parent / "data" / "generated"
 
@@ -196,7 +198,7 @@ def main(argv: list[str] | None = None) -> None:
     sidecar = {
         "command": "OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py "
         f"{args.study} --n-jobs {args.n_jobs}",
-        "run_function": f"cvib.studies.{func.__name__}",
+        "run_function": f"cvib.book.studies.{func.__name__}",
         "seeding": "cvib.sweeps.sweep: numpy.random.default_rng(run_seed(setting, seed))"
         + (f" with seed_keys={list(seed_keys)}" if seed_keys else ""),
         "seed_keys": None if seed_keys is None else list(seed_keys),

@@ -6,6 +6,7 @@ import pytest
 import scipy.signal
 
 import cvib
+import cvib.book
 from cvib.analysis import (
     compare_models,
     frequency_response,
@@ -71,7 +72,7 @@ def test_infer_sample_time_finds_the_discretisation_step():
 
 
 def test_infer_sample_time_on_the_published_matrix():
-    A = cvib.paper.published_matrices()["A"]
+    A = cvib.book.paper.published_matrices()["A"]
     res = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
     assert res.dt == 0.005
     assert abs(res.pole) == pytest.approx(0.98666, abs=1e-4)

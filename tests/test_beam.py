@@ -1,4 +1,4 @@
-"""cvib.beam: Euler–Bernoulli roots, orthonormal modes, static flexibility, ZOH, validation."""
+"""cvib.sim.beam: Euler–Bernoulli roots, orthonormal modes, static flexibility, ZOH, validation."""
 
 import dataclasses
 import itertools
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cvib.beam import BETA_L, CantileverBeam, PiezoPatch, cantilever_roots
+from cvib.sim.beam import BETA_L, CantileverBeam, PiezoPatch, cantilever_roots
 
 BARE = CantileverBeam()
 PATCHED = CantileverBeam(include_patch_dynamics=True)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cvib import protocol
+from cvib.book import protocol
 from cvib.sweeps import grid, sweep
 
 distributed = pytest.importorskip("distributed")
@@ -52,7 +52,7 @@ def client():
             n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
         )
         client = distributed.Client(cluster)
-    client.run(importlib.import_module, "cvib.protocol")  # each worker imports cvib once
+    client.run(importlib.import_module, "cvib.book.protocol")  # each worker imports cvib once
     yield client
     client.close()
     cluster.close()

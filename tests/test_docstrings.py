@@ -11,16 +11,33 @@ import importlib
 import inspect
 import pkgutil
 import re
+from pathlib import Path
 
 import pytest
 
 import cvib
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def _public_modules():
-    for info in pkgutil.iter_modules(cvib.__path__):
-        if not info.name.startswith("_"):
-            yield importlib.import_module(f"cvib.{info.name}")
+    """Every public module of cvib, the subpackages' too (``cvib.sim.rig``)."""
+    yield cvib
+    for info in pkgutil.walk_packages(cvib.__path__, prefix="cvib."):
+        if not any(part.startswith("_") for part in info.name.split(".")):
+            yield importlib.import_module(info.name)
+
+
+def test_the_scan_reaches_every_layer():
+    names = {m.__name__ for m in _public_modules()}
+    assert {"cvib.subspace", "cvib.sim", "cvib.sim.rig", "cvib.book.paper"} <= names
+    on_disk = {
+        ".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        for p in (ROOT / "cvib").rglob("*.py")
+        if not any(part.startswith("_") for part in p.relative_to(ROOT / "cvib").parts[:-1])
+        and not (p.stem.startswith("_") and p.stem != "__init__")
+    }
+    assert names == on_disk
 
 
 def _public_objects():
@@ -64,7 +81,7 @@ def _parameters(obj) -> list[str]:
 
 
 def test_there_is_something_to_check():
-    assert "cvib.paper.published_model" in OBJECTS
+    assert "cvib.book.paper.published_model" in OBJECTS
 
 
 @pytest.mark.parametrize("qualname", sorted(OBJECTS))
@@ -83,10 +100,6 @@ def test_public_object_is_documented(qualname):
 # Examples: every public function of a public module shows how it is called, and the
 # examples run (pyproject.toml: ``--doctest-modules`` over cvib/).
 # ---------------------------------------------------------------------------------------
-
-#: Public functions allowed to have no Examples section, each with its reason. Keep short.
-NO_EXAMPLES: dict[str, str] = {}
-
 
 def _public_functions():
     for module in _public_modules():
@@ -111,16 +124,8 @@ def test_examples_finder_sees_both_cases():
 
 @pytest.mark.parametrize("qualname", sorted(FUNCTIONS))
 def test_public_function_has_an_examples_section(qualname):
-    if qualname in NO_EXAMPLES:
-        pytest.skip(NO_EXAMPLES[qualname])
     doc = inspect.getdoc(FUNCTIONS[qualname]) or ""
     assert _has_examples(doc), f"{qualname} has no numpydoc Examples section with a >>> line"
-
-
-def test_exemptions_name_existing_functions_with_reasons():
-    for qualname, reason in NO_EXAMPLES.items():
-        assert qualname in FUNCTIONS, f"exempt {qualname} is not a public function"
-        assert len(reason) > 20, f"give {qualname}'s exemption a real reason"
 
 
 def test_the_package_has_at_least_20_examples():

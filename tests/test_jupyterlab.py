@@ -31,9 +31,10 @@ import cvib
 """
 
 EXPLORERS = {
-    "lqg": "from cvib.widgets import lqg_explorer\n\nlqg_explorer()",
+    "lqg": "from cvib.book.widgets import lqg_explorer\n\nlqg_explorer()",
     "identification": (
-        "from cvib.widgets import identification_explorer\n\nidentification_explorer(duration=4.0)"
+        "from cvib.book.widgets import identification_explorer\n\n"
+        "identification_explorer(duration=4.0)"
     ),
 }
 

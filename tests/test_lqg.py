@@ -7,6 +7,7 @@ import pytest
 import scipy.linalg
 
 import cvib
+import cvib.book
 from cvib import lqg
 from cvib.analysis import frequency_response
 
@@ -14,7 +15,7 @@ DT = 0.005
 
 
 def published():
-    return cvib.paper.published_model(DT)
+    return cvib.book.paper.published_model(DT)
 
 
 def weights(model, q=1e-3, w=1e3):
@@ -347,7 +348,7 @@ def test_analysis_errors():
     with pytest.raises(ValueError, match="disturbance must be one of"):
         lqg.suppression(d, 35.0, 1.0, disturbance="exciter")
     with pytest.raises(ValueError, match="plant must have the design's sample time"):
-        lqg.sensitivity(d, [1.0], plant=cvib.paper.published_model(0.001))
+        lqg.sensitivity(d, [1.0], plant=cvib.book.paper.published_model(0.001))
     with pytest.raises(ValueError, match="plant must be single-input single-output"):
         lqg.sensitivity(d, [1.0], plant=control.ss(m.A, np.hstack([m.B, m.B]), m.C, 0, DT))
     with pytest.raises(TypeError, match="design must be an LQGDesign"):
@@ -364,7 +365,7 @@ def test_lqg_figures_build():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cvib import plots
+    from cvib.book import plots
 
     m = published()
     d = lqg.design(m, *weights(m))

@@ -1,11 +1,12 @@
-"""cvib.paper holds what the article prints, and nothing else."""
+"""cvib.book.paper holds what the article prints, and nothing else."""
 
 import control
 import numpy as np
 import pytest
 
 import cvib
-from cvib import paper
+import cvib.book
+from cvib.book import paper
 
 
 def test_published_model_shape_and_sample_time():
@@ -129,7 +130,7 @@ MM = 1e-3  # m per mm
 
 
 def test_beam_geometry_defaults_are_the_papers():
-    from cvib.beam import CantileverBeam
+    from cvib.sim.beam import CantileverBeam
 
     g, beam = paper.geometry(), CantileverBeam()
     for name in ("length_total", "clamped_length", "thickness", "width"):
@@ -143,7 +144,7 @@ def test_beam_geometry_defaults_are_the_papers():
 
 
 def test_beam_table1_is_the_papers_table1():
-    from cvib.beam import TABLE1, PiezoPatch
+    from cvib.sim.beam import TABLE1, PiezoPatch
 
     t = paper.table1()
     assert TABLE1 == {str(s).lower(): float(v) for s, v in zip(t.symbol, t.value, strict=True)}
@@ -155,7 +156,7 @@ def test_beam_table1_is_the_papers_table1():
 
 
 def test_rig_constants_are_the_papers():
-    from cvib import rig
+    from cvib.sim import rig
 
     g, c = paper.geometry(), paper.claims()
     assert rig.AMPLIFIER_GAIN == g["amplifier_gain"]["value"] == c["amplifier_gain"]
@@ -170,11 +171,11 @@ def test_rig_constants_are_the_papers():
 
 
 def test_protocol_first_mode_is_the_papers():
-    from cvib import protocol
+    from cvib.book import protocol
 
     assert protocol.first_mode_hz() == paper.claims()["first_natural_frequency"]
 
 
 def test_package_exports_paper():
-    assert cvib.paper is paper
+    assert cvib.book.paper is paper
     assert paper.DOI in paper.CITATION

@@ -1,13 +1,13 @@
-"""cvib.protocol: the paper's identification protocol (excitations, one trial, its scores)."""
+"""cvib.book.protocol: the paper's identification protocol (excitations, one trial, its scores)."""
 
 import warnings
 
 import numpy as np
 import pytest
 
-from cvib import n4sid, paper
-from cvib.beam import CantileverBeam
-from cvib.protocol import (
+from cvib import n4sid
+from cvib.book import paper
+from cvib.book.protocol import (
     ESTIMATORS,
     excitation,
     first_mode_hz,
@@ -16,6 +16,7 @@ from cvib.protocol import (
     identification_trial,
     identify_records,
 )
+from cvib.sim.beam import CantileverBeam
 
 KW = {"signal": "prbs", "fs": 200.0, "duration": 8.0, "validation_duration": 4.0}
 
@@ -125,7 +126,7 @@ def test_identify_records_validates_its_records():
         warnings.simplefilter("ignore")
         ident, valid = identification_records(rng=0, **KW)
         other, _ = identification_records(rng=0, **{**KW, "fs": 250.0})
-    with pytest.raises(TypeError, match=r"^validation must be a cvib.rig.Record, got ndarray"):
+    with pytest.raises(TypeError, match=r"^validation must be a cvib.sim.rig.Record, got ndarray"):
         identify_records(ident, valid.y)
     with pytest.raises(ValueError, match=r"^identification and validation must share a sample"):
         identify_records(other, valid)

@@ -1,4 +1,4 @@
-"""Tests for cvib.report: the verdict rules at and around their thresholds, and tables."""
+"""Tests for cvib.book.report: the verdict rules at and around their thresholds, and tables."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cvib import report
+from cvib.book import report
 
 
 def test_verdict_bands_at_their_edges():

@@ -1,4 +1,4 @@
-"""cvib.rig: exact ZOH simulation, the sensor's moving average, noise, records and errors."""
+"""cvib.sim.rig: exact ZOH simulation, the sensor's moving average, noise, records and errors."""
 
 import json
 import warnings
@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cvib import rig, signals
-from cvib.beam import CantileverBeam
+from cvib import signals
+from cvib.sim import rig
+from cvib.sim.beam import CantileverBeam
 
 BEAM = CantileverBeam()
 

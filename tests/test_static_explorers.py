@@ -1,5 +1,5 @@
 """The static book's explorers in a real browser, without a kernel: every control of the
-pages that cvib.static_explorers writes changes the figure and the numbers, with no
+pages that cvib.book.static_explorers writes changes the figure and the numbers, with no
 JavaScript error. (Structure and numbers are checked in tests/test_widgets.py.)"""
 
 import re
@@ -9,14 +9,16 @@ import pytest
 from _chromium import chrome
 
 import cvib
-from cvib import static_explorers
+import cvib.book
+import cvib.book.static_explorers
+from cvib.book import static_explorers
 
 
 @pytest.fixture(scope="module")
 def pages(tmp_path_factory):
     out = tmp_path_factory.mktemp("static-explorers")
     lqg = static_explorers.lqg_static_explorer(
-        cvib.paper.published_model(0.005),
+        cvib.book.paper.published_model(0.005),
         q_values=[1e-8, 1e-4, 1e-2, 1.0, 1e2],
         w_values=[1e0, 1e4, 1e8],
         targets={35.0: 0.05, 50.0: 2.0},

@@ -1,4 +1,4 @@
-"""Tests of cvib.studies and of the precomputed studies in data/generated/."""
+"""Tests of cvib.book.studies and of the precomputed studies in data/generated/."""
 
 from __future__ import annotations
 
@@ -14,7 +14,9 @@ import pandas as pd
 import pytest
 
 import cvib
-from cvib import lqg, rig, signals, studies, sweeps
+from cvib import lqg, signals, sweeps
+from cvib.book import studies
+from cvib.sim import rig
 
 GENERATED = Path(__file__).resolve().parent.parent / "data" / "generated"
 HAS_NOISE_FIT = "noise" in inspect.signature(lqg.design).parameters

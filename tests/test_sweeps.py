@@ -164,4 +164,4 @@ def test_sweeps_holds_only_the_generic_machinery():
 
     assert cvib.sweeps.__all__ == ["backends", "grid", "run_seed", "sweep"]
     for name in ("identification_trial", "excitation", "FIRST_MODE_HZ", "TrialResult"):
-        assert not hasattr(cvib.sweeps, name), f"{name} belongs to cvib.protocol"
+        assert not hasattr(cvib.sweeps, name), f"{name} belongs to cvib.book.protocol"

@@ -1,4 +1,4 @@
-"""cvib.widgets and cvib.static_explorers: the views against the modules they summarise, the
+"""cvib.book.views, widgets and static_explorers: the views against the modules they summarise, the
 explorers' guarded updates (no stale numbers, errors shown, bad values refused) and the
 static pages' structure. The browser tests are tests/test_jupyterlab.py (live) and
 tests/test_static_explorers.py (static pages)."""
@@ -11,11 +11,14 @@ import numpy as np
 import pytest
 
 import cvib
-from cvib import lqg, protocol, static_explorers, widgets
+import cvib.book
+import cvib.book.views
+from cvib import lqg
+from cvib.book import protocol, static_explorers, views, widgets
 
 matplotlib.use("Agg")
 
-MODEL = cvib.paper.published_model(0.005)
+MODEL = cvib.book.paper.published_model(0.005)
 
 
 # --------------------------------------------------------------------------------- views
@@ -31,18 +34,18 @@ MODEL = cvib.paper.published_model(0.005)
     ],
 )
 def test_ratio_phrase(s, text):
-    assert widgets.ratio_phrase(s) == text
+    assert views.ratio_phrase(s) == text
 
 
 def test_ratio_phrase_refuses_a_negative_ratio():
     with pytest.raises(ValueError, match="s must be"):
-        widgets.ratio_phrase(-0.1)
+        views.ratio_phrase(-0.1)
 
 
 def test_lqg_view_agrees_with_the_lqg_module():
-    v = widgets.lqg_view(MODEL, 0.1, 1e8, "predictor", disturbances=(35.0, 50.0))
+    v = views.lqg_view(MODEL, 0.1, 1e8, "predictor", disturbances=(35.0, 50.0))
     d = lqg.design(MODEL, *lqg.output_weighting(MODEL, 0.1, 1e8), estimator="predictor")
-    f = np.linspace(0.0, 100.0, widgets.LQG_POINTS)
+    f = np.linspace(0.0, 100.0, views.LQG_POINTS)
     np.testing.assert_allclose(v.f_hz, f)
     np.testing.assert_allclose(v.s_abs, np.abs(lqg.sensitivity(d, f)), rtol=1e-12)
     np.testing.assert_allclose(v.s_disturbances, np.abs(lqg.sensitivity(d, [35.0, 50.0])))
@@ -53,15 +56,15 @@ def test_lqg_view_agrees_with_the_lqg_module():
 
 def test_a_design_that_suppresses_nothing_has_no_band_edge():
     # q = 1e-8: |S| = 1 to within 1e-6 everywhere, yet a hair below 1 near the resonance
-    v = widgets.lqg_view(MODEL, 1e-8, 1e4)
-    assert np.abs(v.s_abs - 1).max() < widgets.SUPPRESSION_TOL
+    v = views.lqg_view(MODEL, 1e-8, 1e4)
+    assert np.abs(v.s_abs - 1).max() < views.SUPPRESSION_TOL
     assert v.band_hz is None and v.band_edge_hz is None
     assert v.summary.startswith("no suppression")
     assert "35 Hz: |S| 1.000, unchanged" in v.summary
 
 
 def test_amplification_is_written_as_a_factor_not_a_negative_percentage():
-    v = widgets.lqg_view(MODEL, 1e6, 1e8)  # the cheap-control limit amplifies 50 Hz
+    v = views.lqg_view(MODEL, 1e6, 1e8)  # the cheap-control limit amplifies 50 Hz
     s50 = v.s_disturbances[1]
     assert s50 > 1.5
     assert f"amplified ×{s50:.2f}" in v.summary
@@ -70,19 +73,19 @@ def test_amplification_is_written_as_a_factor_not_a_negative_percentage():
 
 def test_lqg_view_refuses_bad_weights_and_models():
     with pytest.raises(ValueError, match="q must be"):
-        widgets.lqg_view(MODEL, 0.0, 1.0)
+        views.lqg_view(MODEL, 0.0, 1.0)
     with pytest.raises(ValueError, match="estimator"):
-        widgets.lqg_view(MODEL, 1.0, 1.0, "kalman")
+        views.lqg_view(MODEL, 1.0, 1.0, "kalman")
     import control
 
     mimo = control.ss(MODEL.A, np.hstack([MODEL.B, MODEL.B]), MODEL.C, 0, 0.005)
     with pytest.raises(ValueError, match="model"):
-        widgets.lqg_view(mimo, 1.0, 1.0)
+        views.lqg_view(mimo, 1.0, 1.0)
 
 
 def test_identification_view_is_the_protocol_run():
-    v = widgets.identification_view("PRBS", 200.0, duration=4.0, seed=3)
-    kind, f0, f1 = widgets.IDENTIFICATION_SIGNALS["PRBS"]
+    v = views.identification_view("PRBS", 200.0, duration=4.0, seed=3)
+    kind, f0, f1 = views.IDENTIFICATION_SIGNALS["PRBS"]
     with pytest.warns(UserWarning):  # 200 Hz aliases the second mode
         trial = protocol.identification_trial(
             kind, 200.0, f0=f0, f1=f1, rng=3, duration=4.0, validation_duration=2.0
@@ -95,15 +98,15 @@ def test_identification_view_is_the_protocol_run():
 
 def test_identification_view_refuses_unknown_signals():
     with pytest.raises(ValueError, match="signal must be one of"):
-        widgets.identification_view("sine")
+        views.identification_view("sine")
 
 
 def test_advice_names_controls_that_exist():
     msg = "the input is not persistently exciting of order 2·horizon = 154: rank 101 of 154"
-    assert "'auto horizon'" in widgets.advise(msg)
-    assert "richer excitation" in widgets.advise(msg, live=False)
-    assert "horizon is a control of the live explorer" in widgets.advise(msg, live=False)
-    assert widgets.advise("something else") == "something else"
+    assert "'auto horizon'" in views.advise(msg)
+    assert "richer excitation" in views.advise(msg, live=False)
+    assert "horizon is a control of the live explorer" in views.advise(msg, live=False)
+    assert views.advise("something else") == "something else"
 
 
 # ----------------------------------------------------------------------- live explorers
@@ -220,13 +223,13 @@ def test_identification_explorer_refuses_a_horizon_below_the_order(id_box):
 
 def test_identification_explorer_reuses_the_records_when_only_the_model_changes(monkeypatch):
     calls = []
-    real = widgets._records
+    real = views._records
 
     def counting(*args):
         calls.append(args)
         return real(*args)
 
-    monkeypatch.setattr(widgets, "_records", counting)
+    monkeypatch.setattr(views, "_records", counting)
     box = widgets.identification_explorer(signal="PRBS", fs=200, duration=2.0)
     *_, order, _, auto, rows, text, _ = _id_parts(box)
     order.value = 2
@@ -255,14 +258,14 @@ def test_lqg_static_explorer_frames_carry_the_views_numbers():
     assert set(frames) == {f"{i}|{j}|{k}" for i in range(3) for j in range(2) for k in range(2)}
     for key, frame in frames.items():
         i, j, k = (int(n) for n in key.split("|"))
-        v = widgets.lqg_view(MODEL, qs[i], ws[j], ("current", "predictor")[k])
+        v = views.lqg_view(MODEL, qs[i], ws[j], ("current", "predictor")[k])
         assert frame["t"] == v.summary.split(" · ")
         hidden = frame["a"]["edge"]["visibility"] == "hidden"
         assert hidden == (v.band_hz is None)
     assert frames["0|0|0"]["t"][0] == "no suppression"
     # the page shows the initial frame (q = 1, w = 1e8, current) before any script runs
     assert 'value="2" aria-valuetext="1e+00"' in x.html
-    first = widgets.lqg_view(MODEL, 1.0, 1e8).summary.split(" · ")[0]
+    first = views.lqg_view(MODEL, 1.0, 1e8).summary.split(" · ")[0]
     assert f"<div>{first.replace('<', '&lt;')}</div>" in x.html
 
 
@@ -278,12 +281,12 @@ def test_static_explorers_are_deterministic_self_contained_and_print():
 
 def test_identification_static_explorer_has_every_excitation_and_rate():
     x = static_explorers.identification_static_explorer(orders=[4], duration=2.0)
-    assert x.n_frames == len(widgets.IDENTIFICATION_SIGNALS) * 3
+    assert x.n_frames == len(views.IDENTIFICATION_SIGNALS) * 3
     data = _data(x)
     assert data["labels"]["fs"] == ["1000 Hz", "500 Hz", "200 Hz"]
     assert sorted(data["x"]) == ["fs1000", "fs200", "fs500"]
     frame = data["frames"]["1|2|0"]  # PRBS at 200 Hz
-    v = widgets.identification_view("PRBS", 200.0, duration=2.0)
+    v = views.identification_view("PRBS", 200.0, duration=2.0)
     assert frame["t"][0] == v.summary
     assert any("higher fs" in line for line in frame["t"][1:])
 

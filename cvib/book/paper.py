@@ -1,4 +1,4 @@
-"""The paper's published numbers, read from ``data/paper/``.
+"""The paper's published numbers, read from the package data in ``cvib/book/data/``.
 
 The paper is *Linear System Identification and Vibration Control of End-Effector for
 Industrial Robots*, Appl. Sci. 2020, 10(23), 8537, doi:10.3390/app10238537. Nothing in this
@@ -7,29 +7,28 @@ the tests compare against one typed-in copy.
 
 Examples
 --------
->>> import cvib
->>> m = cvib.paper.published_model(0.005)
+>>> from cvib.book import paper
+>>> m = paper.published_model(0.005)
 >>> m.dt, m.nstates
 (0.005, 4)
->>> cvib.paper.claims()["first_natural_frequency"]
+>>> paper.claims()["first_natural_frequency"]
 32.8
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
+from importlib import resources
 from typing import Any
 
 import control
 import numpy as np
 import pandas as pd
 
-from ._validate import check_positive
+from .._validate import check_positive
 
 __all__ = [
     "CITATION",
-    "DATA_DIR",
     "DOI",
     "claim_units",
     "claims",
@@ -40,24 +39,26 @@ __all__ = [
     "table2",
 ]
 
+#: The paper's DOI.
 DOI = "10.3390/app10238537"
+#: The paper's citation in one line: title, journal, volume, article number, year and DOI.
 CITATION = (
     "Linear System Identification and Vibration Control of End-Effector for Industrial "
     "Robots. Applied Sciences 10(23):8537, 2020. doi:" + DOI
 )
 
-#: Folder that holds the paper's numbers (``data/paper`` at the repository's top level).
-DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "paper"
+def _data(name: str):
+    """The package-data file ``cvib/book/data/<name>``, read only when a function asks."""
+    return resources.files("cvib.book").joinpath("data", name)
 
 
 def _read_json(name: str) -> dict[str, Any]:
-    path = DATA_DIR / name
-    if not path.exists():
-        raise FileNotFoundError(
-            f"{path} not found: cvib.paper reads the repository's data/paper/ folder, "
-            "so install cvib from a checkout with `pip install -e .`"
-        )
-    return json.loads(path.read_text(encoding="utf-8"))
+    return json.loads(_data(name).read_text(encoding="utf-8"))
+
+
+def _read_csv(name: str) -> pd.DataFrame:
+    with _data(name).open("r", encoding="utf-8") as handle:
+        return pd.read_csv(handle)
 
 
 def geometry() -> dict[str, Any]:
@@ -97,7 +98,7 @@ def table1() -> pd.DataFrame:
     >>> t.loc[t.symbol == "e31", ["value", "unit"]].to_dict("records")
     [{'value': -6.5, 'unit': 'C/m^2'}]
     """
-    return pd.read_csv(DATA_DIR / "table1_piezo.csv")
+    return _read_csv("table1_piezo.csv")
 
 
 def table2() -> pd.DataFrame:
@@ -117,7 +118,7 @@ def table2() -> pd.DataFrame:
     >>> len(t), t.loc[0, "signal"], float(t.loc[0, "fs_hz"]), float(t.loc[0, "rmse"])
     (9, 'white Gaussian noise', 1000.0, 33.6493)
     """
-    frame = pd.read_csv(DATA_DIR / "table2_rmse.csv")
+    frame = _read_csv("table2_rmse.csv")
     frame["fs_hz"] = frame["fs_hz"].astype(float)
     return frame
 

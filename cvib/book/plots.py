@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-from ._validate import check_integer, check_positive
+from .._validate import check_integer, check_positive
 
 __all__ = [
     "beam_geometry",
@@ -443,12 +443,12 @@ def singular_value_plot(singular_values: dict, *, order: int | None = None, n_sh
 def beam_geometry(beam=None):
     """Side and top views of the cantilever, clamp, patches and sensor, with dimensions (mm).
 
-    Drawn from the :class:`cvib.beam.CantileverBeam`'s own numbers (the paper's Fig. 4 as a
+    Drawn from the :class:`cvib.sim.beam.CantileverBeam`'s own numbers (the paper's Fig. 4 as a
     scale drawing; the side view's thickness is exaggerated ×5).
 
     Parameters
     ----------
-    beam : cvib.beam.CantileverBeam, optional
+    beam : cvib.sim.beam.CantileverBeam, optional
         Default ``CantileverBeam()``.
 
     Returns
@@ -464,7 +464,7 @@ def beam_geometry(beam=None):
     """
     from matplotlib.patches import Rectangle
 
-    from .beam import CantileverBeam
+    from ..sim.beam import CantileverBeam
 
     beam = CantileverBeam() if beam is None else beam
     mm = 1e3
@@ -596,7 +596,7 @@ def mode_shapes(beam=None, n_modes: int = 3):
 
     Parameters
     ----------
-    beam : cvib.beam.CantileverBeam, optional
+    beam : cvib.sim.beam.CantileverBeam, optional
         Default ``CantileverBeam()``.
     n_modes : int, default 3
         Number of modes drawn.
@@ -612,7 +612,7 @@ def mode_shapes(beam=None, n_modes: int = 3):
     ['mode 1: 32.8 Hz', 'mode 2: 205.5 Hz']
     >>> plt.close(fig)
     """
-    from .beam import CantileverBeam
+    from ..sim.beam import CantileverBeam
 
     beam = CantileverBeam() if beam is None else beam
     x = np.linspace(0.0, beam.free_length, 400)
@@ -649,12 +649,12 @@ def experiment_schematic(
     ----------
     sensor_rate_hz : float, optional
         Internal rate of the laser sensor shown in its block, Hz (default
-        :data:`cvib.rig.SENSOR_RATE_HZ`).
+        :data:`cvib.sim.rig.SENSOR_RATE_HZ`).
     moving_average : int, optional
         Length of the sensor's moving average, internal samples (default
-        :data:`cvib.rig.MOVING_AVERAGE`, the paper's 265).
+        :data:`cvib.sim.rig.MOVING_AVERAGE`, the paper's 265).
     amplifier_gain : float, optional
-        Power amplifier gain, V/V (default :data:`cvib.rig.AMPLIFIER_GAIN`, the paper's 30).
+        Power amplifier gain, V/V (default :data:`cvib.sim.rig.AMPLIFIER_GAIN`, the paper's 30).
 
     Returns
     -------
@@ -668,7 +668,7 @@ def experiment_schematic(
     (True, True)
     >>> plt.close(fig)
     """
-    from . import rig
+    from ..sim import rig
 
     sensor_rate_hz = check_positive(
         "sensor_rate_hz", rig.SENSOR_RATE_HZ if sensor_rate_hz is None else sensor_rate_hz

@@ -4,11 +4,11 @@ Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settin
 ``rng``, a flat dict of scalars back):
 
 - :func:`identify_design_run`: one chain of the book's "Beyond the paper" part. A chirp
-  drives the virtual rig (:func:`cvib.rig.run_experiment`), a 4th-order subspace model is
+  drives the virtual rig (:func:`cvib.sim.rig.run_experiment`), a 4th-order subspace model is
   identified from the record (:func:`cvib.n4sid`), LQG controllers are designed on that
   model (:func:`cvib.lqg.design`: plain or with a 35 Hz disturbance model, with hand-picked
   noise covariances or the identified noise model), and each controller is closed, unchanged,
-  around the *true* control channel of the beam (:func:`cvib.rig.sampled_plant`).
+  around the *true* control channel of the beam (:func:`cvib.sim.rig.sampled_plant`).
 - :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
   identification of a known two-mode beam (:func:`two_mode_beam`), for a record length, an
   SNR, a horizon, a weighting and an estimator.
@@ -19,7 +19,7 @@ stored study; only ``horizon=None`` asks for the default, to test it.
 
 Examples
 --------
->>> from cvib import studies
+>>> from cvib.book import studies
 >>> row = studies.accuracy_run(n_samples=20_000, snr_db=20.0, horizon=20, rng=0)
 >>> abs(row["f1_err_pct"]) < 0.1, abs(row["zeta1_err_pct"]) < 10
 (True, True)
@@ -37,11 +37,12 @@ import numpy as np
 import pandas as pd
 import scipy.signal
 
-from . import lqg, rig, signals
-from ._validate import check_choice, check_integer, check_positive, check_real
-from .analysis import pole_frequencies
-from .beam import CantileverBeam
-from .subspace import n4sid, suggest_horizon
+from .. import lqg, signals
+from .._validate import check_choice, check_integer, check_positive, check_real
+from ..analysis import pole_frequencies
+from ..sim import rig
+from ..sim.beam import CantileverBeam
+from ..subspace import n4sid, suggest_horizon
 
 __all__ = [
     "DESIGNS",
@@ -72,12 +73,16 @@ VARIANTS = tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS)
 #: Hand-picked weights ``q`` and ``w`` of :func:`cvib.lqg.output_weighting` (``Q = q CᵀC``,
 #: ``R = 1``, ``W = w BBᵀ``, ``V = 1``): the design chapter 4 runs on the true beam.
 HAND_Q = 0.1
+#: Hand-picked process-noise weight ``w`` (``W = w BBᵀ``, ``V = 1``), the partner of
+#: :data:`HAND_Q`.
 HAND_W = 0.1
 #: Frequency of the disturbance (Hz) the chain scores, and of the disturbance model.
 DISTURBANCE_HZ = 35.0
 #: The two-mode beam of the accuracy study: frequencies (Hz) and damping ratio of both modes.
 #: ASSUMPTION: the beam's 32.8 Hz and the paper's measured 195 Hz, ζ = 1 % for both.
 TWO_MODE_HZ = (32.8, 195.0)
+#: Damping ratio of both modes of the accuracy study's two-mode beam. ASSUMPTION: 1 %, a
+#: typical value for a clamped steel strip.
 TWO_MODE_ZETA = 0.01
 
 
@@ -161,7 +166,7 @@ def identify_design_run(
     """One chain: identify on the virtual rig, design on the model, run on the true beam.
 
     1. A linear chirp ``chirp_hz`` (RMS ``rms`` V before the ×30 amplifier) of ``duration``
-       s at ``fs`` drives the exciter of the virtual rig (:func:`cvib.rig.run_experiment`,
+       s at ``fs`` drives the exciter of the virtual rig (:func:`cvib.sim.rig.run_experiment`,
        sensor noise ``noise_std_um`` per internal sample, every other setting the rig's).
     2. :func:`cvib.n4sid` identifies an ``order``-state model with the options given (all
        explicit, ``D = 0``; ``horizon`` None means :func:`cvib.subspace.suggest_horizon`
@@ -172,7 +177,7 @@ def identify_design_run(
        model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
        :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``).
     4. Each controller is closed around the true control channel (control patch → beam
-       with 3 modes → averaged sensor, sampled at ``fs``: :func:`cvib.rig.sampled_plant`).
+       with 3 modes → averaged sensor, sampled at ``fs``: :func:`cvib.sim.rig.sampled_plant`).
        With the disturbance entering anywhere upstream of the sensor, its steady
        suppression ratio is ``|S(35 Hz)|`` of that loop.
 

@@ -9,7 +9,7 @@ The chain is the paper's (§3.2, Fig. 6)::
 
 * The DAQ writes ``u[k]`` at ``t_k = k / fs`` and holds it (zero-order hold) until
   ``t_{k+1}``; the amplifier is an ideal gain (:data:`AMPLIFIER_GAIN`).
-* The beam is :class:`cvib.beam.CantileverBeam`'s modal model with ``n_modes`` modes,
+* The beam is :class:`cvib.sim.beam.CantileverBeam`'s modal model with ``n_modes`` modes,
   simulated *exactly* for the held input (each mode is an exact ZOH second-order section,
   run by :func:`scipy.signal.lfilter`), at rest at ``t = 0``.
 * The laser sensor samples internally at ``sensor_rate`` (assumption
@@ -28,7 +28,8 @@ The chain is the paper's (§3.2, Fig. 6)::
 Examples
 --------
 >>> import numpy as np
->>> from cvib import rig, signals
+>>> from cvib import signals
+>>> from cvib.sim import rig
 >>> u = signals.chirp(2.0, 1000.0, f0=0.0, f1=100.0, amplitude=0.1)
 >>> rec = rig.run_experiment(u, 1000.0, rng=1)
 >>> rec.y.shape, rec.fs, rec.settings["moving_average"]
@@ -50,8 +51,7 @@ import pandas as pd
 import scipy.linalg
 import scipy.signal
 
-from . import paper
-from ._validate import (
+from .._validate import (
     check_choice,
     check_integer,
     check_positive,
@@ -78,12 +78,12 @@ __all__ = [
     "simulate",
 ]
 
-#: Power amplifier gain, V at the patch per V of command (paper §3.2, read from
-#: :func:`cvib.paper.geometry`: 30).
-AMPLIFIER_GAIN = float(paper.geometry()["amplifier_gain"]["value"])
-#: Length of the laser sensor's moving average, in internal samples (paper §3.2, read from
-#: :func:`cvib.paper.geometry`: 265).
-MOVING_AVERAGE = int(paper.geometry()["moving_average_length"]["value"])
+#: Power amplifier gain, V at the patch per V of command (the paper's §3.2: 30; checked
+#: against :func:`cvib.book.paper.geometry` by ``tests/test_paper.py``).
+AMPLIFIER_GAIN = 30.0
+#: Length of the laser sensor's moving average, in internal samples (the paper's §3.2: 265;
+#: checked against :func:`cvib.book.paper.geometry` by ``tests/test_paper.py``).
+MOVING_AVERAGE = 265
 #: Internal sample rate of the laser sensor in Hz. ASSUMPTION: the paper does not give it.
 #: 265 samples at the 1 kHz DAQ rate would average over 0.265 s and null every frequency
 #: above 3.8 Hz, which the measured 32.8 Hz mode rules out; laser triangulation sensors
@@ -280,7 +280,7 @@ def simulate(
     A held step of 30 V on the exciter settles at the static deflection of the modal model:
 
     >>> import numpy as np
-    >>> from cvib.beam import CantileverBeam
+    >>> from cvib.sim.beam import CantileverBeam
     >>> beam = CantileverBeam()
     >>> y = simulate(np.full(20_000, 30.0), 1000.0, beam=beam)
     >>> static = float(beam.state_space(3).dcgain()[0, 0]) * 30.0

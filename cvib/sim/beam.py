@@ -28,7 +28,7 @@ modes (so the bare beam is recovered exactly when the patch terms vanish).
 
 Examples
 --------
->>> from cvib.beam import CantileverBeam
+>>> from cvib.sim.beam import CantileverBeam
 >>> beam = CantileverBeam()
 >>> [round(float(f), 1) for f in beam.natural_frequencies(2)]
 [32.8, 205.5]
@@ -50,8 +50,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from . import paper
-from ._validate import check_integer, check_positive, check_real
+from .._validate import check_integer, check_positive, check_real
 
 __all__ = [
     "BETA_L",
@@ -100,27 +99,22 @@ SENSOR_FROM_TIP = 0.010
 #: typical value for a clamped steel strip with bonded patches (reported ranges 0.5–2 %).
 DAMPING_RATIOS = (0.013, 0.010, 0.010)
 
-#: The SI units :data:`TABLE1` holds, by symbol group (as ``data/paper/table1_piezo.csv``).
-_TABLE1_UNITS = {"c": "N/m^2", "e": "C/m^2", "eps": "C/(V m)"}
-
-
-def _table1() -> dict[str, float]:
-    """Table 1 from :func:`cvib.paper.table1` as ``{symbol in lower case: value in SI}``."""
-    table = {}
-    for row in paper.table1().itertuples(index=False):
-        symbol = str(row.symbol).lower()
-        group = "eps" if symbol.startswith("eps") else symbol[0]
-        unit = _TABLE1_UNITS[group]
-        if row.unit != unit:  # pragma: no cover - guards the data file
-            raise ValueError(f"Table 1 gives {row.symbol} in {row.unit}, expected {unit}")
-        table[symbol] = float(row.value)
-    return table
-
-
-#: Table 1 of the paper, read from :func:`cvib.paper.table1`: elastic constants c^E in
-#: N/m² (``c11, c12, c13, c33, c44``), piezoelectric constants in C/m² (``e31, e33, e15``),
-#: dielectric constant ε₁₁ in C/(V·m) (``eps11``).
-TABLE1 = _table1()
+#: The piezo ceramic's constants of the paper's Table 1, in SI units: elastic constants c^E
+#: in N/m² (``c11, c12, c13, c33, c44``), piezoelectric constants in C/m² (``e31, e33,
+#: e15``), dielectric constant ε₁₁ in C/(V·m) (``eps11``). The simulator takes them as its
+#: default material (:class:`PiezoPatch`); ``tests/test_paper.py`` checks them against the
+#: paper's data in :mod:`cvib.book.paper`, so the two copies cannot drift apart.
+TABLE1 = {
+    "c11": 12.6e10,
+    "c12": 5.5e10,
+    "c13": 5.3e10,
+    "c33": 11.7e10,
+    "c44": 3.53e10,
+    "e31": -6.5,
+    "e33": 23.3,
+    "e15": 17.0,
+    "eps11": 1.51e-8,
+}
 
 
 def cantilever_roots(n_modes: int) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Operable figures for the static book: precomputed frames swapped by HTML form controls.
 
-In the rendered pages there is no kernel, so the explorers of :mod:`cvib.widgets` cannot
+In the rendered pages there is no kernel, so the explorers of :mod:`cvib.book.widgets` cannot
 run. Instead every combination of a few settings is computed when the book is built (the
-same :func:`cvib.widgets.lqg_view` and :func:`cvib.widgets.identification_view` the live
+same :func:`cvib.book.views.lqg_view` and :func:`cvib.book.views.identification_view` the live
 explorers use), and one self-contained piece of HTML carries them: an inline SVG figure,
 standard form controls (``<select>``, ``<input type="range">``: keyboard operable), the
 numbers of each frame as text, the frames as JSON and a small script that swaps them.
@@ -19,8 +19,8 @@ reader still sees a complete figure; the controls are hidden until the script ru
 Examples
 --------
 >>> import numpy as np, cvib
->>> from cvib.static_explorers import lqg_static_explorer
->>> x = lqg_static_explorer(cvib.paper.published_model(0.005),
+>>> from cvib.book.static_explorers import lqg_static_explorer
+>>> x = lqg_static_explorer(cvib.book.paper.published_model(0.005),
 ...                         q_values=np.logspace(-2, 0, 3), w_values=[1e4],
 ...                         estimators=("current",))
 >>> x.n_frames, '<input type="range"' in x.html, "@media print" in x.html
@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import widgets
-from ._validate import check_integer
+from .._validate import check_integer
+from . import views
 
 __all__ = [
     "StaticExplorer",
@@ -51,7 +51,7 @@ __all__ = [
 #: Size of the SVG drawing (viewBox units; it scales to the page width).
 WIDTH, HEIGHT = 960, 400
 
-#: Points per drawn |S| curve (the views are computed on more; see cvib.widgets).
+#: Points per drawn |S| curve (the views are computed on more; see cvib.book.views).
 CURVE_POINTS = 401
 
 _SCRIPT = """
@@ -331,7 +331,7 @@ def lqg_static_explorer(
 ) -> StaticExplorer:
     """The LQG explorer for the static book: ``|S|`` for every ``(q, w, estimator)`` of a grid.
 
-    Each frame is :func:`cvib.widgets.lqg_view` (the design of
+    Each frame is :func:`cvib.book.views.lqg_view` (the design of
     :func:`cvib.lqg.output_weighting`), drawn as ``|S|`` on a fixed log axis from 0 Hz to
     Nyquist with the suppression band, its edge, the maximum ``|S|`` and the disturbances;
     the text beside it is the view's summary. Two range sliders (``q``, ``w``) and a select
@@ -376,10 +376,10 @@ def lqg_static_explorer(
     ests = tuple(estimators)
     if estimator not in ests:
         raise ValueError(f"estimator must be one of {ests}, got {estimator!r}")
-    dist = widgets._paper_disturbances() if disturbances is None else tuple(disturbances)
-    views = widgets._LQGViews(model, dist, widgets.LQG_POINTS, cache_size=len(qs) * len(ws))
+    dist = views._paper_disturbances() if disturbances is None else tuple(disturbances)
+    lqg_views = views._LQGViews(model, dist, views.LQG_POINTS, cache_size=len(qs) * len(ws))
     grid = {
-        (i, j, k): views(float(qv), float(wv), e)
+        (i, j, k): lqg_views(float(qv), float(wv), e)
         for i, qv in enumerate(qs)
         for j, wv in enumerate(ws)
         for k, e in enumerate(ests)
@@ -507,7 +507,7 @@ def lqg_static_explorer(
 def identification_static_explorer(
     *,
     signals: Sequence[str] | None = None,
-    rates: Sequence[int] = widgets.IDENTIFICATION_RATES,
+    rates: Sequence[int] = views.IDENTIFICATION_RATES,
     orders: Sequence[int] = (2, 4, 6),
     signal: str = "chirp 0–100 Hz",
     fs: int = 1000,
@@ -517,7 +517,7 @@ def identification_static_explorer(
 ) -> StaticExplorer:
     """The identification explorer for the static book: one run per excitation × fs × order.
 
-    Each frame is :func:`cvib.widgets.identification_view` (records of ``duration`` s to
+    Each frame is :func:`cvib.book.views.identification_view` (records of ``duration`` s to
     identify and ``duration / 2`` s to validate, automatic horizon, seed ``seed``): the
     identified magnitude against the exact sampled rig on a log frequency axis up to the
     Nyquist frequency, the poles in the z-plane, and fit, RMSE, horizon, poles and warnings
@@ -526,7 +526,7 @@ def identification_static_explorer(
     Parameters
     ----------
     signals : sequence of str, optional
-        Keys of :data:`cvib.widgets.IDENTIFICATION_SIGNALS` (default: all five).
+        Keys of :data:`cvib.book.views.IDENTIFICATION_SIGNALS` (default: all five).
     rates : sequence of int, default (1000, 500, 200)
         Sample rates in Hz.
     orders : sequence of int, default (2, 4, 6)
@@ -550,14 +550,14 @@ def identification_static_explorer(
     >>> x.n_frames, "fs 200 Hz" in x.html
     (2, True)
     """
-    from . import rig
+    from ..sim import rig
 
-    sigs = tuple(widgets.IDENTIFICATION_SIGNALS) if signals is None else tuple(signals)
+    sigs = tuple(views.IDENTIFICATION_SIGNALS) if signals is None else tuple(signals)
     rates = tuple(check_integer("rates", r, minimum=1) for r in rates)
     orders = tuple(check_integer("orders", n, minimum=1) for n in orders)
-    views = widgets._IdentificationViews(cache_size=len(sigs) * len(rates))
+    id_views = views._IdentificationViews(cache_size=len(sigs) * len(rates))
     grid = {
-        (i, j, k): views(
+        (i, j, k): id_views(
             s, float(r), order=n, horizon=None, duration=duration, seed=seed, noise_std_um=None
         )
         for i, s in enumerate(sigs)
@@ -567,7 +567,7 @@ def identification_static_explorer(
     f_max = max(rates) / 2
     ylim = (1e-2, 1e4)
     bode = _Plot(
-        (110, 34, 640, HEIGHT - 62), (widgets.IDENTIFICATION_F_MIN, f_max), ylim, xlog=True
+        (110, 34, 640, HEIGHT - 62), (views.IDENTIFICATION_F_MIN, f_max), ylim, xlog=True
     )
     zc, zr = (805, 185), 130  # centre and radius of the unit circle (px)
 
@@ -610,7 +610,7 @@ def identification_static_explorer(
                     f"{m['fit_percent']:.1f} %"
                 },
             },
-            "t": [v.summary, *(f"warning: {widgets.advise(w, live=False)}" for w in v.warnings)],
+            "t": [v.summary, *(f"warning: {views.advise(w, live=False)}" for w in v.warnings)],
         }
 
     svg = ["<title>Identified magnitude against the rig, and poles</title>"]

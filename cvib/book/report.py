@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._validate import check_choice, check_positive, check_real
+from .._validate import check_choice, check_positive, check_real
 
 __all__ = [
     "VERDICTS",

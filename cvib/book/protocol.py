@@ -2,18 +2,18 @@
 
 One run of :func:`identification_trial` draws an excitation record (:func:`excitation`:
 white noise, a PRBS or a chirp, as in the paper's Table 2), drives the virtual rig with it
-(:func:`cvib.rig.run_experiment`), identifies a subspace model (:func:`cvib.n4sid`) and scores
+(:func:`cvib.sim.rig.run_experiment`), identifies a subspace model (:func:`cvib.n4sid`) and scores
 the model's *simulation* of a fresh validation record (:class:`TrialResult`).
 :func:`identification_metrics` is the same run reduced to a dict of scalars, the shape that
 :func:`cvib.sweeps.sweep` collects into a DataFrame; :func:`identification_records` and
 :func:`identify_records` are its two halves (make the records once, identify them often).
 
 The first natural frequency the paper measured (:func:`first_mode_hz`, read from
-:func:`cvib.paper.claims`) sets the default horizon and picks the mode that is scored.
+:func:`cvib.book.paper.claims`) sets the default horizon and picks the mode that is scored.
 
 Examples
 --------
->>> from cvib import protocol
+>>> from cvib.book import protocol
 >>> protocol.first_mode_hz()
 32.8
 >>> m = protocol.identification_metrics(
@@ -32,10 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics, paper, rig, signals
-from ._validate import check_choice, check_integer, check_positive
-from .analysis import pole_frequencies
-from .subspace import n4sid, suggest_horizon
+from .. import metrics, signals
+from .._validate import check_choice, check_integer, check_positive
+from ..analysis import pole_frequencies
+from ..sim import rig
+from ..subspace import n4sid, suggest_horizon
+from . import paper
 
 __all__ = [
     "ESTIMATORS",
@@ -59,7 +61,7 @@ ESTIMATORS = ("output-error", "shift", "states")
 def first_mode_hz() -> float:
     """The first natural frequency the paper measured, in Hz (§2, Fig. 5).
 
-    Read from :func:`cvib.paper.claims` (``first_natural_frequency``). It sets the default
+    Read from :func:`cvib.book.paper.claims` (``first_natural_frequency``). It sets the default
     horizon of :func:`identification_trial` and picks the pole pair that
     :meth:`TrialResult.metrics` scores.
 
@@ -144,9 +146,9 @@ class TrialResult:
     ----------
     identified : cvib.subspace.IdentifiedModel
         The subspace model identified on the first record.
-    identification : cvib.rig.Record
+    identification : cvib.sim.rig.Record
         The identification record (u in V before the amplifier, y in µm).
-    validation : cvib.rig.Record
+    validation : cvib.sim.rig.Record
         The fresh validation record (same excitation kind, new noise and new random signal).
     y_sim : numpy.ndarray
         The model's *simulated* output on the validation record (µm), its initial state
@@ -229,7 +231,7 @@ def identification_trial(
     """The paper's §3.2 protocol once: excite, preprocess, identify, validate.
 
     1. An excitation record (:func:`excitation`) of ``duration`` s drives the virtual rig
-       (:func:`cvib.rig.run_experiment`), which applies the ×30 amplifier, the sensor's
+       (:func:`cvib.sim.rig.run_experiment`), which applies the ×30 amplifier, the sensor's
        moving average, the sampling at ``fs`` and the mean and trend removal.
     2. :func:`cvib.n4sid` identifies an ``order``-state model, ``D = 0``, with ``horizon``
        block rows (default :func:`cvib.subspace.suggest_horizon` for :func:`first_mode_hz`:
@@ -271,7 +273,7 @@ def identification_trial(
         for all of ``A, B, C``. The last two break down when the input is not persistently
         exciting of order ``2 · horizon`` (a 0–100 Hz chirp sampled at 1 kHz).
     rig_options : mapping, optional
-        Extra keywords for :func:`cvib.rig.run_experiment` (e.g. ``noise_std_um``).
+        Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
 
     Returns
     -------
@@ -351,11 +353,11 @@ def identification_records(
     rms : float, default 1.0
         Command RMS in V before the amplifier (see :func:`excitation`).
     rig_options : mapping, optional
-        Extra keywords for :func:`cvib.rig.run_experiment` (e.g. ``noise_std_um``).
+        Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
 
     Returns
     -------
-    identification, validation : cvib.rig.Record
+    identification, validation : cvib.sim.rig.Record
         u in V before the amplifier, y in µm.
 
     Raises
@@ -403,7 +405,7 @@ def identify_records(
 
     Parameters
     ----------
-    identification, validation : cvib.rig.Record
+    identification, validation : cvib.sim.rig.Record
         Records at the same sample rate (e.g. from :func:`identification_records`).
     order : int, default 4
         Model order (the paper's 4).
@@ -422,7 +424,7 @@ def identify_records(
     Raises
     ------
     TypeError
-        For records that are not :class:`cvib.rig.Record`, a non-integer `order`.
+        For records that are not :class:`cvib.sim.rig.Record`, a non-integer `order`.
     ValueError
         For records at different sample rates, `order` < 1, an unknown `estimator`.
 
@@ -442,7 +444,7 @@ def identify_records(
     """
     for name, rec in (("identification", identification), ("validation", validation)):
         if not isinstance(rec, rig.Record):
-            raise TypeError(f"{name} must be a cvib.rig.Record, got {type(rec).__name__}")
+            raise TypeError(f"{name} must be a cvib.sim.rig.Record, got {type(rec).__name__}")
     if identification.fs != validation.fs:
         raise ValueError(
             f"identification and validation must share a sample rate, got "
