@@ -39,6 +39,7 @@ parts:
           - file: api/metrics
           - file: api/analysis
           - file: api/lqg
+          - file: api/loop
           - file: api/sweeps
           - file: api/sim/beam
           - file: api/sim/rig

@@ -5,9 +5,9 @@ The package has three layers, and imports point down the list, never up:
 - ``cvib`` (this package), the core a user with measured data calls: excitation
   :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
-  :func:`modal_table`, :mod:`~cvib.analysis`), LQG design and loop analysis
-  (:func:`design`, :func:`sensitivity`, :func:`margins`, :mod:`~cvib.lqg`) and seeded
-  parameter sweeps (:mod:`~cvib.sweeps`);
+  :func:`modal_table`, :mod:`~cvib.analysis`), LQG design (:func:`design`,
+  :mod:`~cvib.lqg`), loop analysis (:func:`sensitivity`, :func:`margins`,
+  :mod:`~cvib.loop`) and seeded parameter sweeps (:mod:`~cvib.sweeps`);
 - :mod:`cvib.sim`, the virtual rig: the piezo cantilever and the simulated experiment;
 - :mod:`cvib.book`, the book's own code: the paper's numbers, its protocol, the studies,
   verdicts, figures and explorers.
@@ -30,9 +30,10 @@ Examples
 1
 """
 
-from . import analysis, lqg, metrics, signals, subspace, sweeps
+from . import analysis, loop, lqg, metrics, signals, subspace, sweeps
 from .analysis import h1_estimate, modal_table
-from .lqg import LQGDesign, design, margins, sensitivity
+from .loop import margins, sensitivity
+from .lqg import LQGDesign, design
 from .subspace import IdentifiedModel, n4sid
 
 __version__ = "0.1.0"
@@ -43,6 +44,7 @@ __all__ = [
     "analysis",
     "design",
     "h1_estimate",
+    "loop",
     "lqg",
     "margins",
     "metrics",

@@ -1,10 +1,13 @@
-r"""Discrete LQG (and LQI) design as a linear controller, with loop analysis in Hz.
+r"""Discrete LQG (and LQI) design as a linear controller.
 
 python-control has ``dlqr`` and ``dlqe`` but no ``lqg``/``lqi``, its ``dlqe`` returns only the
 *predictor* gain, and its estimator block carries covariance states (it is nonlinear), so an
 LQG loop assembled from it has no frequency response. This module builds the observer-based
-controller explicitly as a linear :class:`control.StateSpace` and analyses the loop; the loop
-itself is connected by :func:`control.interconnect` / :func:`control.feedback`.
+controller explicitly as a linear :class:`control.StateSpace`, and the closed loop by
+appending plant and controller (:func:`control.append`) and closing them with a static
+feedback (:func:`control.feedback`), which solves the algebraic loop of a biproper
+controller on a biproper plant. The loop is analysed (sensitivity, margins, suppression) by
+:mod:`cvib.loop`.
 
 The plant (discrete, sample time ``dt`` in s) and the noise model are
 
@@ -52,78 +55,32 @@ True
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import control
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
-from ._docstrings import fill_doc
-from ._lti import check_system, frequency_response, simulate
+from ._lti import check_system
 from ._validate import (
     check_choice,
     check_in_range,
-    check_integer,
     check_positive,
     check_square,
     check_symmetric_psd,
 )
 from .subspace import IdentifiedModel
 
-__all__ = [
-    "LQGDesign",
-    "Margins",
-    "SuppressionResult",
-    "band_edge",
-    "bode_integral",
-    "complementary_sensitivity",
-    "design",
-    "kalman_gains",
-    "loop_gain",
-    "margins",
-    "output_weighting",
-    "sensitivity",
-    "suppression",
-    "suppression_band",
-]
+__all__ = ["LQGDesign", "design", "kalman_gains", "output_weighting"]
 
 ESTIMATORS = ("current", "predictor")
 
 #: Relative tolerance of the PBH rank tests for stabilisability and detectability.
 _PBH_RTOL = 1e-9
-
-# Shared docstring paragraphs (see cvib._docstrings.fill_doc).
-_DOCS = {
-    "design": """
-        design : LQGDesign
-            A single-input single-output design from :func:`design`.""",
-    "plant": """
-        plant : control.StateSpace, optional
-            SISO discrete plant from the control input to the sensor with the design's sample
-            time; default the design model. Pass another plant (the true beam's control
-            channel, say) to see the controller on a plant it was not designed for.""",
-    "f_hz": """
-        f_hz : array_like
-            Frequencies in Hz, from 0 to the Nyquist frequency ``1 / (2 dt)``.""",
-    "n_points": """
-        n_points : int, optional
-            Number of frequencies in the grid from 0 to Nyquist (default %d).""",
-    "complex_response": """
-        numpy.ndarray
-            Complex, shape ``(len(f_hz),)``.""",
-}
-
-
-def _docs(**defaults: int):
-    """:func:`fill_doc` with the shared paragraphs (``n_points`` filled with its default)."""
-    texts = dict(_DOCS)
-    if "n_points" in defaults:
-        texts["n_points"] = _DOCS["n_points"] % defaults["n_points"]
-    return fill_doc(**texts)
 
 
 # --------------------------------------------------------------------------- validation
@@ -179,7 +136,7 @@ class LQGDesign:
     W, V, S : numpy.ndarray
         Noise covariances of the estimator model: process noise (``n_e × n_e`` with
         ``n_e = n + 2 m k`` states for ``k`` disturbance frequencies; the disturbance block
-        is ``disturbance_noise × I``), measurement noise (``p × p``) and their
+        is ``disturbance_variance × I``), measurement noise (``p × p``) and their
         cross-covariance (``n_e × p``, zero unless ``noise=`` was given).
     K : numpy.ndarray
         Regulator gain, ``u = -K [x̂; d̂; x_i]``: ``m × (n_e + p)`` with integral action,
@@ -208,9 +165,13 @@ class LQGDesign:
         Frequencies (Hz) of the disturbance model; empty for plain LQG.
     disturbance_damping : float
         Damping ratio of the disturbance oscillators (0: undamped, a perfect notch).
-    disturbance_noise : float
+    disturbance_variance : float
         Variance per sample of the noise driving each disturbance state, in (input unit)²
         (0 without a disturbance model).
+    regulator_poles, estimator_poles : numpy.ndarray
+        Eigenvalues of ``A - B K`` (plant, with the integrator if present) and of
+        ``A_e - L C_e`` (the estimator model). By the separation principle the closed-loop
+        poles are their union. Neither depends on ``estimator``.
     controller : control.StateSpace
         ``C(z)`` from ``y`` to ``u`` for **negative** feedback, ``u = -C(z) y``
         (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i]``.
@@ -218,14 +179,17 @@ class LQGDesign:
         The same controller for positive feedback, ``u = C₊(z) y`` with ``C₊ = -C``
         (MATLAB's ``lqg`` convention).
     closed_loop : control.StateSpace
-        Plant and controller connected (:func:`control.interconnect`). Inputs ``d_u``
-        (disturbance added to the plant input, same units as ``u``), ``d_y`` (disturbance
-        added to the measured output) and, with integral action, ``r`` (reference); outputs
-        ``y`` and ``u``. States: the plant's, then the controller's.
-    regulator_poles, estimator_poles : numpy.ndarray
-        Eigenvalues of ``A - B K`` (plant, with the integrator if present) and of
-        ``A_e - L C_e`` (the estimator model). By the separation principle the closed-loop
-        poles are their union.
+        Plant and controller connected (appended by :func:`control.append` and closed by a
+        static :func:`control.feedback`). Inputs ``d_u`` (disturbance added to the plant
+        input, same units as ``u``), ``d_y`` (disturbance added to the measured output) and,
+        with integral action, ``r`` (reference); outputs ``y`` and ``u``. States: the
+        plant's, then the controller's.
+
+    Notes
+    -----
+    ``controller``, ``controller_positive`` and ``closed_loop`` are not arguments: they are
+    built from the other fields when the design is made, so a copy with one field changed
+    (:func:`dataclasses.replace`, as :meth:`with_estimator` does) is built consistently.
     """
 
     model: control.StateSpace
@@ -243,12 +207,21 @@ class LQGDesign:
     integral: bool
     disturbance_hz: tuple[float, ...]
     disturbance_damping: float
-    disturbance_noise: float
-    controller: control.StateSpace = field(repr=False)
-    controller_positive: control.StateSpace = field(repr=False)
-    closed_loop: control.StateSpace = field(repr=False)
+    disturbance_variance: float
     regulator_poles: np.ndarray = field(repr=False)
     estimator_poles: np.ndarray = field(repr=False)
+    controller: control.StateSpace = field(init=False, repr=False)
+    controller_positive: control.StateSpace = field(init=False, repr=False)
+    closed_loop: control.StateSpace = field(init=False, repr=False)
+
+    def __post_init__(self):
+        em = _estimator_model(self.model, self.disturbance_hz, self.disturbance_damping)
+        ctrl_pos, ctrl_neg = _controllers(
+            em, self.K, self.L, self.M, self.integral, self.estimator, self.dt
+        )
+        object.__setattr__(self, "controller", ctrl_neg)
+        object.__setattr__(self, "controller_positive", ctrl_pos)
+        object.__setattr__(self, "closed_loop", _close(self.model, ctrl_pos, self.integral))
 
     @property
     def dt(self) -> float:
@@ -271,10 +244,8 @@ class LQGDesign:
     def estimator_model(self) -> control.StateSpace:
         """The model the Kalman filter runs on: the plant with the disturbance oscillators
         at its input (the plant itself for plain LQG). Inputs ``u``, outputs ``y``."""
-        Ae, Be, Ce, De = _estimator_model(
-            self.model, self.disturbance_hz, self.disturbance_damping
-        )
-        return control.ss(Ae, Be, Ce, De, self.dt)
+        em = _estimator_model(self.model, self.disturbance_hz, self.disturbance_damping)
+        return control.ss(em.A, em.B, em.C, em.D, self.dt)
 
     def with_estimator(self, estimator: str) -> LQGDesign:
         """The same gains ``K``, ``L``, ``M`` with the controller built for ``estimator``.
@@ -301,24 +272,7 @@ class LQGDesign:
         estimator = check_choice("estimator", estimator, ESTIMATORS)
         if estimator == self.estimator:
             return self
-        return _assemble(
-            self.model,
-            self.Q,
-            self.R,
-            self.W,
-            self.V,
-            self.S,
-            self.K,
-            self.X,
-            self.P,
-            self.L,
-            self.M,
-            estimator,
-            self.integral,
-            self.disturbance_hz,
-            self.disturbance_damping,
-            self.disturbance_noise,
-        )
+        return dataclasses.replace(self, estimator=estimator)
 
 
 def kalman_gains(model, W, V, S=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -464,8 +418,19 @@ def _oscillator(f_hz: float, damping: float, dt: float) -> np.ndarray:
     return r * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
 
 
-def _estimator_model(model, disturbance_hz, damping):
-    """``(A_e, B_e, C_e, D_e)``: the plant with ``m`` oscillators per frequency at its input.
+class _EstimatorModel(NamedTuple):
+    """The plant with the disturbance oscillators at its input (:func:`_estimator_model`)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Cd: np.ndarray  # m × (n_e - n): which oscillator states add to which plant input
+
+
+def _estimator_model(model, disturbance_hz, damping) -> _EstimatorModel:
+    """``(A_e, B_e, C_e, D_e, C_d)``: the plant with ``m`` oscillators per frequency at its
+    input (the plant itself, and an empty ``C_d``, without ``disturbance_hz``).
 
     State ``[x; ξ]``; the disturbance at input ``i`` is ``d_i = Σ_f ξ_{f,i,0}`` (the first
     state of each oscillator), so the plant input is ``u + C_d ξ``.
@@ -473,7 +438,7 @@ def _estimator_model(model, disturbance_hz, damping):
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(model))
     n, m = B.shape
     if not disturbance_hz:
-        return A, B, C, D
+        return _EstimatorModel(A, B, C, D, np.zeros((m, 0)))
     dt = float(model.dt)
     blocks = [_oscillator(f, damping, dt) for f in disturbance_hz for _ in range(m)]
     Ad = scipy.linalg.block_diag(*blocks)
@@ -484,18 +449,10 @@ def _estimator_model(model, disturbance_hz, damping):
     Ae = np.block([[A, B @ Cd], [np.zeros((nd, n)), Ad]])
     Be = np.vstack([B, np.zeros((nd, m))])
     Ce = np.hstack([C, D @ Cd])
-    return Ae, Be, Ce, D
+    return _EstimatorModel(Ae, Be, Ce, D, Cd)
 
 
-def _disturbance_input(n_e, n, m):
-    """``C_d``: which estimator states add to the plant input (rows: inputs)."""
-    Cd = np.zeros((m, n_e - n))
-    for j in range((n_e - n) // 2):
-        Cd[j % m, 2 * j] = 1.0
-    return Cd
-
-
-def _default_disturbance_noise(B, W) -> float:
+def _default_disturbance_variance(B, W) -> float:
     """The input-noise variance ``w`` that ``W`` represents: ``W = w BBᵀ`` gives ``w``."""
     values = [float(b @ W @ b) / float(b @ b) ** 2 for b in B.T if float(b @ b) > 0]
     return float(np.mean(values)) if values else 0.0
@@ -513,7 +470,7 @@ def design(
     estimator: str = "current",
     disturbance_hz: float | Sequence[float] = (),
     disturbance_damping: float = 0.0,
-    disturbance_noise: float | None = None,
+    disturbance_variance: float | None = None,
 ) -> LQGDesign:
     """Design a discrete LQG (or, with ``integral=True``, LQI) controller.
 
@@ -543,7 +500,7 @@ def design(
     estimator model gets an oscillator ``ξ[k+1] = A_f ξ[k] + w_ξ[k]`` (``A_f`` a rotation by
     ``2π f dt``, damped by ``disturbance_damping``) whose first state adds to the plant
     input, ``x[k+1] = A x + B (u + C_d ξ)``. The Kalman filter estimates ``ξ`` (its noise
-    ``w_ξ`` of variance ``disturbance_noise`` sets how fast, i.e. the notch width). The
+    ``w_ξ`` of variance ``disturbance_variance`` sets how fast, i.e. the notch width). The
     oscillator cannot be moved by ``u``, so ``dlqr`` cannot weight it (the augmented pair is
     not stabilisable); but a disturbance at the input is cancelled exactly by
     ``u = -K_x x̂ - C_d ξ̂`` (the regulator equation ``Π A_f = A Π + B(Γ + C_d)``,
@@ -585,7 +542,7 @@ def design(
     disturbance_damping : float, optional
         Damping ratio of the disturbance oscillators, in ``[0, 1)``; 0 (default) nulls
         ``|S|`` at ``disturbance_hz`` exactly, a positive value widens and flattens the notch.
-    disturbance_noise : float, optional
+    disturbance_variance : float, optional
         Variance per sample of the noise driving each disturbance state, in (input unit)²,
         > 0. Default: the input-noise variance that ``W`` represents, ``bᵀWb / (bᵀb)²`` for
         each column ``b`` of ``B`` (that is ``w`` for ``W = w BBᵀ``).
@@ -613,7 +570,7 @@ def design(
     >>> m = cvib.book.paper.published_model(0.005)
     >>> Q, R, W, V = cvib.lqg.output_weighting(m, 1e-3, 1e3)
     >>> d = cvib.lqg.design(m, Q, R, W, V, disturbance_hz=35.0)
-    >>> d.disturbance_states, round(float(abs(cvib.lqg.sensitivity(d, [35.0])[0])), 9)
+    >>> d.disturbance_states, round(float(abs(cvib.loop.sensitivity(d, [35.0])[0])), 9)
     (slice(4, 6, None), 0.0)
     """
     model = _check_discrete("model", model)
@@ -642,7 +599,7 @@ def design(
             f"model is not detectable: the mode(s) {_fmt_poles(bad)} on or outside the unit "
             "circle are not seen by the output"
         )
-    if integral:
+    if integral:  # the plant and the integrator x_i[k+1] = x_i[k] + dt (r[k] - y[k])
         Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
         Ba = np.vstack([B, -dt * D])
         if _uncontrollable_modes(Aa, Ba):
@@ -664,50 +621,49 @@ def design(
     Kz = np.asarray(Kz, dtype=float)
 
     # Estimator model: the plant, with the disturbance oscillators at its input.
-    Ae, _, Ce, _ = _estimator_model(model, freqs, damping)
-    n_e = Ae.shape[0]
+    em = _estimator_model(model, freqs, damping)
+    n_d = em.A.shape[0] - n
     if freqs:
-        if disturbance_noise is None:
-            disturbance_noise = _default_disturbance_noise(B, W)
-            if disturbance_noise <= 0:
+        if disturbance_variance is None:
+            disturbance_variance = _default_disturbance_variance(B, W)
+            if disturbance_variance <= 0:
                 raise ValueError(
-                    "W puts no noise along B, so disturbance_noise has no default: give "
-                    "disturbance_noise > 0"
+                    "W puts no noise along B, so disturbance_variance has no default: give "
+                    "disturbance_variance > 0"
                 )
-        disturbance_noise = check_positive("disturbance_noise", disturbance_noise)
-        bad = _uncontrollable_modes(Ae.T, Ce.T)
+        disturbance_variance = check_positive("disturbance_variance", disturbance_variance)
+        bad = _uncontrollable_modes(em.A.T, em.C.T)
         if bad:
             f_bad = sorted({round(float(abs(np.angle(z))) / (2 * np.pi * dt), 6) for z in bad})
             raise ValueError(
                 f"disturbance_hz: the disturbance model at {f_bad} Hz is not observable from "
                 "the output (the plant has a transmission zero there): it cannot be estimated"
             )
-        W = scipy.linalg.block_diag(W, disturbance_noise * np.eye(n_e - n))
-        S = np.vstack([S, np.zeros((n_e - n, p))])
-        # Regulator: plant (and integrator) gain, plus the cancellation u = -C_d ξ̂.
-        Kd = _disturbance_input(n_e, n, m)
-        K = np.hstack([Kz[:, :n], Kd, Kz[:, n:]])
+        W = scipy.linalg.block_diag(W, disturbance_variance * np.eye(n_d))
+        S = np.vstack([S, np.zeros((n_d, p))])
     else:
-        disturbance_noise = 0.0
-        K = Kz
-    L, M, P = _kalman(Ae, Ce, W, V, S)
-    return _assemble(
-        model,
-        Q,
-        R,
-        W,
-        V,
-        S,
-        K,
-        np.asarray(X, dtype=float),
-        P,
-        L,
-        M,
-        estimator,
-        integral,
-        freqs,
-        damping,
-        float(disturbance_noise),
+        disturbance_variance = 0.0
+    L, M, P = _kalman(em.A, em.C, W, V, S)
+    return LQGDesign(
+        model=model,
+        Q=Q,
+        R=R,
+        W=W,
+        V=V,
+        S=S,
+        # Regulator: plant (and integrator) gain, plus the cancellation u = -C_d ξ̂.
+        K=np.hstack([Kz[:, :n], em.Cd, Kz[:, n:]]),
+        X=np.asarray(X, dtype=float),
+        P=P,
+        L=L,
+        M=M,
+        estimator=estimator,
+        integral=integral,
+        disturbance_hz=freqs,
+        disturbance_damping=damping,
+        disturbance_variance=float(disturbance_variance),
+        regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
+        estimator_poles=np.linalg.eigvals(em.A - L @ em.C),
     )
 
 
@@ -721,8 +677,7 @@ def _noise_covariances(model, W, V, noise):
         W = check_symmetric_psd("W", W, n)
         V = check_symmetric_psd("V", V, p, definite=True)
         return W, V, np.zeros((n, p))
-    identified = IdentifiedModel
-    if not isinstance(noise, identified):
+    if not isinstance(noise, IdentifiedModel):
         raise TypeError(
             f"noise must be an IdentifiedModel (from cvib.n4sid), got {type(noise).__name__}"
         )
@@ -754,53 +709,16 @@ def _noise_covariances(model, W, V, noise):
     return W, V, S
 
 
-def _assemble(
-    model, Q, R, W, V, S, K, X, P, L, M, estimator, integral, freqs, damping, noise_var
-) -> LQGDesign:
-    """Controller, closed loop and poles from the gains."""
-    A, B = np.asarray(model.A, float), np.asarray(model.B, float)
-    C, D = np.asarray(model.C, float), np.asarray(model.D, float)
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    dt = float(model.dt)
-    Ae, Be, Ce, De = _estimator_model(model, freqs, damping)
-    n_e = Ae.shape[0]
-    if integral:
-        Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
-        Ba = np.vstack([B, -dt * D])
-        Kz = np.hstack([K[:, :n], K[:, n_e:]])
-    else:
-        Aa, Ba, Kz = A, B, K[:, :n]
-    Ac, Bc, Cc, Dc = _controller_matrices(Ae, Be, Ce, De, K, L, M, dt, integral, estimator)
-    states = [f"xhat[{i}]" for i in range(n)] + [f"dhat[{i}]" for i in range(n_e - n)]
+def _controllers(em: _EstimatorModel, K, L, M, integral, estimator, dt):
+    """The controller from ``y`` to ``u`` in its positive and negative form."""
+    Ac, Bc, Cc, Dc = _controller_matrices(em, K, L, M, dt, integral, estimator)
+    (m, p), n_e, n_d = Dc.shape, em.A.shape[0], em.Cd.shape[1]
+    states = [f"xhat[{i}]" for i in range(n_e - n_d)] + [f"dhat[{i}]" for i in range(n_d)]
     states += [f"xi[{i}]" for i in range(Ac.shape[0] - n_e)]
-    yn = _labels("y", p)
-    un = _labels("u", m)
+    yn, un = _labels("y", p), _labels("u", m)
     ctrl_pos = control.ss(Ac, Bc, Cc, Dc, dt, inputs=yn, outputs=un, states=states)
     ctrl_neg = control.ss(Ac, Bc, -Cc, -Dc, dt, inputs=yn, outputs=un, states=states)
-    closed = _close(model, ctrl_pos, integral)
-    return LQGDesign(
-        model=model,
-        Q=Q,
-        R=R,
-        W=W,
-        V=V,
-        S=S,
-        K=K,
-        X=X,
-        P=P,
-        L=L,
-        M=M,
-        estimator=estimator,
-        integral=integral,
-        disturbance_hz=tuple(freqs),
-        disturbance_damping=float(damping),
-        disturbance_noise=float(noise_var),
-        controller=ctrl_neg,
-        controller_positive=ctrl_pos,
-        closed_loop=closed,
-        regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
-        estimator_poles=np.linalg.eigvals(Ae - L @ Ce),
-    )
+    return ctrl_pos, ctrl_neg
 
 
 def _labels(name: str, count: int) -> list[str]:
@@ -820,15 +738,16 @@ def _check_q(Q, nz, integral, n, p) -> np.ndarray:
     return check_symmetric_psd("Q", Q, nz)
 
 
-def _controller_matrices(A, B, C, D, K, L, M, dt, integral, estimator):
+def _controller_matrices(em: _EstimatorModel, K, L, M, dt, integral, estimator):
     """Controller ``(Ac, Bc, Cc, Dc)`` from y to u in the positive form ``u = Cc ξ + Dc y``.
 
-    ``(A, B, C, D)`` is the estimator model (state ``x̂``, ``n_e`` states), ``K`` the gain
-    on ``[x̂; x_i]``. Both forms share the time update
+    ``em`` is the estimator model (state ``x̂``, ``n_e`` states), ``K`` the gain on
+    ``[x̂; x_i]``. Both forms share the time update
     ``x̂[k+1|k] = A x̂[k|k-1] + B u + L e`` with ``e = y - C x̂[k|k-1] - D u``; they differ
     in the state fed back: ``x̂[k|k-1]`` (predictor) or ``x̂[k|k] = x̂[k|k-1] + M e``
     (current).
     """
+    A, B, C, D = em.A, em.B, em.C, em.D
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     Kx, Ki = K[:, :n], K[:, n:]
     if estimator == "predictor":
@@ -894,561 +813,4 @@ def _close(model, ctrl_pos, integral) -> control.StateSpace:
     inputs = _labels("d_u", m) + _labels("d_y", p) + (_labels("r", p) if integral else [])
     return control.ss(
         *control.ssdata(closed), dt, inputs=inputs, outputs=_labels("y", p) + _labels("u", m)
-    )
-
-
-# --------------------------------------------------------------------------- frequency domain
-def _loop_plant(design: LQGDesign, plant):
-    if not isinstance(design, LQGDesign):
-        raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
-    if plant is None:
-        plant = design.model
-    plant = _check_discrete("plant", plant, siso=True)
-    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
-        raise ValueError("the loop analysis is for single-input single-output designs only")
-    if not math.isclose(float(plant.dt), design.dt, rel_tol=1e-9):
-        raise ValueError(
-            f"plant must have the design's sample time {design.dt:g} s, got {float(plant.dt):g} s"
-        )
-    return plant
-
-
-@_docs()
-def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Loop gain ``P(z) C(z)`` (negative feedback ``u = -C y``) at the frequencies ``f_hz``.
-
-    Parameters
-    ----------
-    %(design)s
-    %(f_hz)s
-    %(plant)s
-
-    Returns
-    -------
-    %(complex_response)s
-
-    Examples
-    --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
-    >>> L = cvib.lqg.loop_gain(d, [10.0, 35.0])
-    >>> bool(np.allclose(1 / (1 + L), cvib.lqg.sensitivity(d, [10.0, 35.0])))
-    True
-    """
-    plant = _loop_plant(design, plant)
-    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
-    if f.ndim != 1:
-        raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
-    return frequency_response(plant, f) * frequency_response(design.controller, f)
-
-
-@_docs()
-def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Sensitivity ``S = 1 / (1 + P C)`` at the frequencies ``f_hz``.
-
-    ``|S(f)|`` is the ratio of closed- to open-loop steady amplitude of a sinusoidal
-    disturbance of frequency ``f`` at the sensor, whatever route it takes to the sensor
-    (plant input, output, or a separate exciter).
-
-    Parameters
-    ----------
-    %(design)s
-    %(f_hz)s
-    %(plant)s
-
-    Returns
-    -------
-    %(complex_response)s
-
-    Examples
-    --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> np.round(np.abs(cvib.lqg.sensitivity(d, [35.0, 50.0])), 3)
-    array([0.265, 1.639])
-    """
-    with np.errstate(invalid="ignore"):
-        lg = loop_gain(design, f_hz, plant=plant)
-    # an undamped disturbance model makes P C infinite at its frequency: there S = 0
-    finite = np.isfinite(lg)
-    return np.where(finite, 1.0 / (1.0 + np.where(finite, lg, 0.0)), 0.0)
-
-
-@_docs()
-def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Complementary sensitivity ``T = P C / (1 + P C)`` at ``f_hz``; ``S + T = 1``.
-
-    Parameters
-    ----------
-    %(design)s
-    %(f_hz)s
-    %(plant)s
-
-    Returns
-    -------
-    %(complex_response)s
-
-    Examples
-    --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
-    >>> f = [5.0, 35.0, 80.0]
-    >>> S, T = cvib.lqg.sensitivity(d, f), cvib.lqg.complementary_sensitivity(d, f)
-    >>> bool(np.allclose(S + T, 1.0))
-    True
-    """
-    return 1.0 - sensitivity(design, f_hz, plant=plant)
-
-
-def _nyquist(design) -> float:
-    return 0.5 / design.dt
-
-
-def _grid(design, n_points):
-    n_points = check_integer("n_points", n_points, minimum=16)
-    return np.linspace(0.0, _nyquist(design), n_points)
-
-
-def _refine_crossing(design, plant, f_lo, f_hi):
-    def g(f):
-        return abs(sensitivity(design, [f], plant=plant)[0]) - 1.0
-
-    return float(scipy.optimize.brentq(g, f_lo, f_hi, xtol=1e-9))
-
-
-@_docs(n_points=4001)
-def suppression_band(
-    design: LQGDesign, *, plant=None, f_ref: float | None = None, n_points: int = 4001
-) -> tuple[float, float]:
-    """Edges (Hz) of the band around ``f_ref`` (default: the deepest notch) where ``|S| < 1``.
-
-    Starting from ``f_ref``, or from the frequency where ``|S|`` is smallest, the band extends
-    down and up to where ``|S|`` reaches 1 (crossings refined by root finding on a grid of
-    ``n_points`` from 0 to Nyquist). An edge is 0 or the Nyquist frequency if ``|S|`` stays
-    below 1 there. If ``|S(f_ref)| >= 1`` there is no band: a warning, and ``(f_ref, f_ref)``.
-
-    Parameters
-    ----------
-    %(design)s
-    %(plant)s
-    f_ref : float, optional
-        Frequency in Hz inside the band of interest, e.g. the first natural frequency
-        (default: the frequency of the smallest ``|S|`` on the grid).
-    %(n_points)s
-
-    Returns
-    -------
-    (f_low, f_high) : tuple of float
-        Hz. ``f_high`` is :func:`band_edge`.
-
-    Examples
-    --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> [round(f, 1) for f in cvib.lqg.suppression_band(d, f_ref=32.8)]
-    [22.3, 39.9]
-    """
-    plant = _loop_plant(design, plant)
-    f = _grid(design, n_points)
-    if f_ref is not None:
-        f_ref = check_in_range("f_ref", f_ref, 0.0, _nyquist(design))
-        f = np.unique(np.append(f, f_ref))
-    mag = np.abs(sensitivity(design, f, plant=plant))
-    i0 = int(np.argmin(mag)) if f_ref is None else int(np.searchsorted(f, f_ref))
-    if mag[i0] >= 1.0:
-        where = "nowhere" if f_ref is None else f"not at f_ref = {f_ref:g} Hz"
-        warnings.warn(f"|S| is {where} below 1: no suppression band", stacklevel=2)
-        return float(f[i0]), float(f[i0])
-    above = mag >= 1.0
-    hi = np.nonzero(above[i0:])[0]
-    f_high = (
-        _refine_crossing(design, plant, f[i0 + hi[0] - 1], f[i0 + hi[0]])
-        if hi.size
-        else float(f[-1])
-    )
-    lo = np.nonzero(above[: i0 + 1])[0]
-    f_low = _refine_crossing(design, plant, f[lo[-1]], f[lo[-1] + 1]) if lo.size else 0.0
-    return f_low, f_high
-
-
-@_docs(n_points=4001)
-def band_edge(
-    design: LQGDesign, *, plant=None, f_ref: float | None = None, n_points: int = 4001
-) -> float:
-    """Upper edge of the suppression band, in Hz: where ``|S|`` first rises above 1.
-
-    Searched upwards from ``f_ref`` (default: the deepest notch of ``|S|``); the paper's
-    38.7 Hz is such an edge above the first mode. See :func:`suppression_band` for both edges.
-
-    Parameters
-    ----------
-    %(design)s
-    %(plant)s
-    f_ref : float, optional
-        Frequency in Hz inside the band (default: the deepest notch of ``|S|``).
-    %(n_points)s
-
-    Returns
-    -------
-    float
-        Hz.
-
-    Examples
-    --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> round(cvib.lqg.band_edge(d, f_ref=32.8), 1)
-    39.9
-    """
-    return suppression_band(design, plant=plant, f_ref=f_ref, n_points=n_points)[1]
-
-
-@dataclass(frozen=True)
-class Margins:
-    """Stability margins of the loop ``P C`` (negative feedback).
-
-    Attributes
-    ----------
-    gain_margin : float
-        Factor (not dB) by which the loop gain may grow before instability (inf if none).
-    phase_margin : float
-        Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
-        the loop gain never crosses 1). Its magnitude is the phase change that brings the
-        Nyquist curve to -1; the sign says whether a lag (positive) or a lead (negative)
-        does. A negative value does not by itself mean an unstable loop when the loop gain
-        crosses 1 several times.
-    gain_crossover_hz, phase_crossover_hz : float
-        Frequencies of ``|PC| = 1`` and ``arg PC = -180°``, Hz (NaN if absent).
-    peak_sensitivity : float
-        ``max |S|``; its inverse is the modulus (disk) margin, the least distance of the
-        Nyquist curve from -1.
-    peak_sensitivity_hz : float
-        Frequency of ``max |S|``, Hz.
-    """
-
-    gain_margin: float
-    phase_margin: float
-    gain_crossover_hz: float
-    phase_crossover_hz: float
-    peak_sensitivity: float
-    peak_sensitivity_hz: float
-
-
-def _closed_loop_radius(design, plant) -> float:
-    """Spectral radius of ``plant`` in negative feedback with the controller."""
-    return float(np.max(np.abs(control.feedback(plant, design.controller).poles())))
-
-
-def _roots(fun, f, g) -> list[float]:
-    """Zeros of ``fun`` between grid points ``f`` where its samples ``g`` change sign."""
-    out = [float(x) for x in f[g == 0]]
-    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-        out.append(float(scipy.optimize.brentq(fun, f[i], f[i + 1], xtol=1e-12, rtol=1e-14)))
-    return out
-
-
-@_docs(n_points=8001)
-def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
-    """Gain, phase and modulus margins of the loop, frequencies in Hz.
-
-    Computed on the loop gain ``L = P C`` in Hz (:func:`cvib._lti.frequency_response`, no
-    transfer-function polynomials): the crossovers are located on a grid of ``n_points``
-    frequencies from 0 to Nyquist and refined by root finding. The conventions are those
-    of :func:`control.stability_margins`: the phase crossovers are where ``L`` is real and
-    negative (0 Hz and Nyquist included, where ``L`` is real), and the gain margin
-    ``1 / |L|`` reported is the one closest to 1 (a value below 1 is a gain *reduction*
-    margin); the phase margin ``arg L + 180°`` (wrapped to ``(-180°, 180°]``) is the
-    smallest in magnitude over the gain crossovers ``|L| = 1``. An undamped disturbance
-    model makes ``|L|`` infinite at its frequency; that is no crossover.
-
-    Parameters
-    ----------
-    %(design)s
-    %(plant)s
-    %(n_points)s
-
-    Returns
-    -------
-    Margins
-
-    Examples
-    --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> mg = cvib.lqg.margins(d)
-    >>> round(mg.gain_margin, 2), round(mg.phase_margin), round(mg.peak_sensitivity, 2)
-    (1.72, 42, 2.39)
-    """
-    plant = _loop_plant(design, plant)
-    f = _grid(design, n_points)
-    with np.errstate(invalid="ignore"):
-        lg = loop_gain(design, f, plant=plant)
-
-    def at(x):
-        return complex(loop_gain(design, [x], plant=plant)[0])
-
-    with np.errstate(invalid="ignore"):
-        f_gc = _roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
-        f_pc = _roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
-    f_pc += [float(f[k]) for k in (0, -1) if lg[k].real < 0]  # L is real at 0 and Nyquist
-    f_pc = [x for x in f_pc if np.isfinite(at(x)) and at(x).real < 0]
-    f_pc = [x for x in f_pc if abs(at(x).imag) <= 1e-6 * abs(at(x))]  # not a pole of L
-    gm, f_gm = math.inf, math.nan
-    if f_pc:
-        with np.errstate(divide="ignore"):
-            gms = np.array([1.0 / abs(at(x)) for x in f_pc])
-        k = int(np.argmin(np.abs(np.log(gms))))
-        gm, f_gm = float(gms[k]), float(f_pc[k])
-    pm, f_pm = math.inf, math.nan
-    if f_gc:
-        pms = np.array([np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0 for x in f_gc])
-        k = int(np.argmin(np.abs(pms)))
-        pm, f_pm = float(pms[k]), float(f_gc[k])
-    mag = np.abs(sensitivity(design, f, plant=plant))
-    i = int(np.argmax(mag))
-    return Margins(
-        gain_margin=gm,
-        phase_margin=pm,
-        gain_crossover_hz=f_pm,
-        phase_crossover_hz=f_gm,
-        peak_sensitivity=float(mag[i]),
-        peak_sensitivity_hz=float(f[i]),
-    )
-
-
-@_docs(n_points=20001)
-def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> tuple[float, float]:
-    """Both sides of the discrete Bode sensitivity integral (Sung and Hara, 1988).
-
-    For a stable closed loop,
-
-    .. math::
-
-        \\frac{1}{\\pi} \\int_0^{\\pi} \\ln |S(e^{j\\theta})| \\, d\\theta
-        = \\sum_i \\ln |p_i| + \\ln |S(\\infty)|,
-
-    the sum over the poles ``p_i`` of the loop gain ``P C`` outside the unit circle and
-    ``S(∞) = 1 / (1 + P(∞) C(∞))`` (1 for a strictly proper plant). In Hz,
-    ``∫_0^{f_N} ln|S| df = f_N × (left side)``, with ``f_N`` the Nyquist frequency.
-
-    An undamped disturbance model makes ``S`` vanish at ``θ₀ = 2π f dt``: ``ln|S|`` has an
-    integrable singularity there, which the trapezoidal rule would miss. It is taken out
-    exactly: ``ln|S| = ln|S / q| + ln|q|`` with ``q(z) = z² − 2 cos θ₀ z + 1`` (zeros at
-    ``e^{±jθ₀}``), and ``∫_0^π ln|q(e^{jθ})| dθ = 0`` (Jensen's formula), so only the
-    smooth ``ln|S / q|`` is integrated numerically.
-
-    Parameters
-    ----------
-    %(design)s
-    %(plant)s
-    n_points : int, optional
-        Number of frequencies in the grid from 0 to Nyquist (trapezoidal rule; default
-        20001).
-
-    Returns
-    -------
-    (integral, prediction) : tuple of float
-        The left side computed by the trapezoidal rule on ``n_points`` frequencies, and the
-        right side from the poles. Both dimensionless (the ``1/π`` form).
-
-    Raises
-    ------
-    ValueError
-        If the closed loop with ``plant`` is unstable.
-
-    Examples
-    --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> lhs, rhs = cvib.lqg.bode_integral(d)
-    >>> f"{lhs:.1e} {rhs:.1e}"
-    '9.7e-05 9.7e-05'
-    """
-    plant = _loop_plant(design, plant)
-    if _closed_loop_radius(design, plant) >= 1.0:
-        raise ValueError("the closed loop with this plant is unstable: the integral does not hold")
-    f = _grid(design, n_points)
-    theta = 2 * np.pi * f * design.dt
-    z = np.exp(1j * theta)
-    with np.errstate(divide="ignore"):
-        s = np.abs(sensitivity(design, f, plant=plant))
-    ln_q = np.zeros_like(theta)
-    if design.disturbance_damping == 0.0:  # (errstate: a grid point may sit on the notch)
-        for f0 in design.disturbance_hz:
-            with np.errstate(divide="ignore"):
-                ln_q += np.log(np.abs(z**2 - 2 * np.cos(2 * np.pi * f0 * design.dt) * z + 1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        smooth = np.log(s) - ln_q
-    # at a grid point on a notch both logs are -inf: take the limit from the neighbours
-    bad = ~np.isfinite(smooth)
-    if np.any(bad):
-        smooth[bad] = np.interp(theta[bad], theta[~bad], smooth[~bad])
-    lhs = float(np.trapezoid(smooth, theta) / np.pi)
-    poles = np.concatenate([np.linalg.eigvals(plant.A), np.linalg.eigvals(design.controller.A)])
-    unstable = poles[np.abs(poles) > 1.0 + 1e-12]
-    d_inf = float(np.asarray(plant.D)[0, 0] * np.asarray(design.controller.D)[0, 0])
-    rhs = float(np.sum(np.log(np.abs(unstable))) - np.log(abs(1.0 + d_inf)))
-    return lhs, rhs
-
-
-# --------------------------------------------------------------------------- time domain
-@dataclass(frozen=True)
-class SuppressionResult:
-    """Steady response to a sinusoidal disturbance, open and closed loop (:func:`suppression`).
-
-    Attributes
-    ----------
-    f_hz : float
-        Disturbance frequency, Hz.
-    t : numpy.ndarray
-        Time, s (from 0).
-    y_open, y_closed : numpy.ndarray
-        Sensor output without and with the controller (model units, µm for the beam).
-    u_closed : numpy.ndarray
-        Control input of the closed loop (model units, V for the beam).
-    open_amplitude, closed_amplitude : float
-        Steady amplitudes (least-squares sinusoid fit over the last ``n_measure`` samples).
-    settle_samples : int
-        Index of the first sample used for the fit.
-    """
-
-    f_hz: float
-    t: np.ndarray = field(repr=False)
-    y_open: np.ndarray = field(repr=False)
-    y_closed: np.ndarray = field(repr=False)
-    u_closed: np.ndarray = field(repr=False)
-    open_amplitude: float
-    closed_amplitude: float
-    settle_samples: int
-
-    @property
-    def ratio(self) -> float:
-        """Closed over open steady amplitude (equals ``|S(f)|`` in steady state)."""
-        return self.closed_amplitude / self.open_amplitude
-
-    @property
-    def percent(self) -> float:
-        """Suppression percentage ``100 (1 - ratio)`` (negative: amplification)."""
-        return 100.0 * (1.0 - self.ratio)
-
-
-def _amplitude(t, y, f_hz):
-    X = np.column_stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t)])
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    return float(np.hypot(*coef))
-
-
-def suppression(
-    design: LQGDesign,
-    f_hz: float,
-    amplitude: float,
-    *,
-    plant=None,
-    disturbance="output",
-    duration: float | None = None,
-    n_measure: int | None = None,
-) -> SuppressionResult:
-    """Open- and closed-loop steady amplitude of a sinusoidal disturbance, by simulation.
-
-    The disturbance is scaled so that its **open-loop** amplitude at the sensor is
-    ``amplitude`` (the paper's "±20 µm" is read this way). The closed loop (connected by
-    :func:`control.interconnect`) is simulated from rest for ``duration`` s
-    (:func:`cvib._lti.simulate`); the steady amplitude is fitted over the last
-    ``n_measure`` samples. In steady state ``closed / open = |S(f)|``.
-
-    Parameters
-    ----------
-    design : LQGDesign
-        The controller (SISO).
-    f_hz : float
-        Disturbance frequency, Hz, strictly between 0 and the Nyquist frequency.
-    amplitude : float
-        Open-loop amplitude at the sensor (µm for the beam), > 0.
-    plant : control.StateSpace, optional
-        SISO plant from the control input to the sensor, same ``dt`` (default: the design
-        model). Use it to run the controller on the true beam.
-    disturbance : {"output", "input"} or control.StateSpace, optional
-        Where the disturbance enters: ``"output"`` adds it to the sensor signal, ``"input"``
-        to the plant input (as ``d_u``), or a SISO system ``G_d`` (same ``dt``) from the
-        disturbance to the sensor, e.g. the beam's exciter-patch channel.
-    duration : float, optional
-        Simulated time in s. Default: long enough for the slowest closed-loop pole to decay
-        by 10⁻⁶, plus the measuring window (at most 10⁶ samples).
-    n_measure : int, optional
-        Samples in the fitting window (default: 20 periods, at least 200 samples).
-
-    Returns
-    -------
-    SuppressionResult
-
-    Examples
-    --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    >>> r = cvib.lqg.suppression(d, 35.0, 20.0, disturbance="input")
-    >>> round(r.open_amplitude, 6), round(r.percent)
-    (20.0, 74)
-    """
-    plant = _loop_plant(design, plant)
-    nyq = _nyquist(design)
-    f_hz = check_positive("f_hz", f_hz)
-    if f_hz >= nyq:
-        raise ValueError(f"f_hz must be below the Nyquist frequency {nyq:g} Hz, got {f_hz:g}")
-    amplitude = check_positive("amplitude", amplitude)
-    dt = design.dt
-    if isinstance(disturbance, str):
-        route = check_choice("disturbance", disturbance, ("output", "input"))
-        gd = plant if route == "input" else control.ss([], [], [], [[1.0]], dt)
-    else:
-        gd = check_system("disturbance", disturbance, discrete=True, siso=True)
-        if not math.isclose(float(gd.dt), dt, rel_tol=1e-9):
-            raise ValueError(f"disturbance must have the sample time {dt:g} s")
-    g_f = abs(frequency_response(gd, f_hz))
-    if g_f == 0:
-        raise ValueError(f"the disturbance path has zero gain at {f_hz:g} Hz")
-
-    # The loop: y = G_d d + P u, u = C₊ y (positive form of the controller).
-    # Blocks: plant (input u), disturbance path (input d), controller (input y).
-    feed = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
-    out = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # y = y_p + y_d; u
-    loop = _connect([plant, gd, design.controller_positive], feed, [1], out, dt)
-    rho = float(np.max(np.abs(np.linalg.eigvals(loop.A)))) if loop.nstates else 0.0
-    if rho >= 1.0:
-        raise ValueError(
-            f"the closed loop is unstable (spectral radius {rho:.4g}): no steady amplitude"
-        )
-    period = 1.0 / f_hz
-    if n_measure is None:
-        n_measure = max(200, math.ceil(20 * period / dt))
-    n_measure = check_integer("n_measure", n_measure, minimum=10)
-    if duration is None:
-        n_settle = math.ceil(math.log(1e-6) / math.log(max(rho, 1e-12)))
-        n_total = min(n_settle + n_measure, 10**6)
-    else:
-        n_total = round(check_positive("duration", duration) / dt)
-    if n_total <= n_measure:
-        raise ValueError(f"duration must exceed n_measure samples ({n_measure * dt:g} s)")
-    t = np.arange(n_total) * dt
-    d = (amplitude / g_f) * np.sin(2 * np.pi * f_hz * t)
-    yu = simulate(control.ss(*control.ssdata(loop), dt), d)
-    y_ol = simulate(control.ss(*control.ssdata(gd), dt), d)[:, 0]
-    k0 = n_total - n_measure
-    win = slice(k0, n_total)
-    return SuppressionResult(
-        f_hz=f_hz,
-        t=t,
-        y_open=y_ol,
-        y_closed=yu[:, 0],
-        u_closed=yu[:, 1],
-        open_amplitude=_amplitude(t[win], y_ol[win], f_hz),
-        closed_amplitude=_amplitude(t[win], yu[win, 0], f_hz),
-        settle_samples=k0,
     )

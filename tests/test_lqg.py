@@ -1,5 +1,6 @@
-"""cvib.lqg: gains against the Riccati solutions, separation, sign convention, S + T = 1,
-time-domain suppression against |S|, the Bode integral, and argument errors."""
+"""cvib.lqg: gains against the Riccati solutions, separation, sign convention, integral
+action, the identified noise model, the disturbance model, and argument errors (the loop
+analysis is tested in test_loop.py)."""
 
 import control
 import numpy as np
@@ -8,7 +9,7 @@ import scipy.linalg
 
 import cvib
 import cvib.book
-from cvib import lqg
+from cvib import loop, lqg
 from cvib.analysis import frequency_response
 
 DT = 0.005
@@ -120,7 +121,7 @@ def test_controller_is_for_negative_feedback(estimator, feedthrough):
         )
     f = np.array([1.0, 20.0, 30.0, 60.0])
     # closed loop d_y -> y is S, and equals the feedback interconnection's response
-    S = lqg.sensitivity(d, f)
+    S = loop.sensitivity(d, f)
     np.testing.assert_allclose(frequency_response(d.closed_loop[0, 1], f), S, rtol=1e-9)
     np.testing.assert_allclose(
         frequency_response(control.feedback(1, control.series(d.controller, m)), f), S, rtol=1e-9
@@ -136,6 +137,27 @@ def test_with_estimator_equals_a_fresh_design():
     for name in ("A", "B", "C", "D"):
         np.testing.assert_allclose(getattr(dp.controller, name), getattr(fresh.controller, name))
     np.testing.assert_allclose(dp.closed_loop.A, fresh.closed_loop.A)
+
+
+def test_with_estimator_rebuilds_a_disturbance_model_with_integral_action():
+    m = oscillator(30.0, 0.02)
+    Q = scipy.linalg.block_diag(10 * m.C.T @ m.C, 1e3)
+    args = (m, Q, 1.0, m.B @ m.B.T, 1e-3)
+    opts = dict(integral=True, disturbance_hz=(20.0, 45.0), disturbance_variance=1.0)
+    for est, other in (("current", "predictor"), ("predictor", "current")):
+        switched = lqg.design(*args, estimator=est, **opts).with_estimator(other)
+        fresh = lqg.design(*args, estimator=other, **opts)
+        assert switched.estimator == other and switched.controller.nstates == 2 + 4 + 1
+        for name in ("A", "B", "C", "D"):
+            np.testing.assert_allclose(
+                getattr(switched.controller, name), getattr(fresh.controller, name), atol=1e-12
+            )
+        np.testing.assert_allclose(switched.closed_loop.A, fresh.closed_loop.A, atol=1e-12)
+        assert switched.closed_loop.input_labels == ["d_u", "d_y", "r"]
+        union = np.concatenate([switched.regulator_poles, switched.estimator_poles])
+        np.testing.assert_allclose(
+            sorted_poles(switched.closed_loop_poles), sorted_poles(union), atol=1e-7
+        )
 
 
 def test_predictor_controller_is_strictly_proper_and_current_is_not():
@@ -181,99 +203,6 @@ def test_integrator_uses_the_sample_time_and_r_minus_y():
     np.testing.assert_allclose(d.controller_positive.A[n:, :n], 0.0)
 
 
-# ----------------------------------------------------------------------------- frequency domain
-def test_sensitivity_plus_complementary_is_one():
-    m = published()
-    d = lqg.design(m, *weights(m))
-    f = np.linspace(0, 100, 301)
-    np.testing.assert_allclose(
-        lqg.sensitivity(d, f) + lqg.complementary_sensitivity(d, f), 1.0, atol=1e-12
-    )
-
-
-def test_frequency_response_matches_python_control():
-    m = published()
-    f = np.array([0.5, 10.0, 33.0, 80.0])
-    resp = control.frequency_response(m, 2 * np.pi * f)
-    np.testing.assert_allclose(frequency_response(m, f), resp.complex.ravel(), rtol=1e-10)
-
-
-def test_band_edge_is_where_abs_s_reaches_one():
-    m = published()
-    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
-    lo, hi = lqg.suppression_band(d)
-    assert lqg.band_edge(d) == hi
-    assert lo < 33.3 < hi
-    assert abs(lqg.sensitivity(d, [hi])[0]) == pytest.approx(1.0, abs=1e-8)
-    inside = np.linspace(lo, hi, 200)[1:-1]
-    assert np.all(np.abs(lqg.sensitivity(d, inside)) < 1)
-    assert abs(lqg.sensitivity(d, [hi + 0.5])[0]) > 1
-
-
-def test_band_edge_from_a_reference_frequency():
-    m = published()
-    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
-    assert lqg.band_edge(d, f_ref=33.3) == pytest.approx(lqg.band_edge(d), abs=1e-6)
-    with pytest.warns(UserWarning, match="not at f_ref = 60 Hz below 1"):
-        assert lqg.suppression_band(d, f_ref=60.0) == (60.0, 60.0)
-    with pytest.raises(ValueError, match="f_ref must lie in"):
-        lqg.band_edge(d, f_ref=150.0)
-
-
-def test_margins_are_consistent_with_the_loop_gain():
-    m = published()
-    d = lqg.design(m, *weights(m))
-    mg = lqg.margins(d)
-    assert abs(lqg.loop_gain(d, [mg.gain_crossover_hz])[0]) == pytest.approx(1.0, rel=1e-4)
-    f = np.linspace(0, 100, 8001)
-    assert mg.peak_sensitivity == pytest.approx(np.max(np.abs(lqg.sensitivity(d, f))))
-
-
-@pytest.mark.parametrize("estimator", ["current", "predictor"])
-def test_bode_integral_for_a_stable_and_an_unstable_plant(estimator):
-    m = published()
-    d = lqg.design(m, *weights(m), estimator=estimator)
-    lhs, rhs = lqg.bode_integral(d)
-    # stable plant (D = 0) and a stable controller: no unstable pole, S(∞) = 1, so the
-    # known value of the integral is 0 exactly
-    assert np.max(np.abs(np.linalg.eigvals(d.controller.A))) < 1
-    assert rhs == 0.0
-    assert lhs == pytest.approx(0.0, abs=1e-6)
-    # unstable plant: a pole at z = 1.2 plus the oscillator
-    unstable = control.ss([[1.2, 0.0], [0.1, 0.5]], [[1.0], [0.0]], [[1.0, 1.0]], 0, DT)
-    d = lqg.design(unstable, np.eye(2), 1.0, np.eye(2), 1.0, estimator=estimator)
-    lhs, rhs = lqg.bode_integral(d)
-    c_unstable = np.abs(np.linalg.eigvals(d.controller.A))
-    expected = np.log(1.2) + np.sum(np.log(c_unstable[c_unstable > 1]))
-    assert rhs == pytest.approx(expected)
-    assert lhs == pytest.approx(rhs, abs=1e-5)
-
-
-# ----------------------------------------------------------------------------- time domain
-@pytest.mark.parametrize("route", ["output", "input", "exciter"])
-@pytest.mark.parametrize("f_hz", [20.0, 35.0, 50.0])
-def test_time_domain_suppression_matches_abs_s(route, f_hz):
-    m = published()
-    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
-    disturbance = oscillator(33.0, 0.05) if route == "exciter" else route
-    r = lqg.suppression(d, f_hz, 20.0, disturbance=disturbance)
-    assert r.open_amplitude == pytest.approx(20.0, rel=1e-6)
-    s = abs(lqg.sensitivity(d, [f_hz])[0])
-    assert r.ratio == pytest.approx(s, rel=0.01)
-    assert r.percent == pytest.approx(100 * (1 - s), abs=1.0)
-    assert r.y_closed.shape == r.t.shape == r.u_closed.shape
-
-
-def test_suppression_on_another_plant_uses_that_plant():
-    m = oscillator(30.0)
-    d = lqg.design(m, 10 * m.C.T @ m.C, 1.0, m.B @ m.B.T, 1e-3)
-    other = oscillator(36.0, 0.03)
-    r = lqg.suppression(d, 31.0, 5.0, plant=other)
-    s_other = abs(lqg.sensitivity(d, [31.0], plant=other)[0])
-    assert r.ratio == pytest.approx(s_other, rel=0.01)
-    assert abs(s_other / abs(lqg.sensitivity(d, [31.0])[0]) - 1) > 0.1
-
-
 # ----------------------------------------------------------------------------- bad input
 def test_errors_name_the_argument():
     m = published()
@@ -315,7 +244,7 @@ def test_continuous_or_non_statespace_model_is_rejected():
         lqg.design(unspecified, np.eye(1), 1.0, np.eye(1), 1.0)
     d = lqg.design(published(), *weights(published()))
     with pytest.raises(ValueError, match=r"plant has an unspecified sample time \(dt=True\)"):
-        lqg.sensitivity(d, [1.0], plant=unspecified)
+        loop.sensitivity(d, [1.0], plant=unspecified)
 
 
 def test_not_stabilisable_or_not_detectable_is_rejected():
@@ -338,26 +267,6 @@ def test_integral_action_on_a_plant_with_a_zero_at_one_is_rejected():
         lqg.design(m, np.eye(3), 1.0, np.eye(2), 1.0, integral=True)
 
 
-def test_analysis_errors():
-    m = published()
-    d = lqg.design(m, *weights(m))
-    with pytest.raises(ValueError, match="f_hz must be below the Nyquist frequency 100"):
-        lqg.suppression(d, 120.0, 20.0)
-    with pytest.raises(ValueError, match="amplitude must be > 0"):
-        lqg.suppression(d, 35.0, -1.0)
-    with pytest.raises(ValueError, match="disturbance must be one of"):
-        lqg.suppression(d, 35.0, 1.0, disturbance="exciter")
-    with pytest.raises(ValueError, match="plant must have the design's sample time"):
-        lqg.sensitivity(d, [1.0], plant=cvib.book.paper.published_model(0.001))
-    with pytest.raises(ValueError, match="plant must be single-input single-output"):
-        lqg.sensitivity(d, [1.0], plant=control.ss(m.A, np.hstack([m.B, m.B]), m.C, 0, DT))
-    with pytest.raises(TypeError, match="design must be an LQGDesign"):
-        lqg.sensitivity(m, [1.0])
-    unstable = control.ss(np.diag([1.2, 0.3]), [[0.0], [1.0]], [[1.0, 1.0]], 0, DT)
-    with pytest.raises(ValueError, match="closed loop is unstable"):
-        lqg.suppression(d, 35.0, 1.0, plant=unstable)
-
-
 # ----------------------------------------------------------------------------- figures
 def test_lqg_figures_build():
     import matplotlib
@@ -373,43 +282,14 @@ def test_lqg_figures_build():
     figs = [
         plots.lqg_block_diagram(),
         plots.lqg_block_diagram(estimator="predictor", integral=True),
-        plots.bode_hz(f, {"S": lqg.sensitivity(d, f)}, marks={"35 Hz": 35.0}),
+        plots.bode_hz(f, {"S": loop.sensitivity(d, f)}, marks={"35 Hz": 35.0}),
         plots.bode_hz(f, {"C": frequency_response(d.controller, f)}, db=False, phase=False),
-        plots.disturbance_response(lqg.suppression(d, 35.0, 20.0), t_max=0.5),
+        plots.disturbance_response(loop.suppression(d, 35.0, 20.0), t_max=0.5),
     ]
     assert len(figs[2].axes) == 2 and len(figs[3].axes) == 1
     assert len(figs[4].axes[0].lines) >= 2
     for fig in figs:
         plt.close(fig)
-
-
-# ----------------------------------------------------------------------------- margins
-def test_margins_against_the_loop_gain_at_the_crossovers():
-    m = published()
-    for est in ("predictor", "current"):
-        d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator=est)
-        mg = lqg.margins(d)
-        L_gc = complex(lqg.loop_gain(d, [mg.gain_crossover_hz])[0])
-        L_pc = complex(lqg.loop_gain(d, [mg.phase_crossover_hz])[0])
-        assert abs(L_gc) == pytest.approx(1.0, abs=1e-9)
-        assert mg.phase_margin == pytest.approx(np.degrees(np.angle(L_gc)) + 180.0, abs=1e-9)
-        assert L_pc.real < 0 and abs(L_pc.imag) < 1e-9 * abs(L_pc)
-        assert mg.gain_margin == pytest.approx(1.0 / abs(L_pc), rel=1e-9)
-        # the python-control value for the predictor loop (well conditioned there)
-        if est == "predictor":
-            gm, *_ = control.stability_margins(control.series(d.controller, m))
-            assert mg.gain_margin == pytest.approx(gm, rel=1e-8)
-
-
-def test_margins_include_a_phase_crossover_at_dc():
-    # L(z) = -2 (z + 0.5) / (z - 0.5) / 3: real and negative at z = 1 (|L| = 2)
-    plant = control.ss([[0.5]], [[1.0]], [[1.0]], 0, DT)
-    d = lqg.design(plant, np.eye(1), 1.0, np.eye(1), 1.0)
-    mg = lqg.margins(d)
-    L0 = complex(lqg.loop_gain(d, [0.0])[0])
-    if L0.real < 0:
-        assert mg.phase_crossover_hz == 0.0 or mg.gain_margin <= 1 / abs(L0)
-    assert np.isfinite(mg.peak_sensitivity)
 
 
 # ----------------------------------------------------------------------------- noise=fit
@@ -485,9 +365,9 @@ def test_disturbance_model_nulls_s_and_suppresses_99_percent_on_the_published_mo
     # the controller has the oscillator's poles: the internal model
     z0 = np.exp(2j * np.pi * 35.0 * DT)
     assert np.min(np.abs(np.linalg.eigvals(d.controller.A) - z0)) < 1e-9
-    assert abs(lqg.sensitivity(d, [35.0])[0]) < 1e-9
+    assert abs(loop.sensitivity(d, [35.0])[0]) < 1e-9
     for route in ("input", "output"):
-        r = lqg.suppression(d, 35.0, 20.0, disturbance=route)
+        r = loop.suppression(d, 35.0, 20.0, disturbance=route)
         assert r.percent >= 99.0
     # the regulator subtracts the estimate: K on the disturbance states is C_d
     np.testing.assert_allclose(d.K[:, d.disturbance_states], [[1.0, 0.0]])
@@ -509,38 +389,38 @@ def test_disturbance_model_at_two_frequencies_with_integral_action(estimator):
         integral=True,
         estimator=estimator,
         disturbance_hz=(20.0, 45.0),
-        disturbance_noise=1.0,
+        disturbance_variance=1.0,
     )
     assert d.controller.nstates == 2 + 4 + 1
     assert np.all(np.abs(d.closed_loop_poles) < 1)
-    np.testing.assert_allclose(np.abs(lqg.sensitivity(d, [20.0, 45.0])), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(loop.sensitivity(d, [20.0, 45.0])), 0.0, atol=1e-9)
     assert d.closed_loop.input_labels == ["d_u", "d_y", "r"]
+
+
+def test_default_disturbance_variance_is_the_input_noise_variance_of_w():
+    # W = w BBᵀ is input noise of variance w; the disturbance states get the same variance
+    m = published()
+    Q, R, W, V = lqg.output_weighting(m, 1e-3, 250.0)
+    d = lqg.design(m, Q, R, W, V, disturbance_hz=35.0)
+    assert d.disturbance_variance == pytest.approx(250.0, rel=1e-12)
+    np.testing.assert_allclose(d.W[d.disturbance_states, d.disturbance_states], 250.0 * np.eye(2))
+    assert lqg.design(m, Q, R, W, V).disturbance_variance == 0.0
+    with pytest.raises(ValueError, match="W puts no noise along B, so disturbance_variance"):
+        lqg.design(m, Q, R, np.zeros((4, 4)), V, disturbance_hz=35.0)
 
 
 def test_damped_disturbance_model_is_a_finite_notch():
     m = published()
     args = (m, *lqg.output_weighting(m, 1e-3, 1e3))
-    sharp = lqg.design(*args, disturbance_hz=35.0, disturbance_noise=1e3)
+    sharp = lqg.design(*args, disturbance_hz=35.0, disturbance_variance=1e3)
     damped = lqg.design(
-        *args, disturbance_hz=35.0, disturbance_noise=1e3, disturbance_damping=0.05
+        *args, disturbance_hz=35.0, disturbance_variance=1e3, disturbance_damping=0.05
     )
-    s_damped = abs(lqg.sensitivity(damped, [35.0])[0])
-    assert 1e-6 < s_damped < abs(lqg.sensitivity(lqg.design(*args), [35.0])[0])
-    assert abs(lqg.sensitivity(sharp, [35.0])[0]) < 1e-9
+    s_damped = abs(loop.sensitivity(damped, [35.0])[0])
+    assert 1e-6 < s_damped < abs(loop.sensitivity(lqg.design(*args), [35.0])[0])
+    assert abs(loop.sensitivity(sharp, [35.0])[0]) < 1e-9
     z = np.linalg.eigvals(damped.controller.A)
     assert np.min(np.abs(np.abs(z) - np.exp(-0.05 * 2 * np.pi * 35.0 * DT))) < 1e-9
-
-
-def test_bode_integral_with_an_undamped_notch():
-    m = published()
-    d = lqg.design(
-        m, *lqg.output_weighting(m, 1e-3, 1e3), disturbance_hz=35.0, disturbance_noise=1e3
-    )
-    # the 35 Hz grid point sits exactly on the notch (ln|S| = -inf there); the controller's
-    # pole at z = 0.99996 makes ln|S| steep near 0 Hz, hence the fine grid
-    lhs, rhs = lqg.bode_integral(d, n_points=80001)
-    assert rhs == 0.0
-    assert lhs == pytest.approx(rhs, abs=1e-6)
 
 
 def test_disturbance_errors_name_the_argument():
@@ -555,8 +435,8 @@ def test_disturbance_errors_name_the_argument():
         lqg.design(*args, disturbance_hz="35")
     with pytest.raises(ValueError, match="disturbance_damping must be below 1"):
         lqg.design(*args, disturbance_hz=35.0, disturbance_damping=1.0)
-    with pytest.raises(ValueError, match="disturbance_noise must be > 0"):
-        lqg.design(*args, disturbance_hz=35.0, disturbance_noise=0.0)
+    with pytest.raises(ValueError, match="disturbance_variance must be > 0"):
+        lqg.design(*args, disturbance_hz=35.0, disturbance_variance=0.0)
     # a plant with a transmission zero at the disturbance frequency cannot see it
     th = 2 * np.pi * 25.0 * DT
     notch = control.ss(
@@ -564,13 +444,3 @@ def test_disturbance_errors_name_the_argument():
     )  # y = u[k] - 2cos(θ) u[k-1] + u[k-2]
     with pytest.raises(ValueError, match=r"disturbance_hz: the disturbance model at \[25.0\] Hz"):
         lqg.design(notch, np.eye(2), 1.0, np.eye(2), 1.0, disturbance_hz=25.0)
-
-
-# ----------------------------------------------------------------------------- docstrings
-def test_shared_docstring_paragraphs_are_expanded():
-    for fn in (lqg.loop_gain, lqg.sensitivity, lqg.margins, lqg.bode_integral, lqg.band_edge):
-        doc = fn.__doc__
-        assert "%(" not in doc
-        assert "plant : control.StateSpace, optional" in doc
-        assert "the true beam's control" in doc
-    assert "(default 8001)" in lqg.margins.__doc__

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 import cvib
-from cvib import lqg, signals, sweeps
+from cvib import loop, lqg, signals, sweeps
 from cvib.book import studies
 from cvib.sim import rig
 
@@ -117,7 +117,7 @@ def test_identify_design_run_suppression_matches_a_time_simulation():
             feedthrough=False,
         )
     dsg = lqg.design(fit.model, *lqg.output_weighting(fit.model, 0.1, 0.1))
-    run = lqg.suppression(dsg, 35.0, 20.0, plant=true[0, 1], disturbance=true[0, 0])
+    run = loop.suppression(dsg, 35.0, 20.0, plant=true[0, 1], disturbance=true[0, 0])
     assert run.ratio == pytest.approx(row["lqg-hand:s35"], rel=1e-3)
 
 

@@ -13,7 +13,7 @@ import pytest
 import cvib
 import cvib.book
 import cvib.book.views
-from cvib import lqg
+from cvib import loop, lqg
 from cvib.book import protocol, static_explorers, views, widgets
 
 matplotlib.use("Agg")
@@ -47,10 +47,10 @@ def test_lqg_view_agrees_with_the_lqg_module():
     d = lqg.design(MODEL, *lqg.output_weighting(MODEL, 0.1, 1e8), estimator="predictor")
     f = np.linspace(0.0, 100.0, views.LQG_POINTS)
     np.testing.assert_allclose(v.f_hz, f)
-    np.testing.assert_allclose(v.s_abs, np.abs(lqg.sensitivity(d, f)), rtol=1e-12)
-    np.testing.assert_allclose(v.s_disturbances, np.abs(lqg.sensitivity(d, [35.0, 50.0])))
-    np.testing.assert_allclose(v.band_hz, lqg.suppression_band(d, n_points=f.size))
-    assert v.peak == pytest.approx(np.abs(lqg.sensitivity(d, f)).max())
+    np.testing.assert_allclose(v.s_abs, np.abs(loop.sensitivity(d, f)), rtol=1e-12)
+    np.testing.assert_allclose(v.s_disturbances, np.abs(loop.sensitivity(d, [35.0, 50.0])))
+    np.testing.assert_allclose(v.band_hz, loop.suppression_band(d, n_points=f.size))
+    assert v.peak == pytest.approx(np.abs(loop.sensitivity(d, f)).max())
     assert v.band_edge_hz == v.band_hz[1]
 
 

@@ -141,7 +141,7 @@ def bode_hz(
         Frequencies in Hz.
     responses : dict
         ``label -> complex array`` of the same length as ``f_hz`` (for instance from
-        :func:`cvib.analysis.frequency_response` or :func:`cvib.lqg.sensitivity`).
+        :func:`cvib.analysis.frequency_response` or :func:`cvib.loop.sensitivity`).
     title : str, optional
         Figure title.
     db : bool, optional
@@ -209,8 +209,8 @@ def disturbance_response(result, *, title: str | None = None, t_max: float | Non
 
     Parameters
     ----------
-    result : cvib.lqg.SuppressionResult
-        From :func:`cvib.lqg.suppression`.
+    result : cvib.loop.SuppressionResult
+        From :func:`cvib.loop.suppression`.
     title : str, optional
         Figure title.
     t_max : float, optional

@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 import scipy.signal
 
-from .. import lqg, signals
+from .. import loop, lqg, signals
 from .._validate import check_choice, check_integer, check_positive, check_real
 from ..analysis import pole_frequencies
 from ..sim import rig
@@ -133,17 +133,17 @@ def _design(fit, variant: str, q: float, w: float):
 
 def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
     """Spectral radius, |S(35 Hz)| and band edge of ``dsg`` on the true beam."""
-    loop = control.feedback(true_ctrl, dsg.controller)
-    rho = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+    closed = control.feedback(true_ctrl, dsg.controller)
+    rho = float(np.max(np.abs(np.linalg.eigvals(closed.A))))
     out = {"rho": rho, "unstable": bool(rho >= 1.0)}
     if rho >= 1.0:  # no steady state: suppression and band are undefined
         return out | {"s35": math.nan, "edge_hz": math.nan}
-    s35 = float(abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ], plant=true_ctrl)[0]))
+    s35 = float(abs(loop.sensitivity(dsg, [DISTURBANCE_HZ], plant=true_ctrl)[0]))
     edge = math.nan
     if s35 < 1.0:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            edge = float(lqg.band_edge(dsg, plant=true_ctrl, f_ref=f_ref, n_points=401))
+            edge = float(loop.band_edge(dsg, plant=true_ctrl, f_ref_hz=f_ref, n_points=401))
     return out | {"s35": s35, "edge_hz": edge}
 
 
@@ -278,7 +278,7 @@ def identify_design_run(
             res["error"] = f"{type(exc).__name__}: {exc}"[:160]
         else:
             res = _true_loop(dsg, true_ctrl, DISTURBANCE_HZ)
-            s35_model = abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ])[0])
+            s35_model = abs(loop.sensitivity(dsg, [DISTURBANCE_HZ])[0])
             res |= {"s35_model": float(s35_model), "error": ""}
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lqg
+from .. import loop, lqg
 from .._lti import check_system
 from .._validate import check_choice, check_integer, check_positive
 
@@ -112,7 +112,7 @@ class LQGView:
         ``|S|`` at ``f_hz`` (closed-loop / open-loop amplitude at the sensor).
     band_hz : tuple of float or None
         ``(f_low, f_high)`` of the suppression band around the deepest notch
-        (:func:`cvib.lqg.suppression_band`), Hz; None when ``|S|`` never drops below
+        (:func:`cvib.loop.suppression_band`), Hz; None when ``|S|`` never drops below
         ``1 - SUPPRESSION_TOL`` (no suppression).
     peak, peak_hz : float
         Largest ``|S|`` on ``f_hz`` and where it is, Hz (it may be 0 Hz).
@@ -181,11 +181,11 @@ class _LQGViews:
         w = check_positive("w", w)
         estimator = check_choice("estimator", estimator, lqg.ESTIMATORS)
         d = self.design(q, w, estimator)
-        s = np.abs(lqg.sensitivity(d, np.concatenate([self.f_hz, self.disturbances])))
+        s = np.abs(loop.sensitivity(d, np.concatenate([self.f_hz, self.disturbances])))
         s_abs, s_dist = s[: self.f_hz.size], s[self.f_hz.size :]
         band = None
         if s_abs.min() < 1.0 - SUPPRESSION_TOL:
-            lo, hi = lqg.suppression_band(d, n_points=self.f_hz.size)
+            lo, hi = loop.suppression_band(d, n_points=self.f_hz.size)
             band = (float(lo), float(hi))
         i = int(np.argmax(s_abs))
         return LQGView(

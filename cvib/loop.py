@@ -1,0 +1,663 @@
+r"""Loop analysis of a design, in Hz: sensitivity, margins, suppression band, Bode integral.
+
+Every function here takes an :class:`cvib.lqg.LQGDesign` (single input, single output) and,
+optionally, another ``plant`` with the design's sample time, so that a controller designed on
+an identified model can be analysed on the plant it will actually meet (the true beam's
+control channel, say). The convention is that of :mod:`cvib.lqg`, **negative feedback**
+``u = -C(z) y``:
+
+.. math::
+
+    L = P C, \qquad S = \frac{1}{1 + P C}, \qquad T = \frac{P C}{1 + P C} = 1 - S.
+
+Frequency responses are evaluated on the state-space systems in Hz
+(:func:`cvib._lti.frequency_response`, no transfer-function polynomials); grids run from 0
+to the Nyquist frequency ``1 / (2 dt)``.
+
+- frequency domain: :func:`loop_gain`, :func:`sensitivity`,
+  :func:`complementary_sensitivity`, :func:`suppression_band`, :func:`band_edge`;
+- robustness: :func:`margins` (:class:`Margins`) and the Bode sensitivity integral
+  :func:`bode_integral` (:class:`BodeIntegral`);
+- time domain: :func:`suppression` (:class:`SuppressionResult`), a simulated sinusoidal
+  disturbance, open and closed loop.
+
+Examples
+--------
+>>> import numpy as np, cvib
+>>> m = cvib.book.paper.published_model(0.005)
+>>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+>>> round(float(abs(cvib.loop.sensitivity(d, [35.0])[0])), 3)
+0.265
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.optimize
+
+from ._docstrings import fill_doc
+from ._lti import _nyquist, check_system, frequency_response, simulate
+from ._validate import check_choice, check_in_range, check_integer, check_positive
+from .lqg import LQGDesign, _check_discrete, _connect
+
+__all__ = [
+    "BodeIntegral",
+    "Margins",
+    "SuppressionResult",
+    "band_edge",
+    "bode_integral",
+    "complementary_sensitivity",
+    "loop_gain",
+    "margins",
+    "sensitivity",
+    "suppression",
+    "suppression_band",
+]
+
+# Shared docstring paragraphs (see cvib._docstrings.fill_doc).
+_DOCS = {
+    "design": """
+        design : LQGDesign
+            A single-input single-output design from :func:`cvib.lqg.design`.""",
+    "plant": """
+        plant : control.StateSpace, optional
+            SISO discrete plant from the control input to the sensor with the design's sample
+            time; default the design model. Pass another plant (the true beam's control
+            channel, say) to see the controller on a plant it was not designed for.""",
+    "f_hz": """
+        f_hz : array_like
+            Frequencies in Hz, from 0 to the Nyquist frequency ``1 / (2 dt)``.""",
+    "n_points": """
+        n_points : int, optional
+            Number of frequencies in the grid from 0 to Nyquist (default %d).""",
+    "complex_response": """
+        numpy.ndarray
+            Complex, shape ``(len(f_hz),)``.""",
+}
+
+
+def _docs(**defaults: int):
+    """:func:`fill_doc` with the shared paragraphs (``n_points`` filled with its default)."""
+    texts = dict(_DOCS)
+    if "n_points" in defaults:
+        texts["n_points"] = _DOCS["n_points"] % defaults["n_points"]
+    return fill_doc(**texts)
+
+
+# --------------------------------------------------------------------------- frequency domain
+def _loop_plant(design: LQGDesign, plant):
+    if not isinstance(design, LQGDesign):
+        raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
+    if plant is None:
+        plant = design.model
+    plant = _check_discrete("plant", plant, siso=True)
+    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
+        raise ValueError("the loop analysis is for single-input single-output designs only")
+    if not math.isclose(float(plant.dt), design.dt, rel_tol=1e-9):
+        raise ValueError(
+            f"plant must have the design's sample time {design.dt:g} s, got {float(plant.dt):g} s"
+        )
+    return plant
+
+
+@_docs()
+def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+    """Loop gain ``P(z) C(z)`` (negative feedback ``u = -C y``) at the frequencies ``f_hz``.
+
+    Parameters
+    ----------
+    %(design)s
+    %(f_hz)s
+    %(plant)s
+
+    Returns
+    -------
+    %(complex_response)s
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
+    >>> L = cvib.loop.loop_gain(d, [10.0, 35.0])
+    >>> bool(np.allclose(1 / (1 + L), cvib.loop.sensitivity(d, [10.0, 35.0])))
+    True
+    """
+    plant = _loop_plant(design, plant)
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    if f.ndim != 1:
+        raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
+    return frequency_response(plant, f) * frequency_response(design.controller, f)
+
+
+@_docs()
+def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+    """Sensitivity ``S = 1 / (1 + P C)`` at the frequencies ``f_hz``.
+
+    ``|S(f)|`` is the ratio of closed- to open-loop steady amplitude of a sinusoidal
+    disturbance of frequency ``f`` at the sensor, whatever route it takes to the sensor
+    (plant input, output, or a separate exciter).
+
+    Parameters
+    ----------
+    %(design)s
+    %(f_hz)s
+    %(plant)s
+
+    Returns
+    -------
+    %(complex_response)s
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> np.round(np.abs(cvib.loop.sensitivity(d, [35.0, 50.0])), 3)
+    array([0.265, 1.639])
+    """
+    with np.errstate(invalid="ignore"):
+        lg = loop_gain(design, f_hz, plant=plant)
+    # an undamped disturbance model makes P C infinite at its frequency: there S = 0
+    finite = np.isfinite(lg)
+    return np.where(finite, 1.0 / (1.0 + np.where(finite, lg, 0.0)), 0.0)
+
+
+@_docs()
+def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+    """Complementary sensitivity ``T = P C / (1 + P C)`` at ``f_hz``; ``S + T = 1``.
+
+    Parameters
+    ----------
+    %(design)s
+    %(f_hz)s
+    %(plant)s
+
+    Returns
+    -------
+    %(complex_response)s
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
+    >>> f = [5.0, 35.0, 80.0]
+    >>> S, T = cvib.loop.sensitivity(d, f), cvib.loop.complementary_sensitivity(d, f)
+    >>> bool(np.allclose(S + T, 1.0))
+    True
+    """
+    return 1.0 - sensitivity(design, f_hz, plant=plant)
+
+
+def _grid(design, n_points):
+    n_points = check_integer("n_points", n_points, minimum=16)
+    return np.linspace(0.0, _nyquist(design.model), n_points)
+
+
+def _refine_crossing(design, plant, f_lo, f_hi):
+    def g(f):
+        return abs(sensitivity(design, [f], plant=plant)[0]) - 1.0
+
+    return float(scipy.optimize.brentq(g, f_lo, f_hi, xtol=1e-9))
+
+
+@_docs(n_points=4001)
+def suppression_band(
+    design: LQGDesign, *, plant=None, f_ref_hz: float | None = None, n_points: int = 4001
+) -> tuple[float, float]:
+    """Edges (Hz) of the band around ``f_ref_hz`` (default: the deepest notch) where ``|S| < 1``.
+
+    Starting from ``f_ref_hz``, or from the frequency where ``|S|`` is smallest, the band
+    extends down and up to where ``|S|`` reaches 1 (crossings refined by root finding on a
+    grid of ``n_points`` from 0 to Nyquist). An edge is 0 or the Nyquist frequency if ``|S|``
+    stays below 1 there. If ``|S(f_ref_hz)| >= 1`` there is no band: a warning, and
+    ``(f_ref_hz, f_ref_hz)``.
+
+    Parameters
+    ----------
+    %(design)s
+    %(plant)s
+    f_ref_hz : float, optional
+        Frequency in Hz inside the band of interest, e.g. the first natural frequency
+        (default: the frequency of the smallest ``|S|`` on the grid).
+    %(n_points)s
+
+    Returns
+    -------
+    (f_low, f_high) : tuple of float
+        Hz. ``f_high`` is :func:`band_edge`.
+
+    Examples
+    --------
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> [round(f, 1) for f in cvib.loop.suppression_band(d, f_ref_hz=32.8)]
+    [22.3, 39.9]
+    """
+    plant = _loop_plant(design, plant)
+    f = _grid(design, n_points)
+    if f_ref_hz is not None:
+        f_ref_hz = check_in_range("f_ref_hz", f_ref_hz, 0.0, _nyquist(design.model))
+        f = np.unique(np.append(f, f_ref_hz))
+    mag = np.abs(sensitivity(design, f, plant=plant))
+    i0 = int(np.argmin(mag)) if f_ref_hz is None else int(np.searchsorted(f, f_ref_hz))
+    if mag[i0] >= 1.0:
+        where = "nowhere" if f_ref_hz is None else f"not at f_ref_hz = {f_ref_hz:g} Hz"
+        warnings.warn(f"|S| is {where} below 1: no suppression band", stacklevel=2)
+        return float(f[i0]), float(f[i0])
+    above = mag >= 1.0
+    hi = np.nonzero(above[i0:])[0]
+    f_high = (
+        _refine_crossing(design, plant, f[i0 + hi[0] - 1], f[i0 + hi[0]])
+        if hi.size
+        else float(f[-1])
+    )
+    lo = np.nonzero(above[: i0 + 1])[0]
+    f_low = _refine_crossing(design, plant, f[lo[-1]], f[lo[-1] + 1]) if lo.size else 0.0
+    return f_low, f_high
+
+
+@_docs(n_points=4001)
+def band_edge(
+    design: LQGDesign, *, plant=None, f_ref_hz: float | None = None, n_points: int = 4001
+) -> float:
+    """Upper edge of the suppression band, in Hz: where ``|S|`` first rises above 1.
+
+    Searched upwards from ``f_ref_hz`` (default: the deepest notch of ``|S|``); the paper's
+    38.7 Hz is such an edge above the first mode. See :func:`suppression_band` for both edges.
+
+    Parameters
+    ----------
+    %(design)s
+    %(plant)s
+    f_ref_hz : float, optional
+        Frequency in Hz inside the band (default: the deepest notch of ``|S|``).
+    %(n_points)s
+
+    Returns
+    -------
+    float
+        Hz.
+
+    Examples
+    --------
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> round(cvib.loop.band_edge(d, f_ref_hz=32.8), 1)
+    39.9
+    """
+    return suppression_band(design, plant=plant, f_ref_hz=f_ref_hz, n_points=n_points)[1]
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of the loop ``P C`` (negative feedback).
+
+    Attributes
+    ----------
+    gain_margin : float
+        Factor (not dB) by which the loop gain may grow before instability (inf if none).
+    phase_margin : float
+        Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
+        the loop gain never crosses 1). Its magnitude is the phase change that brings the
+        Nyquist curve to -1; the sign says whether a lag (positive) or a lead (negative)
+        does. A negative value does not by itself mean an unstable loop when the loop gain
+        crosses 1 several times.
+    gain_crossover_hz, phase_crossover_hz : float
+        Frequencies of ``|PC| = 1`` and ``arg PC = -180°``, Hz (NaN if absent).
+    peak_sensitivity : float
+        ``max |S|``; its inverse is the modulus (disk) margin, the least distance of the
+        Nyquist curve from -1.
+    peak_sensitivity_hz : float
+        Frequency of ``max |S|``, Hz.
+    """
+
+    gain_margin: float
+    phase_margin: float
+    gain_crossover_hz: float
+    phase_crossover_hz: float
+    peak_sensitivity: float
+    peak_sensitivity_hz: float
+
+
+def _closed_loop_radius(design, plant) -> float:
+    """Spectral radius of ``plant`` in negative feedback with the controller."""
+    return float(np.max(np.abs(control.feedback(plant, design.controller).poles())))
+
+
+def _roots(fun, f, g) -> list[float]:
+    """Zeros of ``fun`` between grid points ``f`` where its samples ``g`` change sign."""
+    out = [float(x) for x in f[g == 0]]
+    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
+        out.append(float(scipy.optimize.brentq(fun, f[i], f[i + 1], xtol=1e-12, rtol=1e-14)))
+    return out
+
+
+@_docs(n_points=8001)
+def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
+    """Gain, phase and modulus margins of the loop, frequencies in Hz.
+
+    Computed on the loop gain ``L = P C`` in Hz (:func:`cvib._lti.frequency_response`, no
+    transfer-function polynomials): the crossovers are located on a grid of ``n_points``
+    frequencies from 0 to Nyquist and refined by root finding. The conventions are those
+    of :func:`control.stability_margins`: the phase crossovers are where ``L`` is real and
+    negative (0 Hz and Nyquist included, where ``L`` is real), and the gain margin
+    ``1 / |L|`` reported is the one closest to 1 (a value below 1 is a gain *reduction*
+    margin); the phase margin ``arg L + 180°`` (wrapped to ``(-180°, 180°]``) is the
+    smallest in magnitude over the gain crossovers ``|L| = 1``. An undamped disturbance
+    model makes ``|L|`` infinite at its frequency; that is no crossover.
+
+    Parameters
+    ----------
+    %(design)s
+    %(plant)s
+    %(n_points)s
+
+    Returns
+    -------
+    Margins
+
+    Examples
+    --------
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> mg = cvib.loop.margins(d)
+    >>> round(mg.gain_margin, 2), round(mg.phase_margin), round(mg.peak_sensitivity, 2)
+    (1.72, 42, 2.39)
+    """
+    plant = _loop_plant(design, plant)
+    f = _grid(design, n_points)
+    with np.errstate(invalid="ignore"):
+        lg = loop_gain(design, f, plant=plant)
+
+    def at(x):
+        return complex(loop_gain(design, [x], plant=plant)[0])
+
+    with np.errstate(invalid="ignore"):
+        f_gc = _roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
+        f_pc = _roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
+    f_pc += [float(f[k]) for k in (0, -1) if lg[k].real < 0]  # L is real at 0 and Nyquist
+    f_pc = [x for x in f_pc if np.isfinite(at(x)) and at(x).real < 0]
+    f_pc = [x for x in f_pc if abs(at(x).imag) <= 1e-6 * abs(at(x))]  # not a pole of L
+    gm, f_gm = math.inf, math.nan
+    if f_pc:
+        with np.errstate(divide="ignore"):
+            gms = np.array([1.0 / abs(at(x)) for x in f_pc])
+        k = int(np.argmin(np.abs(np.log(gms))))
+        gm, f_gm = float(gms[k]), float(f_pc[k])
+    pm, f_pm = math.inf, math.nan
+    if f_gc:
+        pms = np.array([np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0 for x in f_gc])
+        k = int(np.argmin(np.abs(pms)))
+        pm, f_pm = float(pms[k]), float(f_gc[k])
+    mag = np.abs(sensitivity(design, f, plant=plant))
+    i = int(np.argmax(mag))
+    return Margins(
+        gain_margin=gm,
+        phase_margin=pm,
+        gain_crossover_hz=f_pm,
+        phase_crossover_hz=f_gm,
+        peak_sensitivity=float(mag[i]),
+        peak_sensitivity_hz=float(f[i]),
+    )
+
+
+@dataclass(frozen=True)
+class BodeIntegral:
+    """Both sides of the discrete Bode sensitivity integral (:func:`bode_integral`).
+
+    Attributes
+    ----------
+    integral : float
+        The left side, ``(1/π) ∫_0^π ln|S(e^{jθ})| dθ``, by the trapezoidal rule
+        (dimensionless; times the Nyquist frequency it is ``∫_0^{f_N} ln|S| df`` in Hz).
+    prediction : float
+        The right side, from the poles: ``Σ ln|p_i| + ln|S(∞)|`` over the poles ``p_i`` of
+        the loop gain outside the unit circle (dimensionless).
+    """
+
+    integral: float
+    prediction: float
+
+
+@_docs(n_points=20001)
+def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> BodeIntegral:
+    """Both sides of the discrete Bode sensitivity integral (Sung and Hara, 1988).
+
+    For a stable closed loop,
+
+    .. math::
+
+        \\frac{1}{\\pi} \\int_0^{\\pi} \\ln |S(e^{j\\theta})| \\, d\\theta
+        = \\sum_i \\ln |p_i| + \\ln |S(\\infty)|,
+
+    the sum over the poles ``p_i`` of the loop gain ``P C`` outside the unit circle and
+    ``S(∞) = 1 / (1 + P(∞) C(∞))`` (1 for a strictly proper plant). In Hz,
+    ``∫_0^{f_N} ln|S| df = f_N × (left side)``, with ``f_N`` the Nyquist frequency.
+
+    An undamped disturbance model makes ``S`` vanish at ``θ₀ = 2π f dt``: ``ln|S|`` has an
+    integrable singularity there, which the trapezoidal rule would miss. It is taken out
+    exactly: ``ln|S| = ln|S / q| + ln|q|`` with ``q(z) = z² − 2 cos θ₀ z + 1`` (zeros at
+    ``e^{±jθ₀}``), and ``∫_0^π ln|q(e^{jθ})| dθ = 0`` (Jensen's formula), so only the
+    smooth ``ln|S / q|`` is integrated numerically.
+
+    Parameters
+    ----------
+    %(design)s
+    %(plant)s
+    n_points : int, optional
+        Number of frequencies in the grid from 0 to Nyquist (trapezoidal rule; default
+        20001).
+
+    Returns
+    -------
+    BodeIntegral
+        ``integral``, the left side computed by the trapezoidal rule on ``n_points``
+        frequencies, and ``prediction``, the right side from the poles. Both dimensionless
+        (the ``1/π`` form).
+
+    Raises
+    ------
+    ValueError
+        If the closed loop with ``plant`` is unstable.
+
+    Examples
+    --------
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> b = cvib.loop.bode_integral(d)
+    >>> f"{b.integral:.1e} {b.prediction:.1e}"
+    '9.7e-05 9.7e-05'
+    """
+    plant = _loop_plant(design, plant)
+    if _closed_loop_radius(design, plant) >= 1.0:
+        raise ValueError("the closed loop with this plant is unstable: the integral does not hold")
+    f = _grid(design, n_points)
+    theta = 2 * np.pi * f * design.dt
+    z = np.exp(1j * theta)
+    with np.errstate(divide="ignore"):
+        s = np.abs(sensitivity(design, f, plant=plant))
+    ln_q = np.zeros_like(theta)
+    if design.disturbance_damping == 0.0:  # (errstate: a grid point may sit on the notch)
+        for f0 in design.disturbance_hz:
+            with np.errstate(divide="ignore"):
+                ln_q += np.log(np.abs(z**2 - 2 * np.cos(2 * np.pi * f0 * design.dt) * z + 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        smooth = np.log(s) - ln_q
+    # at a grid point on a notch both logs are -inf: take the limit from the neighbours
+    bad = ~np.isfinite(smooth)
+    if np.any(bad):
+        smooth[bad] = np.interp(theta[bad], theta[~bad], smooth[~bad])
+    lhs = float(np.trapezoid(smooth, theta) / np.pi)
+    poles = np.concatenate([np.linalg.eigvals(plant.A), np.linalg.eigvals(design.controller.A)])
+    unstable = poles[np.abs(poles) > 1.0 + 1e-12]
+    d_inf = float(np.asarray(plant.D)[0, 0] * np.asarray(design.controller.D)[0, 0])
+    rhs = float(np.sum(np.log(np.abs(unstable))) - np.log(abs(1.0 + d_inf)))
+    return BodeIntegral(integral=lhs, prediction=rhs)
+
+
+# --------------------------------------------------------------------------- time domain
+@dataclass(frozen=True)
+class SuppressionResult:
+    """Steady response to a sinusoidal disturbance, open and closed loop (:func:`suppression`).
+
+    Attributes
+    ----------
+    f_hz : float
+        Disturbance frequency, Hz.
+    t : numpy.ndarray
+        Time, s (from 0).
+    y_open, y_closed : numpy.ndarray
+        Sensor output without and with the controller (model units, µm for the beam).
+    u_closed : numpy.ndarray
+        Control input of the closed loop (model units, V for the beam).
+    open_amplitude, closed_amplitude : float
+        Steady amplitudes (least-squares sinusoid fit over the last ``n_measure`` samples).
+    settle_samples : int
+        Index of the first sample used for the fit.
+    """
+
+    f_hz: float
+    t: np.ndarray = field(repr=False)
+    y_open: np.ndarray = field(repr=False)
+    y_closed: np.ndarray = field(repr=False)
+    u_closed: np.ndarray = field(repr=False)
+    open_amplitude: float
+    closed_amplitude: float
+    settle_samples: int
+
+    @property
+    def ratio(self) -> float:
+        """Closed over open steady amplitude (equals ``|S(f)|`` in steady state)."""
+        return self.closed_amplitude / self.open_amplitude
+
+    @property
+    def percent(self) -> float:
+        """Suppression percentage ``100 (1 - ratio)`` (negative: amplification)."""
+        return 100.0 * (1.0 - self.ratio)
+
+
+def _amplitude(t, y, f_hz):
+    X = np.column_stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t)])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return float(np.hypot(*coef))
+
+
+def suppression(
+    design: LQGDesign,
+    f_hz: float,
+    amplitude: float,
+    *,
+    plant=None,
+    disturbance="output",
+    duration: float | None = None,
+    n_measure: int | None = None,
+) -> SuppressionResult:
+    """Open- and closed-loop steady amplitude of a sinusoidal disturbance, by simulation.
+
+    The disturbance is scaled so that its **open-loop** amplitude at the sensor is
+    ``amplitude`` (the paper's "±20 µm" is read this way). The closed loop (the plant, the
+    disturbance path and the controller appended by :func:`control.append` and closed by
+    :func:`control.feedback`) is simulated from rest for ``duration`` s
+    (:func:`cvib._lti.simulate`); the steady amplitude is fitted over the last
+    ``n_measure`` samples. In steady state ``closed / open = |S(f)|``.
+
+    Parameters
+    ----------
+    design : LQGDesign
+        The controller (SISO).
+    f_hz : float
+        Disturbance frequency, Hz, strictly between 0 and the Nyquist frequency.
+    amplitude : float
+        Open-loop amplitude at the sensor (µm for the beam), > 0.
+    plant : control.StateSpace, optional
+        SISO plant from the control input to the sensor, same ``dt`` (default: the design
+        model). Use it to run the controller on the true beam.
+    disturbance : {"output", "input"} or control.StateSpace, optional
+        Where the disturbance enters: ``"output"`` adds it to the sensor signal, ``"input"``
+        to the plant input (as ``d_u``), or a SISO system ``G_d`` (same ``dt``) from the
+        disturbance to the sensor, e.g. the beam's exciter-patch channel.
+    duration : float, optional
+        Simulated time in s. Default: long enough for the slowest closed-loop pole to decay
+        by 10⁻⁶, plus the measuring window (at most 10⁶ samples).
+    n_measure : int, optional
+        Samples in the fitting window (default: 20 periods, at least 200 samples).
+
+    Returns
+    -------
+    SuppressionResult
+
+    Examples
+    --------
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> r = cvib.loop.suppression(d, 35.0, 20.0, disturbance="input")
+    >>> round(r.open_amplitude, 6), round(r.percent)
+    (20.0, 74)
+    """
+    plant = _loop_plant(design, plant)
+    nyq = _nyquist(design.model)
+    f_hz = check_positive("f_hz", f_hz)
+    if f_hz >= nyq:
+        raise ValueError(f"f_hz must be below the Nyquist frequency {nyq:g} Hz, got {f_hz:g}")
+    amplitude = check_positive("amplitude", amplitude)
+    dt = design.dt
+    if isinstance(disturbance, str):
+        route = check_choice("disturbance", disturbance, ("output", "input"))
+        gd = plant if route == "input" else control.ss([], [], [], [[1.0]], dt)
+    else:
+        gd = check_system("disturbance", disturbance, discrete=True, siso=True)
+        if not math.isclose(float(gd.dt), dt, rel_tol=1e-9):
+            raise ValueError(f"disturbance must have the sample time {dt:g} s")
+    g_f = abs(frequency_response(gd, f_hz))
+    if g_f == 0:
+        raise ValueError(f"the disturbance path has zero gain at {f_hz:g} Hz")
+
+    # The loop: y = G_d d + P u, u = C₊ y (positive form of the controller).
+    # Blocks: plant (input u), disturbance path (input d), controller (input y).
+    feed = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    out = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # y = y_p + y_d; u
+    loop = _connect([plant, gd, design.controller_positive], feed, [1], out, dt)
+    rho = float(np.max(np.abs(np.linalg.eigvals(loop.A)))) if loop.nstates else 0.0
+    if rho >= 1.0:
+        raise ValueError(
+            f"the closed loop is unstable (spectral radius {rho:.4g}): no steady amplitude"
+        )
+    period = 1.0 / f_hz
+    if n_measure is None:
+        n_measure = max(200, math.ceil(20 * period / dt))
+    n_measure = check_integer("n_measure", n_measure, minimum=10)
+    if duration is None:
+        n_settle = math.ceil(math.log(1e-6) / math.log(max(rho, 1e-12)))
+        n_total = min(n_settle + n_measure, 10**6)
+    else:
+        n_total = round(check_positive("duration", duration) / dt)
+    if n_total <= n_measure:
+        raise ValueError(f"duration must exceed n_measure samples ({n_measure * dt:g} s)")
+    t = np.arange(n_total) * dt
+    d = (amplitude / g_f) * np.sin(2 * np.pi * f_hz * t)
+    yu = simulate(control.ss(*control.ssdata(loop), dt), d)
+    y_ol = simulate(control.ss(*control.ssdata(gd), dt), d)[:, 0]
+    k0 = n_total - n_measure
+    win = slice(k0, n_total)
+    return SuppressionResult(
+        f_hz=f_hz,
+        t=t,
+        y_open=y_ol,
+        y_closed=yu[:, 0],
+        u_closed=yu[:, 1],
+        open_amplitude=_amplitude(t[win], y_ol[win], f_hz),
+        closed_amplitude=_amplitude(t[win], yu[win, 0], f_hz),
+        settle_samples=k0,
+    )

@@ -1,0 +1,205 @@
+"""cvib.loop: S + T = 1, the suppression band and its edge, margins against the loop gain
+and python-control, the Bode integral against its pole sum, time-domain suppression against
+|S|, and argument errors."""
+
+import control
+import numpy as np
+import pytest
+
+import cvib
+import cvib.book
+from cvib import loop, lqg
+from cvib.analysis import frequency_response
+
+DT = 0.005
+
+
+def published():
+    return cvib.book.paper.published_model(DT)
+
+
+def weights(model, q=1e-3, w=1e3):
+    return lqg.output_weighting(model, q, w)
+
+
+def oscillator(f_hz=30.0, zeta=0.02, d=0.0, dt=DT):
+    """Mass-spring-damper with unit DC gain, ZOH-discretised (a plant with no zero at z=1)."""
+    wn = 2 * np.pi * f_hz
+    sys = control.ss([[0, 1], [-(wn**2), -2 * zeta * wn]], [[0], [wn**2]], [[1, 0]], [[d]])
+    return control.c2d(sys, dt)
+
+
+# ----------------------------------------------------------------------------- frequency domain
+def test_sensitivity_plus_complementary_is_one():
+    m = published()
+    d = lqg.design(m, *weights(m))
+    f = np.linspace(0, 100, 301)
+    np.testing.assert_allclose(
+        loop.sensitivity(d, f) + loop.complementary_sensitivity(d, f), 1.0, atol=1e-12
+    )
+
+
+def test_frequency_response_matches_python_control():
+    m = published()
+    f = np.array([0.5, 10.0, 33.0, 80.0])
+    resp = control.frequency_response(m, 2 * np.pi * f)
+    np.testing.assert_allclose(frequency_response(m, f), resp.complex.ravel(), rtol=1e-10)
+
+
+def test_band_edge_is_where_abs_s_reaches_one():
+    m = published()
+    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
+    lo, hi = loop.suppression_band(d)
+    assert loop.band_edge(d) == hi
+    assert lo < 33.3 < hi
+    assert abs(loop.sensitivity(d, [hi])[0]) == pytest.approx(1.0, abs=1e-8)
+    inside = np.linspace(lo, hi, 200)[1:-1]
+    assert np.all(np.abs(loop.sensitivity(d, inside)) < 1)
+    assert abs(loop.sensitivity(d, [hi + 0.5])[0]) > 1
+
+
+def test_band_edge_from_a_reference_frequency():
+    m = published()
+    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
+    assert loop.band_edge(d, f_ref_hz=33.3) == pytest.approx(loop.band_edge(d), abs=1e-6)
+    with pytest.warns(UserWarning, match="not at f_ref_hz = 60 Hz below 1"):
+        assert loop.suppression_band(d, f_ref_hz=60.0) == (60.0, 60.0)
+    with pytest.raises(ValueError, match="f_ref_hz must lie in"):
+        loop.band_edge(d, f_ref_hz=150.0)
+
+
+def test_margins_are_consistent_with_the_loop_gain():
+    m = published()
+    d = lqg.design(m, *weights(m))
+    mg = loop.margins(d)
+    assert abs(loop.loop_gain(d, [mg.gain_crossover_hz])[0]) == pytest.approx(1.0, rel=1e-4)
+    f = np.linspace(0, 100, 8001)
+    assert mg.peak_sensitivity == pytest.approx(np.max(np.abs(loop.sensitivity(d, f))))
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_bode_integral_for_a_stable_and_an_unstable_plant(estimator):
+    m = published()
+    d = lqg.design(m, *weights(m), estimator=estimator)
+    b = loop.bode_integral(d)
+    assert isinstance(b, loop.BodeIntegral)
+    lhs, rhs = b.integral, b.prediction
+    # stable plant (D = 0) and a stable controller: no unstable pole, S(∞) = 1, so the
+    # known value of the integral is 0 exactly
+    assert np.max(np.abs(np.linalg.eigvals(d.controller.A))) < 1
+    assert rhs == 0.0
+    assert lhs == pytest.approx(0.0, abs=1e-6)
+    # unstable plant: a pole at z = 1.2 plus the oscillator
+    unstable = control.ss([[1.2, 0.0], [0.1, 0.5]], [[1.0], [0.0]], [[1.0, 1.0]], 0, DT)
+    d = lqg.design(unstable, np.eye(2), 1.0, np.eye(2), 1.0, estimator=estimator)
+    b = loop.bode_integral(d)
+    lhs, rhs = b.integral, b.prediction
+    c_unstable = np.abs(np.linalg.eigvals(d.controller.A))
+    expected = np.log(1.2) + np.sum(np.log(c_unstable[c_unstable > 1]))
+    assert rhs == pytest.approx(expected)
+    assert lhs == pytest.approx(rhs, abs=1e-5)
+
+
+# ----------------------------------------------------------------------------- time domain
+@pytest.mark.parametrize("route", ["output", "input", "exciter"])
+@pytest.mark.parametrize("f_hz", [20.0, 35.0, 50.0])
+def test_time_domain_suppression_matches_abs_s(route, f_hz):
+    m = published()
+    d = lqg.design(m, *weights(m, q=1e2, w=1e6))
+    disturbance = oscillator(33.0, 0.05) if route == "exciter" else route
+    r = loop.suppression(d, f_hz, 20.0, disturbance=disturbance)
+    assert r.open_amplitude == pytest.approx(20.0, rel=1e-6)
+    s = abs(loop.sensitivity(d, [f_hz])[0])
+    assert r.ratio == pytest.approx(s, rel=0.01)
+    assert r.percent == pytest.approx(100 * (1 - s), abs=1.0)
+    assert r.y_closed.shape == r.t.shape == r.u_closed.shape
+
+
+def test_suppression_on_another_plant_uses_that_plant():
+    m = oscillator(30.0)
+    d = lqg.design(m, 10 * m.C.T @ m.C, 1.0, m.B @ m.B.T, 1e-3)
+    other = oscillator(36.0, 0.03)
+    r = loop.suppression(d, 31.0, 5.0, plant=other)
+    s_other = abs(loop.sensitivity(d, [31.0], plant=other)[0])
+    assert r.ratio == pytest.approx(s_other, rel=0.01)
+    assert abs(s_other / abs(loop.sensitivity(d, [31.0])[0]) - 1) > 0.1
+
+
+def test_analysis_errors():
+    m = published()
+    d = lqg.design(m, *weights(m))
+    with pytest.raises(ValueError, match="f_hz must be below the Nyquist frequency 100"):
+        loop.suppression(d, 120.0, 20.0)
+    with pytest.raises(ValueError, match="amplitude must be > 0"):
+        loop.suppression(d, 35.0, -1.0)
+    with pytest.raises(ValueError, match="disturbance must be one of"):
+        loop.suppression(d, 35.0, 1.0, disturbance="exciter")
+    with pytest.raises(ValueError, match="plant must have the design's sample time"):
+        loop.sensitivity(d, [1.0], plant=cvib.book.paper.published_model(0.001))
+    with pytest.raises(ValueError, match="plant must be single-input single-output"):
+        loop.sensitivity(d, [1.0], plant=control.ss(m.A, np.hstack([m.B, m.B]), m.C, 0, DT))
+    with pytest.raises(TypeError, match="design must be an LQGDesign"):
+        loop.sensitivity(m, [1.0])
+    unstable = control.ss(np.diag([1.2, 0.3]), [[0.0], [1.0]], [[1.0, 1.0]], 0, DT)
+    with pytest.raises(ValueError, match="closed loop is unstable"):
+        loop.suppression(d, 35.0, 1.0, plant=unstable)
+
+
+# ----------------------------------------------------------------------------- margins
+def test_margins_against_the_loop_gain_at_the_crossovers():
+    m = published()
+    for est in ("predictor", "current"):
+        d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator=est)
+        mg = loop.margins(d)
+        L_gc = complex(loop.loop_gain(d, [mg.gain_crossover_hz])[0])
+        L_pc = complex(loop.loop_gain(d, [mg.phase_crossover_hz])[0])
+        assert abs(L_gc) == pytest.approx(1.0, abs=1e-9)
+        assert mg.phase_margin == pytest.approx(np.degrees(np.angle(L_gc)) + 180.0, abs=1e-9)
+        assert L_pc.real < 0 and abs(L_pc.imag) < 1e-9 * abs(L_pc)
+        assert mg.gain_margin == pytest.approx(1.0 / abs(L_pc), rel=1e-9)
+        # the python-control value for the predictor loop (well conditioned there)
+        if est == "predictor":
+            gm, *_ = control.stability_margins(control.series(d.controller, m))
+            assert mg.gain_margin == pytest.approx(gm, rel=1e-8)
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_margins_include_a_phase_crossover_at_dc(estimator):
+    # The chapter-4 loop on the published model has L(1) ≈ -3.5: real and negative at
+    # 0 Hz, a phase crossover there. On the plant at half gain that crossover is the one
+    # nearest a gain factor of 1, so it is reported: a gain-*reduction* margin 1/|L(1)|.
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator=estimator)
+    half = control.ss(m.A, 0.5 * m.B, m.C, 0.5 * m.D, DT)
+    L0 = complex(loop.loop_gain(d, [0.0], plant=half)[0])
+    assert L0.real < -1 and L0.imag == 0.0
+    mg = loop.margins(d, plant=half)
+    assert mg.phase_crossover_hz == 0.0
+    assert mg.gain_margin == pytest.approx(1 / abs(L0), rel=1e-12)
+    assert mg.gain_margin < 1
+    # independently: at that gain factor a closed-loop pole sits on z = 1
+    edge = control.ss(m.A, 0.5 * mg.gain_margin * m.B, m.C, 0.5 * mg.gain_margin * m.D, DT)
+    poles = control.feedback(edge, d.controller).poles()
+    assert np.min(np.abs(poles - 1.0)) < 1e-8
+
+
+def test_bode_integral_with_an_undamped_notch():
+    m = published()
+    d = lqg.design(
+        m, *lqg.output_weighting(m, 1e-3, 1e3), disturbance_hz=35.0, disturbance_variance=1e3
+    )
+    # the 35 Hz grid point sits exactly on the notch (ln|S| = -inf there); the controller's
+    # pole at z = 0.99996 makes ln|S| steep near 0 Hz, hence the fine grid
+    b = loop.bode_integral(d, n_points=80001)
+    assert b.prediction == 0.0
+    assert b.integral == pytest.approx(b.prediction, abs=1e-6)
+
+
+# ----------------------------------------------------------------------------- docstrings
+def test_shared_docstring_paragraphs_are_expanded():
+    for fn in (loop.loop_gain, loop.sensitivity, loop.margins, loop.bode_integral, loop.band_edge):
+        doc = fn.__doc__
+        assert "%(" not in doc
+        assert "plant : control.StateSpace, optional" in doc
+        assert "the true beam's control" in doc
+    assert "(default 8001)" in loop.margins.__doc__
