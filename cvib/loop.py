@@ -304,7 +304,10 @@ class Margins:
     Attributes
     ----------
     gain_margin : float
-        Factor (not dB) by which the loop gain may grow before instability (inf if none).
+        Factor (not dB) by which the loop gain may change before instability, at the phase
+        crossover where it is nearest 1: above 1 the gain may grow by it, below 1 it may
+        shrink by it (a gain-reduction margin, as at 0 Hz when ``L(1) < -1``); inf if there
+        is no phase crossover.
     phase_margin : float
         Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
         the loop gain never crosses 1). Its magnitude is the phase change that brings the
@@ -351,7 +354,7 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     of :func:`control.stability_margins`: the phase crossovers are where ``L`` is real and
     negative (0 Hz and Nyquist included, where ``L`` is real), and the gain margin
     ``1 / |L|`` reported is the one closest to 1 (a value below 1 is a gain *reduction*
-    margin); the phase margin ``arg L + 180°`` (wrapped to ``(-180°, 180°]``) is the
+    margin); the phase margin ``arg L + 180°`` (wrapped to ``[-180°, 180°)``) is the
     smallest in magnitude over the gain crossovers ``|L| = 1``. An undamped disturbance
     model makes ``|L|`` infinite at its frequency; that is no crossover.
 
