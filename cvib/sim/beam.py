@@ -440,28 +440,17 @@ class CantileverBeam:
             minus bare), ``added_mass`` (kg/m), ``moment_arm`` (m, patch mid-plane to the
             neutral axis used for actuation). When ``include_patch_dynamics`` is False the
             patch adds nothing and the moment arm is measured to the beam's mid-plane.
+
+        Examples
+        --------
+        >>> thin = CantileverBeam()
+        >>> thin.patched_section(thin.exciter)["added_mass"]
+        0.0
+        >>> patched = CantileverBeam(include_patch_dynamics=True)
+        >>> round(patched.patched_section(patched.exciter)["added_mass"], 4)  # kg/m
+        0.078
         """
-        E, b, h = self.youngs_modulus, self.width, self.thickness
-        Y, bp, tp = patch.youngs_modulus, patch.width, patch.thickness
-        zp = h / 2 + tp / 2  # patch mid-plane above the beam mid-plane
-        if not self.include_patch_dynamics:
-            return {
-                "neutral_axis": 0.0,
-                "bending_stiffness": self.bending_stiffness,
-                "added_stiffness": 0.0,
-                "added_mass": 0.0,
-                "moment_arm": zp,
-            }
-        ea_b, ea_p = E * b * h, Y * bp * tp
-        zn = ea_p * zp / (ea_b + ea_p)
-        ei = E * (b * h**3 / 12 + b * h * zn**2) + Y * (bp * tp**3 / 12 + bp * tp * (zp - zn) ** 2)
-        return {
-            "neutral_axis": zn,
-            "bending_stiffness": ei,
-            "added_stiffness": ei - self.bending_stiffness,
-            "added_mass": patch.density * bp * tp,
-            "moment_arm": zp - zn,
-        }
+        return self._modes.section(patch)
 
     def patch_moment_per_volt(self, patch: PiezoPatch) -> float:
         """Bending moment ``M_p / V = −ê₃₁ · b_p · d`` in N·m/V of a patch voltage.
@@ -505,39 +494,20 @@ class CantileverBeam:
         sign = np.where(np.arange(1, n + 1) % 2 == 0, -1.0, 1.0)[:, None]
         return sign * shape / math.sqrt(self.mass_per_length * L)
 
-    @cached_property
-    def _ritz(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """Rayleigh–Ritz solution: (ω², coefficients V of shape (n_basis, n_basis), n_basis)."""
-        n = self.n_ritz
-        omega2 = (cantilever_roots(n) / self.free_length) ** 4 * (
+    def _bare_omega2(self, n: int) -> np.ndarray:
+        """``ω_r² = (β_r L / L)⁴ · EI / ρA`` in (rad/s)² of the first ``n`` bare-beam modes."""
+        return (cantilever_roots(n) / self.free_length) ** 4 * (
             self.bending_stiffness / self.mass_per_length
         )
-        if not self.include_patch_dynamics:
-            return omega2, np.eye(n), n
-        M = np.eye(n)
-        K = np.diag(omega2)
-        xg, wg = np.polynomial.legendre.leggauss(96)
-        for patch in (self.exciter, self.control):
-            sec = self.patched_section(patch)
-            x = patch.position + (xg + 1) * patch.length / 2
-            w = wg * patch.length / 2
-            psi = self._bare_shapes(n, x)
-            psi2 = self._bare_shapes(n, x, 2)
-            M += sec["added_mass"] * (psi * w) @ psi.T
-            K += sec["added_stiffness"] * (psi2 * w) @ psi2.T
-        lam, vec = scipy.linalg.eigh(K, M)
-        # fix the sign so that every mode's tip displacement is positive
-        tip = self._bare_shapes(n, np.array([self.free_length]))[:, 0] @ vec
-        vec = vec * np.where(tip < 0, -1.0, 1.0)
-        return lam, vec, n
+
+    @cached_property
+    def _modes(self) -> _ThinPatchModes | _PatchedModes:
+        """The beam's modes, chosen once by ``include_patch_dynamics``."""
+        return _PatchedModes(self) if self.include_patch_dynamics else _ThinPatchModes(self)
 
     def _check_modes(self, n_modes: int) -> int:
         n_modes = check_integer("n_modes", n_modes, minimum=1)
-        if self.include_patch_dynamics and n_modes > self.n_ritz // 2:
-            raise ValueError(
-                f"n_modes must be <= n_ritz // 2 = {self.n_ritz // 2} for converged "
-                f"Rayleigh–Ritz modes, got {n_modes}; raise n_ritz"
-            )
+        self._modes.check(n_modes)
         return n_modes
 
     def natural_frequencies(self, n_modes: int = 3) -> np.ndarray:
@@ -555,13 +525,7 @@ class CantileverBeam:
             ``(β_k L)² / (2π L²) · √(EI / ρA)``.
         """
         n_modes = self._check_modes(n_modes)
-        if not self.include_patch_dynamics:
-            omega2 = (cantilever_roots(n_modes) / self.free_length) ** 4 * (
-                self.bending_stiffness / self.mass_per_length
-            )
-        else:
-            omega2 = self._ritz[0][:n_modes]
-        return np.sqrt(omega2) / (2.0 * np.pi)
+        return np.sqrt(self._modes.omega2(n_modes)) / (2.0 * np.pi)
 
     def mode_shape(self, k: int, x: float | np.ndarray, *, derivative: int = 0) -> np.ndarray:
         """Mass-normalised mode shape ``φ_k(x)`` (or its ``derivative``-th x-derivative).
@@ -593,14 +557,7 @@ class CantileverBeam:
         if np.any(xa < -1e-12 * L) or np.any(xa > L * (1 + 1e-12)):
             raise ValueError(f"x must lie on the free length [0, {L:g}] m")
         derivative = check_integer("derivative", derivative, minimum=0)
-        _, vec, n = self._ritz
-        flat = np.atleast_1d(xa).ravel()
-        if not self.include_patch_dynamics:
-            psi = self._bare_shapes(k, flat, derivative)
-            out = psi[k - 1]
-        else:
-            psi = self._bare_shapes(n, flat, derivative)
-            out = vec[:, k - 1] @ psi
+        out = self._modes.shape(k, np.atleast_1d(xa).ravel(), derivative)
         return out.reshape(xa.shape)
 
     def modal_model(self, n_modes: int = 3, *, force_at: float | None = None) -> ModalModel:
@@ -747,6 +704,111 @@ class CantileverBeam:
         for k in range(1, n_modes + 1):
             total = total + self.mode_shape(k, xa) * float(self.mode_shape(k, at)) / om2[k - 1]
         return force * total
+
+
+# ---------------------------------------------------------------------------------------
+# The two kinds of modes: the choice CantileverBeam._modes makes once
+# ---------------------------------------------------------------------------------------
+
+
+class _ThinPatchModes:
+    """Modes of the bare beam: the patches are massless, stiffless moment actuators.
+
+    Closed-form Euler–Bernoulli modes, any number of them; a patch's moment arm is measured
+    to the beam's mid-plane.
+    """
+
+    def __init__(self, beam: CantileverBeam) -> None:
+        self._beam = beam
+
+    def section(self, patch: PiezoPatch) -> dict[str, float]:
+        """The bare section: the patch adds nothing (:meth:`CantileverBeam.patched_section`)."""
+        beam = self._beam
+        return {
+            "neutral_axis": 0.0,
+            "bending_stiffness": beam.bending_stiffness,
+            "added_stiffness": 0.0,
+            "added_mass": 0.0,
+            "moment_arm": beam.thickness / 2 + patch.thickness / 2,
+        }
+
+    def check(self, n_modes: int) -> None:
+        """Every number of modes is available."""
+
+    def omega2(self, n_modes: int) -> np.ndarray:
+        """``ω_k²`` in (rad/s)² of the first ``n_modes`` modes."""
+        return self._beam._bare_omega2(n_modes)
+
+    def shape(self, k: int, x: np.ndarray, derivative: int) -> np.ndarray:
+        """``φ_k^(derivative)(x)`` on the 1-D positions ``x``."""
+        return self._beam._bare_shapes(k, x, derivative)[k - 1]
+
+
+class _PatchedModes:
+    """Modes of the beam with the patches' mass and bending stiffness, by Rayleigh–Ritz.
+
+    The basis is the first ``n_ritz`` bare-beam modes; only its lower half is trusted.
+    """
+
+    def __init__(self, beam: CantileverBeam) -> None:
+        self._beam = beam
+
+    def section(self, patch: PiezoPatch) -> dict[str, float]:
+        """The composite section beam + patch (see :meth:`CantileverBeam.patched_section`)."""
+        beam = self._beam
+        E, b, h = beam.youngs_modulus, beam.width, beam.thickness
+        Y, bp, tp = patch.youngs_modulus, patch.width, patch.thickness
+        zp = h / 2 + tp / 2  # patch mid-plane above the beam mid-plane
+        ea_b, ea_p = E * b * h, Y * bp * tp
+        zn = ea_p * zp / (ea_b + ea_p)
+        ei = E * (b * h**3 / 12 + b * h * zn**2) + Y * (bp * tp**3 / 12 + bp * tp * (zp - zn) ** 2)
+        return {
+            "neutral_axis": zn,
+            "bending_stiffness": ei,
+            "added_stiffness": ei - beam.bending_stiffness,
+            "added_mass": patch.density * bp * tp,
+            "moment_arm": zp - zn,
+        }
+
+    def check(self, n_modes: int) -> None:
+        """Only the lower half of the Ritz basis is converged."""
+        n_ritz = self._beam.n_ritz
+        if n_modes > n_ritz // 2:
+            raise ValueError(
+                f"n_modes must be <= n_ritz // 2 = {n_ritz // 2} for converged "
+                f"Rayleigh–Ritz modes, got {n_modes}; raise n_ritz"
+            )
+
+    @cached_property
+    def _ritz(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rayleigh–Ritz solution: ω² and the coefficients V, shape ``(n_ritz, n_ritz)``."""
+        beam = self._beam
+        n = beam.n_ritz
+        M = np.eye(n)
+        K = np.diag(beam._bare_omega2(n))
+        xg, wg = np.polynomial.legendre.leggauss(96)
+        for patch in (beam.exciter, beam.control):
+            sec = self.section(patch)
+            x = patch.position + (xg + 1) * patch.length / 2
+            w = wg * patch.length / 2
+            psi = beam._bare_shapes(n, x)
+            psi2 = beam._bare_shapes(n, x, 2)
+            M += sec["added_mass"] * (psi * w) @ psi.T
+            K += sec["added_stiffness"] * (psi2 * w) @ psi2.T
+        lam, vec = scipy.linalg.eigh(K, M)
+        # fix the sign so that every mode's tip displacement is positive
+        tip = beam._bare_shapes(n, np.array([beam.free_length]))[:, 0] @ vec
+        vec = vec * np.where(tip < 0, -1.0, 1.0)
+        return lam, vec
+
+    def omega2(self, n_modes: int) -> np.ndarray:
+        """``ω_k²`` in (rad/s)² of the first ``n_modes`` modes of the patched beam."""
+        return self._ritz[0][:n_modes]
+
+    def shape(self, k: int, x: np.ndarray, derivative: int) -> np.ndarray:
+        """``φ_k^(derivative)(x)``: the Ritz combination of the bare shapes."""
+        psi = self._beam._bare_shapes(self._beam.n_ritz, x, derivative)
+        return self._ritz[1][:, k - 1] @ psi
 
 
 def check_aliasing(fs: float, frequencies_hz: np.ndarray, *, stacklevel: int = 2) -> None:

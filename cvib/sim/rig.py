@@ -7,23 +7,34 @@ The chain is the paper's (§3.2, Fig. 6)::
         absolute reading = offset + drift + displacement + noise, moving average of 265
         internal samples, read at fs ─► detrending ─► y (µm)
 
+One frozen :class:`Rig` holds every setting of that chain (the DAQ rate, the beam, the
+amplifier, the sensor, the noise, the offset and drift, the detrending) and checks them
+once, when it is made. It does three things:
+
+* :meth:`Rig.run` runs one experiment and returns the :class:`Record` the DAQ writes;
+* :meth:`Rig.simulate` is the same chain without noise, offset, drift or detrending: the
+  averaged sensor reading (µm) of the commands;
+* :meth:`Rig.plant` is that noise-free chain, commands → averaged reading, as an exact
+  discrete :class:`control.StateSpace` (for the controller chapter's true loop).
+
+How the chain is simulated:
+
 * The DAQ writes ``u[k]`` at ``t_k = k / fs`` and holds it (zero-order hold) until
   ``t_{k+1}``; the amplifier is an ideal gain (:data:`AMPLIFIER_GAIN`).
 * The beam is :class:`cvib.sim.beam.CantileverBeam`'s modal model with ``n_modes`` modes,
   simulated *exactly* for the held input (each mode is an exact ZOH second-order section,
   run by :func:`scipy.signal.lfilter`), at rest at ``t = 0``.
-* The laser sensor samples internally at ``sensor_rate`` (assumption
-  :data:`SENSOR_RATE_HZ`) and outputs the mean of its last ``moving_average`` samples; the
-  DAQ reads that mean at ``t_k``. The moving average is applied *analytically*: the sensor's
-  reading at ``t_k`` is ``(1/N) Σ_j y(t_k − j / sensor_rate)``, and every ``y(t_k − τ)`` of a
-  held-input linear system is a fixed linear combination of the state and input at the
-  preceding DAQ instant, so the whole chain input → averaged reading is, mode by mode, one
-  exact rational filter in ``z⁻¹`` (see :func:`simulate`). Its sensor noise (white, std
-  ``noise_std_um`` per internal sample) is averaged exactly too (see :func:`sensor_noise`).
+* The laser sensor samples internally at about ``sensor_rate_hz`` (assumption
+  :data:`SENSOR_RATE_HZ`, made an integer multiple of ``fs``: :attr:`Rig.internal_rate_hz`)
+  and outputs the mean of its last ``moving_average`` samples; the DAQ reads that mean at
+  ``t_k``. The moving average is applied *analytically*: the sensor's reading at ``t_k`` is
+  ``(1/N) Σ_j y(t_k − j / f_r)``, and every ``y(t_k − τ)`` of a held-input linear system is
+  a fixed linear combination of the state and input at the preceding DAQ instant, so the
+  whole chain input → averaged reading is, mode by mode, one exact rational filter in
+  ``z⁻¹`` (see :meth:`Rig.simulate`). Its sensor noise (white, std ``noise_std_um`` per
+  internal sample) is averaged exactly too (see :func:`sensor_noise`).
 * The reading is absolute (a stand-off ``offset_um`` plus a slow ``drift_um_per_s``), so the
   record is detrended before it is returned.
-* :func:`sampled_plant` is the same noise-free chain, commands → averaged reading, as an
-  exact discrete :class:`control.StateSpace` (for the controller chapter's true loop).
 
 Examples
 --------
@@ -31,7 +42,7 @@ Examples
 >>> from cvib import signals
 >>> from cvib.sim import rig
 >>> u = signals.chirp(2.0, 1000.0, f0=0.0, f1=100.0, amplitude=0.1)
->>> rec = rig.run_experiment(u, 1000.0, rng=1)
+>>> rec = rig.Rig(1000.0).run(u, rng=1)
 >>> rec.y.shape, rec.fs, rec.settings["moving_average"]
 ((2000,), 1000.0, 265)
 """
@@ -70,14 +81,10 @@ __all__ = [
     "OFFSET_UM",
     "SENSOR_RATE_HZ",
     "Record",
+    "Rig",
     "moving_average_response",
-    "run_experiment",
-    "sampled_plant",
     "sensor_noise",
-    "sensor_rate_for",
-    "simulate",
 ]
-
 #: Power amplifier gain, V at the patch per V of command (the paper's §3.2: 30; checked
 #: against :func:`cvib.book.paper.geometry` by ``tests/test_paper.py``).
 AMPLIFIER_GAIN = 30.0
@@ -99,8 +106,8 @@ OFFSET_UM = 25_000.0
 #: Slow drift of the reading (thermal), µm/s. ASSUMPTION; removed by the detrending.
 DRIFT_UM_PER_S = 0.2
 
-#: Gain of the sensor filter at the highest simulated mode above which
-#: :func:`run_experiment` warns that this mode aliases (fs below twice its frequency).
+#: Gain of the sensor filter at a simulated mode above which :meth:`Rig.run` and
+#: :meth:`Rig.plant` warn that this mode aliases (fs below twice its frequency).
 ALIASING_GAIN = 0.05
 
 
@@ -109,72 +116,43 @@ ALIASING_GAIN = 0.05
 # ---------------------------------------------------------------------------------------
 
 
-def sensor_rate_for(fs: float, sensor_rate: float | None = None) -> float:
-    """Internal sensor rate actually used with a DAQ rate ``fs``: an integer multiple of fs.
-
-    The sensor's internal clock is taken as an integer multiple ``M · fs`` of the DAQ rate,
-    so that every DAQ sample sees the same window; ``M = round(sensor_rate / fs)`` (at least
-    1) with ``sensor_rate`` defaulting to :data:`SENSOR_RATE_HZ`.
-
-    Parameters
-    ----------
-    fs : float
-        DAQ sample rate in Hz.
-    sensor_rate : float, optional
-        Requested internal rate in Hz.
-
-    Returns
-    -------
-    float
-        ``M · fs`` in Hz.
-
-    Examples
-    --------
-    >>> sensor_rate_for(1000.0), sensor_rate_for(300.0), sensor_rate_for(300.0, 1000.0)
-    (50000.0, 50100.0, 900.0)
-    """
-    fs = check_positive("fs", fs)
-    rate = SENSOR_RATE_HZ if sensor_rate is None else check_positive("sensor_rate", sensor_rate)
-    return max(1, round(rate / fs)) * fs
-
-
 def moving_average_response(
-    frequencies: float | np.ndarray,
+    frequencies_hz: float | np.ndarray,
     *,
     length: int = MOVING_AVERAGE,
-    sensor_rate: float = SENSOR_RATE_HZ,
+    sensor_rate_hz: float = SENSOR_RATE_HZ,
 ) -> np.ndarray:
-    """Complex frequency response of a moving average of ``length`` samples at ``sensor_rate``.
+    """Complex frequency response of a moving average of ``length`` samples at ``sensor_rate_hz``.
 
-    ``H(f) = (1/N) Σ_{j=0}^{N−1} exp(−i 2π f j / f_s) =
-    exp(−iπ f (N−1)/f_s) · sin(π f N / f_s) / (N sin(π f / f_s))``: a gain that falls to zero
-    at ``f_s / N`` and a pure delay of ``(N − 1) / (2 f_s)`` s.
+    ``H(f) = (1/N) Σ_{j=0}^{N−1} exp(−i 2π f j / f_r) =
+    exp(−iπ f (N−1)/f_r) · sin(π f N / f_r) / (N sin(π f / f_r))``: a gain that falls to zero
+    at ``f_r / N`` and a pure delay of ``(N − 1) / (2 f_r)`` s.
 
     Parameters
     ----------
-    frequencies : float or array_like
+    frequencies_hz : float or array_like
         Frequencies in Hz.
     length : int, default 265
         Number of averaged samples (>= 1).
-    sensor_rate : float, default :data:`SENSOR_RATE_HZ`
-        Rate in Hz at which the average runs.
+    sensor_rate_hz : float, default :data:`SENSOR_RATE_HZ`
+        Rate ``f_r`` in Hz at which the average runs.
 
     Returns
     -------
     numpy.ndarray
-        Complex gain, same shape as ``frequencies``.
+        Complex gain, same shape as ``frequencies_hz``.
 
     Examples
     --------
     >>> h = moving_average_response([32.8, 195.0])
     >>> np.round(np.abs(h), 3).tolist()
     [0.951, 0.032]
-    >>> round(float(abs(moving_average_response(1000.0 / 265, sensor_rate=1000.0))), 12)
+    >>> round(float(abs(moving_average_response(1000.0 / 265, sensor_rate_hz=1000.0))), 12)
     0.0
     """
     n = check_integer("length", length, minimum=1)
-    fsr = check_positive("sensor_rate", sensor_rate)
-    f = np.asarray(frequencies, dtype=float)
+    fsr = check_positive("sensor_rate_hz", sensor_rate_hz)
+    f = np.asarray(frequencies_hz, dtype=float)
     j = np.arange(n)
     phase = np.exp(-2j * np.pi * np.multiply.outer(f, j) / fsr)
     return phase.mean(axis=-1)
@@ -234,241 +212,6 @@ def _mode_filters(
     np.add.at(num, idx + 1, alpha - G * tr)
     np.add.at(num, idx + 2, beta + G * det)
     return num, np.array([1.0, -tr, det]), tr, det
-
-
-def simulate(
-    v: np.ndarray,
-    fs: float,
-    *,
-    beam: CantileverBeam | None = None,
-    n_modes: int = 3,
-    moving_average: int = 1,
-    sensor_rate: float | None = None,
-) -> np.ndarray:
-    """Noise-free sensor displacement (µm) of the beam driven by held patch voltages.
-
-    Exact for inputs held constant over each sample interval (ZOH) and a beam at rest at
-    ``t = 0``: each mode is an exact ZOH second-order section run by
-    :func:`scipy.signal.lfilter`. With ``moving_average = N > 1`` the output at ``t_k`` is the
-    sensor's mean ``(1/N) Σ_{j<N} y(t_k − j / sensor_rate)`` of the continuous displacement,
-    which for a held input is again, mode by mode, one exact rational filter in ``z⁻¹``.
-
-    Parameters
-    ----------
-    v : array_like
-        Patch voltages in V (*after* the amplifier), shape ``(n,)`` (exciter only) or
-        ``(n, n_inputs)`` in the input order of :meth:`CantileverBeam.state_space`.
-    fs : float
-        Sample rate in Hz of ``v`` and of the output.
-    beam : CantileverBeam, optional
-        Default: ``CantileverBeam()``.
-    n_modes : int, default 3
-        Modes simulated.
-    moving_average : int, default 1
-        Samples averaged by the sensor (1: the instantaneous displacement at ``t_k``).
-    sensor_rate : float, optional
-        Sensor's internal rate in Hz (made an integer multiple of ``fs`` by
-        :func:`sensor_rate_for`; default about :data:`SENSOR_RATE_HZ`).
-
-    Returns
-    -------
-    numpy.ndarray
-        Shape ``(n,)``, displacement at the sensor in µm.
-
-    Examples
-    --------
-    A held step of 30 V on the exciter settles at the static deflection of the modal model:
-
-    >>> import numpy as np
-    >>> from cvib.sim.beam import CantileverBeam
-    >>> beam = CantileverBeam()
-    >>> y = simulate(np.full(20_000, 30.0), 1000.0, beam=beam)
-    >>> static = float(beam.state_space(3).dcgain()[0, 0]) * 30.0
-    >>> bool(abs(y[-2000:].mean() / static - 1) < 1e-3)
-    True
-    """
-    fs = check_positive("fs", fs)
-    v = np.asarray(v, dtype=float)
-    if v.ndim == 1:
-        v = v[:, None]
-    if v.ndim != 2:
-        raise ValueError(f"v must have shape (n,) or (n, n_inputs), got {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError("v must be finite: it holds NaN or inf values")
-    beam = CantileverBeam() if beam is None else beam
-    if not isinstance(beam, CantileverBeam):
-        raise TypeError(f"beam must be a CantileverBeam, got {type(beam).__name__}")
-    n_avg = check_integer("moving_average", moving_average, minimum=1)
-    rate = sensor_rate_for(fs, sensor_rate)
-    mm = beam.modal_model(n_modes)
-    if v.shape[1] > mm.input_gains.shape[1]:
-        raise ValueError(
-            f"v has {v.shape[1]} input columns but the beam has {mm.input_gains.shape[1]}"
-        )
-    taus = np.arange(n_avg) / rate
-    # modal forces, one column per mode, scaled by the output gain (a single BLAS call)
-    drive = v @ (mm.input_gains[:, : v.shape[1]] * mm.output_gains[:, None]).T
-    drive = np.asfortranarray(drive)
-    y = np.zeros(v.shape[0])
-    for k in range(n_modes):
-        num, den, _, _ = _mode_filters(
-            float(mm.omegas[k]), float(mm.damping_ratios[k]), 1.0 / fs, taus
-        )
-        y += scipy.signal.lfilter(num, den, drive[:, k])
-    return y
-
-
-def _warn_aliasing(
-    fs: float, f_modes: np.ndarray, n_avg: int, rate: float, *, stacklevel: int
-) -> None:
-    """Warn for each mode above ``fs / 2`` that the sensor's average passes with gain > 5 %."""
-    gains = np.abs(moving_average_response(f_modes, length=n_avg, sensor_rate=rate))
-    for f_k, g_k in zip(f_modes, gains, strict=True):
-        if fs < 2 * f_k and g_k > ALIASING_GAIN:
-            warnings.warn(
-                f"fs = {fs:g} Hz is below twice the {f_k:.1f} Hz mode, which the sensor's "
-                f"moving average passes with gain {g_k:.2g}: it aliases to "
-                f"{abs(f_k - fs * round(f_k / fs)):.1f} Hz in the record",
-                stacklevel=stacklevel + 1,
-            )
-
-
-def sampled_plant(
-    fs: float,
-    *,
-    beam: CantileverBeam | None = None,
-    n_modes: int = 3,
-    moving_average: int = MOVING_AVERAGE,
-    amplifier_gain: float = AMPLIFIER_GAIN,
-    sensor_rate: float | None = None,
-) -> control.StateSpace:
-    """Exact discrete model of the rig: both commands (V) → averaged sensor reading (µm).
-
-    The chain of :func:`run_experiment` without noise, offset, drift or detrending: command
-    ``u[k]`` held over ``[t_k, t_{k+1})`` (ZOH), ×``amplifier_gain``, the beam's continuous
-    modal model :meth:`CantileverBeam.state_space` with ``n_modes`` modes, and the sensor's
-    reading at ``t_k``, the mean ``(1/N) Σ_{j<N} y(t_k − τ_j)`` with ``τ_j = j / sensor_rate``.
-    Write ``τ_j = p_j·dt − σ_j`` with the lag ``p_j = ⌈τ_j / dt⌉`` and ``0 <= σ_j < dt``; then
-    ``y(t_k − τ_j) = C e^{Aσ_j} x[k − p_j] + C Γ(σ_j) v[k − p_j]`` with
-    ``Γ(σ) = ∫₀^σ e^{As} ds B``, so the reading is a fixed linear map of the last ``h + 1``
-    states and inputs, ``h = max p_j``. Keeping those in the state makes the model exact.
-
-    State (length ``n·(h + 1) + m·h``, ``n = 2·n_modes``, ``m = 2``)::
-
-        [x[k], x[k−1], …, x[k−h], v[k−1], …, v[k−h]]
-
-    ``x`` the modal state of :meth:`CantileverBeam.state_space` (``q_i`` in m·√kg,
-    ``q̇_i`` in m·√kg/s), ``v = amplifier_gain · u`` the two patch voltages in V *after* the
-    amplifier. With the defaults at 200 Hz, ``h = 2`` (the 5.3 ms window reaches back two
-    samples) and the model has 22 states; the state grows with the window's length in DAQ
-    samples (54 states at 1 kHz). With ``moving_average=1`` it is ``amplifier_gain`` × the
-    ZOH discretisation of :meth:`CantileverBeam.state_space`.
-
-    Parameters
-    ----------
-    fs : float
-        DAQ sample rate in Hz; the model's sample time is ``dt = 1 / fs`` s.
-    beam : CantileverBeam, optional
-        The rig's beam (default ``CantileverBeam()``).
-    n_modes : int, default 3
-        Modes kept (>= 1).
-    moving_average : int, default 265
-        Length of the sensor's moving average in internal samples (1 switches it off: the
-        output is then the instantaneous displacement at ``t_k``).
-    amplifier_gain : float, default 30
-        Power amplifier gain (V/V) for both patches (> 0).
-    sensor_rate : float, optional
-        Sensor's internal rate in Hz, default :data:`SENSOR_RATE_HZ`, rounded to an integer
-        multiple of ``fs`` (:func:`sensor_rate_for`).
-
-    Returns
-    -------
-    control.StateSpace
-        Discrete, ``dt = 1 / fs``. Inputs ``["exciter_cmd", "control_cmd"]``: the commands
-        of the exciter and the control patch in V *before* the ×30 amplifier. Output
-        ``["y_um"]``: the averaged sensor reading in µm. ``D = 0``: the window ends at
-        ``t_k``, before the command ``u[k]`` has moved the beam.
-
-    Warns
-    -----
-    UserWarning
-        As :func:`run_experiment`: for each mode above ``fs / 2`` that the sensor's moving
-        average passes with gain above :data:`ALIASING_GAIN`.
-
-    Notes
-    -----
-    The model is exact for zero-order-held inputs, which is what the rig's DAQ writes: on
-    the same commands it reproduces :func:`simulate` (with ``v = amplifier_gain · u``) to
-    rounding. It is *not* an anti-aliased model: modes above ``fs / 2`` stay in it, folded
-    to ``|f_k − fs·round(f_k / fs)|`` and attenuated only by the moving average (at 200 Hz
-    the 205 Hz mode appears at 5.5 Hz, its gain scaled by 0.08). That is the true loop a
-    controller sampled at ``fs`` sees, spill-over included.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> with warnings.catch_warnings():
-    ...     warnings.simplefilter("ignore", UserWarning)  # the 205 Hz mode aliases at 200 Hz
-    ...     plant = sampled_plant(200.0)
-    >>> plant.nstates, plant.input_labels, plant.output_labels, plant.dt
-    (22, ['exciter_cmd', 'control_cmd'], ['y_um'], 0.005)
-    """
-    fs = check_positive("fs", fs)
-    beam = CantileverBeam() if beam is None else beam
-    if not isinstance(beam, CantileverBeam):
-        raise TypeError(f"beam must be a CantileverBeam, got {type(beam).__name__}")
-    n_modes = check_integer("n_modes", n_modes, minimum=1)
-    n_avg = check_integer("moving_average", moving_average, minimum=1)
-    gain = check_positive("amplifier_gain", amplifier_gain)
-    rate = sensor_rate_for(fs, sensor_rate)
-    cont = beam.state_space(n_modes)
-    _warn_aliasing(fs, beam.natural_frequencies(n_modes), n_avg, rate, stacklevel=2)
-
-    A, B, C = (np.asarray(x) for x in (cont.A, cont.B, cont.C))
-    n, m = B.shape
-    dt = 1.0 / fs
-    taus = np.arange(n_avg) / rate
-    lag = np.ceil(taus / dt - 1e-12).astype(int)  # y(t_k − τ) uses x[k − lag], v[k − lag]
-    sigma = np.clip(lag * dt - taus, 0.0, None)
-    big = np.zeros((n + m, n + m))
-    big[:n, :n], big[:n, n:] = A, B
-    h = int(lag.max())
-    F = np.zeros((h + 1, 1, n))  # output map of x[k − p]
-    G = np.zeros((h + 1, 1, m))  # output map of v[k − p]
-    for p_, s_ in zip(lag, sigma, strict=True):
-        E = scipy.linalg.expm(big * s_)
-        F[p_] += C @ E[:n, :n] / n_avg
-        G[p_] += C @ E[:n, n:] / n_avg
-    E = scipy.linalg.expm(big * dt)  # [[Ad, Bd], [0, I]]
-    size = n * (h + 1) + m * h
-    Aa, Ba, Ca = np.zeros((size, size)), np.zeros((size, m)), np.zeros((1, size))
-    Aa[:n, :n], Ba[:n] = E[:n, :n], E[:n, n:]
-    o = n * (h + 1)  # first past-input state
-    for i in range(1, h + 1):
-        Aa[i * n : (i + 1) * n, (i - 1) * n : i * n] = np.eye(n)
-        Ca[:, i * n : (i + 1) * n] = F[i]
-        Ca[:, o + (i - 1) * m : o + i * m] = G[i]
-    Ca[:, :n] = F[0]
-    if h > 0:
-        Ba[o : o + m] = np.eye(m)
-        for i in range(1, h):
-            Aa[o + i * m : o + (i + 1) * m, o + (i - 1) * m : o + i * m] = np.eye(m)
-    x_names = list(cont.state_labels)
-    v_names = list(cont.input_labels)
-    states = [*x_names]
-    states += [f"{s}[k-{i}]" for i in range(1, h + 1) for s in x_names]
-    states += [f"{s}[k-{i}]" for i in range(1, h + 1) for s in v_names]
-    return control.ss(
-        Aa,
-        gain * Ba,
-        Ca,
-        gain * G[0],
-        dt,
-        inputs=["exciter_cmd", "control_cmd"],
-        outputs=["y_um"],
-        states=states,
-        name="sampled_plant",
-    )
 
 
 def sensor_noise(
@@ -686,63 +429,40 @@ def _resolve(path: str | Path) -> Path:
 
 
 # ---------------------------------------------------------------------------------------
-# The experiment
+# The rig
 # ---------------------------------------------------------------------------------------
 
 
-def _rng_and_record(rng: Any) -> tuple[np.random.Generator, dict[str, Any]]:
-    """A Generator and a JSON-able note that lets the same stream be rebuilt."""
-    if isinstance(rng, np.random.Generator):
-        state = rng.bit_generator.state
-        return rng, {"rng": "Generator", "bit_generator_state": json.loads(json.dumps(state))}
-    if rng is None:
-        entropy = np.random.SeedSequence().entropy
-        return np.random.default_rng(entropy), {"rng": "seed", "seed": int(entropy)}
-    seed = check_integer("rng", rng, minimum=0)
-    return np.random.default_rng(seed), {"rng": "seed", "seed": seed}
+@dataclass(frozen=True)
+class Rig:
+    """The virtual test rig: DAQ, amplifier, beam and laser sensor, with all their settings.
 
-
-def run_experiment(
-    u: np.ndarray,
-    fs: float,
-    *,
-    beam: CantileverBeam | None = None,
-    n_modes: int = 3,
-    amplifier_gain: float = AMPLIFIER_GAIN,
-    noise_std_um: float = NOISE_STD_UM,
-    moving_average: int = MOVING_AVERAGE,
-    sensor_rate: float | None = None,
-    offset_um: float = OFFSET_UM,
-    drift_um_per_s: float = DRIFT_UM_PER_S,
-    detrend: str = "linear",
-    u_control: np.ndarray | None = None,
-    disturbance_std: float = 0.0,
-    signal: dict[str, Any] | None = None,
-    rng: np.random.Generator | int | None = None,
-) -> Record:
-    """Run one experiment on the virtual rig and return what the DAQ records.
+    Made once, checked once; then :meth:`run` is one experiment (a :class:`Record`),
+    :meth:`simulate` the noise-free averaged reading of the same chain and :meth:`plant` its
+    exact sampled model. Every default is the paper's value or a named assumption of this
+    module.
 
     Parameters
     ----------
-    u : array_like
-        Exciter command in V *before* the amplifier, one value per DAQ sample (held).
     fs : float
-        DAQ sample rate in Hz.
-    beam : CantileverBeam, optional
-        The rig's beam (default ``CantileverBeam()``).
+        DAQ sample rate in Hz (> 0): commands are written and readings taken at ``fs``.
+    beam : CantileverBeam, default ``CantileverBeam()``
+        The rig's beam.
     n_modes : int, default 3
-        Modes simulated.
-    amplifier_gain : float, default 30
-        Power amplifier gain (V/V) for both patches.
+        Modes simulated (>= 1).
+    amplifier_gain : float, default :data:`AMPLIFIER_GAIN`
+        Power amplifier gain (V/V, > 0) for both patches.
+    moving_average : int, default :data:`MOVING_AVERAGE`
+        Length of the sensor's moving average in internal samples (>= 1; 1 switches it off:
+        the reading is then the instantaneous displacement at ``t_k``).
+    sensor_rate_hz : float, default :data:`SENSOR_RATE_HZ`
+        Requested internal rate of the sensor in Hz (> 0); it runs at the nearest integer
+        multiple of ``fs``, :attr:`internal_rate_hz`, so that every DAQ sample sees the
+        same window.
     noise_std_um : float, default :data:`NOISE_STD_UM`
-        Sensor noise per *internal* sample, µm (white). After the moving average the noise
-        in ``y`` has std ``noise_std_um / √moving_average`` (stored in the settings as
-        ``noise_std_delivered_um``).
-    moving_average : int, default 265
-        Length of the sensor's moving average in internal samples (1 switches it off).
-    sensor_rate : float, optional
-        Sensor's internal rate in Hz, default :data:`SENSOR_RATE_HZ`, rounded to an integer
-        multiple of ``fs`` (:func:`sensor_rate_for`).
+        Sensor noise per *internal* sample, µm (white, >= 0). After the moving average the
+        noise in ``y`` has std ``noise_std_um / √moving_average`` (stored in the record's
+        settings as ``noise_std_delivered_um``).
     offset_um : float, default :data:`OFFSET_UM`
         Absolute reading at rest, µm.
     drift_um_per_s : float, default :data:`DRIFT_UM_PER_S`
@@ -750,127 +470,401 @@ def run_experiment(
     detrend : {"linear", "constant", "none"}, default "linear"
         What is removed from the absolute reading (:func:`scipy.signal.detrend`): a fitted
         line, the mean, or nothing.
-    u_control : array_like, optional
-        Control-patch command in V before the amplifier (same length as ``u``).
-    disturbance_std : float, default 0
-        Std (V, at the exciter patch, after the amplifier) of an unmeasured white voltage
-        added to the exciter's drive: a process disturbance that ``u`` does not show.
-    signal : dict, optional
-        Description of how ``u`` was made (e.g. ``{"kind": "chirp", "f0": 0, "f1": 100}``),
-        copied into the settings.
-    rng : numpy.random.Generator or int or None
-        Source of the sensor noise and the disturbance. An int seed, or a Generator (its
-        state is recorded), or ``None`` (fresh entropy, recorded as a seed).
+    disturbance_std_v : float, default 0
+        Standard deviation (V, at the exciter patch, *after* the amplifier, >= 0) of an
+        unmeasured white voltage added to the exciter's drive in :meth:`run`: a process
+        disturbance that the record's ``u`` does not show.
 
-    Returns
-    -------
-    Record
-        ``t, u, y, fs, settings`` plus ``y_true`` (noise- and disturbance-free), ``y_raw``
-        (absolute reading) and ``u_control``.
-
-    Warns
-    -----
-    UserWarning
-        For each simulated mode above ``fs / 2`` that the sensor's moving average does not
-        attenuate below :data:`ALIASING_GAIN` (it aliases into the
-        record). With the defaults this is silent at 1 kHz (the 575 Hz third mode is
-        passed with gain 0.016) and warns at 200 Hz (the 205 Hz mode, gain 0.08).
+    Raises
+    ------
+    TypeError
+        For a `beam` that is not a :class:`~cvib.sim.beam.CantileverBeam`, a non-integer
+        `n_modes` or `moving_average`, or a non-number among the other settings.
+    ValueError
+        For a setting out of its range (named in the message), or more modes than the
+        beam resolves.
 
     Examples
     --------
     >>> import numpy as np
+    >>> bench = Rig(1000.0)
+    >>> bench.internal_rate_hz, bench.oversampling, Rig(300.0).internal_rate_hz
+    (50000.0, 50, 50100.0)
     >>> u = np.sin(2 * np.pi * 10.0 * np.arange(1000) / 1000.0)  # 10 Hz, 1 V before ×30
-    >>> rec = run_experiment(u, 1000.0, rng=0)
-    >>> len(rec), rec.settings["amplifier_gain"], rec.settings["seed"]
-    (1000, 30.0, 0)
+    >>> rec = bench.run(u, rng=0)
     >>> noise = rec.y - rec.y_true  # the sensor noise after the moving average, µm
     >>> bool(0.03 < noise.std() < 0.09)  # about NOISE_STD_UM / √265 = 0.061 µm
     True
+    >>> Rig(1000.0, noise_std_um=-1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: noise_std_um must be >= 0, got -1
     """
-    fs = check_positive("fs", fs)
-    u = check_signal("u", u)
-    beam = CantileverBeam() if beam is None else beam
-    if not isinstance(beam, CantileverBeam):
-        raise TypeError(f"beam must be a CantileverBeam, got {type(beam).__name__}")
-    n_modes = check_integer("n_modes", n_modes, minimum=1)
-    gain = check_positive("amplifier_gain", amplifier_gain)
-    noise_std_um = check_positive("noise_std_um", noise_std_um, strict=False)
-    n_avg = check_integer("moving_average", moving_average, minimum=1)
-    rate = sensor_rate_for(fs, sensor_rate)
-    offset_um = check_real("offset_um", offset_um)
-    drift_um_per_s = check_real("drift_um_per_s", drift_um_per_s)
-    detrend = check_choice("detrend", detrend, ("linear", "constant", "none"))
-    disturbance_std = check_positive("disturbance_std", disturbance_std, strict=False)
-    if u_control is not None:
-        u_control = check_signal("u_control", u_control)
-        if u_control.size != u.size:
-            raise ValueError(f"u_control must have {u.size} samples like u, got {u_control.size}")
-    gen, rng_note = _rng_and_record(rng)
 
-    f_modes = beam.natural_frequencies(n_modes)
-    _warn_aliasing(fs, f_modes, n_avg, rate, stacklevel=2)
+    fs: float
+    beam: CantileverBeam = field(default_factory=CantileverBeam)
+    n_modes: int = 3
+    amplifier_gain: float = AMPLIFIER_GAIN
+    moving_average: int = MOVING_AVERAGE
+    sensor_rate_hz: float = SENSOR_RATE_HZ
+    noise_std_um: float = NOISE_STD_UM
+    offset_um: float = OFFSET_UM
+    drift_um_per_s: float = DRIFT_UM_PER_S
+    detrend: str = "linear"
+    disturbance_std_v: float = 0.0
 
-    n = u.size
-    t = np.arange(n) / fs
-    drive = np.zeros((n, 2))
-    drive[:, 0] = gain * u
-    if u_control is not None:
-        drive[:, 1] = gain * u_control
-    y_clean = simulate(
-        drive, fs, beam=beam, n_modes=n_modes, moving_average=n_avg, sensor_rate=rate
-    )
-    y_dist = np.zeros(n)
-    if disturbance_std > 0:
-        w = disturbance_std * gen.standard_normal(n)
-        y_dist = simulate(
-            w, fs, beam=beam, n_modes=n_modes, moving_average=n_avg, sensor_rate=rate
+    def __post_init__(self) -> None:
+        if not isinstance(self.beam, CantileverBeam):
+            raise TypeError(f"beam must be a CantileverBeam, got {type(self.beam).__name__}")
+        checked = {
+            "fs": check_positive("fs", self.fs),
+            "n_modes": check_integer("n_modes", self.n_modes, minimum=1),
+            "amplifier_gain": check_positive("amplifier_gain", self.amplifier_gain),
+            "moving_average": check_integer("moving_average", self.moving_average, minimum=1),
+            "sensor_rate_hz": check_positive("sensor_rate_hz", self.sensor_rate_hz),
+            "noise_std_um": check_positive("noise_std_um", self.noise_std_um, strict=False),
+            "offset_um": check_real("offset_um", self.offset_um),
+            "drift_um_per_s": check_real("drift_um_per_s", self.drift_um_per_s),
+            "detrend": check_choice("detrend", self.detrend, ("linear", "constant", "none")),
+            "disturbance_std_v": check_positive(
+                "disturbance_std_v", self.disturbance_std_v, strict=False
+            ),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+        self.beam.natural_frequencies(self.n_modes)  # the beam's own check of n_modes
+
+    @property
+    def oversampling(self) -> int:
+        """Internal sensor samples per DAQ sample, ``M = round(sensor_rate_hz / fs)`` (>= 1)."""
+        return max(1, round(self.sensor_rate_hz / self.fs))
+
+    @property
+    def internal_rate_hz(self) -> float:
+        """Internal sensor rate actually used, ``M · fs`` in Hz (:attr:`oversampling`)."""
+        return self.oversampling * self.fs
+
+    # --- the noise-free chain -----------------------------------------------------------
+
+    def _commands(
+        self, u: Any, u_control: Any
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Checked commands and the patch voltages they drive, shape ``(n, 2)``, V."""
+        u = check_signal("u", u)
+        drive = np.zeros((u.size, 2))
+        drive[:, 0] = self.amplifier_gain * u
+        if u_control is not None:
+            u_control = check_signal("u_control", u_control)
+            if u_control.size != u.size:
+                raise ValueError(
+                    f"u_control must have {u.size} samples like u, got {u_control.size}"
+                )
+            drive[:, 1] = self.amplifier_gain * u_control
+        return u, u_control, drive
+
+    def _reading(self, v: np.ndarray) -> np.ndarray:
+        """Averaged sensor reading (µm) of held patch voltages ``v`` (V), shape ``(n, m)``."""
+        mm = self.beam.modal_model(self.n_modes)
+        taus = np.arange(self.moving_average) / self.internal_rate_hz
+        # modal forces, one column per mode, scaled by the output gain (a single BLAS call)
+        drive = v @ (mm.input_gains[:, : v.shape[1]] * mm.output_gains[:, None]).T
+        drive = np.asfortranarray(drive)
+        y = np.zeros(v.shape[0])
+        for k in range(self.n_modes):
+            num, den, _, _ = _mode_filters(
+                float(mm.omegas[k]), float(mm.damping_ratios[k]), 1.0 / self.fs, taus
+            )
+            y += scipy.signal.lfilter(num, den, drive[:, k])
+        return y
+
+    def simulate(self, u: np.ndarray, u_control: np.ndarray | None = None) -> np.ndarray:
+        """Noise-free averaged sensor reading (µm) of the held commands ``u`` (and ``u_control``).
+
+        The chain of :meth:`run` without noise, offset, drift, disturbance or detrending.
+        Exact for commands held over each sample interval (ZOH) and a beam at rest at
+        ``t = 0``: each mode is an exact ZOH second-order section run by
+        :func:`scipy.signal.lfilter`. With ``moving_average = N > 1`` the output at ``t_k``
+        is the sensor's mean ``(1/N) Σ_{j<N} y(t_k − j / f_r)`` of the continuous
+        displacement (``f_r`` = :attr:`internal_rate_hz`), which for a held input is again,
+        mode by mode, one exact rational filter in ``z⁻¹``.
+
+        Parameters
+        ----------
+        u : array_like
+            Exciter command in V *before* the amplifier, one value per DAQ sample.
+        u_control : array_like, optional
+            Control-patch command in V before the amplifier (same length as ``u``).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(n,)``, the averaged displacement at the sensor in µm.
+
+        Examples
+        --------
+        A held step of 1 V settles at the static deflection of the modal model ×30:
+
+        >>> import numpy as np
+        >>> bench = Rig(1000.0, moving_average=1)
+        >>> y = bench.simulate(np.ones(20_000))
+        >>> static = float(bench.beam.state_space(3).dcgain()[0, 0]) * 30.0
+        >>> bool(abs(y[-2000:].mean() / static - 1) < 1e-3)
+        True
+        """
+        _, _, drive = self._commands(u, u_control)
+        return self._reading(drive)
+
+    def _warn_aliasing(self, f_modes: np.ndarray, *, stacklevel: int) -> None:
+        """Warn for each mode above ``fs / 2`` that the sensor's average passes (gain > 5 %)."""
+        fs = self.fs
+        gains = np.abs(
+            moving_average_response(
+                f_modes, length=self.moving_average, sensor_rate_hz=self.internal_rate_hz
+            )
         )
-    noise = np.zeros(n)
-    if noise_std_um > 0:
-        noise = sensor_noise(
-            n,
-            std=noise_std_um,
-            moving_average=n_avg,
-            oversampling=round(rate / fs),
-            rng=gen,
+        for f_k, g_k in zip(f_modes, gains, strict=True):
+            if fs < 2 * f_k and g_k > ALIASING_GAIN:
+                warnings.warn(
+                    f"fs = {fs:g} Hz is below twice the {f_k:.1f} Hz mode, which the sensor's "
+                    f"moving average passes with gain {g_k:.2g}: it aliases to "
+                    f"{abs(f_k - fs * round(f_k / fs)):.1f} Hz in the record",
+                    stacklevel=stacklevel + 1,
+                )
+
+    def plant(self) -> control.StateSpace:
+        """Exact discrete model of the rig: both commands (V) → averaged sensor reading (µm).
+
+        The chain of :meth:`run` without noise, offset, drift or detrending: command
+        ``u[k]`` held over ``[t_k, t_{k+1})`` (ZOH), ×``amplifier_gain``, the beam's
+        continuous modal model :meth:`CantileverBeam.state_space` with ``n_modes`` modes,
+        and the sensor's reading at ``t_k``, the mean ``(1/N) Σ_{j<N} y(t_k − τ_j)`` with
+        ``τ_j = j / f_r`` (``f_r`` = :attr:`internal_rate_hz`). Write ``τ_j = p_j·dt − σ_j``
+        with the lag ``p_j = ⌈τ_j / dt⌉`` and ``0 <= σ_j < dt``; then
+        ``y(t_k − τ_j) = C e^{Aσ_j} x[k − p_j] + C Γ(σ_j) v[k − p_j]`` with
+        ``Γ(σ) = ∫₀^σ e^{As} ds B``, so the reading is a fixed linear map of the last
+        ``h + 1`` states and inputs, ``h = max p_j``. Keeping those in the state makes the
+        model exact.
+
+        State (length ``n·(h + 1) + m·h``, ``n = 2·n_modes``, ``m = 2``)::
+
+            [x[k], x[k−1], …, x[k−h], v[k−1], …, v[k−h]]
+
+        ``x`` the modal state of :meth:`CantileverBeam.state_space` (``q_i`` in m·√kg,
+        ``q̇_i`` in m·√kg/s), ``v = amplifier_gain · u`` the two patch voltages in V *after*
+        the amplifier. With the defaults at 200 Hz, ``h = 2`` (the 5.3 ms window reaches
+        back two samples) and the model has 22 states; the state grows with the window's
+        length in DAQ samples (54 states at 1 kHz). With ``moving_average=1`` it is
+        ``amplifier_gain`` × the ZOH discretisation of :meth:`CantileverBeam.state_space`.
+
+        Returns
+        -------
+        control.StateSpace
+            Discrete, ``dt = 1 / fs``. Inputs ``["exciter_cmd", "control_cmd"]``: the
+            commands of the exciter and the control patch in V *before* the ×30 amplifier.
+            Output ``["y_um"]``: the averaged sensor reading in µm. ``D = 0``: the window
+            ends at ``t_k``, before the command ``u[k]`` has moved the beam.
+
+        Warns
+        -----
+        UserWarning
+            As :meth:`run`: for each mode above ``fs / 2`` that the sensor's moving average
+            passes with gain above :data:`ALIASING_GAIN`.
+
+        Notes
+        -----
+        The model is exact for zero-order-held inputs, which is what the rig's DAQ writes:
+        on the same commands it reproduces :meth:`simulate` to rounding. It is *not* an
+        anti-aliased model: modes above ``fs / 2`` stay in it, folded to
+        ``|f_k − fs·round(f_k / fs)|`` and attenuated only by the moving average (at 200 Hz
+        the 205 Hz mode appears at 5.5 Hz, its gain scaled by 0.08). That is the true loop
+        a controller sampled at ``fs`` sees, spill-over included.
+
+        Examples
+        --------
+        >>> import warnings
+        >>> with warnings.catch_warnings():
+        ...     warnings.simplefilter("ignore", UserWarning)  # the 205 Hz mode aliases
+        ...     plant = Rig(200.0).plant()
+        >>> plant.nstates, plant.input_labels, plant.output_labels, plant.dt
+        (22, ['exciter_cmd', 'control_cmd'], ['y_um'], 0.005)
+        """
+        beam, n_avg = self.beam, self.moving_average
+        cont = beam.state_space(self.n_modes)
+        self._warn_aliasing(beam.natural_frequencies(self.n_modes), stacklevel=2)
+
+        A, B, C = (np.asarray(x) for x in (cont.A, cont.B, cont.C))
+        n, m = B.shape
+        dt = 1.0 / self.fs
+        taus = np.arange(n_avg) / self.internal_rate_hz
+        lag = np.ceil(taus / dt - 1e-12).astype(int)  # y(t_k − τ) uses x[k − lag], v[k − lag]
+        sigma = np.clip(lag * dt - taus, 0.0, None)
+        big = np.zeros((n + m, n + m))
+        big[:n, :n], big[:n, n:] = A, B
+        h = int(lag.max())
+        F = np.zeros((h + 1, 1, n))  # output map of x[k − p]
+        G = np.zeros((h + 1, 1, m))  # output map of v[k − p]
+        for p_, s_ in zip(lag, sigma, strict=True):
+            E = scipy.linalg.expm(big * s_)
+            F[p_] += C @ E[:n, :n] / n_avg
+            G[p_] += C @ E[:n, n:] / n_avg
+        E = scipy.linalg.expm(big * dt)  # [[Ad, Bd], [0, I]]
+        size = n * (h + 1) + m * h
+        Aa, Ba, Ca = np.zeros((size, size)), np.zeros((size, m)), np.zeros((1, size))
+        Aa[:n, :n], Ba[:n] = E[:n, :n], E[:n, n:]
+        o = n * (h + 1)  # first past-input state
+        for i in range(1, h + 1):
+            Aa[i * n : (i + 1) * n, (i - 1) * n : i * n] = np.eye(n)
+            Ca[:, i * n : (i + 1) * n] = F[i]
+            Ca[:, o + (i - 1) * m : o + i * m] = G[i]
+        Ca[:, :n] = F[0]
+        if h > 0:
+            Ba[o : o + m] = np.eye(m)
+            for i in range(1, h):
+                Aa[o + i * m : o + (i + 1) * m, o + (i - 1) * m : o + i * m] = np.eye(m)
+        x_names = list(cont.state_labels)
+        v_names = list(cont.input_labels)
+        states = [*x_names]
+        states += [f"{s}[k-{i}]" for i in range(1, h + 1) for s in x_names]
+        states += [f"{s}[k-{i}]" for i in range(1, h + 1) for s in v_names]
+        gain = self.amplifier_gain
+        return control.ss(
+            Aa,
+            gain * Ba,
+            Ca,
+            gain * G[0],
+            dt,
+            inputs=["exciter_cmd", "control_cmd"],
+            outputs=["y_um"],
+            states=states,
+            name="sampled_plant",
         )
-    y_raw = offset_um + drift_um_per_s * t + y_clean + y_dist + noise
 
-    def _detrend(x: np.ndarray) -> np.ndarray:
-        if detrend == "none" or n < 2:
-            return x.copy()
-        return scipy.signal.detrend(x, type=detrend)
+    # --- the experiment -----------------------------------------------------------------
 
-    settings = {
-        "fs_hz": fs,
-        "n_samples": int(n),
-        "duration_s": n / fs,
-        "amplifier_gain": gain,
-        "n_modes": n_modes,
-        "moving_average": n_avg,
-        "sensor_rate_hz": rate,
-        "noise_std_um": noise_std_um,
-        "noise_std_delivered_um": float(noise_std_um / np.sqrt(n_avg)),
-        "offset_um": offset_um,
-        "drift_um_per_s": drift_um_per_s,
-        "detrend": detrend,
-        "disturbance_std_v": disturbance_std,
-        "control_input": u_control is not None,
-        "signal": json.loads(json.dumps(dict(signal), default=_to_json)) if signal else None,
-        "beam": _beam_settings(beam),
-        "natural_frequencies_hz": [round(float(f), 6) for f in f_modes],
-        **rng_note,
-    }
-    return Record(
-        t=t,
-        u=u,
-        y=_detrend(y_raw),
-        fs=fs,
-        settings=settings,
-        y_true=_detrend(offset_um + drift_um_per_s * t + y_clean),
-        y_raw=y_raw,
-        u_control=u_control,
-    )
+    def run(
+        self,
+        u: np.ndarray,
+        *,
+        u_control: np.ndarray | None = None,
+        excitation: dict[str, Any] | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> Record:
+        """Run one experiment on the rig and return what the DAQ records.
+
+        Parameters
+        ----------
+        u : array_like
+            Exciter command in V *before* the amplifier, one value per DAQ sample (held).
+        u_control : array_like, optional
+            Control-patch command in V before the amplifier (same length as ``u``).
+        excitation : dict, optional
+            Description of how ``u`` was made (e.g. ``{"kind": "chirp", "f0": 0,
+            "f1": 100}``), copied into the settings as ``"excitation"``.
+        rng : numpy.random.Generator or int or None
+            Source of the sensor noise and the disturbance. An int seed, or a Generator (its
+            state is recorded), or ``None`` (fresh entropy, recorded as a seed).
+
+        Returns
+        -------
+        Record
+            ``t, u, y, fs, settings`` plus ``y_true`` (noise- and disturbance-free),
+            ``y_raw`` (absolute reading) and ``u_control``.
+
+        Warns
+        -----
+        UserWarning
+            For each simulated mode above ``fs / 2`` that the sensor's moving average does
+            not attenuate below :data:`ALIASING_GAIN` (it aliases into the record). With the
+            defaults this is silent at 1 kHz (the 575 Hz third mode is passed with gain
+            0.016) and warns at 200 Hz (the 205 Hz mode, gain 0.08).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> u = np.sin(2 * np.pi * 10.0 * np.arange(1000) / 1000.0)  # 10 Hz, 1 V before ×30
+        >>> rec = Rig(1000.0).run(u, excitation={"kind": "sine", "f_hz": 10.0}, rng=0)
+        >>> len(rec), rec.settings["amplifier_gain"], rec.settings["seed"]
+        (1000, 30.0, 0)
+        >>> rec.settings["excitation"]
+        {'kind': 'sine', 'f_hz': 10.0}
+        """
+        u, u_control, drive = self._commands(u, u_control)
+        gen, rng_note = _rng_and_note(rng)
+        fs, n_avg = self.fs, self.moving_average
+        f_modes = self.beam.natural_frequencies(self.n_modes)
+        self._warn_aliasing(f_modes, stacklevel=2)
+
+        n = u.size
+        t = np.arange(n) / fs
+        y_clean = self._reading(drive)
+        y_dist = np.zeros(n)
+        if self.disturbance_std_v > 0:
+            w = self.disturbance_std_v * gen.standard_normal(n)
+            y_dist = self._reading(w[:, None])
+        noise = np.zeros(n)
+        if self.noise_std_um > 0:
+            noise = sensor_noise(
+                n,
+                std=self.noise_std_um,
+                moving_average=n_avg,
+                oversampling=self.oversampling,
+                rng=gen,
+            )
+        trend = self.offset_um + self.drift_um_per_s * t
+        y_raw = trend + y_clean + y_dist + noise
+
+        def _detrend(x: np.ndarray) -> np.ndarray:
+            if self.detrend == "none" or n < 2:
+                return x.copy()
+            return scipy.signal.detrend(x, type=self.detrend)
+
+        settings = {
+            "fs_hz": fs,
+            "n_samples": int(n),
+            "duration_s": n / fs,
+            "amplifier_gain": self.amplifier_gain,
+            "n_modes": self.n_modes,
+            "moving_average": n_avg,
+            "sensor_rate_hz": self.internal_rate_hz,
+            "noise_std_um": self.noise_std_um,
+            "noise_std_delivered_um": float(self.noise_std_um / np.sqrt(n_avg)),
+            "offset_um": self.offset_um,
+            "drift_um_per_s": self.drift_um_per_s,
+            "detrend": self.detrend,
+            "disturbance_std_v": self.disturbance_std_v,
+            "control_input": u_control is not None,
+            "excitation": (
+                json.loads(json.dumps(dict(excitation), default=_to_json)) if excitation else None
+            ),
+            "beam": _beam_settings(self.beam),
+            "natural_frequencies_hz": [round(float(f), 6) for f in f_modes],
+            **rng_note,
+        }
+        return Record(
+            t=t,
+            u=u,
+            y=_detrend(y_raw),
+            fs=fs,
+            settings=settings,
+            y_true=_detrend(trend + y_clean),
+            y_raw=y_raw,
+            u_control=u_control,
+        )
+
+
+def _rng_and_note(rng: Any) -> tuple[np.random.Generator, dict[str, Any]]:
+    """A Generator (through :func:`cvib._validate.check_rng`) and a JSON-able note of it.
+
+    The note lets the same stream be rebuilt: the seed, or the Generator's state before use;
+    ``None`` draws fresh entropy and records it as the seed.
+    """
+    if rng is None:
+        rng = int(np.random.SeedSequence().entropy)
+    gen = check_rng("rng", rng)
+    if gen is rng:
+        state = gen.bit_generator.state
+        return gen, {"rng": "Generator", "bit_generator_state": json.loads(json.dumps(state))}
+    return gen, {"rng": "seed", "seed": int(rng)}
 
 
 def _to_json(value: Any) -> Any:
@@ -879,7 +873,7 @@ def _to_json(value: Any) -> Any:
         return value.item()
     if isinstance(value, np.ndarray):
         return value.tolist()
-    raise TypeError(f"signal holds a value that cannot be saved as JSON: {value!r}")
+    raise TypeError(f"excitation holds a value that cannot be saved as JSON: {value!r}")
 
 
 def _beam_settings(beam: CantileverBeam) -> dict[str, Any]:
