@@ -6,9 +6,9 @@ Run from the repository's top level::
 
 It times, best of ``--repeat`` runs, for ``--samples`` samples at 1 kHz:
 
-* ``cvib.sim.rig.simulate`` without and with the sensor's 265-sample moving average (the
-  exact modal lfilter form), two inputs;
-* ``cvib.sim.rig.run_experiment``, the whole chain (amplifier, beam, averaged sensor noise,
+* ``cvib.sim.rig.Rig.simulate`` without and with the sensor's 265-sample moving average
+  (the exact modal lfilter form), two inputs;
+* ``cvib.sim.rig.Rig.run``, the whole chain (amplifier, beam, averaged sensor noise,
   offset, drift, detrending);
 * as peers, on a tenth of the samples, the same discrete model run by
   ``scipy.signal.dlsim`` and ``control.forced_response`` (scaled ×10 in the table).
@@ -51,17 +51,17 @@ def main() -> None:
     beam = CantileverBeam()
     u = signals.chirp(n / fs, fs, f0=0.0, f1=100.0, amplitude=0.1)
     v = np.c_[30 * u, np.zeros(n)]
+    quiet = np.zeros(n)  # the control command
+    raw = rig.Rig(fs, beam=beam, moving_average=1)
+    bench = rig.Rig(fs, beam=beam)
 
     rows = [
-        ("rig.simulate, no average", best_of(lambda: rig.simulate(v, fs, beam=beam), args.repeat)),
+        ("Rig.simulate, no average", best_of(lambda: raw.simulate(u, quiet), args.repeat)),
         (
-            "rig.simulate, average of 265 at 50 kHz",
-            best_of(lambda: rig.simulate(v, fs, beam=beam, moving_average=265), args.repeat),
+            "Rig.simulate, average of 265 at 50 kHz",
+            best_of(lambda: bench.simulate(u, quiet), args.repeat),
         ),
-        (
-            "rig.run_experiment (whole chain)",
-            best_of(lambda: rig.run_experiment(u, fs, beam=beam, rng=0), args.repeat),
-        ),
+        ("Rig.run (whole chain)", best_of(lambda: bench.run(u, rng=0), args.repeat)),
     ]
     m = n // 10
     with warnings.catch_warnings():
@@ -88,7 +88,7 @@ def main() -> None:
     for i in range(k):
         ref[i] = (sysd.C @ x)[0]
         x = sysd.A @ x + sysd.B @ v[i]
-    fast = rig.simulate(v[:k], fs, beam=beam)
+    fast = raw.simulate(u[:k], quiet[:k])
     err = np.max(np.abs(fast - ref)) / np.max(np.abs(ref))
 
     print(f"{n:,} samples at {fs:g} Hz, 3 modes, 2 inputs; best of {args.repeat}")

@@ -140,6 +140,32 @@ def test_patches_raise_the_frequencies_and_converge_with_the_ritz_basis():
     assert np.all(f_48 <= f_24 * (1 + 1e-12))  # Ritz converges from above
 
 
+def test_vanishing_patches_give_the_bare_beam_on_both_paths():
+    """The Rayleigh–Ritz path and the closed-form path meet as the patches vanish."""
+    thin = {"thickness": 1e-13, "density": 1e-3}  # stiffness ∝ t_p · (h/2)²: keep it tiny
+    ex, co = (dataclasses.replace(p, **thin) for p in (BARE.exciter, BARE.control))
+    bare = dataclasses.replace(BARE, exciter=ex, control=co)
+    ritz = dataclasses.replace(bare, include_patch_dynamics=True)
+    np.testing.assert_allclose(ritz.natural_frequencies(4), bare.natural_frequencies(4), rtol=1e-9)
+    x = np.linspace(0.0, bare.free_length, 23)
+    for k, d in itertools.product((1, 2, 4), (0, 1, 2)):
+        ref = bare.mode_shape(k, x, derivative=d)
+        np.testing.assert_allclose(
+            ritz.mode_shape(k, x, derivative=d), ref, atol=1e-7 * np.max(np.abs(ref))
+        )
+    assert bare.patched_section(ex) == {
+        "neutral_axis": 0.0,
+        "bending_stiffness": bare.bending_stiffness,
+        "added_stiffness": 0.0,
+        "added_mass": 0.0,
+        "moment_arm": (bare.thickness + ex.thickness) / 2,
+    }
+    sec = ritz.patched_section(ex)
+    assert sec["moment_arm"] == pytest.approx((bare.thickness + ex.thickness) / 2, rel=1e-9)
+    assert 0 < sec["added_mass"] < 1e-14
+    assert bare.natural_frequencies(30).size == 30  # the bare beam has no Ritz limit
+
+
 def test_patch_section_closed_form():
     p = PATCHED.exciter
     sec = PATCHED.patched_section(p)

@@ -164,8 +164,11 @@ def test_rig_constants_are_the_papers():
     assert rig.MOVING_AVERAGE == c["moving_average_length"]
     assert isinstance(rig.MOVING_AVERAGE, int) and isinstance(rig.AMPLIFIER_GAIN, float)
     assert paper.claim_units()["amplifier_gain"] == "V/V"
-    # the defaults of the functions that take them
-    rec = rig.run_experiment(np.zeros(50), 1000.0, rng=0)
+    # the defaults of the rig that takes them
+    bench = rig.Rig(1000.0)
+    assert bench.amplifier_gain == c["amplifier_gain"]
+    assert bench.moving_average == c["moving_average_length"]
+    rec = bench.run(np.zeros(50), rng=0)
     assert rec.settings["amplifier_gain"] == c["amplifier_gain"]
     assert rec.settings["moving_average"] == c["moving_average_length"]
 

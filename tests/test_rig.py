@@ -1,5 +1,7 @@
-"""cvib.sim.rig: exact ZOH simulation, the sensor's moving average, noise, records and errors."""
+"""cvib.sim.rig: the Rig (exact ZOH simulation, the sensor's moving average, noise, records,
+the exact sampled model) and its errors."""
 
+import dataclasses
 import json
 import warnings
 from pathlib import Path
@@ -14,6 +16,11 @@ from cvib.sim import rig
 from cvib.sim.beam import CantileverBeam
 
 BEAM = CantileverBeam()
+
+
+def volts(fs, beam=BEAM, **settings):
+    """A rig whose commands are the patch voltages themselves (amplifier gain 1)."""
+    return rig.Rig(fs, beam=beam, amplifier_gain=1.0, **settings)
 
 
 def _zoh_reference(beam, v, fs, n_modes=3):
@@ -35,7 +42,7 @@ def _zoh_reference(beam, v, fs, n_modes=3):
 def test_simulation_matches_the_matrix_exponential_solution():
     fs = 2000.0
     v = np.random.default_rng(0).standard_normal((3000, 2))
-    y = rig.simulate(v, fs, beam=BEAM, n_modes=3)
+    y = volts(fs, n_modes=3, moving_average=1).simulate(v[:, 0], v[:, 1])
     ref = _zoh_reference(BEAM, v, fs)
     assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
 
@@ -44,7 +51,7 @@ def test_simulation_of_the_patched_beam_matches_too():
     beam = CantileverBeam(include_patch_dynamics=True)
     fs = 1500.0
     v = np.random.default_rng(1).standard_normal((1000, 2))
-    y = rig.simulate(v, fs, beam=beam, n_modes=2)
+    y = volts(fs, beam, n_modes=2, moving_average=1).simulate(v[:, 0], v[:, 1])
     ref = _zoh_reference(beam, v, fs, n_modes=2)
     assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
 
@@ -57,36 +64,37 @@ def test_analytic_moving_average_equals_averaging_at_the_internal_rate(length):
     fine = _zoh_reference(BEAM, np.repeat(v, over, axis=0), fs * over)  # held input
     padded = np.concatenate((np.zeros(length - 1), fine))  # at rest before t = 0
     ref = np.array([padded[k * over : k * over + length].mean() for k in range(n)])
-    y = rig.simulate(v, fs, beam=BEAM, moving_average=length, sensor_rate=fs * over)
+    bench = volts(fs, moving_average=length, sensor_rate_hz=fs * over)
+    y = bench.simulate(v[:, 0], v[:, 1])
     assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
 
 
 def test_moving_average_response_closed_form():
     f = np.array([0.0, 10.0, 32.8, 195.0, 400.0])
     N, fss = 265, 50_000.0
-    h = rig.moving_average_response(f, length=N, sensor_rate=fss)
+    h = rig.moving_average_response(f, length=N, sensor_rate_hz=fss)
     x = np.pi * f / fss
     with np.errstate(invalid="ignore"):
         closed = np.where(f == 0, 1.0, np.sin(N * x) / (N * np.sin(x)))
     np.testing.assert_allclose(np.abs(h), np.abs(closed), atol=1e-12)
     np.testing.assert_allclose(np.angle(h[1:3]), -np.pi * f[1:3] * (N - 1) / fss, atol=1e-12)
     # at the DAQ rate the same average would null 1000/265 = 3.77 Hz
-    assert abs(rig.moving_average_response(1000.0 / 265, sensor_rate=1000.0)) < 1e-12
+    assert abs(rig.moving_average_response(1000.0 / 265, sensor_rate_hz=1000.0)) < 1e-12
 
 
 def test_sinusoid_through_the_sensor_is_scaled_by_the_filter():
     """Steady state at 33 Hz: the averaged reading = H_MA(f) × the instantaneous one."""
     fs = 1000.0
     u = signals.sine(4.0, fs, frequency=33.0, amplitude=1.0)
-    raw = rig.simulate(u, fs, beam=BEAM, moving_average=1)
-    avg = rig.simulate(u, fs, beam=BEAM, moving_average=265, sensor_rate=50_000.0)
+    raw = rig.Rig(fs, moving_average=1).simulate(u)
+    avg = rig.Rig(fs, moving_average=265, sensor_rate_hz=50_000.0).simulate(u)
     tail = slice(3000, None)  # decay time 1/(ζω) ≈ 0.37 s: transients gone after 3 s
     t = np.arange(u.size)[tail] / fs
     basis = np.c_[np.cos(2 * np.pi * 33 * t), np.sin(2 * np.pi * 33 * t)]
     c_raw = np.linalg.lstsq(basis, raw[tail], rcond=None)[0]
     c_avg = np.linalg.lstsq(basis, avg[tail], rcond=None)[0]
     ratio = complex(c_avg[0], -c_avg[1]) / complex(c_raw[0], -c_raw[1])
-    h = complex(rig.moving_average_response(33.0, sensor_rate=50_000.0))
+    h = complex(rig.moving_average_response(33.0, sensor_rate_hz=50_000.0))
     assert abs(ratio - h) < 1e-3 * abs(h)
 
 
@@ -109,53 +117,69 @@ def test_sensor_noise_without_overlap_is_white():
     assert abs(np.corrcoef(e[:-1], e[1:])[0, 1]) < 0.02
 
 
-def test_run_experiment_record_contents_and_detrending():
+def test_run_record_contents_and_detrending():
     fs = 1000.0
     u = signals.chirp(5.0, fs, f0=0.0, f1=100.0, amplitude=0.05)
-    rec = rig.run_experiment(u, fs, rng=7, signal={"kind": "chirp", "f0": 0, "f1": 100})
+    rec = rig.Rig(fs).run(u, rng=7, excitation={"kind": "chirp", "f0": 0, "f1": 100})
     assert len(rec) == u.size and rec.dt == pytest.approx(1e-3)
     np.testing.assert_array_equal(rec.u, u)
     s = rec.settings
     assert s["seed"] == 7 and s["amplifier_gain"] == 30.0 and s["moving_average"] == 265
-    assert s["sensor_rate_hz"] == 50_000.0 and s["signal"]["kind"] == "chirp"
+    assert s["sensor_rate_hz"] == 50_000.0 and s["excitation"]["kind"] == "chirp"
     assert rec.y_raw.mean() == pytest.approx(rig.OFFSET_UM, abs=100)
     assert abs(rec.y.mean()) < 1e-6  # linear detrend removes offset and drift
     # the noise is what separates y from y_true, at the delivered level
     resid = rec.y - rec.y_true
     assert resid.std() == pytest.approx(s["noise_std_delivered_um"], rel=0.1)
     # y_true is the exact simulation (amplifier ×30, moving average), detrended
-    clean = rig.simulate(30 * u, fs, moving_average=265)
+    clean = rig.Rig(fs).simulate(u)
     t = rec.t
     fit = np.polyval(np.polyfit(t, clean, 1), t)
     np.testing.assert_allclose(rec.y_true, clean - fit, atol=1e-8 * np.abs(clean).max())
     json.dumps(s)  # settings are JSON-able
 
 
-def test_run_experiment_is_reproducible_from_its_recorded_seed_or_state():
+def test_run_is_reproducible_from_its_recorded_seed_or_state():
     u = signals.white_noise(1.0, 500.0, std=0.1, rng=0)
-    a = rig.run_experiment(u, 500.0, rng=11)
-    b = rig.run_experiment(u, 500.0, rng=11)
+    bench = rig.Rig(500.0)
+    a = bench.run(u, rng=11)
+    b = bench.run(u, rng=11)
     np.testing.assert_array_equal(a.y, b.y)
     gen = np.random.default_rng(5)
-    c = rig.run_experiment(u, 500.0, rng=gen)
+    c = bench.run(u, rng=gen)
     again = np.random.default_rng()
     again.bit_generator.state = c.settings["bit_generator_state"]
-    np.testing.assert_array_equal(c.y, rig.run_experiment(u, 500.0, rng=again).y)
-    d = rig.run_experiment(u, 500.0)  # fresh entropy, recorded as a seed
-    np.testing.assert_array_equal(d.y, rig.run_experiment(u, 500.0, rng=d.settings["seed"]).y)
+    np.testing.assert_array_equal(c.y, bench.run(u, rng=again).y)
+    d = bench.run(u)  # fresh entropy, recorded as a seed
+    np.testing.assert_array_equal(d.y, bench.run(u, rng=d.settings["seed"]).y)
+    assert d.settings["rng"] == "seed" and isinstance(d.settings["seed"], int)
+
+
+@pytest.mark.parametrize(
+    ("rng", "error", "match"),
+    [
+        (-3, ValueError, r"^rng must be a non-negative int seed, got -3"),
+        (0.5, TypeError, r"^rng must be a numpy.random.Generator or an int seed, got float"),
+        ("seed", TypeError, r"^rng must be a numpy.random.Generator or an int seed, got str"),
+    ],
+)
+def test_run_checks_its_seed(rng, error, match):
+    with pytest.raises(error, match=match):
+        rig.Rig(1000.0).run(np.zeros(10), rng=rng)
 
 
 def test_control_input_and_disturbance_routes():
     fs = 1000.0
     u = signals.sine(1.0, fs, frequency=30.0, amplitude=0.1)
     uc = signals.sine(1.0, fs, frequency=20.0, amplitude=0.2)
-    rec = rig.run_experiment(
-        u, fs, u_control=uc, noise_std_um=0.0, detrend="none", offset_um=0.0, drift_um_per_s=0.0
-    )
-    expected = rig.simulate(np.c_[30 * u, 30 * uc], fs, moving_average=265)
+    bare = rig.Rig(fs, noise_std_um=0.0, detrend="none", offset_um=0.0, drift_um_per_s=0.0)
+    rec = bare.run(u, u_control=uc)
+    expected = volts(fs).simulate(30 * u, 30 * uc)
     np.testing.assert_allclose(rec.y, expected, rtol=1e-12, atol=1e-12)
-    dist = rig.run_experiment(u, fs, disturbance_std=0.5, noise_std_um=0.0, rng=1)
-    quiet = rig.run_experiment(u, fs, noise_std_um=0.0, rng=1)
+    np.testing.assert_array_equal(rec.y, bare.simulate(u, uc))
+    assert rec.settings["control_input"] and not bare.run(u).settings["control_input"]
+    dist = rig.Rig(fs, disturbance_std_v=0.5, noise_std_um=0.0).run(u, rng=1)
+    quiet = rig.Rig(fs, noise_std_um=0.0).run(u, rng=1)
     np.testing.assert_allclose(dist.y_true, quiet.y_true)
     assert np.std(dist.y - dist.y_true) > 0.01
 
@@ -164,7 +188,7 @@ def test_record_save_load_and_frame(tmp_path):
     u = signals.prbs(0.5, 200.0, amplitude=0.1, rng=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rec = rig.run_experiment(u, 200.0, rng=2)
+        rec = rig.Rig(200.0).run(u, rng=2)
     path = rec.save(tmp_path / "rec")
     assert path.suffix == ".npz" and path.with_suffix(".json").exists()
     back = rig.Record.load(path)
@@ -179,10 +203,10 @@ def test_record_save_load_and_frame(tmp_path):
 def test_aliasing_warning():
     u = signals.white_noise(0.5, 200.0, rng=0)
     with pytest.warns(UserWarning, match=r"205.5 Hz mode, .* gain 0.081: it aliases to 5.5 Hz"):
-        rig.run_experiment(u, 200.0, rng=0)  # 205 Hz mode, sensor gain 0.08
+        rig.Rig(200.0).run(u, rng=0)  # 205 Hz mode, sensor gain 0.08
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        rig.run_experiment(signals.white_noise(0.5, 1000.0, rng=0), 1000.0, rng=0)
+        rig.Rig(1000.0).run(signals.white_noise(0.5, 1000.0, rng=0), rng=0)
 
 
 # Each pattern names the argument and what was expected (anchored at the message's start).
@@ -191,22 +215,67 @@ def test_aliasing_warning():
     [
         ({"u": np.array([0.0, np.nan, 1.0])}, r"^u must be finite: it holds 1 NaN or inf"),
         ({"u": np.array([0.0, np.inf])}, r"^u must be finite: it holds 1 NaN or inf"),
+        ({"u_control": np.zeros(5)}, r"^u_control must have 10 samples like u, got 5"),
+        ({"u_control": np.full(10, np.nan)}, r"^u_control must be finite"),
+    ],
+)
+@pytest.mark.parametrize("method", ["run", "simulate"])
+def test_bad_commands(kwargs, match, method):
+    args = {"u": np.zeros(10)} | kwargs
+    with pytest.raises(ValueError, match=match):
+        getattr(rig.Rig(1000.0), method)(args.pop("u"), u_control=args.pop("u_control", None))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
         ({"fs": 0.0}, r"^fs must be > 0, got 0"),
+        ({"fs": np.nan}, r"^fs must be finite, got nan"),
+        ({"n_modes": 0}, r"^n_modes must be >= 1, got 0"),
         ({"noise_std_um": -1.0}, r"^noise_std_um must be >= 0, got -1"),
         ({"moving_average": 0}, r"^moving_average must be >= 1, got 0"),
         ({"amplifier_gain": -30.0}, r"^amplifier_gain must be > 0, got -30"),
+        ({"amplifier_gain": 0.0}, r"^amplifier_gain must be > 0, got 0"),
         ({"detrend": "quadratic"}, r"^detrend must be one of \('linear', 'constant', 'none'\)"),
-        ({"u_control": np.zeros(5)}, r"^u_control must have 10 samples like u, got 5"),
-        ({"u_control": np.full(10, np.nan)}, r"^u_control must be finite"),
-        ({"disturbance_std": -0.1}, r"^disturbance_std must be >= 0, got -0.1"),
-        ({"sensor_rate": -1.0}, r"^sensor_rate must be > 0, got -1"),
+        ({"disturbance_std_v": -0.1}, r"^disturbance_std_v must be >= 0, got -0.1"),
+        ({"sensor_rate_hz": -1.0}, r"^sensor_rate_hz must be > 0, got -1"),
+        ({"offset_um": np.inf}, r"^offset_um must be finite, got inf"),
+        ({"drift_um_per_s": np.nan}, r"^drift_um_per_s must be finite, got nan"),
+        (
+            {"beam": CantileverBeam(include_patch_dynamics=True), "n_modes": 13},
+            r"^n_modes must be <= n_ritz // 2 = 12",
+        ),
     ],
 )
-def test_bad_arguments(kwargs, match):
-    args = {"u": np.zeros(10), "fs": 1000.0} | kwargs
-    u, fs = args.pop("u"), args.pop("fs")
+def test_bad_settings(kwargs, match):
+    args = {"fs": 1000.0} | kwargs
     with pytest.raises(ValueError, match=match):
-        rig.run_experiment(u, fs, rng=0, **args)
+        rig.Rig(**args)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"beam": "steel"}, r"^beam must be a CantileverBeam, got str"),
+        ({"n_modes": 2.0}, r"^n_modes must be an integer, got float"),
+        ({"moving_average": 26.5}, r"^moving_average must be an integer, got float"),
+        ({"noise_std_um": "1"}, r"^noise_std_um must be a real number, got str"),
+    ],
+)
+def test_wrong_setting_types(kwargs, match):
+    with pytest.raises(TypeError, match=match):
+        rig.Rig(1000.0, **kwargs)
+
+
+def test_settings_are_checked_once_and_cleaned():
+    bench = rig.Rig(np.float32(500.0), moving_average=np.int64(10), sensor_rate_hz=7300)
+    assert type(bench.fs) is float and type(bench.moving_average) is int
+    assert bench.oversampling == 15 and bench.internal_rate_hz == 7500.0
+    assert rig.Rig(300.0).internal_rate_hz == 50_100.0  # the nearest multiple of fs
+    assert rig.Rig(1000.0, sensor_rate_hz=300.0).oversampling == 1  # never below fs
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        bench.fs = 1.0  # type: ignore[misc]
+    assert dataclasses.replace(bench, fs=1000.0).internal_rate_hz == 7000.0
 
 
 def test_record_validation():
@@ -258,7 +327,7 @@ def test_record_save_writes_where_the_caller_says(tmp_path, monkeypatch):
 
 
 # ---------------------------------------------------------------------------------------
-# sampled_plant: the exact discrete model of the chain commands → averaged reading
+# Rig.plant: the exact discrete model of the chain commands → averaged reading
 # ---------------------------------------------------------------------------------------
 
 ALIAS_OK = pytest.mark.filterwarnings("ignore:fs = .* aliases:UserWarning")
@@ -266,33 +335,33 @@ ALIAS_OK = pytest.mark.filterwarnings("ignore:fs = .* aliases:UserWarning")
 
 @ALIAS_OK
 @pytest.mark.parametrize(
-    ("fs", "moving_average", "sensor_rate"),
+    ("fs", "moving_average", "sensor_rate_hz"),
     [
-        (200.0, rig.MOVING_AVERAGE, None),  # window reaches back 2 samples: 22 states
-        (1000.0, rig.MOVING_AVERAGE, None),  # 8 samples back
-        (50.0, rig.MOVING_AVERAGE, None),  # window inside one sample interval
+        (200.0, rig.MOVING_AVERAGE, rig.SENSOR_RATE_HZ),  # reaches back 2 samples: 22 states
+        (1000.0, rig.MOVING_AVERAGE, rig.SENSOR_RATE_HZ),  # 8 samples back
+        (50.0, rig.MOVING_AVERAGE, rig.SENSOR_RATE_HZ),  # window inside one sample interval
         (1000.0, 37, 7300.0),  # sensor rate rounded to 7 kHz, window of 36/7 ≈ 5.1 intervals
     ],
 )
-def test_sampled_plant_reproduces_simulate_on_held_commands(fs, moving_average, sensor_rate):
+def test_plant_reproduces_simulate_on_held_commands(fs, moving_average, sensor_rate_hz):
     u = np.random.default_rng(3).standard_normal((400, 2))  # V before the amplifier
-    plant = rig.sampled_plant(
-        fs, beam=BEAM, moving_average=moving_average, sensor_rate=sensor_rate
-    )
+    bench = rig.Rig(fs, beam=BEAM, moving_average=moving_average, sensor_rate_hz=sensor_rate_hz)
+    plant = bench.plant()
     y = control.forced_response(plant, T=np.arange(400) / fs, U=u.T).outputs
-    ref = rig.simulate(
-        rig.AMPLIFIER_GAIN * u,
-        fs,
-        beam=BEAM,
-        moving_average=moving_average,
-        sensor_rate=sensor_rate,
-    )
+    ref = bench.simulate(u[:, 0], u[:, 1])
     assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
+    # the voltages after the ×30 amplifier, on a rig of gain 1: the same reading
+    np.testing.assert_array_equal(
+        ref,
+        volts(fs, moving_average=moving_average, sensor_rate_hz=sensor_rate_hz).simulate(
+            rig.AMPLIFIER_GAIN * u[:, 0], rig.AMPLIFIER_GAIN * u[:, 1]
+        ),
+    )
 
 
-def test_sampled_plant_labels_state_and_sample_time():
+def test_plant_labels_state_and_sample_time():
     with pytest.warns(UserWarning, match="205.5 Hz"):
-        plant = rig.sampled_plant(200.0)
+        plant = rig.Rig(200.0).plant()
     assert plant.input_labels == ["exciter_cmd", "control_cmd"]
     assert plant.output_labels == ["y_um"]
     assert plant.dt == 0.005
@@ -302,11 +371,11 @@ def test_sampled_plant_labels_state_and_sample_time():
     np.testing.assert_array_equal(plant.D, np.zeros((1, 2)))  # the window ends at t_k
 
 
-def test_sampled_plant_without_the_average_is_the_plain_zoh_model():
+def test_plant_without_the_average_is_the_plain_zoh_model():
     fs, gain = 2000.0, 12.5
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # 2 kHz: no mode aliases
-        plant = rig.sampled_plant(fs, beam=BEAM, moving_average=1, amplifier_gain=gain)
+        plant = rig.Rig(fs, beam=BEAM, moving_average=1, amplifier_gain=gain).plant()
     sysc = BEAM.state_space(3)
     n, m = sysc.nstates, sysc.ninputs
     big = np.zeros((n + m, n + m))
@@ -321,54 +390,25 @@ def test_sampled_plant_without_the_average_is_the_plain_zoh_model():
 
 @ALIAS_OK
 @pytest.mark.parametrize(("fs", "n_modes"), [(200.0, 3), (1000.0, 2), (5000.0, 1)])
-def test_sampled_plant_dc_gain_is_the_beams_times_the_amplifier(fs, n_modes):
+def test_plant_dc_gain_is_the_beams_times_the_amplifier(fs, n_modes):
     sysc = BEAM.state_space(n_modes)
     static = -sysc.C @ np.linalg.solve(sysc.A, sysc.B)  # µm per V at the patch
-    plant = rig.sampled_plant(fs, beam=BEAM, n_modes=n_modes)
+    plant = rig.Rig(fs, beam=BEAM, n_modes=n_modes).plant()
     np.testing.assert_allclose(plant.dcgain(), rig.AMPLIFIER_GAIN * static, rtol=1e-9)
 
 
-def test_sampled_plant_warns_like_run_experiment():
+def test_plant_warns_like_run():
     u = signals.white_noise(0.2, 200.0, rng=0)
+    bench = rig.Rig(200.0)  # making the rig does not warn: running it does
     with pytest.warns(UserWarning) as from_rig:
-        rig.run_experiment(u, 200.0, rng=0)
+        bench.run(u, rng=0)
     with pytest.warns(UserWarning) as from_plant:
-        rig.sampled_plant(200.0)
+        bench.plant()
     assert [str(w.message) for w in from_plant] == [str(w.message) for w in from_rig]
     assert from_plant[0].filename == __file__  # stacklevel points at the caller
+    assert from_rig[0].filename == __file__
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        rig.sampled_plant(1000.0)  # 575 Hz mode passed with gain 0.016: silent
+        rig.Rig(1000.0).plant()  # 575 Hz mode passed with gain 0.016: silent
     with pytest.warns(UserWarning, match="575.3 Hz"):
-        rig.sampled_plant(1000.0, moving_average=1)  # no average: the 3rd mode aliases
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"fs": 0.0}, r"^fs must be > 0, got 0"),
-        ({"fs": np.nan}, r"^fs must be finite, got nan"),
-        ({"n_modes": 0}, r"^n_modes must be >= 1, got 0"),
-        ({"moving_average": 0}, r"^moving_average must be >= 1, got 0"),
-        ({"amplifier_gain": -30.0}, r"^amplifier_gain must be > 0, got -30"),
-        ({"amplifier_gain": 0.0}, r"^amplifier_gain must be > 0, got 0"),
-        ({"sensor_rate": -1.0}, r"^sensor_rate must be > 0, got -1"),
-    ],
-)
-def test_sampled_plant_bad_arguments(kwargs, match):
-    args = {"fs": 1000.0} | kwargs
-    with pytest.raises(ValueError, match=match):
-        rig.sampled_plant(args.pop("fs"), **args)
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"beam": "steel"}, r"^beam must be a CantileverBeam, got str"),
-        ({"n_modes": 2.0}, r"^n_modes must be an integer, got float"),
-        ({"moving_average": 26.5}, r"^moving_average must be an integer, got float"),
-    ],
-)
-def test_sampled_plant_wrong_types(kwargs, match):
-    with pytest.raises(TypeError, match=match):
-        rig.sampled_plant(1000.0, **kwargs)
+        rig.Rig(1000.0, moving_average=1).plant()  # no average: the 3rd mode aliases

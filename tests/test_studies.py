@@ -104,8 +104,8 @@ def test_identify_design_run_suppression_matches_a_time_simulation():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         u = signals.chirp(30.0, 200.0, f0=0.0, f1=100.0, amplitude=np.sqrt(2.0))
-        rec = rig.run_experiment(u, 200.0, rng=0, noise_std_um=1.0)
-        true = rig.sampled_plant(200.0)
+        rec = rig.Rig(200.0, noise_std_um=1.0).run(u, rng=0)
+        true = rig.Rig(200.0).plant()
         fit = cvib.n4sid(
             rec.u,
             rec.y,

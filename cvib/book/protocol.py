@@ -2,7 +2,7 @@
 
 One run of :func:`identification_trial` draws an excitation record (:func:`excitation`:
 white noise, a PRBS or a chirp, as in the paper's Table 2), drives the virtual rig with it
-(:func:`cvib.sim.rig.run_experiment`), identifies a subspace model (:func:`cvib.n4sid`) and scores
+(:meth:`cvib.sim.rig.Rig.run`), identifies a subspace model (:func:`cvib.n4sid`) and scores
 the model's *simulation* of a fresh validation record (:class:`TrialResult`).
 :func:`identification_metrics` is the same run reduced to a dict of scalars, the shape that
 :func:`cvib.sweeps.sweep` collects into a DataFrame; :func:`identification_records` and
@@ -231,7 +231,7 @@ def identification_trial(
     """The paper's §3.2 protocol once: excite, preprocess, identify, validate.
 
     1. An excitation record (:func:`excitation`) of ``duration`` s drives the virtual rig
-       (:func:`cvib.sim.rig.run_experiment`), which applies the ×30 amplifier, the sensor's
+       (:meth:`cvib.sim.rig.Rig.run`), which applies the ×30 amplifier, the sensor's
        moving average, the sampling at ``fs`` and the mean and trend removal.
     2. :func:`cvib.n4sid` identifies an ``order``-state model, ``D = 0``, with ``horizon``
        block rows (default :func:`cvib.subspace.suggest_horizon` for :func:`first_mode_hz`:
@@ -273,7 +273,7 @@ def identification_trial(
         for all of ``A, B, C``. The last two break down when the input is not persistently
         exciting of order ``2 · horizon`` (a 0–100 Hz chirp sampled at 1 kHz).
     rig_options : mapping, optional
-        Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
+        Settings of the :class:`cvib.sim.rig.Rig` besides ``fs`` (e.g. ``noise_std_um``).
 
     Returns
     -------
@@ -353,7 +353,7 @@ def identification_records(
     rms : float, default 1.0
         Command RMS in V before the amplifier (see :func:`excitation`).
     rig_options : mapping, optional
-        Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
+        Settings of the :class:`cvib.sim.rig.Rig` besides ``fs`` (e.g. ``noise_std_um``).
 
     Returns
     -------
@@ -378,7 +378,7 @@ def identification_records(
     fs = check_positive("fs", fs)
     if rig_options is not None and not isinstance(rig_options, Mapping):
         raise TypeError(
-            f"rig_options must be a mapping of run_experiment keywords, "
+            f"rig_options must be a mapping of cvib.sim.rig.Rig settings, "
             f"got {type(rig_options).__name__}"
         )
     gen = np.random.default_rng(rng)
@@ -386,9 +386,10 @@ def identification_records(
     options = dict(rig_options or {})
     u_id = excitation(signal, duration, fs, rms=rms, f0=f0, f1=f1, rng=r_u)
     note = {"kind": signal, "f0": f0, "f1": f1, "rms": rms}
-    rec_id = rig.run_experiment(u_id, fs, rng=r_rig, signal=note, **options)
+    bench = rig.Rig(fs, **options)
+    rec_id = bench.run(u_id, rng=r_rig, excitation=note)
     u_val = excitation(signal, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv)
-    rec_val = rig.run_experiment(u_val, fs, rng=r_rigv, signal=note, **options)
+    rec_val = bench.run(u_val, rng=r_rigv, excitation=note)
     return rec_id, rec_val
 
 

@@ -4,11 +4,11 @@ Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settin
 ``rng``, a flat dict of scalars back):
 
 - :func:`identify_design_run`: one chain of the book's "Beyond the paper" part. A chirp
-  drives the virtual rig (:func:`cvib.sim.rig.run_experiment`), a 4th-order subspace model is
+  drives the virtual rig (:meth:`cvib.sim.rig.Rig.run`), a 4th-order subspace model is
   identified from the record (:func:`cvib.n4sid`), LQG controllers are designed on that
   model (:func:`cvib.lqg.design`: plain or with a 35 Hz disturbance model, with hand-picked
   noise covariances or the identified noise model), and each controller is closed, unchanged,
-  around the *true* control channel of the beam (:func:`cvib.sim.rig.sampled_plant`).
+  around the *true* control channel of the beam (:meth:`cvib.sim.rig.Rig.plant`).
 - :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
   identification of a known two-mode beam (:func:`two_mode_beam`), for a record length, an
   SNR, a horizon, a weighting and an estimator.
@@ -166,7 +166,7 @@ def identify_design_run(
     """One chain: identify on the virtual rig, design on the model, run on the true beam.
 
     1. A linear chirp ``chirp_hz`` (RMS ``rms`` V before the ×30 amplifier) of ``duration``
-       s at ``fs`` drives the exciter of the virtual rig (:func:`cvib.sim.rig.run_experiment`,
+       s at ``fs`` drives the exciter of the virtual rig (:meth:`cvib.sim.rig.Rig.run`,
        sensor noise ``noise_std_um`` per internal sample, every other setting the rig's).
     2. :func:`cvib.n4sid` identifies an ``order``-state model with the options given (all
        explicit, ``D = 0``; ``horizon`` None means :func:`cvib.subspace.suggest_horizon`
@@ -177,7 +177,7 @@ def identify_design_run(
        model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
        :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``).
     4. Each controller is closed around the true control channel (control patch → beam
-       with 3 modes → averaged sensor, sampled at ``fs``: :func:`cvib.sim.rig.sampled_plant`).
+       with 3 modes → averaged sensor, sampled at ``fs``: :meth:`cvib.sim.rig.Rig.plant`).
        With the disturbance entering anywhere upstream of the sensor, its steady
        suppression ratio is ``|S(35 Hz)|`` of that loop.
 
@@ -235,8 +235,8 @@ def identify_design_run(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
         u = signals.chirp(duration, fs, f0=f0, f1=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
-        rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
-        true_ctrl = rig.sampled_plant(fs)[0, 1]
+        rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
+        true_ctrl = rig.Rig(fs).plant()[0, 1]
     if horizon is None:
         horizon = suggest_horizon(f_true, dt)
     try:
@@ -537,7 +537,7 @@ def rig_accuracy_run(
         opts["horizon"] = check_integer("horizon", horizon, minimum=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
+        rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
         fit = n4sid(rec.u, rec.y, order, dt=1.0 / fs, **opts)
     f_id, z_id = _first_pair(fit.poles, 1.0 / fs, f_true)
     return {

@@ -298,7 +298,7 @@ class IdentificationView:
     f_hz : numpy.ndarray
         Frequencies, Hz (log-spaced up to Nyquist).
     rig_magnitude : numpy.ndarray
-        ``|G|`` of the exact sampled rig (:func:`cvib.sim.rig.sampled_plant`, exciter command in
+        ``|G|`` of the exact sampled rig (:meth:`cvib.sim.rig.Rig.plant`, exciter command in
         V before the amplifier → sensor reading in µm), µm/V.
     model_magnitude : numpy.ndarray
         ``|G|`` of the identified model, µm/V.
@@ -431,7 +431,7 @@ def _rig_response(fs: float, f_hz: np.ndarray):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the aliasing warning comes with the records
-        plant = rig.sampled_plant(fs)
+        plant = rig.Rig(fs).plant()
     g = np.abs(frequency_response(plant[0, 0], f_hz))
     s = np.linalg.eigvals(CantileverBeam().state_space(3).A)
     return g, np.exp(s / fs)
@@ -506,7 +506,7 @@ def identification_view(
     The run of :func:`cvib.book.protocol.identification_trial` (N4SID, ``estimator=
     "output-error"``) with ``duration`` s to identify and ``duration / 2`` s to validate,
     and the identified magnitude against the exact sampled rig
-    (:func:`cvib.sim.rig.sampled_plant`: amplifier, beam, the sensor's moving average).
+    (:meth:`cvib.sim.rig.Rig.plant`: amplifier, beam, the sensor's moving average).
 
     Parameters
     ----------
