@@ -36,8 +36,8 @@ import numpy as np
 
 import cvib
 import cvib.book.studies
-from cvib.analysis import pole_frequencies
 from cvib.book import studies
+from cvib.book.protocol import nearest_mode
 
 HERE = Path(__file__).resolve().parent
 FS = 1000.0
@@ -100,16 +100,9 @@ TOOLS = [
 
 
 def first_mode_errors(A):
-    p = np.linalg.eigvals(A)
-    p = p[p.imag > 0]
-    if not p.size:
-        return np.nan, np.nan
-    f, z = pole_frequencies(p, 1.0 / FS)
-    k = int(np.argmin(np.abs(f - studies.TWO_MODE_HZ[0])))
-    return (
-        100.0 * (f[k] / studies.TWO_MODE_HZ[0] - 1.0),
-        100.0 * (z[k] / studies.TWO_MODE_ZETA - 1.0),
-    )
+    f1 = studies.two_mode_hz()[0]
+    f, z = nearest_mode(np.linalg.eigvals(A), 1.0 / FS, f1)
+    return 100.0 * (f / f1 - 1.0), 100.0 * (z / studies.TWO_MODE_ZETA - 1.0)
 
 
 def bench(tool, label, func, n, horizon):
@@ -191,7 +184,7 @@ def main() -> None:
     result = {
         "benchmark": "benchmarks/bench_peers.py",
         "command": "OPENBLAS_NUM_THREADS=1 python benchmarks/bench_peers.py",
-        "case": f"two-mode beam {studies.TWO_MODE_HZ} Hz, zeta {studies.TWO_MODE_ZETA}, "
+        "case": f"two-mode beam {studies.two_mode_hz()} Hz, zeta {studies.TWO_MODE_ZETA}, "
         f"fs {FS:g} Hz, {SNR_DB:g} dB, white input, order {ORDER}, seeds {list(SEEDS)}",
         "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs, "

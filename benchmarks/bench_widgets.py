@@ -60,15 +60,16 @@ KERNEL_CODE = textwrap.dedent(
     t0 = time.perf_counter()
     box = widgets.identification_explorer()
     build_id = time.perf_counter() - t0
-    sig, rate, seed = box.children[0].children
+    exc, rate, seed = box.children[0].children
     noise, order, length = box.children[1].children
     auto, rows = box.children[2].children
-    signals = list(views.IDENTIFICATION_SIGNALS)
+    excitations = list(views.IDENTIFICATION_EXCITATIONS)
     changes = []
     for i in range(REPEAT):
         k = i % 7
         if k == 0:
-            changes.append((sig, signals[(signals.index(sig.value) + 1) % len(signals)]))
+            nxt = (excitations.index(exc.value) + 1) % len(excitations)
+            changes.append((exc, excitations[nxt]))
         elif k == 1:
             changes.append((rate, [1000.0, 500.0, 200.0][i % 3]))
         elif k == 2:

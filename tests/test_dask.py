@@ -14,7 +14,9 @@ distributed = pytest.importorskip("distributed")
 
 #: Small protocol runs (3 s at 200 Hz, about 0.1 s each): the workers do real identification
 #: work, and the rig's aliasing warnings travel back in the ``warnings`` column.
-SETTINGS = grid(signal=["noise", "prbs"], fs=[200.0], duration=[3.0], validation_duration=[1.5])
+SETTINGS = grid(
+    excitation=["noise", "prbs"], fs=[200.0], duration=[3.0], validation_duration=[1.5]
+)
 SEEDS = [0, 3]
 
 

@@ -9,16 +9,17 @@ from cvib import n4sid
 from cvib.book import paper
 from cvib.book.protocol import (
     ESTIMATORS,
-    excitation,
+    excitation_signal,
     first_mode_hz,
     identification_metrics,
     identification_records,
     identification_trial,
     identify_records,
+    nearest_mode,
 )
 from cvib.sim.beam import CantileverBeam
 
-KW = {"signal": "prbs", "fs": 200.0, "duration": 8.0, "validation_duration": 4.0}
+KW = {"excitation": "prbs", "fs": 200.0, "duration": 8.0, "validation_duration": 4.0}
 
 
 def quiet_trial(**kwargs):
@@ -34,15 +35,15 @@ def test_first_mode_is_the_papers_claim():
 
 def test_excitation_kinds_have_the_common_rms():
     for kind, extra in (("noise", {}), ("prbs", {}), ("chirp", {"f0": 0.0, "f1": 50.0})):
-        u = excitation(kind, 20.0, 1000.0, rms=0.5, rng=3, **extra)
+        u = excitation_signal(kind, 20.0, 1000.0, rms=0.5, rng=3, **extra)
         assert u.shape == (20000,)
         assert np.sqrt(np.mean(u**2)) == pytest.approx(0.5, rel=0.02)
     with pytest.raises(ValueError, match="a chirp needs its band: pass f0 and f1"):
-        excitation("chirp", 1.0, 100.0)
+        excitation_signal("chirp", 1.0, 100.0)
     with pytest.raises(ValueError, match=r"kind must be one of \('noise', 'prbs', 'chirp'\)"):
-        excitation("sine", 1.0, 100.0)
+        excitation_signal("sine", 1.0, 100.0)
     with pytest.raises(ValueError, match="rms must be > 0"):
-        excitation("noise", 1.0, 100.0, rms=-1.0)
+        excitation_signal("noise", 1.0, 100.0, rms=-1.0)
 
 
 def test_identification_trial_recovers_the_first_mode_and_is_seeded():
@@ -56,7 +57,7 @@ def test_identification_trial_recovers_the_first_mode_and_is_seeded():
     assert m["f1_hz"] == pytest.approx(beam.natural_frequencies(1)[0], rel=1e-3)
     assert m["zeta1"] == pytest.approx(beam.damping_ratios[0], rel=0.05)
     assert m["fit_percent"] > 95
-    assert m["block_rows"] == int(np.ceil(2.5 * 200.0 / first_mode_hz()))
+    assert m["horizon"] == int(np.ceil(2.5 * 200.0 / first_mode_hz()))
     assert m == again  # the same seed gives the very same run
     assert m["rmse_um"] != other["rmse_um"]  # another seed, other data
     # The validation record is fresh, and the scores are those of the simulation error.
@@ -99,7 +100,7 @@ def test_default_estimator_is_output_error():
         ({"fs": "200"}, TypeError, "fs must be a real number, got str"),
         ({"fs": 0.0}, ValueError, "fs must be > 0, got 0"),
         ({"estimator": "magic"}, ValueError, r"estimator must be one of \('output-error'"),
-        ({"signal": "sine"}, ValueError, r"signal must be one of \('noise', 'prbs', 'chirp'\)"),
+        ({"excitation": "sine"}, ValueError, r"excitation must be one of \('noise', 'prbs'"),
         ({"order": 0}, ValueError, "order must be >= 1, got 0"),
         ({"rig_options": [1]}, TypeError, "rig_options must be a mapping"),
         ({"bd": "n4sid"}, TypeError, "unexpected keyword argument 'bd'"),
@@ -108,6 +109,11 @@ def test_default_estimator_is_output_error():
 def test_identification_trial_validates_arguments(kwargs, error, match):
     with pytest.raises(error, match=match):
         identification_trial(rng=0, **{**KW, **kwargs})
+
+
+def test_the_seed_is_checked_by_name():
+    with pytest.raises(TypeError, match="rng must be a numpy.random.Generator or an int seed"):
+        identification_records(**{**KW, "rng": "seven"})
 
 
 def test_records_then_identify_is_the_trial():
@@ -132,3 +138,26 @@ def test_identify_records_validates_its_records():
         identify_records(other, valid)
     with pytest.raises(ValueError, match=r"^order must be >= 1, got 0"):
         identify_records(ident, valid, order=0)
+
+
+def test_nearest_mode_picks_the_pair_nearest_the_frequency():
+    dt = 1e-3
+    modes = {32.8: 0.01, 195.0: 0.02}
+    s = [2 * np.pi * f * (-z + 1j * np.sqrt(1 - z**2)) for f, z in modes.items()]
+    poles = np.exp(np.array([*s, *np.conj(s), -50.0]) * dt)  # two pairs and a real pole
+    for f_pick, (f, z) in ((10.0, (32.8, 0.01)), (150.0, (195.0, 0.02))):
+        got = nearest_mode(poles, dt, f_pick)
+        assert got == pytest.approx((f, z), rel=1e-9)
+    assert all(np.isnan(nearest_mode(np.array([0.9, 0.5]), dt, 32.8)))
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        nearest_mode(poles, 0.0, 32.8)
+
+
+def test_a_sweep_keeps_one_horizon_column():
+    """The horizon is returned when the protocol chose it, and not when it was given."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chosen = identification_metrics(rng=1, **KW)
+        given = identification_metrics(rng=1, horizon=20, **KW)
+    assert chosen["horizon"] == 16 and "horizon" not in given
+    assert given["rmse_um"] != chosen["rmse_um"]  # another horizon, another model

@@ -28,7 +28,7 @@ def test_two_mode_beam_poles_are_the_stated_modes():
     sysd = studies.two_mode_beam(1000.0)
     dt = 1e-3
     expected = []
-    for f in studies.TWO_MODE_HZ:
+    for f in studies.two_mode_hz():
         w = 2 * np.pi * f
         z = studies.TWO_MODE_ZETA
         s = -z * w + 1j * w * math.sqrt(1 - z**2)
@@ -62,7 +62,7 @@ def test_accuracy_run_is_accurate_on_long_clean_records():
     row = studies.accuracy_run(200_000, 40.0, 20, rng=0)
     assert abs(row["f1_err_pct"]) < 0.01
     assert abs(row["zeta1_err_pct"]) < 1.0
-    assert row["horizon_used"] == 20
+    assert "horizon" not in row  # a given horizon is the caller's own setting
 
 
 def test_accuracy_run_error_shrinks_with_snr():

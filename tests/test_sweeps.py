@@ -163,5 +163,5 @@ def test_sweeps_holds_only_the_generic_machinery():
     import cvib.sweeps
 
     assert cvib.sweeps.__all__ == ["backends", "grid", "run_seed", "sweep"]
-    for name in ("identification_trial", "excitation", "FIRST_MODE_HZ", "TrialResult"):
+    for name in ("identification_trial", "excitation_signal", "FIRST_MODE_HZ", "TrialResult"):
         assert not hasattr(cvib.sweeps, name), f"{name} belongs to cvib.book.protocol"

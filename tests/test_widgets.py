@@ -85,7 +85,7 @@ def test_lqg_view_refuses_bad_weights_and_models():
 
 def test_identification_view_is_the_protocol_run():
     v = views.identification_view("PRBS", 200.0, duration=4.0, seed=3)
-    kind, f0, f1 = views.IDENTIFICATION_SIGNALS["PRBS"]
+    kind, f0, f1 = views.IDENTIFICATION_EXCITATIONS["PRBS"]
     with pytest.warns(UserWarning):  # 200 Hz aliases the second mode
         trial = protocol.identification_trial(
             kind, 200.0, f0=f0, f1=f1, rng=3, duration=4.0, validation_duration=2.0
@@ -96,8 +96,8 @@ def test_identification_view_is_the_protocol_run():
     assert "fit " in v.summary and "RMSE " in v.summary and "fs 200 Hz" in v.summary
 
 
-def test_identification_view_refuses_unknown_signals():
-    with pytest.raises(ValueError, match="signal must be one of"):
+def test_identification_view_refuses_unknown_excitations():
+    with pytest.raises(ValueError, match="excitation must be one of"):
         views.identification_view("sine")
 
 
@@ -168,15 +168,15 @@ def test_a_failing_update_shows_its_message_and_leaves_no_stale_numbers(monkeypa
 
 
 def _id_parts(box):
-    sig, rate, seed = box.children[0].children
+    exc, rate, seed = box.children[0].children
     noise, order, length = box.children[1].children
     auto, rows = box.children[2].children
-    return sig, rate, seed, noise, order, length, auto, rows, box.children[3], box.children[4]
+    return exc, rate, seed, noise, order, length, auto, rows, box.children[3], box.children[4]
 
 
 @pytest.fixture(scope="module")
 def id_box():
-    return widgets.identification_explorer(signal="PRBS", fs=200, duration=3.0)
+    return widgets.identification_explorer(excitation="PRBS", fs=200, duration=3.0)
 
 
 def test_identification_explorer_shows_integer_rates_fit_and_rmse(id_box):
@@ -187,9 +187,9 @@ def test_identification_explorer_shows_integer_rates_fit_and_rmse(id_box):
 
 
 def test_identification_explorer_reacts_to_every_control(id_box):
-    sig, rate, seed, noise, order, length, auto, rows, text, image = _id_parts(id_box)
+    exc, rate, seed, noise, order, length, auto, rows, text, image = _id_parts(id_box)
     changes = [
-        (sig, "white Gaussian noise"),
+        (exc, "white Gaussian noise"),
         (rate, 500.0),
         (seed, 7),
         (noise, 10.0),
@@ -201,13 +201,42 @@ def test_identification_explorer_reacts_to_every_control(id_box):
         control.value = value
         assert text.value != before[0], control.description
         assert image.value != before[1], control.description
+    assert rows.value == 39  # the slider shows the automatic horizon: 2.5 periods at 500 Hz
     auto.value = False
-    assert rows.disabled is False
     before = text.value
     rows.value = 20
     assert "horizon 20" in text.value and text.value != before
     auto.value = True
-    assert rows.disabled is True and "horizon 39" in text.value  # 2.5 periods at 500 Hz
+    assert rows.value == 39 and "horizon 39" in text.value
+
+
+def test_the_auto_box_disables_the_horizon_slider_in_the_browser(monkeypatch):
+    """One browser-side link (no kernel round trip); the kernel never sets `disabled`."""
+    made = []
+    real = ipywidgets.jsdlink
+    monkeypatch.setattr(ipywidgets, "jsdlink", lambda s, t: made.append((s, t)) or real(s, t))
+    box = widgets.identification_explorer(excitation="PRBS", fs=200, duration=2.0)
+    *_, auto, rows, _, _ = _id_parts(box)
+    assert made == [((auto, "value"), (rows, "disabled"))]
+    assert rows.disabled is True  # the initial state agrees with the link
+    auto.value = False
+    assert rows.disabled is True  # changed by the front-end alone
+
+
+def test_drawing_sets_no_control(monkeypatch):
+    """The figure and text follow the controls; drawing never writes back into a control."""
+    box = widgets.identification_explorer(excitation="PRBS", fs=200, duration=2.0)
+    _, rate, _, _, order, _, _, rows, text, _ = _id_parts(box)
+    writes = []
+    for w in (c for hbox in box.children[:3] for c in hbox.children):
+        w.observe(lambda change, w=w: writes.append(w.description), names="value")
+    # a view whose horizon the slider does not show: it is drawn, the slider is left alone
+    monkeypatch.setattr(protocol, "suggest_horizon", lambda f_hz, dt: 30)
+    order.value = 2
+    assert writes == ["order"] and "horizon 30" in text.value and rows.value == 16
+    monkeypatch.undo()
+    rate.value = 500.0  # the automatic horizon follows the rate (a control, not the draw)
+    assert sorted(writes[1:]) == ["fs (Hz)", "horizon (block rows)"] and rows.value == 39
 
 
 def test_identification_explorer_refuses_a_horizon_below_the_order(id_box):
@@ -230,7 +259,7 @@ def test_identification_explorer_reuses_the_records_when_only_the_model_changes(
         return real(*args)
 
     monkeypatch.setattr(views, "_records", counting)
-    box = widgets.identification_explorer(signal="PRBS", fs=200, duration=2.0)
+    box = widgets.identification_explorer(excitation="PRBS", fs=200, duration=2.0)
     *_, order, _, auto, rows, text, _ = _id_parts(box)
     order.value = 2
     order.value = 6
@@ -281,7 +310,7 @@ def test_static_explorers_are_deterministic_self_contained_and_print():
 
 def test_identification_static_explorer_has_every_excitation_and_rate():
     x = static_explorers.identification_static_explorer(orders=[4], duration=2.0)
-    assert x.n_frames == len(views.IDENTIFICATION_SIGNALS) * 3
+    assert x.n_frames == len(views.IDENTIFICATION_EXCITATIONS) * 3
     data = _data(x)
     assert data["labels"]["fs"] == ["1000 Hz", "500 Hz", "200 Hz"]
     assert sorted(data["x"]) == ["fs1000", "fs200", "fs500"]

@@ -3,7 +3,9 @@
 :func:`end_effector_model` draws the paper's Fig. 3 (the end-effector of a substrate-handling
 robot reduced to a cantilever) and :func:`identification_procedure` its Fig. 7 (the off-line
 identification procedure), with the book's names for each step. Both return a
-:class:`matplotlib.figure.Figure`; nothing here computes anything.
+:class:`matplotlib.figure.Figure`; nothing here computes anything. The numbers they write
+come from the rig (:data:`cvib.sim.rig.AMPLIFIER_GAIN`) and the paper
+(:func:`cvib.book.paper.claims`).
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch, Polygon, Rectangle
 
-from .plots import _arrow, _box
+from ..sim import rig
+from . import paper
+from .plots import _diagram
 
 __all__ = ["end_effector_model", "identification_procedure"]
 
@@ -115,25 +119,19 @@ def identification_procedure():
     True
     >>> plt.close(fig)
     """
-    fig, ax = plt.subplots(figsize=(9.5, 3.9))
-    ax.set_xlim(0, 10)
-    ax.set_ylim(-0.5, 4.4)
-    ax.axis("off")
-
-    def box(x, y, w, h, text, color):
-        _box(ax, x, y, w, h, text, color, fontsize=8.5)
-
-    def arrow(p0, p1, text=None):
-        _arrow(ax, p0, p1, text, offset=(0, 0.1), fontsize=8)
-
+    amplifier = f"amplifier ×{rig.AMPLIFIER_GAIN:g},\nbeam, laser sensor\nrig.run_experiment"
+    identify = f"N4SID, order {int(paper.claims()['identified_order'])}\nsubspace.n4sid"
+    fig, ax, box, arrow = _diagram(
+        (9.5, 3.9), (-0.5, 4.4), box_fontsize=8.5, arrow_fontsize=8, arrow_offset=(0, 0.1)
+    )
     ax.text(0.1, 4.15, "experiment (on the rig, once)", fontsize=9, style="italic")
     box(0.2, 2.6, 1.9, 1.1, "excitation u\nnoise, PRBS, chirp\nsignals / protocol", "#eeeeee")
-    box(2.9, 2.6, 2.0, 1.1, "amplifier ×30,\nbeam, laser sensor\nrig.run_experiment", "#dbe9f6")
+    box(2.9, 2.6, 2.0, 1.1, amplifier, "#dbe9f6")
     box(5.7, 2.6, 1.9, 1.1, "record\n(t, u, y) at fs\nrig.Record", "#e3f1df")
     ax.text(0.1, 1.75, "off-line (on the record)", fontsize=9, style="italic")
     box(7.9, 0.35, 1.9, 1.1, "model A, B, C, D\nto the LQG design\n(chapter 4)", "#f3e0f0")
     box(5.7, 0.35, 1.9, 1.1, "validation:\nfresh record,\nRMSE and fit", "#fbe3d6")
-    box(2.9, 0.35, 2.0, 1.1, "N4SID, order 4\nsubspace.n4sid", "#f6f0c8")
+    box(2.9, 0.35, 2.0, 1.1, identify, "#f6f0c8")
     box(0.2, 0.35, 1.9, 1.1, "pre-processing:\nremove mean\nand trend", "#eeeeee")
     arrow((2.15, 3.15), (2.85, 3.15), "u")
     arrow((4.95, 3.15), (5.65, 3.15), "y")

@@ -26,22 +26,33 @@ __all__ = [
 ]
 
 
-def _box(ax, x, y, w, h, text, color, *, fontsize):
-    """A rounded block of a diagram with centred text (axes units)."""
-    ax.add_patch(
-        FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.05", fc=color, ec="0.2", lw=1.2)
-    )
-    ax.text(x + w / 2, y + h / 2, text, ha="center", va="center", fontsize=fontsize)
+def _diagram(figsize, ylim, *, box_fontsize, arrow_fontsize, arrow_offset):
+    """A blank block diagram (x from 0 to 10, no axes) and the two pens that draw on it.
 
+    Returns ``fig, ax, box, arrow``: ``box(x, y, w, h, text, color)`` draws a rounded block
+    with centred text, ``arrow(p0, p1, text=None, offset=arrow_offset, **kw)`` a signal
+    arrow from ``p0`` to ``p1`` labelled at its midpoint shifted by ``offset`` (axes units;
+    ``kw`` goes to :class:`matplotlib.patches.FancyArrowPatch`).
+    """
+    fig, ax = plt.subplots(figsize=figsize)
+    ax.set_xlim(0, 10)
+    ax.set_ylim(*ylim)
+    ax.axis("off")
 
-def _arrow(ax, p0, p1, text=None, *, offset, fontsize, **kw):
-    """A signal arrow from ``p0`` to ``p1``, labelled at its midpoint shifted by ``offset``."""
-    ax.add_patch(
-        FancyArrowPatch(p0, p1, arrowstyle="-|>", mutation_scale=12, lw=1.2, color="0.15", **kw)
-    )
-    if text:
-        mx, my = (p0[0] + p1[0]) / 2 + offset[0], (p0[1] + p1[1]) / 2 + offset[1]
-        ax.text(mx, my, text, ha="center", va="bottom", fontsize=fontsize)
+    def box(x, y, w, h, text, color):
+        ax.add_patch(
+            FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.05", fc=color, ec="0.2", lw=1.2)
+        )
+        ax.text(x + w / 2, y + h / 2, text, ha="center", va="center", fontsize=box_fontsize)
+
+    def arrow(p0, p1, text=None, offset=arrow_offset, **kw):
+        style = {"arrowstyle": "-|>", "mutation_scale": 12, "lw": 1.2, "color": "0.15"}
+        ax.add_patch(FancyArrowPatch(p0, p1, **style, **kw))
+        if text:
+            mx, my = (p0[0] + p1[0]) / 2 + offset[0], (p0[1] + p1[1]) / 2 + offset[1]
+            ax.text(mx, my, text, ha="center", va="bottom", fontsize=arrow_fontsize)
+
+    return fig, ax, box, arrow
 
 
 # --------------------------------------------------------------------------- LQG (issue #6)
@@ -67,17 +78,9 @@ def lqg_block_diagram(*, estimator: str = "current", integral: bool = False):
     True
     >>> plt.close(fig)
     """
-    fig, ax = plt.subplots(figsize=(9.0, 3.8))
-    ax.set_xlim(0, 10)
-    ax.set_ylim(0, 4.6)
-    ax.axis("off")
-
-    def box(x, y, w, h, text, color):
-        _box(ax, x, y, w, h, text, color, fontsize=9.5)
-
-    def arrow(p0, p1, text=None, offset=(0, 0.15), **kw):
-        _arrow(ax, p0, p1, text, offset=offset, fontsize=9, **kw)
-
+    fig, ax, box, arrow = _diagram(
+        (9.0, 3.8), (0, 4.6), box_fontsize=9.5, arrow_fontsize=9, arrow_offset=(0, 0.15)
+    )
     est = r"$\hat x[k|k]$" if estimator == "current" else r"$\hat x[k|k-1]$"
     # plant
     box(5.2, 3.0, 2.2, 1.0, "plant (beam)\n$x^+ = Ax + Bu$\n$y = Cx + Du$", "#dbe9f6")
@@ -681,17 +684,9 @@ def experiment_schematic(
     amplifier_gain = check_positive(
         "amplifier_gain", rig.AMPLIFIER_GAIN if amplifier_gain is None else amplifier_gain
     )
-    fig, ax = plt.subplots(figsize=(9.5, 3.9))
-    ax.set_xlim(0, 10)
-    ax.set_ylim(0, 4.2)
-    ax.axis("off")
-
-    def box(x, y, w, h, text, color):
-        _box(ax, x, y, w, h, text, color, fontsize=9)
-
-    def arrow(p0, p1, text=None, **kw):
-        _arrow(ax, p0, p1, text, offset=(0, 0.12), fontsize=8.5, **kw)
-
+    fig, ax, box, arrow = _diagram(
+        (9.5, 3.9), (0, 4.2), box_fontsize=9, arrow_fontsize=8.5, arrow_offset=(0, 0.12)
+    )
     box(0.1, 2.6, 1.5, 1.1, "PC + DAQ\nsignal out at fs\n(ZOH)", "#eeeeee")
     box(2.45, 2.6, 1.35, 1.1, f"power\namplifier\n×{amplifier_gain:g}", "#fbe3d6")
     box(4.65, 2.6, 1.6, 1.1, "cantilever:\nexciter patch\n→ beam modes", "#dbe9f6")

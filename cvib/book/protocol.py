@@ -1,6 +1,6 @@
 """The paper's identification protocol (§3.2): excite the virtual rig, identify, validate.
 
-One run of :func:`identification_trial` draws an excitation record (:func:`excitation`:
+One run of :func:`identification_trial` draws an excitation signal (:func:`excitation_signal`:
 white noise, a PRBS or a chirp, as in the paper's Table 2), drives the virtual rig with it
 (:func:`cvib.sim.rig.run_experiment`), identifies a subspace model (:func:`cvib.n4sid`) and scores
 the model's *simulation* of a fresh validation record (:class:`TrialResult`).
@@ -9,7 +9,8 @@ the model's *simulation* of a fresh validation record (:class:`TrialResult`).
 :func:`identify_records` are its two halves (make the records once, identify them often).
 
 The first natural frequency the paper measured (:func:`first_mode_hz`, read from
-:func:`cvib.book.paper.claims`) sets the default horizon and picks the mode that is scored.
+:func:`cvib.book.paper.claims`) sets the default horizon and picks the mode that is scored
+(:func:`nearest_mode`).
 
 Examples
 --------
@@ -17,7 +18,7 @@ Examples
 >>> protocol.first_mode_hz()
 32.8
 >>> m = protocol.identification_metrics(
-...     signal="prbs", fs=500.0, duration=4.0, validation_duration=2.0, rng=1
+...     excitation="prbs", fs=500.0, duration=4.0, validation_duration=2.0, rng=1
 ... )
 >>> round(m["f1_hz"], 1), m["fit_percent"] > 90
 (32.8, True)
@@ -25,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -33,7 +35,8 @@ from typing import Any
 import numpy as np
 
 from .. import metrics, signals
-from .._validate import check_choice, check_integer, check_positive
+from .._docstrings import fill_doc
+from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
 from ..analysis import pole_frequencies
 from ..sim import rig
 from ..subspace import n4sid, suggest_horizon
@@ -43,15 +46,16 @@ __all__ = [
     "ESTIMATORS",
     "EXCITATIONS",
     "TrialResult",
-    "excitation",
+    "excitation_signal",
     "first_mode_hz",
     "identification_metrics",
     "identification_records",
     "identification_trial",
     "identify_records",
+    "nearest_mode",
 ]
 
-#: Excitation kinds understood by :func:`excitation`.
+#: Excitation kinds understood by :func:`excitation_signal`.
 EXCITATIONS = ("noise", "prbs", "chirp")
 
 #: How :func:`identification_trial` obtains the model (the ``estimator`` of :func:`cvib.n4sid`).
@@ -78,7 +82,52 @@ def first_mode_hz() -> float:
     return float(paper.claims()["first_natural_frequency"])
 
 
-def excitation(
+def nearest_mode(poles: Any, dt: float, f_hz: float) -> tuple[float, float]:
+    """Frequency (Hz) and damping ratio of the complex pole pair nearest ``f_hz``.
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        z-plane poles of a discrete model; of each complex pair only the pole in the upper
+        half-plane is read, real poles are passed over.
+    dt : float
+        Sample time of the model, s (> 0).
+    f_hz : float
+        The frequency that picks the pair, Hz.
+
+    Returns
+    -------
+    (float, float)
+        The pair's natural frequency in Hz and its damping ratio
+        (:func:`cvib.analysis.pole_frequencies`); NaN and NaN when there is no complex pair.
+
+    Raises
+    ------
+    ValueError
+        For a non-positive `dt` or a non-finite `f_hz`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = [2 * np.pi * f * (-0.01 + 1j * np.sqrt(1 - 0.01**2)) for f in (32.8, 195.0)]
+    >>> z = np.exp(np.array(s + list(np.conj(s))) * 1e-3)
+    >>> [round(x, 6) for x in nearest_mode(z, 1e-3, 30.0)]
+    [32.8, 0.01]
+    >>> nearest_mode([0.5, 0.9], 1e-3, 30.0)
+    (nan, nan)
+    """
+    dt = check_positive("dt", dt)
+    f_hz = check_real("f_hz", f_hz)
+    poles = np.asarray(poles, dtype=complex)
+    pairs = poles[poles.imag > 0]
+    if not pairs.size:
+        return math.nan, math.nan
+    f, z = pole_frequencies(pairs, dt)
+    k = int(np.argmin(np.abs(f - f_hz)))
+    return float(f[k]), float(z[k])
+
+
+def excitation_signal(
     kind: str,
     duration: float,
     fs: float,
@@ -88,7 +137,7 @@ def excitation(
     f1: float | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> np.ndarray:
-    """One excitation record of the paper's Table 2, scaled to a common RMS.
+    """One excitation signal of the paper's Table 2, scaled to a common RMS.
 
     Parameters
     ----------
@@ -121,10 +170,10 @@ def excitation(
     Examples
     --------
     >>> import numpy as np
-    >>> u = excitation("chirp", 2.0, 500.0, rms=0.5, f0=0.0, f1=100.0)
+    >>> u = excitation_signal("chirp", 2.0, 500.0, rms=0.5, f0=0.0, f1=100.0)
     >>> u.shape, round(float(np.sqrt(np.mean(u**2))), 2)
     ((1000,), 0.5)
-    >>> excitation("prbs", 0.01, 1000.0, rng=0).tolist()
+    >>> excitation_signal("prbs", 0.01, 1000.0, rng=0).tolist()
     [-1.0, 1.0, 1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0]
     """
     kind = check_choice("kind", kind, EXCITATIONS)
@@ -149,7 +198,8 @@ class TrialResult:
     identification : cvib.sim.rig.Record
         The identification record (u in V before the amplifier, y in µm).
     validation : cvib.sim.rig.Record
-        The fresh validation record (same excitation kind, new noise and new random signal).
+        The fresh validation record (the same excitation kind, new noise and a new random
+        excitation signal).
     y_sim : numpy.ndarray
         The model's *simulated* output on the validation record (µm), its initial state
         estimated by least squares from the measured output.
@@ -175,26 +225,20 @@ class TrialResult:
             :func:`cvib.metrics.nrmse_fit`; inf, inf and −inf when the simulation of an
             unstable model diverged, which :func:`identification_trial` warns about),
             ``y_rms_um`` (RMS of the measured validation output), ``f1_hz`` and ``zeta1``
-            of the identified complex pole pair nearest :func:`first_mode_hz` (NaN if the
-            model has no complex pair), ``block_rows`` (the horizon used).
+            of the identified complex pole pair nearest :func:`first_mode_hz`
+            (:func:`nearest_mode`; NaN if the model has no complex pair), ``horizon`` (the
+            horizon the identification used, block rows).
 
         Examples
         --------
         >>> trial = identification_trial("prbs", 500.0, duration=4.0,
         ...                              validation_duration=2.0, rng=0)
         >>> sorted(trial.metrics())  # doctest: +NORMALIZE_WHITESPACE
-        ['block_rows', 'f1_hz', 'fit_percent', 'max_abs_error_um', 'rmse_um', 'y_rms_um',
+        ['f1_hz', 'fit_percent', 'horizon', 'max_abs_error_um', 'rmse_um', 'y_rms_um',
          'zeta1']
         """
         y = self.validation.y
-        poles = self.identified.poles
-        pairs = poles[poles.imag > 0]
-        if pairs.size:
-            f, z = pole_frequencies(pairs, self.identified.dt)
-            k = int(np.argmin(np.abs(f - first_mode_hz())))
-            f1, zeta1 = float(f[k]), float(z[k])
-        else:
-            f1 = zeta1 = float("nan")
+        f1, zeta1 = nearest_mode(self.identified.poles, self.identified.dt, first_mode_hz())
         if np.all(np.isfinite(self.y_sim)):
             scores = {
                 "rmse_um": float(metrics.rmse(y, self.y_sim)),
@@ -208,60 +252,57 @@ class TrialResult:
             "y_rms_um": float(np.sqrt(np.mean(y**2))),
             "f1_hz": f1,
             "zeta1": zeta1,
-            "block_rows": int(self.identified.horizon),
+            "horizon": int(self.identified.horizon),
         }
 
 
+#: The experiment's arguments, shared by :func:`identification_trial` and
+#: :func:`identification_records` (see :func:`cvib._docstrings.fill_doc`).
+_EXPERIMENT_DOC = """\
+excitation : {"noise", "prbs", "chirp"}
+    Excitation kind (:func:`excitation_signal`).
+fs : float
+    Sample rate in Hz of excitation and measurement (> 0).
+rng : numpy.random.Generator or int
+    Source of every random number of the two records, split into four independent
+    streams: the two excitation signals and the two rig runs."""
+
+
+@fill_doc(experiment=_EXPERIMENT_DOC)
 def identification_trial(
-    signal: str,
+    excitation: str,
     fs: float,
     *,
     rng: np.random.Generator | int | None,
-    f0: float | None = None,
-    f1: float | None = None,
-    duration: float = 20.0,
-    validation_duration: float = 10.0,
     order: int = 4,
     horizon: int | None = None,
-    rms: float = 1.0,
     weighting: str = "moesp",
     estimator: str = "output-error",
-    rig_options: Mapping[str, Any] | None = None,
+    **experiment: Any,
 ) -> TrialResult:
     """The paper's §3.2 protocol once: excite, preprocess, identify, validate.
 
-    1. An excitation record (:func:`excitation`) of ``duration`` s drives the virtual rig
-       (:func:`cvib.sim.rig.run_experiment`), which applies the ×30 amplifier, the sensor's
-       moving average, the sampling at ``fs`` and the mean and trend removal.
+    1. An excitation signal (:func:`excitation_signal`) of ``duration`` s drives the virtual
+       rig (:func:`cvib.sim.rig.run_experiment`), which applies the ×30 amplifier, the
+       sensor's moving average, the sampling at ``fs`` and the mean and trend removal.
     2. :func:`cvib.n4sid` identifies an ``order``-state model, ``D = 0``, with ``horizon``
        block rows (default :func:`cvib.subspace.suggest_horizon` for :func:`first_mode_hz`:
        2.5 periods of the first mode), by the chosen ``estimator``.
-    3. A fresh record of ``validation_duration`` s (same kind of excitation, new random
-       signal and new sensor noise) is *simulated* by the model from its input alone, the
-       initial state estimated by least squares; the RMSE is taken on that simulation.
+    3. A fresh record of ``validation_duration`` s (the same kind of excitation, a new random
+       excitation signal and new sensor noise) is *simulated* by the model from its input
+       alone, the initial state estimated by least squares; the RMSE is taken on that
+       simulation.
 
     It is :func:`identify_records` (step 2) applied to :func:`identification_records`
     (steps 1 and 3): call those two to identify the same records in several ways.
 
     Parameters
     ----------
-    signal : {"noise", "prbs", "chirp"}
-        Excitation kind.
-    fs : float
-        Sample rate in Hz of excitation and measurement (> 0).
-    rng : numpy.random.Generator or int
-        Source of every random number of the run (split into independent streams for the
-        two excitations and the two rig runs).
-    f0, f1 : float, optional
-        Chirp band in Hz.
-    duration, validation_duration : float, default 20.0, 10.0
-        Record lengths in s.
+    %(experiment)s
     order : int, default 4
         Model order (the paper's 4).
     horizon : int, optional
         Block rows; default from the first mode (see above).
-    rms : float, default 1.0
-        Command RMS in V before the amplifier (see :func:`excitation`).
     weighting : {"moesp", "n4sid", "cva"}, default "moesp"
         SVD weighting of :func:`cvib.n4sid`.
     estimator : {"output-error", "shift", "states"}, default "output-error"
@@ -272,24 +313,30 @@ def identification_trial(
         projected data; ``"states"``, the state-sequence regression of the paper's eq. (8)
         for all of ``A, B, C``. The last two break down when the input is not persistently
         exciting of order ``2 · horizon`` (a 0–100 Hz chirp sampled at 1 kHz).
-    rig_options : mapping, optional
-        Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
+    **experiment
+        The rest of the experiment, keywords of :func:`identification_records`: the chirp
+        band ``f0``, ``f1`` (Hz), the record lengths ``duration`` and
+        ``validation_duration`` (default 20 s and 10 s), the command ``rms`` (default 1 V
+        before the amplifier) and ``rig_options``.
 
     Returns
     -------
     TrialResult
+        Both records, the identified model and its simulation of the validation record.
 
     Raises
     ------
     TypeError
-        For a non-number `fs`, a non-integer `order`, a non-mapping `rig_options`.
+        For a non-number `fs`, a non-integer `order`, a non-mapping `rig_options`, a keyword
+        that is not an experiment's.
     ValueError
-        For an unknown `signal` or `estimator`, a non-positive `fs`, `order` < 1.
+        For an unknown `excitation` or `estimator`, a non-positive `fs`, `order` < 1.
 
     Warns
     -----
     UserWarning
-        When the simulation of the identified model diverges (its scores are then inf).
+        From :func:`identify_records`, when the model's simulation diverges (its scores are
+        then inf).
 
     Examples
     --------
@@ -302,24 +349,15 @@ def identification_trial(
     """
     check_integer("order", order, minimum=1)  # fail before the records are made
     check_choice("estimator", estimator, ESTIMATORS)
-    records = identification_records(
-        signal,
-        fs,
-        rng=rng,
-        f0=f0,
-        f1=f1,
-        duration=duration,
-        validation_duration=validation_duration,
-        rms=rms,
-        rig_options=rig_options,
-    )
+    records = identification_records(excitation, fs, rng=rng, **experiment)
     return identify_records(
         *records, order=order, horizon=horizon, weighting=weighting, estimator=estimator
     )
 
 
+@fill_doc(experiment=_EXPERIMENT_DOC)
 def identification_records(
-    signal: str,
+    excitation: str,
     fs: float,
     *,
     rng: np.random.Generator | int | None,
@@ -332,26 +370,20 @@ def identification_records(
 ) -> tuple[rig.Record, rig.Record]:
     """Steps 1 and 3 of :func:`identification_trial`: the identification and validation records.
 
-    The random streams are those of :func:`identification_trial` (``rng`` split into four:
-    the two excitations and the two rig runs), so that
+    The random streams are those of :func:`identification_trial`, so that
     ``identify_records(*identification_records(..., rng=s), ...)`` is
     ``identification_trial(..., rng=s, ...)``. Keep the records to identify them again with
     other options (order, horizon, weighting, estimator) on the very same data.
 
     Parameters
     ----------
-    signal : {"noise", "prbs", "chirp"}
-        Excitation kind.
-    fs : float
-        Sample rate in Hz of excitation and measurement (> 0).
-    rng : numpy.random.Generator or int
-        Source of every random number of the two records.
+    %(experiment)s
     f0, f1 : float, optional
         Chirp band in Hz.
     duration, validation_duration : float, default 20.0, 10.0
         Record lengths in s.
     rms : float, default 1.0
-        Command RMS in V before the amplifier (see :func:`excitation`).
+        Command RMS in V before the amplifier (see :func:`excitation_signal`).
     rig_options : mapping, optional
         Extra keywords for :func:`cvib.sim.rig.run_experiment` (e.g. ``noise_std_um``).
 
@@ -363,9 +395,10 @@ def identification_records(
     Raises
     ------
     TypeError
-        For a non-number `fs` or a non-mapping `rig_options`.
+        For a non-number `fs`, an `rng` that is neither a Generator nor an int, or a
+        non-mapping `rig_options`.
     ValueError
-        For an unknown `signal` or a non-positive `fs`.
+        For an unknown `excitation` or a non-positive `fs`.
 
     Examples
     --------
@@ -374,20 +407,20 @@ def identification_records(
     >>> len(ident), len(valid), ident.fs
     (2000, 1000, 500.0)
     """
-    signal = check_choice("signal", signal, EXCITATIONS)
+    excitation = check_choice("excitation", excitation, EXCITATIONS)
     fs = check_positive("fs", fs)
     if rig_options is not None and not isinstance(rig_options, Mapping):
         raise TypeError(
             f"rig_options must be a mapping of run_experiment keywords, "
             f"got {type(rig_options).__name__}"
         )
-    gen = np.random.default_rng(rng)
+    gen = check_rng("rng", rng, allow_none=True)
     r_u, r_rig, r_uv, r_rigv = gen.spawn(4)
     options = dict(rig_options or {})
-    u_id = excitation(signal, duration, fs, rms=rms, f0=f0, f1=f1, rng=r_u)
-    note = {"kind": signal, "f0": f0, "f1": f1, "rms": rms}
+    u_id = excitation_signal(excitation, duration, fs, rms=rms, f0=f0, f1=f1, rng=r_u)
+    note = {"kind": excitation, "f0": f0, "f1": f1, "rms": rms}
     rec_id = rig.run_experiment(u_id, fs, rng=r_rig, signal=note, **options)
-    u_val = excitation(signal, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv)
+    u_val = excitation_signal(excitation, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv)
     rec_val = rig.run_experiment(u_val, fs, rng=r_rigv, signal=note, **options)
     return rec_id, rec_val
 
@@ -492,16 +525,21 @@ def identification_metrics(**kwargs: Any) -> dict[str, float]:
     Returns
     -------
     dict
-        See :meth:`TrialResult.metrics`.
+        See :meth:`TrialResult.metrics`; ``horizon`` only when the call leaves the horizon
+        to the default. A given horizon is the caller's own setting, so that a sweep has
+        one ``horizon`` column either way.
 
     Examples
     --------
     >>> from cvib.sweeps import grid, sweep
     >>> frame = sweep(identification_metrics,
-    ...               grid(signal=["prbs"], fs=[500.0], duration=[4.0],
+    ...               grid(excitation=["prbs"], fs=[500.0], duration=[4.0],
     ...                    validation_duration=[2.0]),
     ...               seeds=[0, 1], progress=False)
-    >>> frame[["seed", "block_rows"]].to_dict("list")
-    {'seed': [0, 1], 'block_rows': [39, 39]}
+    >>> frame[["seed", "horizon"]].to_dict("list")
+    {'seed': [0, 1], 'horizon': [39, 39]}
     """
-    return identification_trial(**kwargs).metrics()
+    scores = identification_trial(**kwargs).metrics()
+    if kwargs.get("horizon") is not None:
+        del scores["horizon"]
+    return scores

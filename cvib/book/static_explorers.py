@@ -29,6 +29,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import html
 import json
@@ -257,6 +258,16 @@ def _dynamic(tag: str, key: str, static: Mapping[str, str], frame: Mapping) -> s
     return f'<{tag} data-k="{key}" {body}>{text}</{tag}>'
 
 
+def _live(tag: str, key: str, static: Mapping[str, str] | None = None):
+    """A part of the SVG that the script updates (:func:`_dynamic`, drawn from the first frame)."""
+    return functools.partial(_dynamic, tag, key, dict(static or {}))
+
+
+def _curve(key: str, color: str, width: str):
+    """A stroked, unfilled path that the script updates."""
+    return _live("path", key, {"fill": "none", "stroke": color, "stroke-width": width})
+
+
 def _control(root: str, axis: str, label: str, options: Sequence[str], index: int, kind: str):
     cid = f"{root}-{axis}"
     if kind == "range":
@@ -427,7 +438,7 @@ def lqg_static_explorer(
         "|S| = closed / open amplitude",
     )
     svg.append(
-        lambda fr: _dynamic(
+        _live(
             "rect",
             "band",
             {
@@ -438,12 +449,11 @@ def lqg_static_explorer(
                 "x": "0",
                 "width": "0",
             },
-            fr,
         )
     )
     svg.append(_hline(plot.x0, plot.x1, one, opacity=0.7))
     svg.append(
-        lambda fr: _dynamic(
+        _live(
             "line",
             "edge",
             {
@@ -453,14 +463,9 @@ def lqg_static_explorer(
                 "stroke-dasharray": "6 4",
                 "stroke-width": "1.5",
             },
-            fr,
         )
     )
-    svg.append(
-        lambda fr: _dynamic(
-            "path", "s", {"fill": "none", "stroke": "#1f77b4", "stroke-width": "2"}, fr
-        )
-    )
+    svg.append(_curve("s", "#1f77b4", "2"))
     for fd, sd in targets.items():
         x, y = int(plot.px(fd)), int(plot.py(sd))
         svg.append(
@@ -468,17 +473,14 @@ def lqg_static_explorer(
             'stroke="currentColor" stroke-width="2"><title>paper</title></path>'
         )
     for n in range(len(dist)):
-        svg.append(lambda fr, n=n: _dynamic("circle", f"d{n}", {"r": "6", "fill": "#ff7f0e"}, fr))
+        svg.append(_live("circle", f"d{n}", {"r": "6", "fill": "#ff7f0e"}))
+    svg.append(_live("path", "peak", {"d": "M-7,-12L7,-12L0,0Z", "fill": "#d62728"}))
+    svg.append(_live("text", "peaklabel"))
     svg.append(
-        lambda fr: _dynamic("path", "peak", {"d": "M-7,-12L7,-12L0,0Z", "fill": "#d62728"}, fr)
-    )
-    svg.append(lambda fr: _dynamic("text", "peaklabel", {}, fr))
-    svg.append(
-        lambda fr: _dynamic(
+        _live(
             "text",
             "title",
             {"x": str((plot.x0 + plot.x1) // 2), "y": "22", "text-anchor": "middle"},
-            fr,
         )
     )
     labels = {
@@ -506,10 +508,10 @@ def lqg_static_explorer(
 # -------------------------------------------------------------- identification explorer
 def identification_static_explorer(
     *,
-    signals: Sequence[str] | None = None,
+    excitations: Sequence[str] | None = None,
     rates: Sequence[int] = views.IDENTIFICATION_RATES,
     orders: Sequence[int] = (2, 4, 6),
-    signal: str = "chirp 0–100 Hz",
+    excitation: str = "chirp 0–100 Hz",
     fs: int = 1000,
     order: int = 4,
     duration: float = 10.0,
@@ -525,13 +527,13 @@ def identification_static_explorer(
 
     Parameters
     ----------
-    signals : sequence of str, optional
-        Keys of :data:`cvib.book.views.IDENTIFICATION_SIGNALS` (default: all five).
+    excitations : sequence of str, optional
+        Keys of :data:`cvib.book.views.IDENTIFICATION_EXCITATIONS` (default: all five).
     rates : sequence of int, default (1000, 500, 200)
         Sample rates in Hz.
     orders : sequence of int, default (2, 4, 6)
         Model orders.
-    signal, fs, order
+    excitation, fs, order
         Initial frame.
     duration : float, default 10.0
         Identification record length in s (the runs take about 0.1 s each at 1 kHz).
@@ -541,34 +543,32 @@ def identification_static_explorer(
     Returns
     -------
     StaticExplorer
-        ``len(signals) · len(rates) · len(orders)`` frames.
+        ``len(excitations) · len(rates) · len(orders)`` frames.
 
     Examples
     --------
-    >>> x = identification_static_explorer(signals=["PRBS"], rates=[500, 200], orders=[4],
-    ...                                    signal="PRBS", fs=200, duration=2.0)
+    >>> x = identification_static_explorer(excitations=["PRBS"], rates=[500, 200],
+    ...                                    orders=[4], excitation="PRBS", fs=200, duration=2.0)
     >>> x.n_frames, "fs 200 Hz" in x.html
     (2, True)
     """
     from ..sim import rig
 
-    sigs = tuple(views.IDENTIFICATION_SIGNALS) if signals is None else tuple(signals)
+    excs = tuple(views.IDENTIFICATION_EXCITATIONS) if excitations is None else tuple(excitations)
     rates = tuple(check_integer("rates", r, minimum=1) for r in rates)
     orders = tuple(check_integer("orders", n, minimum=1) for n in orders)
-    id_views = views._IdentificationViews(cache_size=len(sigs) * len(rates))
+    id_views = views._IdentificationViews(cache_size=len(excs) * len(rates))
     grid = {
         (i, j, k): id_views(
             s, float(r), order=n, horizon=None, duration=duration, seed=seed, noise_std_um=None
         )
-        for i, s in enumerate(sigs)
+        for i, s in enumerate(excs)
         for j, r in enumerate(rates)
         for k, n in enumerate(orders)
     }
     f_max = max(rates) / 2
     ylim = (1e-2, 1e4)
-    bode = _Plot(
-        (110, 34, 640, HEIGHT - 62), (views.IDENTIFICATION_F_MIN, f_max), ylim, xlog=True
-    )
+    bode = _Plot((110, 34, 640, HEIGHT - 62), (views.IDENTIFICATION_F_MIN, f_max), ylim, xlog=True)
     zc, zr = (805, 185), 130  # centre and radius of the unit circle (px)
 
     def zpx(z):
@@ -606,7 +606,7 @@ def identification_static_explorer(
                 "pid": {"d": crosses(v.poles)},
                 "prig": {"d": circles(v.rig_poles)},
                 "title": {
-                    "text": f"{v.signal} at {v.fs:.0f} Hz, order {v.order}: fit "
+                    "text": f"{v.excitation} at {v.fs:.0f} Hz, order {v.order}: fit "
                     f"{m['fit_percent']:.1f} %"
                 },
             },
@@ -620,7 +620,7 @@ def identification_static_explorer(
         f"|G| (µm/V before the ×{rig.AMPLIFIER_GAIN:g} amplifier)",
     )
     svg.append(
-        lambda fr: _dynamic(
+        _live(
             "rect",
             "above",
             {
@@ -629,11 +629,10 @@ def identification_static_explorer(
                 "fill": "currentColor",
                 "fill-opacity": "0.08",
             },
-            fr,
         )
     )
     svg.append(
-        lambda fr: _dynamic(
+        _live(
             "line",
             "nyq",
             {
@@ -642,19 +641,10 @@ def identification_static_explorer(
                 "stroke": "currentColor",
                 "stroke-dasharray": "6 4",
             },
-            fr,
         )
     )
-    svg.append(
-        lambda fr: _dynamic(
-            "path", "rig", {"fill": "none", "stroke": "#888888", "stroke-width": "4"}, fr
-        )
-    )
-    svg.append(
-        lambda fr: _dynamic(
-            "path", "id", {"fill": "none", "stroke": "#1f77b4", "stroke-width": "2"}, fr
-        )
-    )
+    svg.append(_curve("rig", "#888888", "4"))
+    svg.append(_curve("id", "#1f77b4", "2"))
     svg.append(
         f'<text x="{bode.x0 + 10}" y="{bode.y1 - 30}" fill="#888888">── rig (exact, sampled)'
         f'</text><text x="{bode.x0 + 10}" y="{bode.y1 - 10}">'
@@ -670,30 +660,21 @@ def identification_static_explorer(
         f'<text x="{zc[0]}" y="{zc[1] + zr + 40}" text-anchor="middle">poles: × identified, '
         "○ rig</text>"
     )
+    svg.append(_curve("prig", "#888888", "2"))
+    svg.append(_curve("pid", "#1f77b4", "2.5"))
     svg.append(
-        lambda fr: _dynamic(
-            "path", "prig", {"fill": "none", "stroke": "#888888", "stroke-width": "2"}, fr
-        )
-    )
-    svg.append(
-        lambda fr: _dynamic(
-            "path", "pid", {"fill": "none", "stroke": "#1f77b4", "stroke-width": "2.5"}, fr
-        )
-    )
-    svg.append(
-        lambda fr: _dynamic(
+        _live(
             "text",
             "title",
             {"x": str((bode.x0 + bode.x1) // 2), "y": "22", "text-anchor": "middle"},
-            fr,
         )
     )
     labels = {
-        "sig": list(sigs),
+        "sig": list(excs),
         "fs": [f"{r} Hz" for r in rates],
         "order": [str(n) for n in orders],
     }
-    initial = f"{sigs.index(signal)}|{rates.index(int(fs))}|{orders.index(int(order))}"
+    initial = f"{excs.index(excitation)}|{rates.index(int(fs))}|{orders.index(int(order))}"
     return _assemble(
         "identification",
         [("sig", "excitation", "select"), ("fs", "fs", "select"), ("order", "order", "range")],

@@ -6,7 +6,8 @@ Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settin
 - :func:`identify_design_run`: one chain of the book's "Beyond the paper" part. A chirp
   drives the virtual rig (:func:`cvib.sim.rig.run_experiment`), a 4th-order subspace model is
   identified from the record (:func:`cvib.n4sid`), LQG controllers are designed on that
-  model (:func:`cvib.lqg.design`: plain or with a 35 Hz disturbance model, with hand-picked
+  model (:func:`cvib.lqg.design`: plain or with a model of the paper's 35 Hz disturbance
+  (:func:`disturbance_hz`), with hand-picked
   noise covariances or the identified noise model), and each controller is closed, unchanged,
   around the *true* control channel of the beam (:func:`cvib.sim.rig.sampled_plant`).
 - :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
@@ -38,32 +39,34 @@ import pandas as pd
 import scipy.signal
 
 from .. import lqg, signals
-from .._validate import check_choice, check_integer, check_positive, check_real
-from ..analysis import pole_frequencies
+from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
 from ..sim import rig
 from ..sim.beam import CantileverBeam
 from ..subspace import n4sid, suggest_horizon
+from . import paper
+from .protocol import nearest_mode
 
 __all__ = [
     "DESIGNS",
-    "DISTURBANCE_HZ",
     "HAND_Q",
     "HAND_W",
     "NOISE_MODELS",
-    "TWO_MODE_HZ",
     "TWO_MODE_ZETA",
     "VARIANTS",
     "accuracy_run",
+    "disturbance_hz",
     "identify_design_run",
     "long_form",
     "rig_accuracy_run",
     "summarize",
     "true_first_mode",
     "two_mode_beam",
+    "two_mode_hz",
     "two_mode_record",
 ]
 
-#: Controller structures: plain LQG, and LQG with an undamped 35 Hz disturbance model.
+#: Controller structures: plain LQG, and LQG with an undamped model of the disturbance at
+#: :func:`disturbance_hz`.
 DESIGNS = ("lqg", "dm")
 #: Where the Kalman filter's noise covariances come from: hand-picked ``W = w BBᵀ, V = 1``
 #: (:func:`cvib.lqg.output_weighting`) or the identified noise model (``noise=fit``).
@@ -76,14 +79,49 @@ HAND_Q = 0.1
 #: Hand-picked process-noise weight ``w`` (``W = w BBᵀ``, ``V = 1``), the partner of
 #: :data:`HAND_Q`.
 HAND_W = 0.1
-#: Frequency of the disturbance (Hz) the chain scores, and of the disturbance model.
-DISTURBANCE_HZ = 35.0
-#: The two-mode beam of the accuracy study: frequencies (Hz) and damping ratio of both modes.
-#: ASSUMPTION: the beam's 32.8 Hz and the paper's measured 195 Hz, ζ = 1 % for both.
-TWO_MODE_HZ = (32.8, 195.0)
 #: Damping ratio of both modes of the accuracy study's two-mode beam. ASSUMPTION: 1 %, a
 #: typical value for a clamped steel strip.
 TWO_MODE_ZETA = 0.01
+
+
+def disturbance_hz() -> float:
+    """Frequency of the disturbance the chain scores, and of its disturbance model, Hz.
+
+    The paper's first disturbance (§4, Fig. 15), read from :func:`cvib.book.paper.claims`
+    (``disturbance_35hz_frequency``).
+
+    Returns
+    -------
+    float
+        Frequency in Hz, a little above the first mode's.
+
+    Examples
+    --------
+    >>> disturbance_hz(), disturbance_hz() > two_mode_hz()[0]
+    (35.0, True)
+    """
+    return float(paper.claims()["disturbance_35hz_frequency"])
+
+
+def two_mode_hz() -> tuple[float, float]:
+    """Natural frequencies of the accuracy study's two-mode beam (:func:`two_mode_beam`), Hz.
+
+    The paper's two measured natural frequencies (§2, Fig. 5), read from
+    :func:`cvib.book.paper.claims`. ASSUMPTION: the test beam has these two modes only,
+    with the damping ratio :data:`TWO_MODE_ZETA` for both.
+
+    Returns
+    -------
+    (float, float)
+        ``f₁`` and ``f₂`` in Hz.
+
+    Examples
+    --------
+    >>> two_mode_hz()
+    (32.8, 195.0)
+    """
+    c = paper.claims()
+    return float(c["first_natural_frequency"]), float(c["second_natural_frequency"])
 
 
 def true_first_mode(beam: CantileverBeam | None = None) -> tuple[float, float]:
@@ -109,13 +147,16 @@ def true_first_mode(beam: CantileverBeam | None = None) -> tuple[float, float]:
     return float(beam.natural_frequencies(1)[0]), float(beam.damping_ratios[0])
 
 
-def _first_pair(poles: np.ndarray, dt: float, f_ref: float) -> tuple[float, float]:
-    pairs = poles[poles.imag > 0]
-    if not pairs.size:
-        return math.nan, math.nan
-    f, z = pole_frequencies(pairs, dt)
-    k = int(np.argmin(np.abs(f - f_ref)))
-    return float(f[k]), float(z[k])
+def _first_mode(fit, dt: float, truth: tuple[float, float]) -> dict[str, float]:
+    """The identified pair nearest the true first mode: f₁ (Hz), ζ₁ and their errors (%)."""
+    f_true, zeta_true = truth
+    f_id, z_id = nearest_mode(fit.poles, dt, f_true)
+    return {
+        "f1_hz": f_id,
+        "zeta1": z_id,
+        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
+        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
+    }
 
 
 def _design(fit, variant: str, q: float, w: float):
@@ -125,20 +166,20 @@ def _design(fit, variant: str, q: float, w: float):
     Q, R, W, V = lqg.output_weighting(model, q, w)
     extra: dict[str, Any] = {"estimator": "current"}
     if structure == "dm":
-        extra["disturbance_hz"] = (DISTURBANCE_HZ,)
+        extra["disturbance_hz"] = (disturbance_hz(),)
     if noise == "fit":
         return lqg.design(model, Q, R, noise=fit, **extra)
     return lqg.design(model, Q, R, W, V, **extra)
 
 
 def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
-    """Spectral radius, |S(35 Hz)| and band edge of ``dsg`` on the true beam."""
+    """Spectral radius, |S| at ``f_ref`` (Hz) and band edge of ``dsg`` on the true beam."""
     loop = control.feedback(true_ctrl, dsg.controller)
     rho = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
     out = {"rho": rho, "unstable": bool(rho >= 1.0)}
     if rho >= 1.0:  # no steady state: suppression and band are undefined
         return out | {"s35": math.nan, "edge_hz": math.nan}
-    s35 = float(abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ], plant=true_ctrl)[0]))
+    s35 = float(abs(lqg.sensitivity(dsg, [f_ref], plant=true_ctrl)[0]))
     edge = math.nan
     if s35 < 1.0:
         with warnings.catch_warnings():
@@ -175,7 +216,7 @@ def identify_design_run(
        (:func:`cvib.lqg.design`, ``Q = q CᵀC``, ``R = 1``, the current estimator):
        ``"lqg-hand"`` with ``W = w BBᵀ``, ``V = 1``; ``"lqg-fit"`` with the identified noise
        model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
-       :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``).
+       :func:`disturbance_hz` (``disturbance_hz=(35.0,)``).
     4. Each controller is closed around the true control channel (control patch → beam
        with 3 modes → averaged sensor, sampled at ``fs``: :func:`cvib.sim.rig.sampled_plant`).
        With the disturbance entering anywhere upstream of the sensor, its steady
@@ -210,7 +251,8 @@ def identify_design_run(
         ``identified`` (False if :func:`cvib.n4sid` failed: then every model number is NaN,
         every loop counts as unstable and its ``error`` says why), ``f1_hz``, ``zeta1`` (the
         identified pair nearest the true f₁), ``f1_err_pct``,
-        ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` used, and for each
+        ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` (the horizon used,
+        only when `horizon` is None: a given one is the caller's own setting), and for each
         variant ``v``: ``v:rho`` (spectral radius of the true loop), ``v:unstable``,
         ``v:s35`` (``|S|`` at 35 Hz, NaN if unstable), ``v:edge_hz`` (upper edge of the
         band around 35 Hz where ``|S| < 1``, on a grid of 401 frequencies refined by root
@@ -230,6 +272,7 @@ def identify_design_run(
     order = check_integer("order", order, minimum=1)
     variants = tuple(check_choice("variants", v, VARIANTS) for v in variants)
     f_true, zeta_true = true_first_mode()
+    f_dist = disturbance_hz()
     dt = 1.0 / fs
     f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
     with warnings.catch_warnings():
@@ -237,7 +280,8 @@ def identify_design_run(
         u = signals.chirp(duration, fs, f0=f0, f1=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
         rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
         true_ctrl = rig.sampled_plant(fs)[0, 1]
-    if horizon is None:
+    chosen = horizon is None  # report the horizon only when this run chose it
+    if chosen:
         horizon = suggest_horizon(f_true, dt)
     try:
         fit = n4sid(
@@ -254,20 +298,14 @@ def identify_design_run(
         why = f"no model: {type(exc).__name__}: {exc}"[:160]
         nan = math.nan
         row = {"identified": False, "f1_hz": nan, "zeta1": nan, "f1_err_pct": nan}
-        row |= {"zeta1_err_pct": nan, "horizon": int(horizon)}
+        row |= {"zeta1_err_pct": nan} | ({"horizon": int(horizon)} if chosen else {})
         for v in variants:
             res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
             row |= {f"{v}:{k}": val for k, val in (res | {"s35_model": nan, "error": why}).items()}
         return row
-    f_id, z_id = _first_pair(fit.poles, dt, f_true)
-    row: dict[str, Any] = {
-        "identified": True,
-        "f1_hz": f_id,
-        "zeta1": z_id,
-        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
-        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
-        "horizon": int(fit.horizon),
-    }
+    row: dict[str, Any] = {"identified": True, **_first_mode(fit, dt, (f_true, zeta_true))}
+    if chosen:
+        row["horizon"] = int(fit.horizon)
     for v in variants:
         try:
             dsg = _design(fit, v, q, w)
@@ -277,8 +315,8 @@ def identify_design_run(
             res["s35_model"] = nan
             res["error"] = f"{type(exc).__name__}: {exc}"[:160]
         else:
-            res = _true_loop(dsg, true_ctrl, DISTURBANCE_HZ)
-            s35_model = abs(lqg.sensitivity(dsg, [DISTURBANCE_HZ])[0])
+            res = _true_loop(dsg, true_ctrl, f_dist)
+            s35_model = abs(lqg.sensitivity(dsg, [f_dist])[0])
             res |= {"s35_model": float(s35_model), "error": ""}
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
@@ -340,7 +378,7 @@ def long_form(frame: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------
 def two_mode_beam(
     fs: float = 1000.0,
-    frequencies_hz: tuple[float, ...] = TWO_MODE_HZ,
+    frequencies_hz: tuple[float, ...] | None = None,
     zeta: float = TWO_MODE_ZETA,
 ) -> control.StateSpace:
     """Discrete (ZOH) model of a cantilever's tip force → tip displacement, two modes.
@@ -353,8 +391,8 @@ def two_mode_beam(
     ----------
     fs : float, default 1000
         Sample rate, Hz.
-    frequencies_hz : tuple of float, default :data:`TWO_MODE_HZ`
-        Natural frequencies, Hz (below the Nyquist frequency).
+    frequencies_hz : tuple of float, optional
+        Natural frequencies, Hz (below the Nyquist frequency); default :func:`two_mode_hz`.
     zeta : float, default :data:`TWO_MODE_ZETA`
         Damping ratio of every mode.
 
@@ -371,6 +409,8 @@ def two_mode_beam(
     """
     fs = check_positive("fs", fs)
     zeta = check_positive("zeta", zeta)
+    if frequencies_hz is None:
+        frequencies_hz = two_mode_hz()
     freqs = [check_positive("frequencies_hz", f) for f in frequencies_hz]
     if not freqs or max(freqs) >= 0.5 * fs:
         raise ValueError(f"frequencies_hz must be below the Nyquist frequency {0.5 * fs:g} Hz")
@@ -419,7 +459,7 @@ def two_mode_record(
     """
     n_samples = check_integer("n_samples", n_samples, minimum=100)
     snr_db = check_real("snr_db", snr_db)
-    gen = np.random.default_rng(rng)
+    gen = check_rng("rng", rng, allow_none=True)
     sysd = two_mode_beam(fs)
     A, B, C, D = (np.asarray(m, float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
     num, den = scipy.signal.ss2tf(A, B, C, D)
@@ -429,10 +469,30 @@ def two_mode_record(
     return u, y0 + e
 
 
+def _options(horizon: int | None, weighting: str, estimator: str) -> dict[str, Any]:
+    """The :func:`cvib.n4sid` options of one accuracy run, all explicit but a None horizon."""
+    opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
+    if horizon is not None:
+        opts["horizon"] = check_integer("horizon", horizon, minimum=2)
+    return opts
+
+
+def _first_mode_errors(u, y, order: int, fs: float, opts, truth) -> dict[str, Any]:
+    """Identify ``(u, y)`` with ``opts``; the first mode's errors against ``truth`` (f₁, ζ₁)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # poor excitation / noise floor notes
+        fit = n4sid(u, y, order, dt=1.0 / fs, **opts)
+    mode = _first_mode(fit, 1.0 / fs, truth)
+    row: dict[str, Any] = {k: mode[k] for k in ("f1_err_pct", "zeta1_err_pct")}
+    if "horizon" not in opts:  # left to cvib.n4sid's default: say what it chose
+        row["horizon"] = int(fit.horizon)
+    return row
+
+
 def accuracy_run(
     n_samples: int,
     snr_db: float,
-    horizon: int | None,
+    horizon: int | None = None,
     *,
     rng: np.random.Generator | int | None,
     weighting: str = "n4sid",
@@ -448,7 +508,7 @@ def accuracy_run(
         Record length.
     snr_db : float
         Output SNR in dB (:func:`two_mode_record`).
-    horizon : int or None
+    horizon : int, optional
         Block rows; None leaves the choice to :func:`cvib.n4sid`'s default.
     rng : numpy.random.Generator or int
         Source of the record.
@@ -463,38 +523,32 @@ def accuracy_run(
     -------
     dict
         ``f1_err_pct`` and ``zeta1_err_pct`` (relative errors of the identified pair
-        nearest 32.8 Hz, %; NaN if the model has no complex pair) and ``horizon`` used.
+        nearest the first of :func:`two_mode_hz`, %; NaN if the model has no complex pair)
+        and, only when `horizon` is None, ``horizon``, the one :func:`cvib.n4sid` chose (a
+        given horizon is the caller's own setting, so a sweep has one ``horizon`` column).
 
     Examples
     --------
     >>> row = accuracy_run(20_000, 20.0, 20, rng=0)
-    >>> abs(row["f1_err_pct"]) < 0.1, row["horizon_used"]
-    (True, 20)
+    >>> abs(row["f1_err_pct"]) < 0.1, sorted(row)
+    (True, ['f1_err_pct', 'zeta1_err_pct'])
+    >>> accuracy_run(20_000, 20.0, rng=0)["horizon"]
+    20
     """
     u, y = two_mode_record(n_samples, snr_db, rng=rng, fs=fs)
-    opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
-    if horizon is not None:
-        opts["horizon"] = check_integer("horizon", horizon, minimum=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # poor excitation / noise floor notes
-        fit = n4sid(u, y, order, dt=1.0 / fs, **opts)
-    f_id, z_id = _first_pair(fit.poles, 1.0 / fs, TWO_MODE_HZ[0])
-    return {
-        "f1_err_pct": 100.0 * (f_id / TWO_MODE_HZ[0] - 1.0),
-        "zeta1_err_pct": 100.0 * (z_id / TWO_MODE_ZETA - 1.0),
-        "horizon_used": int(fit.horizon),
-    }
+    opts = _options(horizon, weighting, estimator)
+    return _first_mode_errors(u, y, order, fs, opts, (two_mode_hz()[0], TWO_MODE_ZETA))
 
 
 def rig_accuracy_run(
-    horizon: int | None,
+    horizon: int | None = None,
     *,
     rng: np.random.Generator | int | None,
+    duration: float = 20.0,
+    noise_std_um: float = rig.NOISE_STD_UM,
     weighting: str = "moesp",
     estimator: str = "output-error",
     fs: float = 1000.0,
-    duration: float = 20.0,
-    noise_std_um: float = rig.NOISE_STD_UM,
     order: int = 4,
 ) -> dict[str, Any]:
     """First-mode errors of one identification on the virtual rig (chirp 0–100 Hz).
@@ -505,46 +559,40 @@ def rig_accuracy_run(
 
     Parameters
     ----------
-    horizon : int or None
+    horizon : int, optional
         Block rows; None leaves the choice to :func:`cvib.n4sid`'s default.
     rng : numpy.random.Generator or int
         Source of the sensor noise.
+    duration, noise_std_um : float, default 20 s, the rig's 1 µm
+        Record length and sensor noise per internal sample.
     weighting, estimator : str, default "moesp", "output-error"
         Options of :func:`cvib.n4sid`.
-    fs, duration, noise_std_um : float, default 1000 Hz, 20 s, the rig's 1 µm
-        Sample rate, record length and sensor noise per internal sample.
+    fs : float, default 1000
+        Sample rate, Hz.
     order : int, default 4
         Model order.
 
     Returns
     -------
     dict
-        ``f1_err_pct``, ``zeta1_err_pct`` (%) and ``horizon_used``.
+        ``f1_err_pct``, ``zeta1_err_pct`` (%) and, when `horizon` is None, ``horizon`` (see
+        :func:`accuracy_run`).
 
     Examples
     --------
     >>> row = rig_accuracy_run(40, rng=0, duration=5.0)
-    >>> abs(row["f1_err_pct"]) < 0.5, row["horizon_used"]
-    (True, 40)
+    >>> abs(row["f1_err_pct"]) < 0.5, "horizon" in row
+    (True, False)
     """
     fs = check_positive("fs", fs)
-    f_true, zeta_true = true_first_mode()
+    opts = _options(horizon, weighting, estimator)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         u = signals.chirp(duration, fs, f0=0.0, f1=min(100.0, 0.5 * fs), amplitude=2**0.5)
-    opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
-    if horizon is not None:
-        opts["horizon"] = check_integer("horizon", horizon, minimum=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
-        fit = n4sid(rec.u, rec.y, order, dt=1.0 / fs, **opts)
-    f_id, z_id = _first_pair(fit.poles, 1.0 / fs, f_true)
-    return {
-        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
-        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
-        "horizon_used": int(fit.horizon),
-    }
+    return _first_mode_errors(rec.u, rec.y, order, fs, opts, true_first_mode())
 
 
 def summarize(values: Iterable[float], *, quantiles: Iterable[float] = (0.05, 0.5, 0.95)):

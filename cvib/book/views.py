@@ -41,9 +41,9 @@ from .._validate import check_choice, check_integer, check_positive
 
 __all__ = [
     "CACHE_SIZE",
+    "IDENTIFICATION_EXCITATIONS",
     "IDENTIFICATION_F_MIN",
     "IDENTIFICATION_RATES",
-    "IDENTIFICATION_SIGNALS",
     "LQG_POINTS",
     "SUPPRESSION_TOL",
     "IdentificationView",
@@ -258,8 +258,8 @@ def lqg_view(
 
 # ------------------------------------------------------------------ identification view
 #: Excitations offered by the identification explorers: label -> (kind, f0, f1) of
-#: :func:`cvib.book.protocol.excitation` (chirp bands in Hz).
-IDENTIFICATION_SIGNALS = {
+#: :func:`cvib.book.protocol.excitation_signal` (chirp bands in Hz).
+IDENTIFICATION_EXCITATIONS = {
     "white Gaussian noise": ("noise", None, None),
     "PRBS": ("prbs", None, None),
     "chirp 0–100 Hz": ("chirp", 0.0, 100.0),
@@ -283,8 +283,8 @@ class IdentificationView:
 
     Attributes
     ----------
-    signal : str
-        Key of :data:`IDENTIFICATION_SIGNALS`.
+    excitation : str
+        Key of :data:`IDENTIFICATION_EXCITATIONS`.
     fs : float
         Sample rate, Hz.
     order, horizon : int
@@ -312,7 +312,7 @@ class IdentificationView:
         The run's warnings without their advice (see :func:`advise`).
     """
 
-    signal: str
+    excitation: str
     fs: float
     order: int
     horizon: int
@@ -392,12 +392,12 @@ def _caught(caught) -> tuple[str, ...]:
     return tuple(dict.fromkeys(_ADVICE.sub("", str(w.message)) for w in caught))
 
 
-def _records(signal: str, fs: float, seed: int, duration: float, noise_std_um: float):
+def _records(excitation: str, fs: float, seed: int, duration: float, noise_std_um: float):
     """The two records of one protocol run (:func:`cvib.book.protocol.identification_records`:
     ``duration`` s to identify, half of it to validate) and the warnings they raised."""
     from . import protocol
 
-    kind, f0, f1 = IDENTIFICATION_SIGNALS[signal]
+    kind, f0, f1 = IDENTIFICATION_EXCITATIONS[excitation]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         records = protocol.identification_records(
@@ -449,13 +449,14 @@ class _IdentificationViews:
         f = np.geomspace(IDENTIFICATION_F_MIN, fs / 2, IDENTIFICATION_POINTS)
         return (f, *_rig_response(fs, f))
 
-    def __call__(self, signal, fs, *, order, horizon, duration, seed, noise_std_um):
+    def __call__(self, excitation, fs, *, order, horizon, duration, seed, noise_std_um):
         from .. import analysis
         from ..sim import rig
 
-        if signal not in IDENTIFICATION_SIGNALS:
+        if excitation not in IDENTIFICATION_EXCITATIONS:
             raise ValueError(
-                f"signal must be one of {tuple(IDENTIFICATION_SIGNALS)}, got {signal!r}"
+                f"excitation must be one of {tuple(IDENTIFICATION_EXCITATIONS)}, "
+                f"got {excitation!r}"
             )
         fs = check_positive("fs", fs)
         order = check_integer("order", order, minimum=1)
@@ -465,7 +466,7 @@ class _IdentificationViews:
         noise = check_positive("noise_std_um", noise, strict=False)
         if horizon is not None:  # None: the protocol's default (2.5 first-mode periods)
             horizon = check_integer("horizon", horizon, minimum=1)
-        (rec_id, rec_val), notes = self.records(signal, fs, seed, duration, noise)
+        (rec_id, rec_val), notes = self.records(excitation, fs, seed, duration, noise)
         trial, more = _identify(rec_id, rec_val, order, horizon)
         f, g_rig, z_rig = self.rig(fs)
         model = trial.identified.model
@@ -473,7 +474,7 @@ class _IdentificationViews:
         pairs = poles[poles.imag > 0]
         fk, zk = analysis.pole_frequencies(pairs, 1.0 / fs) if pairs.size else ([], [])
         return IdentificationView(
-            signal=signal,
+            excitation=excitation,
             fs=fs,
             order=order,
             horizon=int(trial.identified.horizon),
@@ -492,7 +493,7 @@ class _IdentificationViews:
 
 
 def identification_view(
-    signal: str = "chirp 0–100 Hz",
+    excitation: str = "chirp 0–100 Hz",
     fs: float = 1000.0,
     *,
     order: int = 4,
@@ -510,8 +511,8 @@ def identification_view(
 
     Parameters
     ----------
-    signal : str, default "chirp 0–100 Hz"
-        A key of :data:`IDENTIFICATION_SIGNALS`.
+    excitation : str, default "chirp 0–100 Hz"
+        A key of :data:`IDENTIFICATION_EXCITATIONS`.
     fs : float, default 1000.0
         Sample rate in Hz.
     order : int, default 4
@@ -537,7 +538,7 @@ def identification_view(
     (16, 32.8, True)
     """
     return _IdentificationViews(cache_size=1)(
-        signal,
+        excitation,
         fs,
         order=order,
         horizon=horizon,
@@ -545,5 +546,3 @@ def identification_view(
         seed=seed,
         noise_std_um=noise_std_um,
     )
-
-

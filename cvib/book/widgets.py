@@ -8,7 +8,9 @@ static book's operable figures (:mod:`cvib.book.static_explorers`) draw.
 The explorers draw into one figure made once (fixed axes, artists updated in place) and
 show it as a PNG; each update computes the view, draws and writes the text inside one
 guard, so a failure shows its message and never leaves the previous numbers standing.
-Views are kept in a small LRU cache inside each explorer (not in the module).
+Drawing reads the view only and sets no control: the controls decide the view, never the
+other way round. Views are kept in a small LRU cache inside each explorer (not in the
+module).
 
 Examples
 --------
@@ -32,9 +34,9 @@ import numpy as np
 from .. import lqg
 from .views import (
     CACHE_SIZE,
+    IDENTIFICATION_EXCITATIONS,
     IDENTIFICATION_F_MIN,
     IDENTIFICATION_RATES,
-    IDENTIFICATION_SIGNALS,
     LQG_POINTS,
     IdentificationView,
     LQGView,
@@ -45,6 +47,7 @@ from .views import (
 )
 
 __all__ = ["identification_explorer", "lqg_explorer"]
+
 
 # --------------------------------------------------------------------- live explorers
 def _log_slider(widgets, value, lo, hi, description, readout_format):
@@ -336,12 +339,12 @@ def _draw_identification(stage, parts, v: IdentificationView) -> None:
     parts["id"].set_data(v.f_hz, v.model_magnitude)
     parts["p_rig"].set_data(v.rig_poles.real, v.rig_poles.imag)
     parts["p_id"].set_data(v.poles.real, v.poles.imag)
-    parts["title"].set_text(f"{v.signal} at {v.fs:.0f} Hz, order {v.order}, seed {v.seed}")
+    parts["title"].set_text(f"{v.excitation} at {v.fs:.0f} Hz, order {v.order}, seed {v.seed}")
 
 
 def identification_explorer(
     *,
-    signal: str = "chirp 0–100 Hz",
+    excitation: str = "chirp 0–100 Hz",
     fs: float = 1000.0,
     noise_std_um: float | None = None,
     order: int = 4,
@@ -355,12 +358,15 @@ def identification_explorer(
     sampled rig, the poles in the z-plane, and a text line with the validation fit, RMSE,
     horizon, poles in Hz with damping and any warning (its advice naming these controls).
     Records are cached per (excitation, fs, seed, length, noise), so changing only the
-    order or the horizon re-identifies on the same data.
+    order or the horizon re-identifies on the same data. While "auto horizon" is ticked the
+    horizon slider is disabled, in the browser itself (``ipywidgets.jsdlink``: keys pressed
+    right after unticking reach the slider), and shows the automatic horizon of the
+    chosen fs.
 
     Parameters
     ----------
-    signal : str, default "chirp 0–100 Hz"
-        Initial excitation, a key of :data:`IDENTIFICATION_SIGNALS`.
+    excitation : str, default "chirp 0–100 Hz"
+        Initial excitation, a key of :data:`IDENTIFICATION_EXCITATIONS`.
     fs : float, default 1000.0
         Initial sample rate in Hz, one of :data:`IDENTIFICATION_RATES`.
     noise_std_um : float, optional
@@ -385,7 +391,7 @@ def identification_explorer(
     In a notebook (needs ipywidgets and a front-end, so not run here):
 
     >>> from cvib.book.widgets import identification_explorer
-    >>> identification_explorer(signal="PRBS", fs=200)  # doctest: +SKIP
+    >>> identification_explorer(excitation="PRBS", fs=200)  # doctest: +SKIP
     """
     import ipywidgets as widgets
 
@@ -396,9 +402,9 @@ def identification_explorer(
     if fs not in IDENTIFICATION_RATES:
         raise ValueError(f"fs must be one of {IDENTIFICATION_RATES} Hz, got {fs!r}")
     style = {"description_width": "initial"}
-    sig = widgets.Dropdown(
-        options=list(IDENTIFICATION_SIGNALS),
-        value=signal,
+    exc = widgets.Dropdown(
+        options=list(IDENTIFICATION_EXCITATIONS),
+        value=excitation,
         description="excitation",
         style=style,
     )
@@ -419,9 +425,14 @@ def identification_explorer(
     n = widgets.IntSlider(
         value=order, min=1, max=8, description="order", continuous_update=False, style=style
     )
+
+    def auto_horizon() -> int:
+        """The protocol's default horizon at the chosen fs (2.5 first-mode periods)."""
+        return suggest_horizon(protocol.first_mode_hz(), 1.0 / float(rate.value))
+
     auto = widgets.Checkbox(value=horizon is None, description="auto horizon", indent=False)
     rows = widgets.IntSlider(
-        value=horizon or suggest_horizon(protocol.first_mode_hz(), 1.0 / fs),
+        value=horizon or auto_horizon(),
         min=2,
         max=160,
         description="horizon (block rows)",
@@ -429,6 +440,7 @@ def identification_explorer(
         disabled=horizon is None,
         style=style,
     )
+    widgets.jsdlink((auto, "value"), (rows, "disabled"))  # in the browser: no round trip
     length = widgets.FloatSlider(
         value=duration,
         min=1.0,
@@ -455,7 +467,7 @@ def identification_explorer(
 
     def compute() -> IdentificationView:
         return view(
-            sig.value,
+            exc.value,
             float(rate.value),
             order=int(n.value),
             horizon=None if auto.value else int(rows.value),
@@ -467,8 +479,6 @@ def identification_explorer(
     def draw(v: IdentificationView) -> str:
         _draw_identification(stage, parts, v)
         image.value = stage.png()
-        if auto.value and rows.value != v.horizon:
-            rows.value = v.horizon  # show the automatic horizon (observer ignores it)
         lines = [html.escape(v.summary).replace(" · ", " &nbsp;|&nbsp; ")]
         lines += [f"<i>warning: {html.escape(advise(msg))}</i>" for msg in v.warnings]
         return "<br>".join(lines)
@@ -480,17 +490,19 @@ def identification_explorer(
         if not auto.value:
             update()
 
-    def on_auto(_change):
-        rows.disabled = auto.value
+    def on_rate_or_auto(_change):
+        if auto.value:  # the slider shows the automatic horizon (on_rows ignores it)
+            rows.value = auto_horizon()
         update()
 
-    for wdg in (sig, rate, noise, n, length, seed_box):
+    for wdg in (exc, noise, n, length, seed_box):
         wdg.observe(update, names="value")
     rows.observe(on_rows, names="value")
-    auto.observe(on_auto, names="value")
+    rate.observe(on_rate_or_auto, names="value")
+    auto.observe(on_rate_or_auto, names="value")
     box = widgets.VBox(
         [
-            widgets.HBox([sig, rate, seed_box]),
+            widgets.HBox([exc, rate, seed_box]),
             widgets.HBox([noise, n, length]),
             widgets.HBox([auto, rows]),
             text,
