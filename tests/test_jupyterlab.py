@@ -7,6 +7,12 @@ temporary directory: the import cell and the explorer cell, as the chapters have
 Every control is changed (selects chosen, sliders moved with the keyboard, buttons and
 boxes clicked, values typed); after each change the figure (the ``<img>`` source) and
 the text must change, and no traceback may appear in the output.
+
+Nothing waits for a fixed time or for a quiet period: each step waits for a condition.
+A change that sends one update is done when the figure and the text have changed; one that
+sends several (a key pressed several times) when the text shows the expected end state,
+either a phrase ("horizon 20") or the very text of the view that the explorer computes
+for the final control values (:mod:`cvib.book.views`, computed here).
 """
 
 import json
@@ -15,13 +21,17 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 import uuid
 
 import nbformat
 import pytest
 from _chromium import chrome
+
+try:
+    from selenium.common.exceptions import TimeoutException
+except ImportError:  # no selenium: chrome() skips (or fails in CI) before any wait
+    TimeoutException = Exception
 
 IMPORTS = """\
 import os
@@ -97,16 +107,21 @@ def lab(tmp_path_factory):
     log = (root / "server.log").open("wb")
     proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=log, stderr=log, start_new_session=True)
     url = f"http://127.0.0.1:{port}"
+
+    def up(_):
+        if proc.poll() is not None:
+            pytest.fail(f"JupyterLab stopped: {(root / 'server.log').read_text()}")
+        try:
+            with urllib.request.urlopen(f"{url}/api/status?token={token}", timeout=5):
+                return True
+        except OSError:
+            return False
+
     try:
-        deadline = time.monotonic() + STARTUP_S
-        while True:
-            try:
-                with urllib.request.urlopen(f"{url}/api/status?token={token}", timeout=5):
-                    break
-            except OSError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    pytest.fail(f"JupyterLab did not start: {(root / 'server.log').read_text()}")
-                time.sleep(0.5)
+        try:
+            _until(None, up, STARTUP_S, poll_s=0.5)
+        except TimeoutException:
+            pytest.fail(f"JupyterLab did not start: {(root / 'server.log').read_text()}")
         yield url, token, root
     finally:
         if proc.poll() is None:
@@ -126,12 +141,14 @@ def driver(tmp_path_factory):
     drv.quit()
 
 
-def _wait(driver, condition, what, timeout=STEP_S):
+def _until(driver, condition, timeout, *, poll_s=0.1, message=""):
     from selenium.webdriver.support.ui import WebDriverWait
 
-    return WebDriverWait(driver, timeout, poll_frequency=0.1).until(
-        lambda d: condition(d), message=f"timed out waiting for {what}"
-    )
+    return WebDriverWait(driver, timeout, poll_frequency=poll_s).until(condition, message)
+
+
+def _wait(driver, condition, what, timeout=STEP_S):
+    return _until(driver, condition, timeout, message=f"timed out waiting for {what}")
 
 
 def _open_and_run(driver, lab, name):
@@ -179,28 +196,43 @@ def _no_traceback(driver):
     assert not shown, f"an error reached the output: {shown}"
 
 
-def _change(driver, action, what, *, text_changes=True):
-    """Do one thing to a control; wait for a new figure; check the text and the log."""
+def _change(driver, action, what, *, expect=None, text_changes=True):
+    """Do one thing to a control; wait for a new figure, new text and, when the change sends
+    several updates, the ``expect``-ed end state (a phrase in the text, or a predicate of
+    the text); then check the text and the log."""
     img, text = _img(driver), _text(driver)
     action()
     _wait(driver, lambda d: _img(d) != img, f"a new figure after {what}")
     if text_changes:
         _wait(driver, lambda d: _text(d) != text, f"new numbers after {what}")
-    _settle(driver)
+    if expect is not None:
+        done = (lambda t: expect in t) if isinstance(expect, str) else expect
+        _wait(driver, lambda d: done(_text(d)), f"the state after {what}")
     _no_traceback(driver)
     assert "No result" not in _text(driver), f"{what}: {_text(driver)}"
     return _text(driver)
 
 
-def _settle(driver, quiet_s=0.8):
-    """Wait until the figure has stopped changing (a key held down sends several updates)."""
-    last, since = _img(driver), time.monotonic()
-    deadline = since + STEP_S
-    while time.monotonic() - since < quiet_s and time.monotonic() < deadline:
-        time.sleep(0.1)
-        now = _img(driver)
-        if now != last:
-            last, since = now, time.monotonic()
+def _shown(summary):
+    """A view's summary as the explorer's text line reads (textContent of its HTML)."""
+    return summary.replace(" · ", "\xa0|\xa0")
+
+
+def _lqg_text(q, w, estimator="current"):
+    from cvib.book import paper, views
+
+    return _shown(views.lqg_view(paper.published_model(0.005), q, w, estimator).summary)
+
+
+def _identification_text(**state):
+    from cvib.book import views
+
+    return _shown(views.identification_view(**state).summary)
+
+
+def _enabled(slider):
+    """Whether the slider takes keys (the browser's state, not the kernel's)."""
+    return slider.find_element("css selector", ".noUi-target").get_attribute("disabled") is None
 
 
 def _slider(driver, index):
@@ -236,8 +268,20 @@ def test_lqg_explorer_in_jupyterlab(driver, lab):
     _no_traceback(driver)
     assert _text(driver).startswith("|S| < 1 from")
     q, w = _slider(driver, 0), _slider(driver, 1)
-    _change(driver, _press(driver, q, Keys.ARROW_LEFT, 4), "q down a decade")
-    _change(driver, _press(driver, w, Keys.ARROW_LEFT, 8), "w down two decades")
+    down = _lqg_text(0.1, 1e4)
+    _change(
+        driver,
+        _press(driver, q, Keys.ARROW_LEFT, 4),
+        "q down a decade",
+        expect=lambda t, down=down: t == down,
+    )
+    down = _lqg_text(0.1, 1e2)
+    _change(
+        driver,
+        _press(driver, w, Keys.ARROW_LEFT, 8),
+        "w down two decades",
+        expect=lambda t, down=down: t == down,
+    )
     buttons = _find(driver, ".widget-toggle-button")
     by_label = {b.text: b for b in buttons}
     _change(driver, by_label["predictor"].click, "the predictor estimator")
@@ -258,14 +302,21 @@ def test_identification_explorer_in_jupyterlab(driver, lab):
     _no_traceback(driver)
     assert "fit " in _text(driver) and "RMSE " in _text(driver)
     selects = _find(driver, ".widget-dropdown select")
-    signal_box, rate = Select(selects[0]), Select(selects[1])
+    excitation_box, rate = Select(selects[0]), Select(selects[1])
     assert [o.text for o in rate.options] == ["1000", "500", "200"]
-    _change(driver, lambda: signal_box.select_by_visible_text("PRBS"), "PRBS")
+    _change(driver, lambda: excitation_box.select_by_visible_text("PRBS"), "PRBS")
     text = _change(driver, lambda: rate.select_by_visible_text("200"), "fs = 200 Hz")
     assert "fs 200 Hz" in text and "horizon 16" in text
     noise, order, length = (_slider(driver, i) for i in range(3))
-    _change(driver, _press(driver, noise, Keys.ARROW_RIGHT, 4), "more sensor noise")
-    _change(driver, _press(driver, order, Keys.ARROW_LEFT, 2), "order 2")
+    state = {"excitation": "PRBS", "fs": 200.0, "duration": 4.0, "noise_std_um": 10.0}
+    noisy = _identification_text(**state)  # 4 steps of a quarter decade: 1 µm -> 10 µm
+    _change(
+        driver,
+        _press(driver, noise, Keys.ARROW_RIGHT, 4),
+        "more sensor noise",
+        expect=lambda t: t.startswith(noisy),
+    )
+    _change(driver, _press(driver, order, Keys.ARROW_LEFT, 2), "order 2", expect="order 2")
     _change(driver, _press(driver, length, Keys.ARROW_RIGHT), "a longer record")
     (seed,) = _find(driver, ".widget-text input")
 
@@ -278,10 +329,17 @@ def test_identification_explorer_in_jupyterlab(driver, lab):
 
     _change(driver, type_seed("5"), "seed 5")
     (auto,) = _find(driver, ".widget-checkbox input")
-    auto.click()  # manual horizon: the same value, so nothing to redraw yet
     horizon = _slider(driver, 3)
-    text = _change(driver, _press(driver, horizon, Keys.ARROW_RIGHT, 4), "a longer horizon")
-    assert "horizon 20" in text
+    assert not _enabled(horizon)
+    auto.click()  # manual horizon: the same value, so nothing to redraw yet
+    _wait(driver, lambda d: _enabled(horizon), "the horizon slider to be enabled")
+    text = _change(
+        driver,
+        _press(driver, horizon, Keys.ARROW_RIGHT, 4),
+        "a longer horizon",
+        expect="horizon 20",
+    )
+    assert "horizon 20" in text and "order 2" in text
     # a value typed outside a bounded box is clamped, never an exception
     _change(driver, type_seed("-7"), "seed typed negative")
     assert _find(driver, ".widget-text input")[0].get_attribute("value") == "0"

@@ -112,7 +112,7 @@ def test_identification_trial_validates_arguments(kwargs, error, match):
 
 
 def test_the_seed_is_checked_by_name():
-    with pytest.raises(TypeError, match="rng must be a numpy.random.Generator or an int seed"):
+    with pytest.raises(TypeError, match=r"rng must be a numpy\.random\.Generator or an int seed"):
         identification_records(**{**KW, "rng": "seven"})
 
 

@@ -3,7 +3,6 @@ pages that cvib.book.static_explorers writes changes the figure and the numbers,
 JavaScript error. (Structure and numbers are checked in tests/test_widgets.py.)"""
 
 import re
-import time
 
 import pytest
 from _chromium import chrome
@@ -55,14 +54,20 @@ def _open(driver, path):
     return form
 
 
-def _changes(driver, action):
+def _changes(driver, action, timeout=10):
+    """Do one thing to a control; wait until both the figure and the numbers have changed."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
     before = _state(driver)
     action()
-    time.sleep(0.05)
-    after = _state(driver)
-    assert after[0] != before[0], "the figure did not change"
-    assert after[1] != before[1], "the numbers did not change"
-    return after
+
+    def changed(d):
+        now = _state(d)
+        return now if now[0] != before[0] and now[1] != before[1] else False
+
+    return WebDriverWait(driver, timeout, poll_frequency=0.02).until(
+        changed, "the figure and the numbers did not both change"
+    )
 
 
 def test_lqg_page_every_control_swaps_figure_and_numbers(driver, pages):
