@@ -532,8 +532,8 @@ def accuracy_run(
     >>> row = accuracy_run(20_000, 20.0, 20, rng=0)
     >>> abs(row["f1_err_pct"]) < 0.1, sorted(row)
     (True, ['f1_err_pct', 'zeta1_err_pct'])
-    >>> accuracy_run(20_000, 20.0, rng=0)["horizon"]
-    20
+    >>> accuracy_run(20_000, 20.0, rng=0)["horizon"]  # cvib.n4sid's default at 1 kHz
+    77
     """
     u, y = two_mode_record(n_samples, snr_db, rng=rng, fs=fs)
     opts = _options(horizon, weighting, estimator)
