@@ -207,7 +207,10 @@ def _change(driver, action, what, *, expect=None, text_changes=True):
         _wait(driver, lambda d: _text(d) != text, f"new numbers after {what}")
     if expect is not None:
         done = (lambda t: expect in t) if isinstance(expect, str) else expect
-        _wait(driver, lambda d: done(_text(d)), f"the state after {what}")
+        try:
+            _wait(driver, lambda d: done(_text(d)), f"the state after {what}")
+        except TimeoutException:
+            pytest.fail(f"{what}: the explorer shows {_text(driver)!r}, not the expected state")
     _no_traceback(driver)
     assert "No result" not in _text(driver), f"{what}: {_text(driver)}"
     return _text(driver)
@@ -215,7 +218,7 @@ def _change(driver, action, what, *, expect=None, text_changes=True):
 
 def _shown(summary):
     """A view's summary as the explorer's text line reads (textContent of its HTML)."""
-    return summary.replace(" · ", "\xa0|\xa0")
+    return summary.replace(" · ", " \xa0|\xa0 ")
 
 
 def _lqg_text(q, w, estimator="current"):
