@@ -271,20 +271,14 @@ def test_lqg_explorer_in_jupyterlab(driver, lab):
     _no_traceback(driver)
     assert _text(driver).startswith("|S| < 1 from")
     q, w = _slider(driver, 0), _slider(driver, 1)
-    down = _lqg_text(0.1, 1e4)
-    _change(
-        driver,
-        _press(driver, q, Keys.ARROW_LEFT, 4),
-        "q down a decade",
-        expect=lambda t, down=down: t == down,
-    )
-    down = _lqg_text(0.1, 1e2)
-    _change(
-        driver,
-        _press(driver, w, Keys.ARROW_LEFT, 8),
-        "w down two decades",
-        expect=lambda t, down=down: t == down,
-    )
+    # a quarter decade a key: q 1 -> 0.1, then w 1e4 -> 1e2
+    for slider, keys, what, state in (
+        (q, 4, "q down a decade", (0.1, 1e4)),
+        (w, 8, "w down two decades", (0.1, 1e2)),
+    ):
+        shown = _lqg_text(*state)
+        act = _press(driver, slider, Keys.ARROW_LEFT, keys)
+        _change(driver, act, what, expect=lambda t, shown=shown: t == shown)
     buttons = _find(driver, ".widget-toggle-button")
     by_label = {b.text: b for b in buttons}
     _change(driver, by_label["predictor"].click, "the predictor estimator")

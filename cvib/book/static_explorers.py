@@ -268,6 +268,13 @@ def _curve(key: str, color: str, width: str):
     return _live("path", key, {"fill": "none", "stroke": color, "stroke-width": width})
 
 
+def _title(plot: _Plot):
+    """The figure's title line above ``plot``, updated by the script."""
+    return _live(
+        "text", "title", {"x": str((plot.x0 + plot.x1) // 2), "y": "22", "text-anchor": "middle"}
+    )
+
+
 def _control(root: str, axis: str, label: str, options: Sequence[str], index: int, kind: str):
     cid = f"{root}-{axis}"
     if kind == "range":
@@ -476,13 +483,7 @@ def lqg_static_explorer(
         svg.append(_live("circle", f"d{n}", {"r": "6", "fill": "#ff7f0e"}))
     svg.append(_live("path", "peak", {"d": "M-7,-12L7,-12L0,0Z", "fill": "#d62728"}))
     svg.append(_live("text", "peaklabel"))
-    svg.append(
-        _live(
-            "text",
-            "title",
-            {"x": str((plot.x0 + plot.x1) // 2), "y": "22", "text-anchor": "middle"},
-        )
-    )
+    svg.append(_title(plot))
     labels = {
         "q": [f"{v:.0e}" for v in qs],
         "w": [f"{v:.0e}" for v in ws],
@@ -662,13 +663,7 @@ def identification_static_explorer(
     )
     svg.append(_curve("prig", "#888888", "2"))
     svg.append(_curve("pid", "#1f77b4", "2.5"))
-    svg.append(
-        _live(
-            "text",
-            "title",
-            {"x": str((bode.x0 + bode.x1) // 2), "y": "22", "text-anchor": "middle"},
-        )
-    )
+    svg.append(_title(bode))
     labels = {
         "sig": list(excs),
         "fs": [f"{r} Hz" for r in rates],
