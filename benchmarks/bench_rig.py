@@ -49,7 +49,7 @@ def main() -> None:
     args = parser.parse_args()
     n, fs = args.samples, 1000.0
     beam = CantileverBeam()
-    u = signals.chirp(n / fs, fs, f0=0.0, f1=100.0, amplitude=0.1)
+    u = signals.chirp(n / fs, fs, f0_hz=0.0, f1_hz=100.0, amplitude=0.1)
     v = np.c_[30 * u, np.zeros(n)]
 
     rows = [

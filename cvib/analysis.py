@@ -41,6 +41,7 @@ from ._validate import (
 
 __all__ = [
     "FRFEstimate",
+    "HinfNorm",
     "ModelComparison",
     "SampleTimeInference",
     "compare_models",
@@ -234,7 +235,23 @@ def infer_sample_time(
     return SampleTimeInference(dt=best, target_hz=target_hz, table=table, pole=z)
 
 
-def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
+@dataclass(frozen=True)
+class HinfNorm:
+    """Result of :func:`hinf_norm`.
+
+    Attributes
+    ----------
+    value : float
+        ``max_f |G(f)|`` (output units per input unit).
+    peak_hz : float
+        Frequency of the maximum in Hz (0 for a low-pass peak at DC).
+    """
+
+    value: float
+    peak_hz: float
+
+
+def hinf_norm(sys: control.StateSpace) -> HinfNorm:
     """H∞ norm of a stable SISO system and the frequency (Hz) where it is reached.
 
     The gain is evaluated on a dense grid (4000 points up to the Nyquist frequency, or
@@ -252,10 +269,9 @@ def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
 
     Returns
     -------
-    norm : float
-        ``max_f |G(f)|`` (output units per input unit).
-    peak_hz : float
-        Frequency of the maximum in Hz (0 for a low-pass peak at DC).
+    HinfNorm
+        ``value``, the norm ``max_f |G(f)|`` (output units per input unit), and
+        ``peak_hz``, the frequency of the maximum in Hz (0 for a low-pass peak at DC).
 
     Raises
     ------
@@ -267,8 +283,8 @@ def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
     >>> import numpy as np, control
     >>> from cvib.analysis import hinf_norm
     >>> wn, zeta = 2 * np.pi * 30.0, 0.01  # resonance peak 1 / (2 ζ √(1 - ζ²)) near 30 Hz
-    >>> norm, f_peak = hinf_norm(control.tf([wn**2], [1.0, 2 * zeta * wn, wn**2]))
-    >>> round(norm, 3), round(f_peak, 2)
+    >>> norm = hinf_norm(control.tf([wn**2], [1.0, 2 * zeta * wn, wn**2]))
+    >>> round(norm.value, 3), round(norm.peak_hz, 2)
     (50.003, 30.0)
     """
     sys = check_system("sys", sys, siso=True)
@@ -299,7 +315,7 @@ def hinf_norm(sys: control.StateSpace) -> tuple[float, float]:
         )
         if -res.fun > norm:
             peak, norm = float(res.x), float(-res.fun)
-    return norm, peak
+    return HinfNorm(value=norm, peak_hz=peak)
 
 
 @dataclass(frozen=True)
@@ -427,18 +443,17 @@ def compare_models(
             "damping_b": mb["damping"].to_numpy(dtype=float),
         }
     )
-    ha, pa = hinf_norm(a)
-    hb, pb = hinf_norm(b)
+    norm_a, norm_b = hinf_norm(a), hinf_norm(b)
     return ModelComparison(
         modes=table,
         zeros_a=np.asarray(control.zeros(a), dtype=complex),
         zeros_b=np.asarray(control.zeros(b), dtype=complex),
         dc_gain_a=float(np.real(control.dcgain(a))),
         dc_gain_b=float(np.real(control.dcgain(b))),
-        hinf_a=ha,
-        hinf_b=hb,
-        peak_hz_a=pa,
-        peak_hz_b=pb,
+        hinf_a=norm_a.value,
+        hinf_b=norm_b.value,
+        peak_hz_a=norm_a.peak_hz,
+        peak_hz_b=norm_b.peak_hz,
         f_hz=f_hz,
         response_a=ga,
         response_b=gb,
@@ -453,14 +468,14 @@ class FRFEstimate:
     Attributes
     ----------
     f_hz : numpy.ndarray
-        Frequencies in Hz, ``fs / nperseg`` to ``fs / 2`` (0 included only when
-        ``detrend="none"``: detrending empties the DC bin).
+        Frequencies in Hz, ``1 / (nperseg · dt)`` to the Nyquist frequency ``1 / (2 dt)``
+        (0 included only when ``detrend="none"``: detrending empties the DC bin).
     response : numpy.ndarray of complex
         H1 estimate ``S_uy / S_uu`` (output units per input unit).
     coherence : numpy.ndarray
         Magnitude-squared coherence ``|S_uy|² / (S_uu S_yy)`` in [0, 1].
     nperseg : int
-        Samples per Welch segment; the frequency resolution is ``fs / nperseg``.
+        Samples per Welch segment; the frequency resolution is ``1 / (nperseg · dt)`` Hz.
     n_segments : int
         Number of (overlapping) segments averaged.
     """
@@ -475,8 +490,8 @@ class FRFEstimate:
 def h1_estimate(
     u: np.ndarray,
     y: np.ndarray,
-    fs: float,
     *,
+    dt: float,
     nperseg: int | None = None,
     window: str = "hann",
     overlap: float = 0.5,
@@ -500,8 +515,8 @@ def h1_estimate(
         Input record (e.g. V before the ×30 amplifier).
     y : array_like, shape (N,)
         Output record (e.g. µm), same length as ``u``.
-    fs : float
-        Sample rate in Hz.
+    dt : float
+        Sample time in s (``> 0``), as in :func:`cvib.n4sid`.
     nperseg : int, optional
         Samples per segment; default ``min(N, 2 ** round(log2(N / 8)))`` (about 15
         averaged segments with 50 % overlap).
@@ -521,7 +536,7 @@ def h1_estimate(
     >>> import numpy as np
     >>> rng = np.random.default_rng(0)
     >>> u = rng.standard_normal(8192)
-    >>> est = h1_estimate(u, 3.0 * u, fs=1000.0)
+    >>> est = h1_estimate(u, 3.0 * u, dt=0.001)
     >>> bool(np.allclose(est.response, 3.0))
     True
     """
@@ -529,7 +544,7 @@ def h1_estimate(
     y = check_signal("y", y, min_length=8)
     if u.shape != y.shape:
         raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
-    fs = check_positive("fs", fs)
+    fs = 1.0 / check_positive("dt", dt)  # Hz, for scipy.signal
     n = u.size
     if nperseg is None:
         nperseg = int(min(n, 2 ** max(3, round(np.log2(n / 8)))))

@@ -9,7 +9,7 @@ does, and is therefore not reproducible).
 Examples
 --------
 >>> from cvib import signals
->>> u = signals.chirp(2.0, 1000.0, f0=0.0, f1=100.0)
+>>> u = signals.chirp(2.0, 1000.0, f0_hz=0.0, f1_hz=100.0)
 >>> u.shape
 (2000,)
 >>> p = signals.prbs(1.0, 1000.0, amplitude=0.5, rng=1)
@@ -25,7 +25,7 @@ import warnings
 import numpy as np
 import scipy.signal
 
-from ._validate import check_integer, check_positive, check_real
+from ._validate import check_integer, check_positive, check_real, check_rng
 
 __all__ = ["chirp", "n_samples", "prbs", "sine", "time_vector", "white_noise"]
 
@@ -125,7 +125,7 @@ def white_noise(
     """
     n = n_samples(duration, fs)
     std = check_positive("std", std, strict=False)
-    return std * np.random.default_rng(rng).standard_normal(n)
+    return std * check_rng("rng", rng, allow_none=True).standard_normal(n)
 
 
 def _prbs_order(n_chips: int) -> int:
@@ -204,7 +204,7 @@ def prbs(
     if rng is None:
         state = np.ones(order, dtype=np.int8)
     else:
-        gen = np.random.default_rng(rng)
+        gen = check_rng("rng", rng)
         state = gen.integers(0, 2, size=order, dtype=np.int8)
         if not state.any():
             state[gen.integers(order)] = 1
@@ -224,23 +224,24 @@ def chirp(
     duration: float,
     fs: float,
     *,
-    f0: float,
-    f1: float,
+    f0_hz: float,
+    f1_hz: float,
     amplitude: float = 1.0,
 ) -> np.ndarray:
-    """Linear sine sweep from ``f0`` to ``f1`` Hz over ``duration`` s, starting at zero.
+    """Linear sine sweep from ``f0_hz`` to ``f1_hz`` over ``duration`` s, starting at zero.
 
-    ``x(t) = amplitude · sin(2π (f0 t + (f1 − f0) t² / (2 · duration)))``, whose
-    instantaneous frequency ``f0 + (f1 − f0) t / duration`` runs linearly from ``f0`` at
-    ``t = 0`` to ``f1`` at ``t = duration`` (the paper's 0–100, 0–200 and 0–300 Hz sweeps).
+    ``x(t) = amplitude · sin(2π (f0 t + (f1 − f0) t² / (2 · duration)))`` with ``f0 = f0_hz``
+    and ``f1 = f1_hz``, whose instantaneous frequency ``f0 + (f1 − f0) t / duration`` runs
+    linearly from ``f0`` at ``t = 0`` to ``f1`` at ``t = duration`` (the paper's 0–100,
+    0–200 and 0–300 Hz sweeps).
 
     Parameters
     ----------
     duration : float
         Sweep length in s (> 0).
     fs : float
-        Sample rate in Hz (> 0). A warning is issued if ``max(f0, f1) >= fs / 2``.
-    f0, f1 : float
+        Sample rate in Hz (> 0). A warning is issued if ``max(f0_hz, f1_hz) >= fs / 2``.
+    f0_hz, f1_hz : float
         Start and end frequencies in Hz (>= 0).
     amplitude : float, default 1.0
         Peak value (unit of the output; > 0).
@@ -252,13 +253,13 @@ def chirp(
 
     Examples
     --------
-    >>> x = chirp(1.0, 1000.0, f0=0.0, f1=100.0, amplitude=2.0)
+    >>> x = chirp(1.0, 1000.0, f0_hz=0.0, f1_hz=100.0, amplitude=2.0)
     >>> float(x[0]), round(float(abs(x).max()), 3)
     (0.0, 2.0)
     """
     n = n_samples(duration, fs)
-    f0 = check_positive("f0", f0, strict=False)
-    f1 = check_positive("f1", f1, strict=False)
+    f0 = check_positive("f0_hz", f0_hz, strict=False)
+    f1 = check_positive("f1_hz", f1_hz, strict=False)
     amplitude = check_positive("amplitude", amplitude)
     if max(f0, f1) >= fs / 2:
         warnings.warn(
@@ -275,19 +276,19 @@ def sine(
     duration: float,
     fs: float,
     *,
-    frequency: float,
+    frequency_hz: float,
     amplitude: float = 1.0,
     phase: float = 0.0,
 ) -> np.ndarray:
-    """Sinusoid ``amplitude · sin(2π · frequency · t + phase)``.
+    """Sinusoid ``amplitude · sin(2π · frequency_hz · t + phase)``.
 
     Parameters
     ----------
     duration : float
         Length in s (> 0).
     fs : float
-        Sample rate in Hz (> 0). A warning is issued if ``frequency >= fs / 2``.
-    frequency : float
+        Sample rate in Hz (> 0). A warning is issued if ``frequency_hz >= fs / 2``.
+    frequency_hz : float
         Frequency in Hz (>= 0).
     amplitude : float, default 1.0
         Peak value (unit of the output; > 0).
@@ -301,16 +302,16 @@ def sine(
 
     Examples
     --------
-    >>> sine(0.004, 1000.0, frequency=250.0).round(12).tolist()
+    >>> sine(0.004, 1000.0, frequency_hz=250.0).round(12).tolist()
     [0.0, 1.0, 0.0, -1.0]
     """
     n = n_samples(duration, fs)
-    frequency = check_positive("frequency", frequency, strict=False)
+    frequency = check_positive("frequency_hz", frequency_hz, strict=False)
     amplitude = check_positive("amplitude", amplitude)
     phase = check_real("phase", phase)
     if frequency >= fs / 2:
         warnings.warn(
-            f"frequency {frequency:g} Hz is at or above the Nyquist frequency "
+            f"frequency_hz {frequency:g} Hz is at or above the Nyquist frequency "
             f"fs / 2 = {fs / 2:g} Hz: it aliases",
             stacklevel=2,
         )

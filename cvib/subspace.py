@@ -237,9 +237,10 @@ class IdentifiedModel:
         Covariance of the output residual ``ρ_v`` (measurement noise; not an LQ weight).
     S : ndarray, shape (n, n_outputs)
         Cross-covariance of ``ρ_w`` and ``ρ_v``.
-    estimator : str
-        ``"states"`` (the paper's eq. (8)), ``"shift"`` (shift invariance of ``Γ``) or
-        ``"output-error"`` (``A, C`` as ``"shift"``, ``B, D`` by output-error least squares).
+    estimator : str, default "output-error"
+        ``"output-error"`` (``A, C`` by the shift invariance of ``Γ``, ``B, D`` by
+        output-error least squares; :func:`n4sid`'s default), ``"shift"`` (all four from
+        ``Γ`` and the projections) or ``"states"`` (the paper's eq. (8)).
     n_columns : int
         Number of Hankel columns ``j = n_samples − 2 i + 1`` used.
     order_selection : pandas.DataFrame or None
@@ -262,7 +263,7 @@ class IdentifiedModel:
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
     S: np.ndarray = field(repr=False)
-    estimator: str = "states"
+    estimator: str = "output-error"
     n_columns: int = 0
     order_selection: pd.DataFrame | None = field(default=None, repr=False, compare=False)
 
@@ -378,7 +379,7 @@ class IdentifiedModel:
         >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
         >>> round(float(fit.model.C[0, 0] * fit.K[0, 0]), 1)  # C K: the 0.6 of the noise model
         0.6
-        >>> bool(fit.fit(u, y, steps=1) > fit.fit(u, y, steps=5))
+        >>> bool(fit.fit_percent(u, y, steps=1) > fit.fit_percent(u, y, steps=5))
         True
         """
         steps = check_integer("steps", steps, minimum=1)
@@ -402,8 +403,12 @@ class IdentifiedModel:
         out = X @ C.T + u2 @ D.T
         return out[:, 0] if out.shape[1] == 1 else out
 
-    def fit(self, u: Any, y: Any, steps: int | None = None) -> float | np.ndarray:
+    def fit_percent(self, u: Any, y: Any, steps: int | None = None) -> float | np.ndarray:
         """Percentage fit (:func:`cvib.metrics.nrmse_fit`) of simulation or prediction.
+
+        ``100 · (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` per output, with ``ŷ`` the simulation
+        (:meth:`simulate`, initial state fitted to `y`) or, with `steps`, the
+        ``steps``-ahead prediction (:meth:`predict`): say which one you report.
 
         Parameters
         ----------
@@ -427,7 +432,7 @@ class IdentifiedModel:
         >>> u = np.random.default_rng(4).standard_normal(300)
         >>> y = control.forced_response(sys, U=u).outputs
         >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
-        >>> round(float(fit.fit(u, y)), 6)
+        >>> round(float(fit.fit_percent(u, y)), 6)
         100.0
         """
         from .metrics import nrmse_fit
@@ -440,16 +445,16 @@ class IdentifiedModel:
 # --------------------------------------------------------------------------------------
 # Public helpers
 # --------------------------------------------------------------------------------------
-def suggest_horizon(slowest_frequency: float, dt: float, *, periods: float = 2.5) -> int:
+def suggest_horizon(slowest_frequency_hz: float, dt: float, *, periods: float = 2.5) -> int:
     """Number of block rows whose time span covers a few periods of the slowest mode.
 
     A lightly damped mode is identified well only when the future horizon ``i · dt`` spans
-    a good part of its period; this returns ``ceil(periods / (slowest_frequency · dt))``
+    a good part of its period; this returns ``ceil(periods / (slowest_frequency_hz · dt))``
     (at least 2). For the beam's 32.8 Hz mode at 1 kHz it gives 77 block rows.
 
     Parameters
     ----------
-    slowest_frequency : float
+    slowest_frequency_hz : float
         Frequency of the slowest mode to identify, in Hz (``> 0``).
     dt : float
         Sample time in s (``> 0``).
@@ -467,7 +472,7 @@ def suggest_horizon(slowest_frequency: float, dt: float, *, periods: float = 2.5
     >>> suggest_horizon(32.8, 0.001), suggest_horizon(32.8, 0.005)
     (77, 16)
     """
-    f = check_positive("slowest_frequency", slowest_frequency)
+    f = check_positive("slowest_frequency_hz", slowest_frequency_hz)
     dt = check_positive("dt", dt)
     periods = check_positive("periods", periods)
     return max(2, math.ceil(periods / (f * dt) - 1e-9))
@@ -707,7 +712,15 @@ def output_error_bd(
             f"u and y must have at least {-(-n_par // l)} samples for {n_par} unknowns, "
             f"got {len(u2)}"
         )
-    B, D = _output_error_solve(_output_error_regressors(A, C, u2), u2, y2, bool(feedthrough))
+    regressors = _output_error_regressors(A, C, u2)
+    if not np.all(np.isfinite(regressors)):
+        radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+        raise ValueError(
+            "the output-error step for B, D needs a stable A: the A it was given has "
+            f"spectral radius {radius:.4g}, so its responses over {len(u2)} samples "
+            f"overflow; {_OE_FIX}"
+        )
+    B, D = _output_error_solve(regressors, u2, y2, bool(feedthrough))
     return control.ss(A, B, C, D, sys.dt)
 
 
@@ -716,7 +729,8 @@ def _output_error_regressors(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np
 
     Column ``r · m + s`` is the output ``C x_k`` of ``x_{k+1} = A x_k + e_r u_s[k]``
     (the response to ``B[r, s] = 1``), column ``n · m + r`` the free response ``C A^k e_r``.
-    Rows are sample-major, output-minor.
+    Rows are sample-major, output-minor. For an unstable ``A`` they may overflow to inf:
+    the callers check.
     """
     n, (N, m), l = A.shape[0], u2.shape, C.shape[0]  # noqa: E741
     cols = np.empty((N, l, n * m + n))
@@ -726,13 +740,6 @@ def _output_error_regressors(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np
             for s in range(m):
                 cols[:, :, r * m + s] = state_trajectory(A, eye[:, [r]], u2[:, [s]]) @ C.T
         cols[:, :, n * m :] = observability_rows(A, C, N)
-    if not np.all(np.isfinite(cols)):
-        radius = float(np.max(np.abs(np.linalg.eigvals(A))))
-        raise ValueError(
-            "the output-error step for B, D needs a stable A: the A it was given has "
-            f"spectral radius {radius:.4g}, so its responses over {N} samples overflow; "
-            f"{_OE_FIX}"
-        )
     return cols.reshape(N * l, n * m + n)
 
 
@@ -778,7 +785,7 @@ def n4sid(
     horizon: int | None = None,
     weighting: str = "moesp",
     feedthrough: bool | str = "auto",
-    stable: bool = False,
+    stable: bool | str = "auto",
     estimator: str = "output-error",
     method: str = "auto",
 ) -> IdentifiedModel:
@@ -828,11 +835,18 @@ def n4sid(
         Estimate ``D`` (True) or set ``D = 0`` (False). ``"auto"``: decided from the data
         by the same held-back fit as `order` (``D = 0`` is preferred at equal fit within
         the tolerance); on a record too short to hold data back, ``D = 0``.
-    stable : bool, default False
-        If the estimated ``A`` has an eigenvalue on or outside the unit circle, replace it by
-        the shift-invariance estimate with a zero block appended,
+    stable : bool or "auto", default "auto"
+        True: if the estimated ``A`` has an eigenvalue on or outside the unit circle,
+        replace it by the shift-invariance estimate with a zero block appended,
         ``A = Γ_i^† [Γ_i without its first block row; 0]``, which is stable (Maciejowski,
-        1995), and re-estimate ``B, D`` and the noise model for it.
+        1995), and re-estimate ``B, D`` and the noise model for it. False: never; an
+        unstable ``A`` is returned with a warning, and an ``A`` so unstable that the
+        output-error step cannot run (its responses overflow over the record) is an error.
+        ``"auto"``: the stable construction only where there would be no usable model
+        otherwise, with a warning that names the cause: where the output-error step cannot
+        run (a non-causal record, an order far too high), and, with ``order=None``, where
+        no candidate order gives a stable ``A`` on the whole record. A mildly unstable
+        ``A`` for an explicit `order` is returned as it is, with a warning.
     estimator : {"output-error", "shift", "states"}, default "output-error"
         How the system matrices are obtained (module docstring, step 4). ``"states"``: the
         state-sequence least squares of the paper's eq. (8). ``"shift"``: ``A, C`` from the
@@ -908,49 +922,103 @@ def n4sid(
         raise TypeError(f'feedthrough must be a bool or "auto", got {type(feedthrough).__name__}')
     else:
         feedthrough = bool(feedthrough)
-    if not isinstance(stable, (bool, np.bool_)):
-        raise TypeError(f"stable must be a bool, got {type(stable).__name__}")
+    if isinstance(stable, str):
+        stable = check_choice("stable", stable, ("auto",))
+    elif not isinstance(stable, (bool, np.bool_)):
+        raise TypeError(f'stable must be a bool or "auto", got {type(stable).__name__}')
+    else:
+        stable = bool(stable)
     u2 = _as_columns("u", u)
     y2 = _as_columns("y", y)
     if len(u2) != len(y2):
         raise ValueError(
             f"u and y must have the same number of samples, got {len(u2)} and {len(y2)}"
         )
-    flat = np.ptp(u2, axis=0) == 0
-    if np.any(flat):
-        raise ValueError(
-            f"u is constant (input channel(s) {np.flatnonzero(flat).tolist()}): a constant "
-            "input excites no dynamics, so B cannot be identified; use a varying input "
-            "(noise, PRBS, chirp) or remove the channel"
-        )
+    _check_not_constant("u", u2)
+    _check_not_constant("y", y2)
     if order is not None:
         order = check_integer("order", order, minimum=1)
+    opts = _Options(dt, weighting, estimator, feedthrough, stable, method)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit = _n4sid(u2, y2, dt, order, horizon, weighting, estimator, feedthrough, stable, method)
+        fit = _n4sid(u2, y2, order, horizon, opts)
     for message in dict.fromkeys((w.category, str(w.message)) for w in caught):
         warnings.warn(message[1], message[0], stacklevel=3)  # at the caller of n4sid
     return fit
 
 
-def _n4sid(u2, y2, dt, order, horizon, weighting, estimator, feedthrough, stable, method):
+@dataclass(frozen=True)
+class _Options:
+    """The checked options of one :func:`n4sid` call, passed down as one object.
+
+    ``feedthrough`` and ``stable`` are True, False or ``"auto"`` as given to :func:`n4sid`;
+    the steps that identify one candidate receive a copy with a bool ``feedthrough``
+    (``dataclasses.replace``).
+    """
+
+    dt: float
+    weighting: str
+    estimator: str
+    feedthrough: bool | str
+    stable: bool | str
+    method: str
+
+
+def _check_not_constant(name: str, arr: np.ndarray) -> None:
+    """Raise if a channel of ``arr`` (columns) is constant: a dead sensor or exciter."""
+    what = "input" if name == "u" else "output"
+    flat = np.ptp(arr, axis=0) <= 8 * np.finfo(float).eps * np.max(np.abs(arr), axis=0)
+    if not np.any(flat):
+        return
+    channels = np.flatnonzero(flat).tolist()
+    columns = ", ".join(f"{name}[:, {k}]" for k in channels)
+    if len(channels) == 1:
+        head = f"{what} {channels[0]} is constant (column {columns})"
+    else:
+        head = f"{what}s {', '.join(map(str, channels))} are constant (columns {columns})"
+    if name == "u":
+        why = (
+            "a constant input excites no dynamics, so B cannot be identified; use a varying "
+            "input (noise, PRBS, chirp) or remove the channel"
+        )
+    else:
+        why = (
+            "a constant output (a disconnected sensor?) carries no information about the "
+            "dynamics and no fit can be scored on it; remove the channel"
+        )
+    raise ValueError(f"{name}: {head}: {why}")
+
+
+def _n4sid(
+    u2: np.ndarray, y2: np.ndarray, order: int | None, horizon: int | None, opts: _Options
+) -> IdentifiedModel:
     """n4sid after argument checking; its warnings are re-issued by :func:`n4sid`."""
-    i = _horizon(u2, y2, dt, order, horizon)
-    if order is not None and feedthrough != "auto":
-        fit, _ = _identify(u2, y2, dt, i, order, weighting, estimator, feedthrough, stable, method)
+    i = _horizon(u2, y2, opts.dt, order, horizon)
+    if order is not None and opts.feedthrough != "auto":
+        fit, _ = _identify_or_stabilise(u2, y2, i, order, opts)
         return fit
-    table, ranked = _select_order(
-        u2, y2, i, order, weighting, estimator, feedthrough, stable, method
-    )
+    table, ranked = _select_order(u2, y2, i, order, opts)
     # the preferred candidate, or the next ones if it is unstable on the whole record
-    for attempt, (n, with_d) in enumerate(ranked[:MAX_ORDER_ATTEMPTS]):
+    attempts = ranked[:MAX_ORDER_ATTEMPTS]
+    for attempt, (n, with_d) in enumerate(attempts):
+        last = attempt == len(attempts) - 1
+        candidate = dataclasses.replace(opts, feedthrough=with_d)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            fit, sub = _identify(u2, y2, dt, i, n, weighting, estimator, with_d, stable, method)
+            if last:
+                fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate)
+            else:
+                try:
+                    fit, sub = _identify(u2, y2, i, n, candidate)
+                except _OutputErrorOverflow:
+                    continue  # unstable beyond the output-error step: the next candidate
         stable_fit = np.max(np.abs(fit.poles)) < 1.0
-        if stable_fit or attempt == min(len(ranked), MAX_ORDER_ATTEMPTS) - 1:
+        if stable_fit or last:
             break
-    if attempt > 0 and stable_fit:
+    if not stable_fit and order is None and opts.stable == "auto":
+        n, with_d = ranked[0]
+        fit, sub, caught = _stabilised(u2, y2, i, n, with_d, fit, opts)
+    elif attempt > 0 and stable_fit:
         warnings.warn(
             f"order {ranked[0][0]}, the best on the held-back data, gives an unstable model "
             f"on the whole record; order {n} (the next candidate) is used",
@@ -965,6 +1033,37 @@ def _n4sid(u2, y2, dt, order, horizon, weighting, estimator, feedthrough, stable
         fit = _replace(fit, order_selection=table)
         _warn_if_poor(fit, sub, u2, y2, table)
     return fit
+
+
+def _stabilised(
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    n: int,
+    with_d: bool,
+    unstable: IdentifiedModel,
+    opts: _Options,
+) -> tuple[IdentifiedModel, _Subspace, list[warnings.WarningMessage]]:
+    """The preferred candidate with the stable construction, when none is stable as it is.
+
+    Returns the model, its subspace and the warnings to re-issue (those of the stable
+    identification and one that says why and what to pass instead).
+    """
+    candidate = dataclasses.replace(opts, feedthrough=with_d, stable=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate)
+        radius = float(np.max(np.abs(unstable.poles)))
+        causes = _leads_input(u2, y2) or _likely_causes(sub, u2, y2, opts.dt, n, opts.estimator)
+        warnings.warn(
+            f"no candidate order gives a stable A on the whole record (the last tried, "
+            f"order {unstable.order}, has largest |eigenvalue| = {radius:.6g}); likely "
+            f"cause: {causes}. The model returned, order {n}, is the stable construction "
+            "(as with stable=True: A = Γ_i^† [Γ_i without its first block row; 0]); pass "
+            "stable=False to get the unstable estimate, or an explicit order= and horizon=",
+            stacklevel=2,
+        )
+    return fit, sub, list(caught)
 
 
 def _replace(fit: IdentifiedModel, **changes: Any) -> IdentifiedModel:
@@ -1043,74 +1142,185 @@ def _subspace(
     return _Subspace(rows, Oi, Oim1, Us, sv, W1inv, excited)
 
 
+class _OutputErrorOverflow(Exception):
+    """The output-error step cannot run: the ``A`` of the candidate is too unstable."""
+
+    def __init__(self, radius: float) -> None:
+        super().__init__(f"spectral radius {radius:.4g}")
+        self.radius = radius
+
+
 def _identify(
-    u2: np.ndarray,
-    y2: np.ndarray,
-    dt: float,
-    i: int,
-    order: int,
-    weighting: str,
-    estimator: str,
-    feedthrough: bool,
-    stable: bool,
-    method: str,
+    u2: np.ndarray, y2: np.ndarray, i: int, order: int, opts: _Options
 ) -> tuple[IdentifiedModel, _Subspace]:
-    """Steps 1–5 of the module docstring for one order on the whole record."""
-    sub = _subspace(u2, y2, i, weighting, method, warn=True)
+    """Steps 1–5 of the module docstring for one order on the whole record.
+
+    ``opts.feedthrough`` is a bool here. Raises :class:`_OutputErrorOverflow` when
+    ``estimator="output-error"`` meets an ``A`` whose responses over the record overflow
+    (see :func:`_identify_or_stabilise`).
+    """
+    sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=True)
     _check_noise_floor(sub.sv, order)
-    A, B, C, D, residual = _system_matrices(sub, order, estimator, feedthrough, stable)
+    A, B, C, D, residual = _system_matrices(
+        sub, order, opts.estimator, opts.feedthrough, opts.stable is True
+    )
     K, Re, Qc, Rc, Sc = _noise_model(A, C, residual, sub.rows)
     spectral_radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+    if opts.estimator == "output-error":
+        # B, D (x0 discarded) by output-error least squares with A, C fixed (SLICOT IB01CD);
+        # Q, R, S and K above do not depend on B, D (see _bd_from_projections)
+        B, D = _output_error_or_none(A, C, u2, y2, opts.feedthrough)
+        if B is None:
+            raise _OutputErrorOverflow(spectral_radius)
     if spectral_radius >= 1.0:
-        causes = _likely_causes(sub, u2, y2, dt, order, estimator)
+        causes = _likely_causes(sub, u2, y2, opts.dt, order, opts.estimator)
         warnings.warn(
             f"the identified A is unstable (largest |eigenvalue| = {spectral_radius:.6g}); "
             f"likely cause: {causes}; or pass stable=True",
             stacklevel=2,
         )
-    model = control.ss(A, B, C, D, dt)
-    if estimator == "output-error":
-        # B, D (x0 discarded) by output-error least squares with A, C fixed (SLICOT IB01CD);
-        # Q, R, S and K above do not depend on B, D (see _bd_from_projections)
-        with np.errstate(all="ignore"):
-            regressors = _output_error_regressors(A, C, u2)
-        if np.all(np.isfinite(regressors)):
-            B, D = _output_error_solve(regressors, u2, y2, feedthrough)
-            model = control.ss(A, B, C, D, dt)
-        else:  # an unstable A overflows the simulated responses: keep the "shift" B, D
-            warnings.warn(
-                "the output-error B, D cannot be computed for this unstable A (its simulated "
-                'responses overflow); B, D are those of estimator="shift"',
-                stacklevel=2,
-            )
     return IdentifiedModel(
-        model=model,
+        model=control.ss(A, B, C, D, opts.dt),
         order=order,
         singular_values=sub.sv,
         horizon=i,
-        weighting=weighting,
+        weighting=opts.weighting,
         K=K,
         noise_covariance=Re,
         Q=Qc,
         R=Rc,
         S=Sc,
-        estimator=estimator,
+        estimator=opts.estimator,
         n_columns=sub.rows.n_columns,
     ), sub
 
 
+def _output_error_or_none(
+    A: np.ndarray, C: np.ndarray, u2: np.ndarray, y2: np.ndarray, feedthrough: bool
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Output-error B, D, or (None, None) where an unstable A makes the step impossible."""
+    with np.errstate(all="ignore"):
+        regressors = _output_error_regressors(A, C, u2)
+    if not np.all(np.isfinite(regressors)):
+        return None, None
+    try:
+        B, D = _output_error_solve(regressors, u2, y2, feedthrough)
+    except ValueError:  # LAPACK gave up on responses too large
+        return None, None
+    if not (np.all(np.isfinite(B)) and np.all(np.isfinite(D))):
+        return None, None
+    return B, D
+
+
+def _identify_or_stabilise(
+    u2: np.ndarray, y2: np.ndarray, i: int, order: int, opts: _Options
+) -> tuple[IdentifiedModel, _Subspace]:
+    """:func:`_identify`; where the output-error step cannot run, the stable construction.
+
+    An ``A`` whose responses overflow over the record (a non-causal record, an order far
+    too high) leaves ``estimator="output-error"`` no ``B, D``: with ``stable="auto"``,
+    rather than fail, the model is identified again with ``stable=True`` (``A = Γ_i^†
+    [Γ_i without its first block row; 0]``), with a warning that names the cause and the
+    options; with ``stable=False`` it is an error.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = _identify(u2, y2, i, order, opts)
+        except _OutputErrorOverflow as exc:
+            overflow = exc
+        else:
+            overflow = None
+    if overflow is None:
+        for w in caught:
+            warnings.warn(w.message, w.category, stacklevel=2)
+        return result
+    if opts.stable is False:
+        raise ValueError(
+            "the output-error step for B, D needs a stable A: the identified A has spectral "
+            f"radius {overflow.radius:.4g}, so its responses over {len(u2)} samples overflow; "
+            f'pass stable=True or stable="auto", a lower order, or estimator="shift"'
+        )
+    stabilised = dataclasses.replace(opts, stable=True)
+    try:
+        fit, sub = _identify(u2, y2, i, order, stabilised)
+    except _OutputErrorOverflow:  # not seen: the stable construction's A is stable
+        fit, sub = _identify(u2, y2, i, order, dataclasses.replace(stabilised, estimator="shift"))
+    causes = _leads_input(u2, y2) or _likely_causes(sub, u2, y2, opts.dt, order, opts.estimator)
+    warnings.warn(
+        f"the identified A is unstable (largest |eigenvalue| = {overflow.radius:.4g}) and its "
+        f"responses over {len(u2)} samples overflow, so the output-error step for B, D cannot "
+        f"use it; likely cause: {causes}. The model returned is the stable construction "
+        "(as with stable=True: A = Γ_i^† [Γ_i without its first block row; 0]); to keep the "
+        'unstable A pass estimator="shift", or pass a lower order, or order=None',
+        stacklevel=2,
+    )
+    return fit, sub
+
+
+#: :func:`_leads_input`: lags of the two-sided FIR regression, and the share of the output's
+#: energy that the future input must explain to call a record non-causal.
+LEAD_LAGS = 8
+LEAD_SHARE = 0.1
+
+
+def _leads_input(u2: np.ndarray, y2: np.ndarray) -> str:
+    """A cause if the output seems to lead the input (a non-causal record), else ``""``.
+
+    ``y[k]`` is regressed on ``u[k − LEAD_LAGS … k]`` and then also on ``u[k + 1 … k +
+    LEAD_LAGS]``; a causal system's output owes nothing to future inputs, so when they
+    explain more than :data:`LEAD_SHARE` of the output's energy, the output leads.
+    """
+    n_samples, m = u2.shape
+    p = LEAD_LAGS
+    rows = n_samples - 2 * p
+    if rows < 4 * (2 * p + 1) * m:
+        return ""
+    lags = [u2[p - q : p - q + rows] for q in range(-p, p + 1)]  # u[k - q], k = p … N-p-1
+    future = np.hstack(lags[:p])  # q = -p … -1
+    past = np.hstack(lags[p:])  # q = 0 … p
+    target = y2[p : p + rows] - np.mean(y2[p : p + rows], axis=0)
+    energy = float(np.sum(target**2))
+    if energy == 0:
+        return ""
+
+    def misfit(Z: np.ndarray) -> float:
+        theta, *_ = np.linalg.lstsq(Z, target, rcond=None)
+        return float(np.sum((target - Z @ theta) ** 2))
+
+    gain = misfit(past) - misfit(np.hstack([past, future]))
+    if gain <= LEAD_SHARE * energy:
+        return ""
+    return (
+        f"the output leads the input (future inputs explain {100 * gain / energy:.0f} % of "
+        "its energy: a non-causal record, e.g. a centred filter or a time shift between the "
+        "channels) — shift y later against u, or filter causally"
+    )
+
+
 def _select_order(
-    u2: np.ndarray,
-    y2: np.ndarray,
-    i: int,
-    order: int | None,
-    weighting: str,
-    estimator: str,
-    feedthrough: bool | str,
-    stable: bool,
-    method: str,
+    u2: np.ndarray, y2: np.ndarray, i: int, order: int | None, opts: _Options
 ) -> tuple[pd.DataFrame | None, list[tuple[int, bool]]]:
-    """Candidates (order, D free), best first, by the held-back validation fit (n4sid)."""
+    """Candidates (order, D free), best first: the scores, then the ranking rule."""
+    scored = _score_candidates(u2, y2, i, order, opts)
+    if scored is None:  # too short to hold data back: the largest gap of the whole record
+        l = y2.shape[1]  # noqa: E741
+        if order is None:
+            sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=False)
+            order = select_order(sub.sv, max_order=min(MAX_AUTO_ORDER, i * l - 1))
+        return None, [(order, opts.feedthrough is True)]
+    table, n_values = scored
+    return table, _rank_candidates(table, n_values, given=order, feedthrough=opts.feedthrough)
+
+
+def _score_candidates(
+    u2: np.ndarray, y2: np.ndarray, i: int, order: int | None, opts: _Options
+) -> tuple[pd.DataFrame, int] | None:
+    """The candidates' table (one row per order) and the number of held-back values.
+
+    Each candidate is identified on the first 75 % of the record and scored by its
+    simulation fit on the held-back rest. None when the record is too short to hold back.
+    """
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
     n_tail = round(VALIDATION_FRACTION * n_samples)
@@ -1118,19 +1328,17 @@ def _select_order(
     i_head = min(i, _longest_horizon(n_head, m, l))
     top = min(MAX_AUTO_ORDER, i_head * l - 1)
     if n_tail < MIN_VALIDATION_SAMPLES or i_head < 2 or top < (order or 1):
-        if order is None:  # too short to hold data back: the largest gap of the whole record
-            sub = _subspace(u2, y2, i, weighting, method, warn=False)
-            order = select_order(sub.sv, max_order=min(MAX_AUTO_ORDER, i * l - 1))
-        return None, [(order, feedthrough is True)]
+        return None
     head = slice(0, n_head)
-    sub = _subspace(u2[head], y2[head], i_head, weighting, method, warn=False)
+    sub = _subspace(u2[head], y2[head], i_head, opts.weighting, opts.method, warn=False)
     # B, D of the candidates from the last SELECTION_SAMPLES of the head, fit on the first
     # SELECTION_SAMPLES of the tail (A, C always from the whole head)
     head = slice(max(0, n_head - SELECTION_SAMPLES), n_head)
     tail = slice(n_head, min(n_samples, n_head + SELECTION_SAMPLES))
     orders = range(1, top + 1) if order is None else [order]
-    d_options = [False, True] if feedthrough == "auto" else [bool(feedthrough)]
+    d_options = [False, True] if opts.feedthrough == "auto" else [bool(opts.feedthrough)]
     gap_order = select_order(sub.sv, max_order=top)
+    estimator, stable = opts.estimator, opts.stable is True
     rows = []
     for n in orders:
         A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable)
@@ -1157,12 +1365,28 @@ def _select_order(
                 "fit, D free (%)": fits.get(True, np.nan),
             }
         )
-    table = pd.DataFrame(rows)
+    return pd.DataFrame(rows), (tail.stop - tail.start) * l
+
+
+def _rank_candidates(
+    table: pd.DataFrame, n_values: int, *, given: int | None, feedthrough: bool | str
+) -> list[tuple[int, bool]]:
+    """The ranking rule: candidates (order, D free) of a scored table, preferred first.
+
+    Accepted are the candidates whose held-back misfit ``100 − fit`` is at most
+    ``1 + 1/√n_values`` times the best one's plus :data:`ORDER_FIT_TOLERANCE`; they come
+    first (smallest order first, ``D = 0`` before ``D`` free), then the other stable ones
+    by increasing misfit. With no stable candidate: the largest singular-value gap (or the
+    `given` order) alone.
+    """
     scores = table[["fit, D = 0 (%)", "fit, D free (%)"]].to_numpy()
     if np.all(np.isnan(scores)):
-        chosen = gap_order if order is None else order
+        if given is None:
+            chosen = int(table.loc[table["largest gap"], "order"].iloc[0])
+        else:
+            chosen = given
         d_text = "D free" if feedthrough is True else "D = 0"
-        how = f"largest singular-value gap, {d_text}" if order is None else f"as given, {d_text}"
+        how = f"largest singular-value gap, {d_text}" if given is None else f"as given, {d_text}"
         warnings.warn(
             "no candidate gave a stable model on the first "
             f"{100 * (1 - VALIDATION_FRACTION):.0f} % of the record; order {chosen} ({how}) "
@@ -1170,25 +1394,24 @@ def _select_order(
             "and feedthrough= explicitly, or stable=True",
             stacklevel=2,
         )
-        return table, [(chosen, feedthrough is True)]
+        return [(chosen, feedthrough is True)]
     best_misfit = 100.0 - np.nanmax(scores)
     misfit = 100.0 - np.nan_to_num(scores, nan=-np.inf)
-    ratio = 1.0 + 1.0 / np.sqrt((tail.stop - tail.start) * l)  # the misfit's sampling scatter
+    ratio = 1.0 + 1.0 / np.sqrt(n_values)  # the misfit's sampling scatter
     ok = misfit <= ratio * best_misfit + ORDER_FIT_TOLERANCE
-    # preferred: the accepted candidates (smallest order first, D = 0 before D free), then
-    # the other stable ones by decreasing fit
     ranked = [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in np.argwhere(ok)]
     rest = [(r, c) for r, c in np.argwhere(~ok & np.isfinite(misfit))]
     rest.sort(key=lambda rc: misfit[rc[0], rc[1]])
     ranked += [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in rest]
-    if order is None and ranked[0][0] == top == MAX_AUTO_ORDER:
+    top = int(table["order"].max())
+    if given is None and ranked[0][0] == top == MAX_AUTO_ORDER:
         warnings.warn(
             f"the held-back fit still improves at order {top}, the largest candidate tried: "
             "the system may need more states (a structure with many modes) — pass a larger "
             "order= explicitly and compare fits",
             stacklevel=2,
         )
-    return table, ranked
+    return ranked
 
 
 def _held_back_fit(A, B, C, D, u_tail, y_tail) -> float:

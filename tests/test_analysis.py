@@ -1,5 +1,7 @@
 """cvib.analysis: invariants against closed forms, sample-time inference, the H1 estimator."""
 
+import dataclasses
+
 import control
 import numpy as np
 import pytest
@@ -112,14 +114,16 @@ def test_frequency_response_discrete_and_nyquist_check():
 
 def test_hinf_norm_of_lightly_damped_oscillator():
     zeta = 0.01
-    norm, peak = hinf_norm(oscillator(30.0, zeta))
-    assert norm == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2)), rel=1e-6)
-    assert peak == pytest.approx(30.0 * np.sqrt(1 - 2 * zeta**2), rel=1e-5)
+    norm = hinf_norm(oscillator(30.0, zeta))
+    assert norm.value == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2)), rel=1e-6)
+    assert norm.peak_hz == pytest.approx(30.0 * np.sqrt(1 - 2 * zeta**2), rel=1e-5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        norm.value = 0.0
 
 
 def test_hinf_norm_discrete_first_order_low_pass_and_unstable():
-    norm, peak = hinf_norm(control.ss(control.tf([0.2], [1, -0.8], 0.001)))
-    assert norm == pytest.approx(1.0) and peak == pytest.approx(0.0, abs=1e-6)
+    norm = hinf_norm(control.ss(control.tf([0.2], [1, -0.8], 0.001)))
+    assert norm.value == pytest.approx(1.0) and norm.peak_hz == pytest.approx(0.0, abs=1e-6)
     with pytest.raises(ValueError, match="stable"):
         hinf_norm(control.ss(control.tf([1], [1, -1.1], 0.001)))
 
@@ -183,7 +187,7 @@ def test_h1_estimate_recovers_a_filter_and_coherence_one_without_noise():
     u = rng.standard_normal(2**15)
     b, a = scipy.signal.butter(2, 100.0, fs=fs)
     y = scipy.signal.lfilter(b, a, u)
-    est = h1_estimate(u, y, fs, nperseg=1024)
+    est = h1_estimate(u, y, dt=1 / fs, nperseg=1024)
     _, h = scipy.signal.freqz(b, a, worN=est.f_hz, fs=fs)
     band = est.f_hz < 300
     np.testing.assert_allclose(est.response[band], h[band], atol=0.02)
@@ -196,7 +200,7 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
     rng = np.random.default_rng(2)
     u = rng.standard_normal(2**16)
     y = 2.0 * u + 2.0 * rng.standard_normal(u.size)  # SNR 1: coherence 0.5
-    est = h1_estimate(u, y, 100.0, nperseg=256)
+    est = h1_estimate(u, y, dt=0.01, nperseg=256)
     assert np.mean(est.response.real) == pytest.approx(2.0, abs=0.02)
     assert np.mean(est.coherence) == pytest.approx(0.5, abs=0.03)
 
@@ -205,7 +209,8 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
     ("kwargs", "error", "match"),
     [
         ({"y": np.zeros(50)}, ValueError, "same length"),
-        ({"fs": 0.0}, ValueError, "fs"),
+        ({"dt": 0.0}, ValueError, "dt must be > 0"),
+        ({"dt": "0.1"}, TypeError, "dt must be a real number"),
         ({"nperseg": 1000}, ValueError, "nperseg"),
         ({"overlap": 1.0}, ValueError, "overlap"),
         ({"detrend": "quadratic"}, ValueError, "detrend"),
@@ -213,7 +218,7 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
 )
 def test_h1_estimate_errors(kwargs, error, match):
     rng = np.random.default_rng(0)
-    args = {"u": rng.standard_normal(64), "y": rng.standard_normal(64), "fs": 10.0}
+    args = {"u": rng.standard_normal(64), "y": rng.standard_normal(64), "dt": 0.1}
     args.update(kwargs)
     with pytest.raises(error, match=match):
         h1_estimate(**args)

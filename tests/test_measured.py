@@ -68,7 +68,7 @@ def cd_fit():
 def test_robot_arm_defaults_give_a_stable_model_that_validates(robot_fit):
     _, (uv, yv) = robot_arm()
     assert np.max(np.abs(robot_fit.poles)) < 1.0
-    assert robot_fit.fit(uv, yv) >= 90.0
+    assert robot_fit.fit_percent(uv, yv) >= 90.0
     table = robot_fit.order_selection
     chosen = table[table["chosen"]]
     assert len(chosen) == 1 and int(chosen["order"].iloc[0]) == robot_fit.order
@@ -82,7 +82,7 @@ def test_cd_player_arm_defaults_give_a_stable_mimo_model_that_validates(cd_fit):
     assert cd_fit.model.ninputs == 2 and cd_fit.model.noutputs == 2
     assert cd_fit.estimator == "output-error"  # the MIMO output-error B, D
     assert np.max(np.abs(cd_fit.poles)) < 1.0
-    assert np.all(cd_fit.fit(uv, yv) >= 65.0)
+    assert np.all(cd_fit.fit_percent(uv, yv) >= 65.0)
 
 
 @pytest.mark.parametrize("record", [robot_arm, cd_player_arm])
@@ -96,4 +96,4 @@ def test_eq8_options_fail_and_the_warning_names_cause_and_fix(record):
     # the same order with the defaults is fine
     fixed = cvib.n4sid(u, y, order, dt=1.0)
     assert np.max(np.abs(fixed.poles)) < 1.0
-    assert np.all(fixed.fit(uv, yv) >= 65.0)
+    assert np.all(fixed.fit_percent(uv, yv) >= 65.0)

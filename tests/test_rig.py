@@ -77,7 +77,7 @@ def test_moving_average_response_closed_form():
 def test_sinusoid_through_the_sensor_is_scaled_by_the_filter():
     """Steady state at 33 Hz: the averaged reading = H_MA(f) × the instantaneous one."""
     fs = 1000.0
-    u = signals.sine(4.0, fs, frequency=33.0, amplitude=1.0)
+    u = signals.sine(4.0, fs, frequency_hz=33.0, amplitude=1.0)
     raw = rig.simulate(u, fs, beam=BEAM, moving_average=1)
     avg = rig.simulate(u, fs, beam=BEAM, moving_average=265, sensor_rate=50_000.0)
     tail = slice(3000, None)  # decay time 1/(ζω) ≈ 0.37 s: transients gone after 3 s
@@ -111,7 +111,7 @@ def test_sensor_noise_without_overlap_is_white():
 
 def test_run_experiment_record_contents_and_detrending():
     fs = 1000.0
-    u = signals.chirp(5.0, fs, f0=0.0, f1=100.0, amplitude=0.05)
+    u = signals.chirp(5.0, fs, f0_hz=0.0, f1_hz=100.0, amplitude=0.05)
     rec = rig.run_experiment(u, fs, rng=7, signal={"kind": "chirp", "f0": 0, "f1": 100})
     assert len(rec) == u.size and rec.dt == pytest.approx(1e-3)
     np.testing.assert_array_equal(rec.u, u)
@@ -147,8 +147,8 @@ def test_run_experiment_is_reproducible_from_its_recorded_seed_or_state():
 
 def test_control_input_and_disturbance_routes():
     fs = 1000.0
-    u = signals.sine(1.0, fs, frequency=30.0, amplitude=0.1)
-    uc = signals.sine(1.0, fs, frequency=20.0, amplitude=0.2)
+    u = signals.sine(1.0, fs, frequency_hz=30.0, amplitude=0.1)
+    uc = signals.sine(1.0, fs, frequency_hz=20.0, amplitude=0.2)
     rec = rig.run_experiment(
         u, fs, u_control=uc, noise_std_um=0.0, detrend="none", offset_um=0.0, drift_um_per_s=0.0
     )

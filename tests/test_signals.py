@@ -8,7 +8,7 @@ from cvib import signals
 
 @pytest.mark.parametrize("func", ["white_noise", "prbs", "chirp", "sine"])
 def test_length_is_round_duration_times_fs(func):
-    kwargs = {"chirp": {"f0": 0.0, "f1": 10.0}, "sine": {"frequency": 5.0}}.get(func, {})
+    kwargs = {"chirp": {"f0_hz": 0.0, "f1_hz": 10.0}, "sine": {"frequency_hz": 5.0}}.get(func, {})
     x = getattr(signals, func)(1.2345, 1000.0, **kwargs)
     assert x.shape == (1234,)
     assert x.dtype == float
@@ -24,6 +24,19 @@ def test_white_noise_is_seeded_and_has_its_std():
     np.testing.assert_array_equal(a, b)
     assert abs(a.std() - 0.3) < 0.3 * 0.01  # 1e5 samples: std error ≈ 0.2 %
     assert abs(a.mean()) < 0.3 * 0.02
+
+
+@pytest.mark.parametrize("func", ["white_noise", "prbs"])
+def test_seeds_go_through_one_checker(func):
+    # the same int seed and the Generator it makes give the same sequence
+    make = getattr(signals, func)
+    np.testing.assert_array_equal(
+        make(0.5, 1000.0, rng=7), make(0.5, 1000.0, rng=np.random.default_rng(7))
+    )
+    with pytest.raises(TypeError, match="^rng must be a numpy.random.Generator or an int seed"):
+        make(0.5, 1000.0, rng=1.5)
+    with pytest.raises(ValueError, match="^rng must be a non-negative int seed, got -1"):
+        make(0.5, 1000.0, rng=-1)
 
 
 def _windows(p, width):
@@ -86,7 +99,7 @@ def test_prbs_warns_when_it_repeats():
 @pytest.mark.parametrize(("f0", "f1"), [(0.0, 100.0), (0.0, 300.0), (50.0, 10.0)])
 def test_chirp_instantaneous_frequency_spans_f0_to_f1(f0, f1):
     fs, T = 5000.0, 4.0
-    x = signals.chirp(T, fs, f0=f0, f1=f1, amplitude=1.5)
+    x = signals.chirp(T, fs, f0_hz=f0, f1_hz=f1, amplitude=1.5)
     assert x[0] == 0.0
     assert np.max(np.abs(x)) <= 1.5
     # upward zero crossings, linearly interpolated: one period between neighbours
@@ -103,13 +116,13 @@ def test_chirp_instantaneous_frequency_spans_f0_to_f1(f0, f1):
 
 
 def test_chirp_phase_formula():
-    x = signals.chirp(1.0, 1000.0, f0=2.0, f1=12.0)
+    x = signals.chirp(1.0, 1000.0, f0_hz=2.0, f1_hz=12.0)
     t = np.arange(1000) / 1000.0
     np.testing.assert_allclose(x, np.sin(2 * np.pi * (2 * t + 5 * t**2)), atol=1e-12)
 
 
 def test_sine_values():
-    x = signals.sine(1.0, 100.0, frequency=3.0, amplitude=2.0, phase=0.5)
+    x = signals.sine(1.0, 100.0, frequency_hz=3.0, amplitude=2.0, phase=0.5)
     t = np.arange(100) / 100.0
     np.testing.assert_allclose(x, 2 * np.sin(2 * np.pi * 3 * t + 0.5), atol=1e-12)
 
@@ -127,14 +140,17 @@ def test_sine_values():
         ),
         (lambda: signals.prbs(1.0, 100.0, order=40), r"^order must be <= 32, got 40"),
         (lambda: signals.prbs(1.0, 100.0, amplitude=0.0), r"^amplitude must be > 0, got 0"),
-        (lambda: signals.chirp(1.0, 100.0, f0=-1.0, f1=10.0), r"^f0 must be >= 0, got -1"),
         (
-            lambda: signals.chirp(1.0, 100.0, f0=0.0, f1=float("inf")),
-            r"^f1 must be finite, got inf",
+            lambda: signals.chirp(1.0, 100.0, f0_hz=-1.0, f1_hz=10.0),
+            r"^f0_hz must be >= 0, got -1",
         ),
         (
-            lambda: signals.sine(1.0, 100.0, frequency=float("nan")),
-            r"^frequency must be finite, got nan",
+            lambda: signals.chirp(1.0, 100.0, f0_hz=0.0, f1_hz=float("inf")),
+            r"^f1_hz must be finite, got inf",
+        ),
+        (
+            lambda: signals.sine(1.0, 100.0, frequency_hz=float("nan")),
+            r"^frequency_hz must be finite, got nan",
         ),
         (
             lambda: signals.white_noise(0.001, 100.0),
@@ -149,6 +165,6 @@ def test_bad_arguments_name_the_argument(call, match):
 
 def test_aliasing_warnings():
     with pytest.warns(UserWarning, match="Nyquist"):
-        signals.chirp(1.0, 100.0, f0=0.0, f1=60.0)
+        signals.chirp(1.0, 100.0, f0_hz=0.0, f1_hz=60.0)
     with pytest.warns(UserWarning, match="Nyquist"):
-        signals.sine(1.0, 100.0, frequency=50.0)
+        signals.sine(1.0, 100.0, frequency_hz=50.0)

@@ -103,7 +103,7 @@ def test_identify_design_run_suppression_matches_a_time_simulation():
     # the same chain by hand (same seed: same record), then a time simulation of the loop
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        u = signals.chirp(30.0, 200.0, f0=0.0, f1=100.0, amplitude=np.sqrt(2.0))
+        u = signals.chirp(30.0, 200.0, f0_hz=0.0, f1_hz=100.0, amplitude=np.sqrt(2.0))
         rec = rig.run_experiment(u, 200.0, rng=0, noise_std_um=1.0)
         true = rig.sampled_plant(200.0)
         fit = cvib.n4sid(

@@ -361,7 +361,7 @@ def test_simulate_estimates_initial_state(second_order):
     (A, B, C, D), u, _, fit = second_order
     y0 = simulate(A, B, C, D, u[:, None], x0=[3.0, -2.0])[:, 0]
     np.testing.assert_allclose(fit.simulate(u, y0), y0, atol=1e-8)
-    assert fit.fit(u, y0) == pytest.approx(100.0, abs=1e-6)
+    assert fit.fit_percent(u, y0) == pytest.approx(100.0, abs=1e-6)
     # without y the initial state is zero (or x0)
     assert cvib.metrics.nrmse_fit(y0, fit.simulate(u)) < 99.0
     assert fit.simulate(u).shape == u.shape
@@ -493,8 +493,20 @@ def test_too_long_horizon_is_shortened_with_a_warning():
 
 
 def test_constant_input_is_an_error_naming_u():
-    with pytest.raises(ValueError, match=r"u is constant \(input channel\(s\) \[1\]\)"):
+    with pytest.raises(ValueError, match=r"^u: input 1 is constant \(column u\[:, 1\]\)"):
         n4sid(np.c_[GOOD_U, np.ones(200)], GOOD_Y, 2, dt=1.0)
+    with pytest.raises(ValueError, match=r"^u: inputs 0, 2 are constant"):
+        n4sid(np.c_[np.zeros(200), GOOD_U, np.full(200, 3.0)], GOOD_Y, 2, dt=1.0)
+
+
+@pytest.mark.parametrize("order", [None, 2])
+def test_a_dead_output_channel_is_an_error_naming_the_channel(order):
+    # a disconnected sensor: one output constant (issue 18); it used to fail in a metric
+    y = np.c_[GOOD_Y, np.full(200, 0.25), np.roll(GOOD_Y, 1)]
+    with pytest.raises(ValueError, match=r"^y: output 1 is constant \(column y\[:, 1\]\)"):
+        n4sid(GOOD_U, y, order, dt=1.0)
+    with pytest.raises(ValueError, match=r"^y: output 0 is constant"):
+        n4sid(GOOD_U, np.zeros(200), order, dt=1.0)
 
 
 # --------------------------------------------------------------------------------------
@@ -548,7 +560,8 @@ GOOD_Y = np.convolve(GOOD_U, [0.0, 1.0, 0.5])[:200]
         ({"horizon": 0}, ValueError, "horizon must be >= 1"),
         ({"feedthrough": 1}, TypeError, "feedthrough must be a bool"),
         ({"feedthrough": "yes"}, ValueError, "feedthrough must be one of"),
-        ({"u": np.ones(200)}, ValueError, "u is constant"),
+        ({"u": np.ones(200)}, ValueError, "input 0 is constant"),
+        ({"y": np.ones(200)}, ValueError, "output 0 is constant"),
         ({"u": np.zeros((200, 2, 2))}, ValueError, "u must have 1 or 2 dimension"),
         ({"u": ["a"] * 200}, TypeError, "u must be array-like"),
     ],
@@ -567,7 +580,7 @@ def test_bad_input_to_helpers(second_order):
         fit.predict(u, y, steps=0)
     with pytest.raises(ValueError, match="u must have 1 channel"):
         fit.simulate(np.zeros((600, 2)))
-    with pytest.raises(ValueError, match="slowest_frequency must be > 0"):
+    with pytest.raises(ValueError, match="slowest_frequency_hz must be > 0"):
         suggest_horizon(0.0, 0.001)
 
 
@@ -617,7 +630,7 @@ def test_defaults_give_a_stable_model_that_validates(case, n_samples, threshold)
     fit = n4sid(u, y, dt=float(plant.dt))
     assert np.max(np.abs(fit.poles)) < 1.0
     truth = np.asarray(control.forced_response(plant, U=uv.T).outputs).T.reshape(len(uv), -1)
-    assert np.all(fit.fit(uv, truth) >= threshold), fit.order_selection
+    assert np.all(fit.fit_percent(uv, truth) >= threshold), fit.order_selection
     assert fit.order_selection["chosen"].sum() == 1
 
 
@@ -657,8 +670,10 @@ def test_unstable_warning_names_the_cause_and_the_fix():
         fit = n4sid(u, y, 8, dt=1.0, horizon=20, weighting="n4sid", estimator="states")
     messages = " ".join(str(w.message) for w in caught)
     assert "persistently exciting" in messages
-    if np.max(np.abs(fit.poles)) >= 1:
-        assert "band-limited input" in messages and 'estimator="output-error"' in messages
+    # this record (seed 32) does give an unstable A (|λ| = 1.014), and the warning says why
+    assert np.max(np.abs(fit.poles)) > 1.005
+    assert "the identified A is unstable" in messages
+    assert "band-limited input" in messages and 'estimator="output-error"' in messages
     # the warnings point at the caller, not at cvib's internals
     assert all(w.filename == __file__ for w in caught)
 
@@ -688,17 +703,30 @@ def test_diagnosis_names_each_likely_cause_and_its_fix():
     assert "band-limited input" in text and 'estimator="output-error"' in text
 
 
-def test_kernels_run_with_one_blas_thread():
+def test_kernels_run_with_one_blas_thread(monkeypatch):
     threadpoolctl = pytest.importorskip("threadpoolctl")
 
     def blas_threads():
         info = threadpoolctl.threadpool_info()
-        return [i["num_threads"] for i in info if i["user_api"] == "blas"]
+        return {i["num_threads"] for i in info if i["user_api"] == "blas"}
 
-    inside = N4._one_blas_thread(blas_threads)()
-    assert inside and set(inside) == {1}
-    assert N4.n4sid.__wrapped__ is not N4.n4sid  # n4sid itself is wrapped
-    assert N4.output_error_bd.__wrapped__ is not N4.output_error_bd
+    seen = {}
+
+    def spy(name, inner):
+        def wrapped(*args, **kwargs):
+            seen[name] = blas_threads()
+            return inner(*args, **kwargs)
+
+        monkeypatch.setattr(N4, name, wrapped)
+
+    spy("_n4sid", N4._n4sid)  # what n4sid runs after its checks
+    spy("_output_error_solve", N4._output_error_solve)  # what output_error_bd runs
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        assert blas_threads() == {2}  # the caller's setting ...
+        fit = n4sid(GOOD_U, GOOD_Y, 2, dt=1.0, horizon=5, feedthrough=False)
+        output_error_bd(fit.model, GOOD_U, GOOD_Y)
+        assert blas_threads() == {2}  # ... is restored on return
+    assert seen == {"_n4sid": {1}, "_output_error_solve": {1}}
 
 
 def test_output_error_on_an_unstable_a_says_so_instead_of_failing_in_lapack():

@@ -135,7 +135,7 @@ def excitation(
         return signals.prbs(duration, fs, amplitude=rms, rng=rng)
     if f0 is None or f1 is None:
         raise ValueError("a chirp needs its band: pass f0 and f1 in Hz")
-    return signals.chirp(duration, fs, f0=f0, f1=f1, amplitude=np.sqrt(2.0) * rms)
+    return signals.chirp(duration, fs, f0_hz=f0, f1_hz=f1, amplitude=np.sqrt(2.0) * rms)
 
 
 @dataclass(frozen=True)

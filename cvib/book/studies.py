@@ -234,7 +234,7 @@ def identify_design_run(
     f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
-        u = signals.chirp(duration, fs, f0=f0, f1=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
+        u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
         rec = rig.run_experiment(u, fs, rng=rng, noise_std_um=noise_std_um)
         true_ctrl = rig.sampled_plant(fs)[0, 1]
     if horizon is None:
@@ -531,7 +531,7 @@ def rig_accuracy_run(
     f_true, zeta_true = true_first_mode()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        u = signals.chirp(duration, fs, f0=0.0, f1=min(100.0, 0.5 * fs), amplitude=2**0.5)
+        u = signals.chirp(duration, fs, f0_hz=0.0, f1_hz=min(100.0, 0.5 * fs), amplitude=2**0.5)
     opts: dict[str, Any] = {"weighting": weighting, "estimator": estimator, "feedthrough": False}
     if horizon is not None:
         opts["horizon"] = check_integer("horizon", horizon, minimum=2)

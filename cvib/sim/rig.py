@@ -30,7 +30,7 @@ Examples
 >>> import numpy as np
 >>> from cvib import signals
 >>> from cvib.sim import rig
->>> u = signals.chirp(2.0, 1000.0, f0=0.0, f1=100.0, amplitude=0.1)
+>>> u = signals.chirp(2.0, 1000.0, f0_hz=0.0, f1_hz=100.0, amplitude=0.1)
 >>> rec = rig.run_experiment(u, 1000.0, rng=1)
 >>> rec.y.shape, rec.fs, rec.settings["moving_average"]
 ((2000,), 1000.0, 265)
