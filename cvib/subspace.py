@@ -1097,6 +1097,17 @@ def _horizon(
             f"must be >= 2·horizon·(n_inputs + n_outputs) = {p}; need n_samples >= "
             f"{p + 2 * i - 1} or a smaller horizon"
         )
+    if order is None and i * l < 2:
+        need = 2 * (2 * (m + l) + 2) - 1  # the shortest record with i_max >= 2
+        raise ValueError(
+            f"too few samples for an automatic order: horizon={i} block rows of "
+            f"{l} output(s) leave no order to choose (order < horizon·n_outputs = {i * l}); "
+            + (
+                "pass horizon >= 2 or a longer record"
+                if i < i_max
+                else f"need u and y of at least {need} samples (got {n_samples})"
+            )
+        )
     if order is not None and order >= i * l:
         raise ValueError(
             f"order must be < horizon·n_outputs = {i * l}, got order={order}; increase horizon "

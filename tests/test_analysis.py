@@ -6,6 +6,8 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cvib
 import cvib.book
@@ -250,3 +252,40 @@ def test_output_error_bd_errors():
     disc = control.c2d(cont, 0.01)
     with pytest.raises(ValueError, match="same length"):
         output_error_bd(disc, np.ones(10), np.ones(11))
+
+
+# --------------------------------------------------------------------------------------
+# property (hypothesis): what does not depend on the state basis does not
+# --------------------------------------------------------------------------------------
+@st.composite
+def systems_in_two_bases(draw):
+    """A random stable discrete SISO system (modes up to |z| = 0.99) and a random basis T."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n_pairs = draw(st.integers(1, 3))
+    radius = rng.uniform(0.3, 0.99, n_pairs)
+    angle = rng.uniform(0.05, 3.0, n_pairs)
+    poles = np.concatenate([radius * np.exp(1j * angle), radius * np.exp(-1j * angle)])
+    den = np.real(np.poly(poles))
+    num = rng.standard_normal(2 * n_pairs + 1)
+    sys = control.ss(control.tf(num, den, 0.001))
+    # condition number of T up to about 10³: the comparison stays at rounding level
+    Q1, _ = np.linalg.qr(rng.standard_normal((sys.nstates, sys.nstates)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((sys.nstates, sys.nstates)))
+    T = Q1 @ np.diag(10.0 ** rng.uniform(-1.5, 1.5, sys.nstates)) @ Q2
+    return sys, control.similarity_transform(sys, T)
+
+
+@settings(max_examples=30, deadline=None, database=None, derandomize=True)
+@given(systems_in_two_bases())
+def test_property_invariants_do_not_depend_on_the_state_basis(pair):
+    a, b = pair
+    f_hz = np.linspace(0.0, 500.0, 301)
+    ga, gb = frequency_response(a, f_hz), frequency_response(b, f_hz)
+    assert np.max(np.abs(ga - gb)) <= 1e-8 * np.max(np.abs(ga))
+    norm_a, norm_b = hinf_norm(a), hinf_norm(b)
+    assert norm_b.value == pytest.approx(norm_a.value, rel=1e-7)
+    assert norm_b.peak_hz == pytest.approx(norm_a.peak_hz, rel=1e-4, abs=1e-3)
+    ta, tb = modal_table(a), modal_table(b)
+    np.testing.assert_allclose(tb["frequency_hz"], ta["frequency_hz"], rtol=1e-7)
+    np.testing.assert_allclose(tb["damping"], ta["damping"], rtol=1e-6, atol=1e-9)
+    assert compare_models(a, b).relative_error < 1e-8

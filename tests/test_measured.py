@@ -4,7 +4,8 @@ Data: ``data/external/daisy-robot-arm`` (flexible robot arm, SISO, periodic sine
 samples) and ``data/external/daisy-cd-player-arm`` (CD player arm, 2 inputs, 2 outputs,
 highly coloured inputs, 2048 samples), both from DaISy via SLICOT (BSD-3-Clause; see their
 README). Each record is split in time: the first part identifies, the rest validates (the
-model simulated from the validation input alone, initial state fitted, ``IdentifiedModel.fit``).
+model simulated from the validation input alone, initial state fitted,
+``IdentifiedModel.fit_percent``).
 
 Thresholds (the defaults' validation fits found, and the margin kept):
 

@@ -33,9 +33,9 @@ def test_seeds_go_through_one_checker(func):
     np.testing.assert_array_equal(
         make(0.5, 1000.0, rng=7), make(0.5, 1000.0, rng=np.random.default_rng(7))
     )
-    with pytest.raises(TypeError, match="^rng must be a numpy.random.Generator or an int seed"):
+    with pytest.raises(TypeError, match=r"^rng must be a numpy\.random\.Generator or an int seed"):
         make(0.5, 1000.0, rng=1.5)
-    with pytest.raises(ValueError, match="^rng must be a non-negative int seed, got -1"):
+    with pytest.raises(ValueError, match=r"^rng must be a non-negative int seed, got -1"):
         make(0.5, 1000.0, rng=-1)
 
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import control
 import numpy as np
+import pandas as pd
 import pytest
 import scipy.linalg
 import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cvib
 from cvib import n4sid
@@ -735,3 +739,217 @@ def test_output_error_on_an_unstable_a_says_so_instead_of_failing_in_lapack():
     y = np.random.default_rng(1).standard_normal(5000)
     with pytest.raises(ValueError, match=r"needs a stable A.*spectral radius 1\.237.*stable=True"):
         output_error_bd(unstable, u, y)
+
+
+# --------------------------------------------------------------------------------------
+# difficult but valid data (issue 18): a model or an error that names an argument
+# --------------------------------------------------------------------------------------
+def non_causal_record(n_samples=2000, seed=0):
+    """y[k] = 0.5 u[k+1] + 0.3 u[k] + 0.1 u[k-1]: a centred filter, the output leads."""
+    u = np.random.default_rng(seed).standard_normal(n_samples)
+    return u, np.convolve(u, [0.5, 0.3, 0.1], mode="same")
+
+
+def test_an_explicit_order_on_a_non_causal_record_gives_a_stable_model():
+    # it used to raise "the output-error step for B, D needs a stable A" (issue 18)
+    u, y = non_causal_record()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = n4sid(u, y, 4, dt=1e-3)
+    assert fit.order == 4 and np.max(np.abs(fit.poles)) < 1.0
+    assert all(np.all(np.isfinite(x)) for x in model_mats(fit))
+    text = " ".join(str(w.message) for w in caught)
+    # the warning names the cause, what was done and the options
+    assert "the identified A is unstable" in text and "overflow" in text
+    assert "the output leads the input" in text and "non-causal" in text
+    assert "stable construction" in text and 'estimator="shift"' in text
+    assert all(w.filename == __file__ for w in caught)
+    # the same with feedthrough given (no order selection on the way)
+    with pytest.warns(UserWarning, match="the output leads the input"):
+        assert np.max(np.abs(n4sid(u, y, 4, dt=1e-3, feedthrough=False).poles)) < 1.0
+    # stable=False asks for no stable construction: then it is an error naming the options
+    with pytest.raises(ValueError, match=r"needs a stable A.*pass stable=True"):
+        n4sid(u, y, 4, dt=1e-3, feedthrough=False, stable=False)
+
+
+def test_a_causal_record_is_not_called_non_causal():
+    u, y = non_causal_record()
+    y_late = np.convolve(u, [0.0, 0.5, 0.3, 0.1])[: len(u)]  # the same filter, causal
+    assert N4._leads_input(u[:, None], y[:, None]).startswith("the output leads the input")
+    assert N4._leads_input(u[:, None], y_late[:, None]) == ""
+    # a lightly damped causal system with a coloured input is not flagged either
+    u_low = low_pass_noise(4000, np.random.default_rng(3))
+    y_low = control.forced_response(lightly_damped_4th_order(), U=u_low).outputs
+    assert N4._leads_input(u_low[:, None], y_low[:, None]) == ""
+
+
+def test_automatic_order_never_returns_an_unstable_model():
+    # a slowly diverging first-order system: every candidate is unstable on the whole record
+    rng = np.random.default_rng(11)
+    u = rng.standard_normal((300, 1))
+    A, B, C, D = np.array([[1.01]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    y = simulate(A, B, C, D, u) + 0.1 * rng.standard_normal((300, 1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = n4sid(u, y, dt=1.0, horizon=6)
+    assert np.max(np.abs(fit.poles)) < 1.0
+    text = " ".join(str(w.message) for w in caught)
+    assert "stable construction" in text and "stable=False" in text
+    assert fit.order_selection["chosen"].sum() == 1
+    # stable=False keeps the unstable estimate (with its warning)
+    with pytest.warns(UserWarning, match="the identified A is unstable"):
+        assert np.max(np.abs(n4sid(u, y, dt=1.0, horizon=6, stable=False).poles)) >= 1.0
+
+
+def test_stable_accepts_a_bool_or_auto():
+    with pytest.raises(ValueError, match="stable must be one of"):
+        n4sid(GOOD_U, GOOD_Y, 2, dt=1.0, stable="yes")
+    with pytest.raises(TypeError, match='stable must be a bool or "auto"'):
+        n4sid(GOOD_U, GOOD_Y, 2, dt=1.0, stable=1)
+
+
+def test_too_short_for_an_automatic_order_is_an_error_naming_the_record():
+    # 5 samples allow one block row: no order < horizon · n_outputs = 1 to choose from
+    u = np.random.default_rng(0).standard_normal(5)
+    with pytest.raises(ValueError, match=r"too few samples for an automatic order.*at least 11"):
+        n4sid(u, np.roll(u, 1), dt=1.0)
+
+
+# --------------------------------------------------------------------------------------
+# the ranking rule alone, on a table of scores
+# --------------------------------------------------------------------------------------
+def score_table(fits_d0, fits_d, gap_order=1):
+    n = len(fits_d0)
+    return pd.DataFrame(
+        {
+            "order": range(1, n + 1),
+            "largest gap": [k + 1 == gap_order for k in range(n)],
+            "fit, D = 0 (%)": fits_d0,
+            "fit, D free (%)": fits_d,
+        }
+    )
+
+
+def test_ranking_prefers_the_smallest_order_within_the_scatter_of_the_best():
+    # best misfit 100 - 95 = 5; with 100 values the scatter allows 1.1 · 5 + 0.05 = 5.55
+    table = score_table([60.0, 94.5, 95.0, np.nan], [61.0, 94.6, 94.9, 80.0])
+    ranked = N4._rank_candidates(table, 100, given=None, feedthrough="auto")
+    assert ranked[:4] == [(2, False), (2, True), (3, False), (3, True)]  # within 5.55
+    assert ranked[4:] == [(4, True), (1, True), (1, False)]  # then by increasing misfit
+    # 10⁶ values: the limit shrinks to 1.001 · 5 + 0.05, and only the best is accepted
+    ranked = N4._rank_candidates(table, 10**6, given=None, feedthrough="auto")
+    assert ranked[:4] == [(3, False), (3, True), (2, True), (2, False)]
+
+
+def test_ranking_without_a_stable_candidate_takes_the_gap_or_the_given_order():
+    table = score_table([np.nan] * 3, [np.nan] * 3, gap_order=2)
+    with pytest.warns(UserWarning, match=r"order 2 \(largest singular-value gap, D = 0\)"):
+        assert N4._rank_candidates(table, 100, given=None, feedthrough="auto") == [(2, False)]
+    with pytest.warns(UserWarning, match=r"order 3 \(as given, D free\)"):
+        assert N4._rank_candidates(table, 100, given=3, feedthrough=True) == [(3, True)]
+
+
+def test_ranking_warns_when_the_fit_still_improves_at_the_largest_order():
+    fits = list(np.linspace(50.0, 99.0, N4.MAX_AUTO_ORDER))
+    table = score_table(fits, fits)
+    with pytest.warns(UserWarning, match=f"still improves at order {N4.MAX_AUTO_ORDER}"):
+        ranked = N4._rank_candidates(table, 1000, given=None, feedthrough="auto")
+    assert ranked[0] == (N4.MAX_AUTO_ORDER, False)
+
+
+# --------------------------------------------------------------------------------------
+# properties (hypothesis): fixed examples (derandomize), no example database on disk
+# --------------------------------------------------------------------------------------
+PROPERTY = settings(max_examples=30, deadline=None, database=None, derandomize=True)
+
+#: The arguments an error from n4sid may name.
+ARGUMENT = re.compile(r"\b(u|y|order|horizon|dt|stable|estimator)\b")
+
+RECORD_KINDS = ("system", "noise", "non-causal", "diverging", "impulses", "collinear", "copy")
+
+
+@st.composite
+def difficult_records(draw):
+    """A finite record of random shape, scale, length and causality (seeded by hypothesis)."""
+    m, l = draw(st.integers(1, 2)), draw(st.integers(1, 2))  # noqa: E741
+    n = draw(st.integers(5, 600))
+    kind = draw(st.sampled_from(RECORD_KINDS))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    u = rng.standard_normal((n, m))
+    if kind == "impulses":  # three impulses: poorly exciting
+        u = np.zeros((n, m))
+        u[rng.integers(0, n, size=3)] = 1.0
+        u[0] = -1.0  # never constant
+    if kind == "collinear" and m == 2:
+        u[:, 1] = 2.0 * u[:, 0]
+    if kind == "noise":
+        y = rng.standard_normal((n, l))
+    elif kind == "copy":
+        y = np.repeat(u[:, :1], l, axis=1)
+    else:
+        A, B, C, D = random_stable(draw(st.integers(1, 5)), m, l, rng)
+        if kind == "diverging":
+            A = 1.05 * A / np.max(np.abs(np.linalg.eigvals(A)))
+        y = simulate(A, B, C, D, u)
+        if kind == "non-causal":
+            y = np.roll(y, -draw(st.integers(1, 4)), axis=0)
+        y = y + draw(st.sampled_from([0.0, 1e-3, 1.0])) * np.std(y) * rng.standard_normal(y.shape)
+    # random scales: of the record (1e-12 … 1e12) and of each channel against it (1e±3)
+    u = u * 10.0 ** (draw(st.floats(-12, 12)) + rng.uniform(-3, 3, m))
+    y = y * 10.0 ** (draw(st.floats(-12, 12)) + rng.uniform(-3, 3, l))
+    if m == 1 and draw(st.booleans()):
+        u = u[:, 0]
+    if l == 1 and draw(st.booleans()):
+        y = y[:, 0]
+    dt = 10.0 ** draw(st.floats(-5, 2))
+    order = draw(st.one_of(st.none(), st.integers(1, 6)))
+    return u, y, dt, order
+
+
+def finite_fit(fit):
+    parts = (*model_mats(fit), fit.K, fit.noise_covariance, fit.Q, fit.R, fit.S)
+    return all(np.all(np.isfinite(x)) for x in (*parts, fit.singular_values))
+
+
+@PROPERTY
+@given(difficult_records())
+def test_property_defaults_give_a_stable_model_or_an_error_naming_an_argument(record):
+    u, y, dt, order = record
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            fit = n4sid(u, y, order, dt=dt)
+        except ValueError as exc:  # any other exception fails the test
+            assert ARGUMENT.search(str(exc)), str(exc)
+            return
+    assert finite_fit(fit)  # never a silent NaN
+    unstable = np.max(np.abs(fit.poles)) >= 1.0
+    if order is None:  # all defaults: a stable model
+        assert not unstable
+    else:  # an explicit order may give an unstable A, never silently
+        assert not unstable or any("unstable" in str(w.message) for w in caught)
+
+
+@st.composite
+def noise_free_systems(draw):
+    order, m, l = draw(st.integers(1, 4)), draw(st.integers(1, 2)), draw(st.integers(1, 2))  # noqa: E741
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    A, B, C, D = random_stable(order, m, l, rng)
+    u = rng.standard_normal((draw(st.integers(400, 1000)), m))
+    options = {
+        "weighting": draw(st.sampled_from(N4.WEIGHTINGS)),
+        "estimator": draw(st.sampled_from(N4.ESTIMATORS)),
+    }
+    return (A, B, C, D), u, options
+
+
+@PROPERTY
+@given(noise_free_systems())
+def test_property_noise_free_data_give_the_system_exactly(case):
+    # method="qr" (exact to rounding); "correlation" squares the condition number, which
+    # CVA's inverse square root amplifies on noise-free data (5e-5 seen): not "exact"
+    (A, B, C, D), u, options = case
+    y = simulate(A, B, C, D, u)
+    fit = n4sid(u, y, A.shape[0], dt=1.0, horizon=8, feedthrough=True, method="qr", **options)
+    assert rel(markov(*model_mats(fit)), markov(A, B, C, D)) < 1e-6, options
+    assert rel(freq(*model_mats(fit)), freq(A, B, C, D)) < 1e-6, options
