@@ -76,7 +76,11 @@ def rmse(y: Any, y_hat: Any) -> float | np.ndarray:
     [3.0, 0.0]
     """
     y, y_hat = _pair(y, y_hat)
-    value = np.sqrt(np.mean((y - y_hat) ** 2, axis=0))
+    with np.errstate(over="ignore", under="ignore"):
+        value = np.sqrt(np.mean((y - y_hat) ** 2, axis=0))
+    if not np.all(np.isfinite(value)) or np.any((value == 0) & np.any(y != y_hat, axis=0)):
+        # squares beyond the float range (a diverged model) or below it: scaled first
+        value = 2.0 * (_half_norm(y, y_hat) / np.sqrt(len(y)))
     return float(value) if np.ndim(value) == 0 else value
 
 
@@ -111,8 +115,30 @@ def nrmse_fit(y: Any, y_hat: Any) -> float | np.ndarray:
     (100.0, 0.0, 50.0)
     """
     y, y_hat = _pair(y, y_hat)
-    spread = np.linalg.norm(y - np.mean(y, axis=0), axis=0)
+    with np.errstate(over="ignore", under="ignore"):
+        spread = np.linalg.norm(y - np.mean(y, axis=0), axis=0)
+        misfit = np.linalg.norm(y - y_hat, axis=0)
+    if not (np.all(np.isfinite(misfit)) and np.all(np.isfinite(spread)) and np.all(spread > 0)):
+        # squares beyond the float range (a diverged model, or values below 1e-154 whose
+        # squares underflow): the same norms, scaled before squaring
+        spread = _half_norm(y, np.mean(y / 2.0, axis=0) * 2.0)
+        misfit = _half_norm(y, y_hat)
     if np.any(spread == 0):
-        raise ValueError("y must not be constant: nrmse_fit divides by ‖y − mean(y)‖, found 0")
-    value = 100.0 * (1.0 - np.linalg.norm(y - y_hat, axis=0) / spread)
+        flat = np.flatnonzero(np.atleast_1d(spread) == 0).tolist()
+        where = "" if y.ndim == 1 else f" (channel(s) {flat})"
+        raise ValueError(
+            f"y must not be constant{where}: nrmse_fit divides by ‖y − mean(y)‖, found 0"
+        )
+    value = 100.0 * (1.0 - misfit / spread)
     return float(value) if np.ndim(value) == 0 else value
+
+
+def _half_norm(a: np.ndarray, b: Any = 0.0) -> np.ndarray:
+    """``‖a − b‖ / 2`` over axis 0, without overflow for any finite ``a`` and ``b``.
+
+    The halves ``a / 2 − b / 2`` cannot overflow, and are scaled by their largest magnitude
+    before they are squared.
+    """
+    d = a / 2.0 - np.asarray(b) / 2.0
+    scale = np.max(np.abs(d), axis=0)
+    return scale * np.linalg.norm(d / np.where(scale > 0, scale, 1.0), axis=0)
