@@ -65,9 +65,10 @@ Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB c
 Defaults (chosen for measured records, see :func:`n4sid`): MOESP weighting, ``A, C`` by
 shift invariance and ``B, D`` by output error; the horizon from the slowest resonance seen
 in the data (:func:`default_horizon`); the order and the feedthrough from the validation fit
-on a held-back tail of the record (:func:`n4sid`, ``order=None``). The paper's own method,
-eq. (8), is ``weighting="n4sid", estimator="states", feedthrough=False`` with an explicit
-horizon.
+on a held-back tail of the record (:func:`n4sid`, ``order=None``); the stable construction
+of ``A`` (``stable="auto"``) only where there would be no usable model otherwise. The
+paper's own method, eq. (8), is ``weighting="n4sid", estimator="states",
+feedthrough=False`` with an explicit horizon.
 
 Example
 -------
@@ -880,10 +881,12 @@ def n4sid(
     TypeError
         For arguments of the wrong type (e.g. a float `order`, a non-string `weighting`).
     ValueError
-        NaN or inf in the data, `u` and `y` of different lengths, a constant input channel
-        of `u`, a record too short for any horizon that fits `order`,
-        ``order >= horizon · n_outputs``, ``dt <= 0``, an unknown `weighting`, `estimator`
-        or `method`.
+        NaN or inf in the data, `u` and `y` of different lengths, a constant channel of `u`
+        or of `y` (named: "y: output 1 is constant", a dead exciter or sensor), a record
+        too short for any horizon that fits `order` (or, with ``order=None``, for any
+        order), ``order >= horizon · n_outputs``, ``dt <= 0``, an unknown `weighting`,
+        `estimator` or `method`; with ``stable=False``, an ``A`` so unstable that the
+        output-error step cannot run.
 
     Warns
     -----
@@ -891,9 +894,11 @@ def n4sid(
         A horizon shortened to fit the record; input not persistently exciting of order
         ``2 · horizon``; the chosen order's singular value inside the noise floor; an
         unstable identified ``A`` or a poor held-back fit, with the likely cause
-        (band-limited input, order too high, horizon too short) and the option that fixes
-        it; with ``order=None``, a held-back fit still improving at the largest candidate
-        order (12); a Riccati equation without a stabilising solution (``K`` set to zero).
+        (band-limited input, order too high, horizon too short, an output that leads the
+        input) and the option that fixes it; the stable construction used in its place
+        (``stable="auto"``), with the cause; with ``order=None``, a held-back fit still
+        improving at the largest candidate order (12); a Riccati equation without a
+        stabilising solution (``K`` set to zero).
 
     Examples
     --------
