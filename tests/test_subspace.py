@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import re
 import warnings
 
@@ -421,6 +423,12 @@ def test_identified_model_is_frozen(second_order):
     fit = second_order[3]
     with pytest.raises(AttributeError):
         fit.order = 3
+
+
+def test_identified_model_and_n4sid_have_one_default_estimator():
+    fields = {f.name: f.default for f in dataclasses.fields(IdentifiedModel)}
+    default = inspect.signature(n4sid).parameters["estimator"].default
+    assert fields["estimator"] == default == "output-error"
 
 
 # --------------------------------------------------------------------------------------
