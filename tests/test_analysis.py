@@ -1,9 +1,13 @@
 """cvib.analysis: invariants against closed forms, sample-time inference, the H1 estimator."""
 
+import dataclasses
+
 import control
 import numpy as np
 import pytest
 import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cvib
 import cvib.book
@@ -112,14 +116,16 @@ def test_frequency_response_discrete_and_nyquist_check():
 
 def test_hinf_norm_of_lightly_damped_oscillator():
     zeta = 0.01
-    norm, peak = hinf_norm(oscillator(30.0, zeta))
-    assert norm == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2)), rel=1e-6)
-    assert peak == pytest.approx(30.0 * np.sqrt(1 - 2 * zeta**2), rel=1e-5)
+    norm = hinf_norm(oscillator(30.0, zeta))
+    assert norm.value == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2)), rel=1e-6)
+    assert norm.peak_hz == pytest.approx(30.0 * np.sqrt(1 - 2 * zeta**2), rel=1e-5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        norm.value = 0.0
 
 
 def test_hinf_norm_discrete_first_order_low_pass_and_unstable():
-    norm, peak = hinf_norm(control.ss(control.tf([0.2], [1, -0.8], 0.001)))
-    assert norm == pytest.approx(1.0) and peak == pytest.approx(0.0, abs=1e-6)
+    norm = hinf_norm(control.ss(control.tf([0.2], [1, -0.8], 0.001)))
+    assert norm.value == pytest.approx(1.0) and norm.peak_hz == pytest.approx(0.0, abs=1e-6)
     with pytest.raises(ValueError, match="stable"):
         hinf_norm(control.ss(control.tf([1], [1, -1.1], 0.001)))
 
@@ -183,7 +189,7 @@ def test_h1_estimate_recovers_a_filter_and_coherence_one_without_noise():
     u = rng.standard_normal(2**15)
     b, a = scipy.signal.butter(2, 100.0, fs=fs)
     y = scipy.signal.lfilter(b, a, u)
-    est = h1_estimate(u, y, fs, nperseg=1024)
+    est = h1_estimate(u, y, dt=1 / fs, nperseg=1024)
     _, h = scipy.signal.freqz(b, a, worN=est.f_hz, fs=fs)
     band = est.f_hz < 300
     np.testing.assert_allclose(est.response[band], h[band], atol=0.02)
@@ -196,7 +202,7 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
     rng = np.random.default_rng(2)
     u = rng.standard_normal(2**16)
     y = 2.0 * u + 2.0 * rng.standard_normal(u.size)  # SNR 1: coherence 0.5
-    est = h1_estimate(u, y, 100.0, nperseg=256)
+    est = h1_estimate(u, y, dt=0.01, nperseg=256)
     assert np.mean(est.response.real) == pytest.approx(2.0, abs=0.02)
     assert np.mean(est.coherence) == pytest.approx(0.5, abs=0.03)
 
@@ -205,7 +211,8 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
     ("kwargs", "error", "match"),
     [
         ({"y": np.zeros(50)}, ValueError, "same length"),
-        ({"fs": 0.0}, ValueError, "fs"),
+        ({"dt": 0.0}, ValueError, "dt must be > 0"),
+        ({"dt": "0.1"}, TypeError, "dt must be a real number"),
         ({"nperseg": 1000}, ValueError, "nperseg"),
         ({"overlap": 1.0}, ValueError, "overlap"),
         ({"detrend": "quadratic"}, ValueError, "detrend"),
@@ -213,7 +220,7 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
 )
 def test_h1_estimate_errors(kwargs, error, match):
     rng = np.random.default_rng(0)
-    args = {"u": rng.standard_normal(64), "y": rng.standard_normal(64), "fs": 10.0}
+    args = {"u": rng.standard_normal(64), "y": rng.standard_normal(64), "dt": 0.1}
     args.update(kwargs)
     with pytest.raises(error, match=match):
         h1_estimate(**args)
@@ -245,3 +252,40 @@ def test_output_error_bd_errors():
     disc = control.c2d(cont, 0.01)
     with pytest.raises(ValueError, match="same length"):
         output_error_bd(disc, np.ones(10), np.ones(11))
+
+
+# --------------------------------------------------------------------------------------
+# property (hypothesis): what does not depend on the state basis does not
+# --------------------------------------------------------------------------------------
+@st.composite
+def systems_in_two_bases(draw):
+    """A random stable discrete SISO system (modes up to |z| = 0.99) and a random basis T."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n_pairs = draw(st.integers(1, 3))
+    radius = rng.uniform(0.3, 0.99, n_pairs)
+    angle = rng.uniform(0.05, 3.0, n_pairs)
+    poles = np.concatenate([radius * np.exp(1j * angle), radius * np.exp(-1j * angle)])
+    den = np.real(np.poly(poles))
+    num = rng.standard_normal(2 * n_pairs + 1)
+    sys = control.ss(control.tf(num, den, 0.001))
+    # condition number of T up to about 10³: the comparison stays at rounding level
+    Q1, _ = np.linalg.qr(rng.standard_normal((sys.nstates, sys.nstates)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((sys.nstates, sys.nstates)))
+    T = Q1 @ np.diag(10.0 ** rng.uniform(-1.5, 1.5, sys.nstates)) @ Q2
+    return sys, control.similarity_transform(sys, T)
+
+
+@settings(max_examples=30, deadline=None, database=None, derandomize=True)
+@given(systems_in_two_bases())
+def test_property_invariants_do_not_depend_on_the_state_basis(pair):
+    a, b = pair
+    f_hz = np.linspace(0.0, 500.0, 301)
+    ga, gb = frequency_response(a, f_hz), frequency_response(b, f_hz)
+    assert np.max(np.abs(ga - gb)) <= 1e-8 * np.max(np.abs(ga))
+    norm_a, norm_b = hinf_norm(a), hinf_norm(b)
+    assert norm_b.value == pytest.approx(norm_a.value, rel=1e-7)
+    assert norm_b.peak_hz == pytest.approx(norm_a.peak_hz, rel=1e-4, abs=1e-3)
+    ta, tb = modal_table(a), modal_table(b)
+    np.testing.assert_allclose(tb["frequency_hz"], ta["frequency_hz"], rtol=1e-7)
+    np.testing.assert_allclose(tb["damping"], ta["damping"], rtol=1e-6, atol=1e-9)
+    assert compare_models(a, b).relative_error < 1e-8

@@ -85,7 +85,7 @@ def test_moving_average_response_closed_form():
 def test_sinusoid_through_the_sensor_is_scaled_by_the_filter():
     """Steady state at 33 Hz: the averaged reading = H_MA(f) × the instantaneous one."""
     fs = 1000.0
-    u = signals.sine(4.0, fs, frequency=33.0, amplitude=1.0)
+    u = signals.sine(4.0, fs, frequency_hz=33.0, amplitude=1.0)
     raw = rig.Rig(fs, moving_average=1).simulate(u)
     avg = rig.Rig(fs, moving_average=265, sensor_rate_hz=50_000.0).simulate(u)
     tail = slice(3000, None)  # decay time 1/(ζω) ≈ 0.37 s: transients gone after 3 s
@@ -119,7 +119,7 @@ def test_sensor_noise_without_overlap_is_white():
 
 def test_run_record_contents_and_detrending():
     fs = 1000.0
-    u = signals.chirp(5.0, fs, f0=0.0, f1=100.0, amplitude=0.05)
+    u = signals.chirp(5.0, fs, f0_hz=0.0, f1_hz=100.0, amplitude=0.05)
     rec = rig.Rig(fs).run(u, rng=7, excitation={"kind": "chirp", "f0": 0, "f1": 100})
     assert len(rec) == u.size and rec.dt == pytest.approx(1e-3)
     np.testing.assert_array_equal(rec.u, u)
@@ -170,8 +170,8 @@ def test_run_checks_its_seed(rng, error, match):
 
 def test_control_input_and_disturbance_routes():
     fs = 1000.0
-    u = signals.sine(1.0, fs, frequency=30.0, amplitude=0.1)
-    uc = signals.sine(1.0, fs, frequency=20.0, amplitude=0.2)
+    u = signals.sine(1.0, fs, frequency_hz=30.0, amplitude=0.1)
+    uc = signals.sine(1.0, fs, frequency_hz=20.0, amplitude=0.2)
     bare = rig.Rig(fs, noise_std_um=0.0, detrend="none", offset_um=0.0, drift_um_per_s=0.0)
     rec = bare.run(u, u_control=uc)
     expected = volts(fs).simulate(30 * u, 30 * uc)

@@ -119,7 +119,7 @@ def identification_procedure():
     True
     >>> plt.close(fig)
     """
-    amplifier = f"amplifier ×{rig.AMPLIFIER_GAIN:g},\nbeam, laser sensor\nrig.run_experiment"
+    amplifier = f"amplifier ×{rig.AMPLIFIER_GAIN:g},\nbeam, laser sensor\nRig.run"
     identify = f"N4SID, order {int(paper.claims()['identified_order'])}\nsubspace.n4sid"
     fig, ax, box, arrow = _diagram(
         (9.5, 3.9), (-0.5, 4.4), box_fontsize=8.5, arrow_fontsize=8, arrow_offset=(0, 0.1)

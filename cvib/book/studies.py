@@ -277,7 +277,7 @@ def identify_design_run(
     f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
-        u = signals.chirp(duration, fs, f0=f0, f1=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
+        u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
         rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
         true_ctrl = rig.Rig(fs).plant()[0, 1]
     chosen = horizon is None  # report the horizon only when this run chose it
@@ -588,7 +588,7 @@ def rig_accuracy_run(
     opts = _options(horizon, weighting, estimator)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        u = signals.chirp(duration, fs, f0=0.0, f1=min(100.0, 0.5 * fs), amplitude=2**0.5)
+        u = signals.chirp(duration, fs, f0_hz=0.0, f1_hz=min(100.0, 0.5 * fs), amplitude=2**0.5)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
