@@ -34,11 +34,15 @@ parts:
       - file: glossary
       - file: api
         sections:
+          - file: api/records
           - file: api/signals
           - file: api/subspace
           - file: api/metrics
           - file: api/analysis
+          - file: api/validation
           - file: api/lqg
+          - file: api/budgets
+          - file: api/export
           - file: api/sweeps
           - file: api/sim/beam
           - file: api/sim/rig

@@ -2,12 +2,16 @@
 
 The package has three layers, and imports point down the list, never up:
 
-- ``cvib`` (this package), the core a user with measured data calls: excitation
+- ``cvib`` (this package), the core a user with measured data calls: measured records
+  (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
   :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
-  :func:`modal_table`, :mod:`~cvib.analysis`), LQG design and loop analysis
-  (:func:`design`, :func:`sensitivity`, :func:`margins`, :mod:`~cvib.lqg`) and seeded
-  parameter sweeps (:mod:`~cvib.sweeps`);
+  :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
+  (:func:`residual_test`, :mod:`~cvib.validation`), LQG design and loop analysis
+  (:func:`design`, :func:`sensitivity`, :func:`margins`, :mod:`~cvib.lqg`), weights from
+  a command budget (:func:`design_for_budget`, :mod:`~cvib.budgets`), the controller for a
+  real-time target (:func:`export_controller`, :mod:`~cvib.export`) and seeded parameter
+  sweeps (:mod:`~cvib.sweeps`);
 - :mod:`cvib.sim`, the virtual rig: the piezo cantilever and the simulated experiment;
 - :mod:`cvib.book`, the book's own code: the paper's numbers, its protocol, the studies,
   verdicts, figures and explorers.
@@ -30,26 +34,52 @@ Examples
 1
 """
 
-from . import analysis, lqg, metrics, signals, subspace, sweeps
+from . import (
+    analysis,
+    budgets,
+    export,
+    lqg,
+    metrics,
+    records,
+    signals,
+    subspace,
+    sweeps,
+    validation,
+)
 from .analysis import h1_estimate, modal_table
+from .budgets import BudgetDesign, design_for_budget
+from .export import export_controller
 from .lqg import LQGDesign, design, margins, sensitivity
+from .records import Record, load_record
 from .subspace import IdentifiedModel, n4sid
+from .validation import ResidualTest, residual_test
 
 __version__ = "0.1.0"
 __all__ = [
+    "BudgetDesign",
     "IdentifiedModel",
     "LQGDesign",
+    "Record",
+    "ResidualTest",
     "__version__",
     "analysis",
+    "budgets",
     "design",
+    "design_for_budget",
+    "export",
+    "export_controller",
     "h1_estimate",
+    "load_record",
     "lqg",
     "margins",
     "metrics",
     "modal_table",
     "n4sid",
+    "records",
+    "residual_test",
     "sensitivity",
     "signals",
     "subspace",
     "sweeps",
+    "validation",
 ]

@@ -1,0 +1,491 @@
+r"""Export a controller for a real-time target: JSON matrices or C99 source.
+
+:func:`export_controller` writes the controller of an :class:`~cvib.lqg.LQGDesign` as the
+discrete system that a target runs once per sample,
+
+.. math::
+
+    u[k] = C_K x[k] + D_K y[k], \qquad x[k+1] = A_K x[k] + B_K y[k],
+
+from the measured output ``y`` to the command ``u``, **with the feedback sign included**:
+the design's controller is ``C(z)`` with ``u = -C(z) y`` (negative feedback), and the
+export is ``K(z) = -C(z)``, so the target applies ``u`` as computed. The sample time is
+the design's; ``u`` is applied in the same sample as ``y`` is read when ``D_K ≠ 0`` (the
+``"current"`` estimator), one sample later is the ``"predictor"`` design's.
+
+**Realisation.** The transfer function is fixed by the design; its state basis is not,
+and it matters once the coefficients are rounded (to float32 on a microcontroller, or by
+printing). The default is a **real modal form**: ``A_K`` block diagonal with one 1 × 1
+block per real pole and one 2 × 2 block ``[[σ, ω], [−ω, σ]]`` per complex pair
+``σ ± jω``, each mode's state scaled so that its rows of ``B_K`` and columns of ``C_K``
+have equal norms. Rounding a coefficient then moves only the pole of its own block, by
+about the rounding itself. In a companion (polynomial) form the coefficients are those of
+the characteristic polynomial, and the roots of a polynomial with clustered roots (the
+lightly damped poles of a fast-sampled structure, all near ``z = 1``) move by orders of
+magnitude more than its coefficients. A balanced realisation is also insensitive, but it
+needs a stable controller, and an LQG controller need not be stable (nor is one with an
+undamped disturbance model); the modal form needs only distinct poles. If the eigenvector
+matrix is too ill-conditioned (repeated poles, condition number above
+:data:`MODAL_CONDITION_LIMIT`), the real Schur form (an orthogonal change of basis,
+quasi-triangular ``A_K``) is exported instead, and the export says so.
+:func:`rounding_effect` measures what rounding the coefficients of a realisation to
+float32 does to the loop's ``|S|``.
+
+Examples
+--------
+>>> import json, numpy as np, control, cvib
+>>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
+>>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
+>>> k = json.loads(cvib.export_controller(d, "json"))
+>>> list(k)[:5], k["dt"], k["realization"]
+(['A', 'B', 'C', 'D', 'dt'], 0.01, 'modal')
+>>> K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
+>>> f = np.array([0.0, 5.0, 20.0])
+>>> bool(np.allclose(cvib.analysis.frequency_response(K, f),
+...                  -cvib.analysis.frequency_response(d.controller, f)))
+True
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from ._lti import check_system, frequency_response
+from ._validate import check_choice, check_integer
+from .lqg import LQGDesign
+
+__all__ = ["RoundingEffect", "controller_realization", "export_controller", "rounding_effect"]
+
+FORMATS = ("json", "c")
+REALIZATIONS = ("modal", "companion", "design")
+
+#: Largest condition number of the eigenvector matrix for which the modal form is used;
+#: above it (nearly repeated poles) the real Schur form is exported instead.
+MODAL_CONDITION_LIMIT = 1e8
+
+
+# --------------------------------------------------------------------------------------
+# Realisations
+# --------------------------------------------------------------------------------------
+def controller_realization(
+    design: LQGDesign, realization: str = "modal"
+) -> tuple[control.StateSpace, str]:
+    """The exported controller ``K(z) = -C(z)`` (``u = K y``) in a chosen state basis.
+
+    Parameters
+    ----------
+    design : LQGDesign
+        The design (:func:`cvib.lqg.design`); any number of inputs and outputs for
+        ``"modal"`` and ``"design"``.
+    realization : {"modal", "companion", "design"}, default "modal"
+        ``"modal"``: the real modal form of the module docstring (the Schur form if the
+        poles are nearly repeated); ``"companion"``: the reachable canonical (companion)
+        form of the transfer function's polynomials (:func:`scipy.signal.ss2tf`, then
+        :func:`scipy.signal.tf2ss`; SISO; shown to be sensitive to rounding); ``"design"``:
+        the design's own basis (estimated plant states, then disturbance and integrator
+        states).
+
+    Returns
+    -------
+    (controller, form) : (control.StateSpace, str)
+        The controller from ``y`` to ``u`` with the design's sample time, and the form
+        used: ``"modal"``, ``"schur"``, ``"companion"`` or ``"design"``.
+
+    Raises
+    ------
+    TypeError
+        `design` not an ``LQGDesign``.
+    ValueError
+        An unknown `realization`; ``"companion"`` for a MIMO controller.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> from cvib.export import controller_realization
+    >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
+    >>> K, form = controller_realization(d)
+    >>> form, bool(np.allclose(sorted(np.linalg.eigvals(K.A), key=np.angle),
+    ...                        sorted(np.linalg.eigvals(d.controller.A), key=np.angle)))
+    ('modal', True)
+    """
+    if not isinstance(design, LQGDesign):
+        raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
+    realization = check_choice("realization", realization, REALIZATIONS)
+    ctrl = check_system("design.controller", design.controller, discrete=True)
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(ctrl))
+    B, C, D = B, -C, -D  # u = -C(z) y  ->  u = K(z) y
+    dt = float(ctrl.dt)
+    if realization == "design":
+        return control.ss(A, B, C, D, dt), "design"
+    if realization == "companion":
+        if ctrl.ninputs != 1 or ctrl.noutputs != 1:
+            raise ValueError('realization="companion" is for SISO controllers only')
+        # the polynomial route a transfer function takes: ss -> (num, den) -> companion
+        num, den = scipy.signal.ss2tf(A, B, C, D)
+        return control.ss(*scipy.signal.tf2ss(num, den), dt), "companion"
+    (A, B, C), form = _modal(A, B, C)
+    return control.ss(A, B, C, D, dt), form
+
+
+def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray):
+    """Real modal form with per-mode scaling, or the real Schur form; and its name."""
+    n = A.shape[0]
+    if n == 0:
+        return (A, B, C), "modal"
+    # work on the balanced matrix (a diagonal scaling by powers of two, exact): in a basis
+    # whose states differ by orders of magnitude the eigenvectors look nearly dependent
+    _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    Ab = A * scale[None, :] / scale[:, None]
+    Bb, Cb = B / scale[:, None], C * scale[None, :]
+    w, V = np.linalg.eig(Ab)
+    # one column per real pole, two (Re v, Im v) per pair with Im λ > 0; sorted by
+    # frequency, then radius, so the order does not depend on LAPACK's
+    picks = [k for k in range(n) if w[k].imag >= 0]
+    picks.sort(key=lambda k: (abs(np.angle(w[k])), abs(w[k]), w[k].real))
+    cols, blocks = [], []
+    for k in picks:
+        if w[k].imag == 0:
+            cols.append(V[:, k].real)
+            blocks.append(1)
+        else:
+            cols += [V[:, k].real, V[:, k].imag]
+            blocks.append(2)
+    T = np.column_stack(cols) if len(cols) == n else None
+    if T is None or np.linalg.cond(T) > MODAL_CONDITION_LIMIT:
+        As, Z = scipy.linalg.schur(Ab, output="real")
+        return (As, Z.T @ Bb, Cb @ Z), "schur"
+    Am = np.linalg.solve(T, Ab @ T)
+    Bm = np.linalg.solve(T, Bb)
+    Cm = Cb @ T
+    # zero the rounding-level couplings between blocks, and scale each mode's state
+    start = 0
+    mask = np.zeros_like(Am, dtype=bool)
+    for size in blocks:
+        s = slice(start, start + size)
+        mask[s, s] = True
+        nb, nc = np.linalg.norm(Bm[s]), np.linalg.norm(Cm[:, s])
+        if nb > 0 and nc > 0:
+            c = math.sqrt(nb / nc)
+            Bm[s] /= c
+            Cm[:, s] *= c
+        start += size
+    Am = np.where(mask, Am, 0.0)
+    return (Am, Bm, Cm), "modal"
+
+
+# --------------------------------------------------------------------------------------
+# Export
+# --------------------------------------------------------------------------------------
+def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str = "modal") -> str:
+    """The controller as JSON matrices or as C99 source, with the feedback sign included.
+
+    Both give ``u[k] = C x[k] + D y[k]``, ``x[k+1] = A x[k] + B y[k]`` with ``u`` the
+    command to apply (the design's ``u = -C(z) y`` with its minus sign folded in), in the
+    realisation of :func:`controller_realization` (default the real modal form; see the
+    module docstring for why). Nothing is written to disk: save the string where you
+    want it.
+
+    ``"json"``: an object with ``"A"``, ``"B"``, ``"C"``, ``"D"`` (lists of rows),
+    ``"dt"`` (s), and ``"realization"`` and ``"convention"`` saying what they are. Floats
+    are written with Python's shortest round-trip representation, so reading them back
+    gives the same doubles.
+
+    ``"c"`` (single-input single-output designs): a self-contained C99 translation unit
+    that includes only ``<string.h>`` and ``<math.h>`` and defines
+    ``void cvib_controller_reset(void)`` (zero state) and
+    ``double cvib_controller_step(double y)`` (one sample: returns ``u``, then advances
+    the state). With ``CVIB_U_MAX`` defined (``-DCVIB_U_MAX=10.0``) the returned ``u`` is
+    clamped to ``±CVIB_U_MAX``; the state update does not see the clamp (no anti-windup),
+    so keep the loop out of saturation. A non-finite ``y`` resets the state and returns
+    0 (no command). Coefficients are printed as doubles that round-trip exactly.
+
+    Parameters
+    ----------
+    design : LQGDesign
+        The design (:func:`cvib.lqg.design`; e.g. ``design_for_budget(...).design``).
+    fmt : {"json", "c"}, default "json"
+        Output format.
+    realization : {"modal", "companion", "design"}, default "modal"
+        State basis (:func:`controller_realization`).
+
+    Returns
+    -------
+    str
+        JSON text or C source.
+
+    Raises
+    ------
+    TypeError
+        `design` not an ``LQGDesign``.
+    ValueError
+        An unknown `fmt` or `realization`; ``"c"`` for a MIMO design.
+
+    Examples
+    --------
+    >>> import control, cvib
+    >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
+    >>> source = cvib.export_controller(d, "c")
+    >>> [line for line in source.splitlines() if line.startswith(("double", "void"))]
+    ['void cvib_controller_reset(void)', 'double cvib_controller_step(double y)']
+    """
+    fmt = check_choice("fmt", fmt, FORMATS)
+    sys, form = controller_realization(design, realization)
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
+    dt = float(sys.dt)
+    if fmt == "json":
+        return json.dumps(
+            {
+                "A": A.tolist(),
+                "B": B.tolist(),
+                "C": C.tolist(),
+                "D": D.tolist(),
+                "dt": dt,
+                "realization": form,
+                "convention": (
+                    "u[k] = C x[k] + D y[k], x[k+1] = A x[k] + B y[k]; y the measured "
+                    "output, u the command to apply (negative feedback included), dt in s"
+                ),
+            },
+            indent=1,
+        )
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(
+            f'fmt="c" is for single-input single-output designs, got {sys.noutputs} '
+            f'output(s) and {sys.ninputs} input(s): use fmt="json"'
+        )
+    return _c_source(A, B[:, 0], C[0], float(D[0, 0]), dt, form)
+
+
+def _num(x: float) -> str:
+    text = repr(float(x))
+    return text if any(c in text for c in ".eE") else text + ".0"
+
+
+def _c_source(A, B, C, D, dt, form) -> str:
+    n = A.shape[0]
+    head = [
+        f"/* cvib controller u = K(z) y: {n} state(s), {form} realisation, sample time",
+        f" * {_num(dt)} s ({1.0 / dt:.6g} Hz). Generated by cvib.export_controller.",
+        " *",
+        " * The feedback sign is included: apply u as returned.",
+        " * Call cvib_controller_reset() once before the loop, then once per sample:",
+        " *     u = cvib_controller_step(y);   (y measured, u the command)",
+        " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clamp u to [-CVIB_U_MAX, CVIB_U_MAX];",
+        " * the state does not see the clamp (no anti-windup). A non-finite y resets the",
+        " * state and returns 0.",
+        " */",
+        "#include <string.h>",
+        "#include <math.h>",
+        "",
+    ]
+    if n:
+        rows = ",\n".join("    {" + ", ".join(_num(v) for v in row) + "}" for row in A)
+        body = [
+            f"#define CVIB_N {n}",
+            "",
+            "static const double cvib_A[CVIB_N][CVIB_N] = {",
+            rows,
+            "};",
+            "static const double cvib_B[CVIB_N] = {" + ", ".join(_num(v) for v in B) + "};",
+            "static const double cvib_C[CVIB_N] = {" + ", ".join(_num(v) for v in C) + "};",
+            f"static const double cvib_D = {_num(D)};",
+            "static double cvib_x[CVIB_N];",
+            "",
+            "void cvib_controller_reset(void)",
+            "{",
+            "    memset(cvib_x, 0, sizeof cvib_x);",
+            "}",
+            "",
+            "double cvib_controller_step(double y)",
+            "{",
+            "    double x_next[CVIB_N];",
+            "    double u;",
+            "    int i, j;",
+            "    if (!isfinite(y)) {",
+            "        cvib_controller_reset();",
+            "        return 0.0;",
+            "    }",
+            "    u = cvib_D * y;",
+            "    for (i = 0; i < CVIB_N; ++i) {",
+            "        u += cvib_C[i] * cvib_x[i];",
+            "    }",
+            "    for (i = 0; i < CVIB_N; ++i) {",
+            "        double s = cvib_B[i] * y;",
+            "        for (j = 0; j < CVIB_N; ++j) {",
+            "            s += cvib_A[i][j] * cvib_x[j];",
+            "        }",
+            "        x_next[i] = s;",
+            "    }",
+            "    memcpy(cvib_x, x_next, sizeof cvib_x);",
+        ]
+    else:
+        body = [
+            f"static const double cvib_D = {_num(D)};",
+            "",
+            "void cvib_controller_reset(void)",
+            "{",
+            "}",
+            "",
+            "double cvib_controller_step(double y)",
+            "{",
+            "    double u;",
+            "    if (!isfinite(y)) {",
+            "        return 0.0;",
+            "    }",
+            "    u = cvib_D * y;",
+        ]
+    tail = [
+        "#ifdef CVIB_U_MAX",
+        "    if (u > (CVIB_U_MAX)) {",
+        "        u = (CVIB_U_MAX);",
+        "    } else if (u < -(CVIB_U_MAX)) {",
+        "        u = -(CVIB_U_MAX);",
+        "    }",
+        "#endif",
+        "    return u;",
+        "}",
+        "",
+    ]
+    return "\n".join(head + body + tail)
+
+
+# --------------------------------------------------------------------------------------
+# Rounding
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class RoundingEffect:
+    """What rounding the exported coefficients does to the loop (:func:`rounding_effect`).
+
+    Attributes
+    ----------
+    realization : str
+        The form whose coefficients were rounded (``"modal"``, ``"schur"``,
+        ``"companion"``, ``"design"``).
+    dtype : str
+        The precision rounded to (``"float32"``, ``"float16"``).
+    f_hz : numpy.ndarray
+        Frequencies, Hz, 0 to Nyquist.
+    sensitivity : numpy.ndarray
+        ``S = 1 / (1 + P C)`` of the design, complex (float64 controller).
+    sensitivity_rounded : numpy.ndarray
+        The same with the rounded coefficients.
+    max_change_db : float
+        ``max_f |20 log10 |S_rounded| − 20 log10 |S||`` in dB (inf if the rounded loop
+        is unstable).
+    peak, peak_rounded : float
+        ``max |S|`` before and after.
+    closed_loop_radius, closed_loop_radius_rounded : float
+        Largest closed-loop pole magnitude before and after (``< 1``: stable).
+    """
+
+    realization: str
+    dtype: str
+    f_hz: np.ndarray = field(repr=False)
+    sensitivity: np.ndarray = field(repr=False)
+    sensitivity_rounded: np.ndarray = field(repr=False)
+    max_change_db: float
+    peak: float
+    peak_rounded: float
+    closed_loop_radius: float
+    closed_loop_radius_rounded: float
+
+    @property
+    def stable(self) -> bool:
+        """Whether the loop with the rounded controller is stable."""
+        return bool(self.closed_loop_radius_rounded < 1.0)
+
+
+def rounding_effect(
+    design: LQGDesign,
+    *,
+    realization: str = "modal",
+    dtype: str = "float32",
+    n_points: int = 2001,
+) -> RoundingEffect:
+    """How much ``|S|`` moves when the exported controller's coefficients are rounded.
+
+    The controller of :func:`controller_realization` has its ``A, B, C, D`` rounded to
+    `dtype` (the coefficients a float32 target stores; its arithmetic is not modelled)
+    and is closed around the design's plant (float64). Compared: ``|S|`` on a grid from 0
+    to Nyquist and the closed-loop poles.
+
+    Parameters
+    ----------
+    design : LQGDesign
+        A single-input single-output design.
+    realization : {"modal", "companion", "design"}, default "modal"
+        The state basis whose coefficients are rounded.
+    dtype : {"float32", "float16"}, default "float32"
+        Precision of the stored coefficients.
+    n_points : int, default 2001
+        Frequencies on the grid.
+
+    Returns
+    -------
+    RoundingEffect
+
+    Raises
+    ------
+    ValueError
+        A MIMO design, an unknown `realization` or `dtype`.
+
+    Examples
+    --------
+    >>> import control, cvib
+    >>> from cvib.export import rounding_effect
+    >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
+    >>> r = rounding_effect(d)
+    >>> r.stable, bool(r.max_change_db < 1e-4)
+    (True, True)
+    """
+    dtype = check_choice("dtype", dtype, ("float32", "float16"))
+    n_points = check_integer("n_points", n_points, minimum=16)
+    sys, form = controller_realization(design, realization)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError("rounding_effect is for single-input single-output designs only")
+    plant = check_system("design.model", design.model, discrete=True, siso=True)
+    mats = [np.asarray(x, dtype=float) for x in control.ssdata(sys)]
+    rounded = control.ss(*[m.astype(dtype).astype(float) for m in mats], sys.dt)
+    exact = control.ss(*mats, sys.dt)
+    f = np.linspace(0.0, 0.5 / float(sys.dt), n_points)
+    p = frequency_response(plant, f)
+    with np.errstate(all="ignore"):
+        s = 1.0 / (1.0 - p * frequency_response(exact, f))
+        s_r = 1.0 / (1.0 - p * frequency_response(rounded, f))
+    radius = _radius(plant, exact)
+    radius_r = _radius(plant, rounded)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        change = np.abs(20 * np.log10(np.abs(s_r)) - 20 * np.log10(np.abs(s)))
+    finite = np.isfinite(change)
+    max_change = float(np.max(change[finite])) if np.any(finite) else math.inf
+    if radius_r >= 1.0:
+        max_change = math.inf
+    return RoundingEffect(
+        realization=form,
+        dtype=dtype,
+        f_hz=f,
+        sensitivity=s,
+        sensitivity_rounded=s_r,
+        max_change_db=max_change,
+        peak=float(np.nanmax(np.abs(s))),
+        peak_rounded=float(np.nanmax(np.abs(s_r))),
+        closed_loop_radius=radius,
+        closed_loop_radius_rounded=radius_r,
+    )
+
+
+def _radius(plant: control.StateSpace, k: control.StateSpace) -> float:
+    """Largest closed-loop pole magnitude of ``plant`` with ``u = k y``."""
+    loop = control.feedback(plant, k, sign=1)
+    A = np.asarray(loop.A, dtype=float)
+    return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0

@@ -1,0 +1,469 @@
+r"""Checking an identified model before it is used: the residual test (MATLAB's ``resid``).
+
+A model that describes the data leaves *one-step prediction errors* that are white (no
+structure left to predict) and independent of the past inputs (nothing the input caused is
+left unexplained). :func:`residual_test` computes those errors on a record — ideally one
+the model was not identified on — and tests both:
+
+- **whiteness**: the Ljung–Box portmanteau statistic (for several outputs its
+  multivariate form, Hosking 1980)
+
+  .. math::
+
+      Q = N (N + 2) \sum_{\tau=1}^{M} \frac{\operatorname{tr}\!\left(
+          C_\tau^T C_0^{-1} C_\tau C_0^{-1}\right)}{N - \tau},
+      \qquad C_\tau = \frac{1}{N} \sum_k e[k]\, e[k-\tau]^T,
+
+  against the ``confidence`` quantile of :math:`\chi^2(l^2 M)`;
+- **independence of past inputs**: with :math:`\varphi[k] = [u[k]; u[k-1]; \dots;
+  u[k-M]]`, :math:`\hat r = \tfrac{1}{N'} \sum_k \varphi[k]\, e[k]^T` and
+  :math:`R_\varphi = \tfrac{1}{N'} \sum_k \varphi[k] \varphi[k]^T`, the statistic
+
+  .. math::
+
+      \zeta = N' \operatorname{tr}\!\left(\Sigma_e^{-1}\, \hat r^T R_\varphi^{-1} \hat r\right)
+
+  is :math:`\chi^2(l\, m (M + 1))` when ``e`` is white and independent of ``u``
+  (Ljung, *System Identification*, 2nd ed., 1999, §16.6). It accounts for a coloured
+  input, which the per-lag bounds alone do not.
+
+**Reading the verdicts** (Ljung, §16.6). ``independent`` tests the dynamics from ``u`` to
+``y`` (poles, ``B``, ``D``); ``white`` tests them *and* the noise model (``K``). A model
+whose dynamics are right but whose ``K`` is off fails ``white`` only. On long records
+the test sees even the estimation error of ``K``: for the two-mode structure of the tests
+(white output noise, so the true ``K`` is 0), n4sid's ``C K`` is about 0.03, which leaves
+a lag-1 autocorrelation of about −0.03, twice the band at 5,000 samples; tested on the
+1,250 held-back samples of such a record the right order passes. Test on held-back data,
+as for the simulation fit.
+
+One joint test each, rather than "every lag inside its band", because with 25 lags at
+99 % one lag in five records would stray outside by chance. The per-lag correlations and
+their bands are returned too, for the plot (:meth:`ResidualTest.plot`), as MATLAB shows
+them: :math:`\pm z/\sqrt{N}` for the autocorrelation and, for the cross-correlation,
+:math:`\pm z \sqrt{\sum_{|k| \le M} \rho_{ee}(k) \rho_{uu}(k) / N}` (Bartlett's formula,
+which widens the band for a coloured input), with :math:`z` the two-sided normal quantile
+of ``confidence``.
+
+The errors come from the model's innovation form, the Kalman predictor
+``x̂[k+1] = A x̂[k] + B u[k] + K (y[k] − C x̂[k] − D u[k])`` (``K`` of the
+:class:`~cvib.subspace.IdentifiedModel`; a plain state-space model has no noise model and
+gives its simulation errors). Its initial state is unknown; by default it is fitted by
+least squares (what MATLAB's ``resid`` does with ``InitialCondition='estimate'``), or the
+first samples, until the predictor's slowest mode has decayed to 1 %, are discarded.
+
+Examples
+--------
+>>> import numpy as np, control, cvib
+>>> true = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[1.0], [0.0]], [[1.0, 0.5]], [[0.0]], 1.0)
+>>> rng = np.random.default_rng(0)
+>>> u = rng.standard_normal(3000)
+>>> y = control.forced_response(true, U=u).outputs + 0.1 * rng.standard_normal(3000)
+>>> fit = cvib.n4sid(u[:2000], y[:2000], 2, dt=1.0)
+>>> result = cvib.residual_test(fit, u[2000:], y[2000:])
+>>> result.white, result.independent
+(True, True)
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import scipy.stats
+
+from ._lti import check_system, observability_rows, simulate
+from ._validate import check_array, check_choice, check_in_range, check_integer
+from .subspace import IdentifiedModel
+
+__all__ = ["ResidualTest", "residual_test"]
+
+INITIAL = ("fit", "discard")
+
+#: With ``initial="discard"``, samples are dropped until the predictor's slowest mode has
+#: decayed to this fraction of its initial value.
+DISCARD_DECAY = 0.01
+
+#: The initial state is fitted on the first samples only, until the predictor's slowest
+#: mode has decayed to this fraction (the rest of the free response is below rounding).
+FIT_DECAY = 1e-12
+
+#: Relative eigenvalue threshold below which a direction of the input regressor
+#: covariance ``R_φ`` counts as not excited (it is left out, with its degrees of freedom).
+INPUT_RANK_RTOL = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class ResidualTest:
+    """Result of :func:`residual_test`: the two verdicts, their statistics, the correlations.
+
+    Attributes
+    ----------
+    white : bool
+        The prediction errors pass the whiteness (Ljung–Box) test at :attr:`confidence`.
+    independent : bool
+        The prediction errors pass the test of independence of past inputs.
+    confidence : float
+        Confidence level of both tests and of the bands (e.g. 0.99).
+    max_lag : int
+        Largest lag ``M`` in samples.
+    lags : numpy.ndarray
+        ``0, 1, …, M`` (samples); multiply by ``dt`` for s.
+    autocorrelation : numpy.ndarray, shape (M + 1, l, l)
+        ``C_τ[i, j] / sqrt(C_0[i, i] C_0[j, j])``: the normalised autocorrelation of the
+        errors (1 on the diagonal at lag 0).
+    autocorrelation_bound : float
+        Half-width of the band ``z / sqrt(N)`` for lags ≥ 1.
+    cross_correlation : numpy.ndarray, shape (M + 1, l, m)
+        Normalised correlation of output error ``i`` at ``k`` with input ``j`` at ``k − τ``.
+    cross_correlation_bound : numpy.ndarray, shape (M + 1, l, m)
+        Half-width of its band (Bartlett's formula; the same at every lag).
+    whiteness_statistic, whiteness_threshold : float
+        ``Q`` and the ``confidence`` quantile of ``χ²(whiteness_dof)``.
+    whiteness_dof : int
+        ``l² M``.
+    independence_statistic, independence_threshold : float
+        ``ζ`` and the ``confidence`` quantile of ``χ²(independence_dof)``.
+    independence_dof : int
+        ``l m (M + 1)`` (fewer when the input does not excite every lag direction).
+    initial : str
+        How the initial transient was handled: ``"fit"`` (initial state of the predictor
+        estimated by least squares, every sample kept) or ``"discard"`` (zero initial
+        state, the first :attr:`n_discarded` samples dropped).
+    n_discarded : int
+        Samples dropped at the start (0 with ``initial="fit"``).
+    residuals : numpy.ndarray, shape (N, l)
+        The one-step prediction errors tested, in the output's units.
+    residual_covariance : numpy.ndarray, shape (l, l)
+        Their covariance ``C_0`` (output units squared): an estimate of the measurement
+        noise the controller will see (``V`` of an LQG design).
+    x0 : numpy.ndarray or None
+        The fitted initial state of the predictor (None with ``initial="discard"``).
+    """
+
+    white: bool
+    independent: bool
+    confidence: float
+    max_lag: int
+    lags: np.ndarray = field(repr=False)
+    autocorrelation: np.ndarray = field(repr=False)
+    autocorrelation_bound: float = field(repr=False)
+    cross_correlation: np.ndarray = field(repr=False)
+    cross_correlation_bound: np.ndarray = field(repr=False)
+    whiteness_statistic: float
+    whiteness_threshold: float
+    whiteness_dof: int
+    independence_statistic: float
+    independence_threshold: float
+    independence_dof: int
+    initial: str
+    n_discarded: int
+    residuals: np.ndarray = field(repr=False)
+    residual_covariance: np.ndarray = field(repr=False)
+    x0: np.ndarray | None = field(repr=False)
+
+    @property
+    def passed(self) -> bool:
+        """Both tests passed: the model leaves nothing the data could still explain."""
+        return bool(self.white and self.independent)
+
+    def plot(self, *, dt: float | None = None):
+        """The correlations with their bands, as MATLAB's ``resid`` draws them.
+
+        One panel per output for the autocorrelation (lags 1 … M), then one per
+        output–input pair for the cross-correlation (lags 0 … M); the shaded band is the
+        per-lag ``confidence`` band, the title gives the two joint tests.
+
+        Parameters
+        ----------
+        dt : float, optional
+            Sample time in s: the lag axis is then in s instead of samples.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            A figure not registered with pyplot (display it in Jupyter as the last
+            expression of a cell, or ``fig.savefig(...)``).
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+        >>> rng = np.random.default_rng(1)
+        >>> u = rng.standard_normal(500)
+        >>> y = control.forced_response(sys, U=u).outputs + 0.1 * rng.standard_normal(500)
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
+        >>> fig = cvib.residual_test(fit, u, y).plot()
+        >>> len(fig.axes)
+        2
+        """
+        from matplotlib.figure import Figure
+
+        scale, unit = (1.0, "samples") if dt is None else (float(dt), "s")
+        l, m = self.cross_correlation.shape[1:]  # noqa: E741
+        rows = l + l * m
+        fig = Figure(figsize=(7.5, 1.7 * rows + 0.9), layout="constrained")
+        axes = fig.subplots(rows, 1, squeeze=False)[:, 0]
+        lags = self.lags * scale
+        for i in range(l):
+            ax = axes[i]
+            bound = self.autocorrelation_bound
+            ax.axhspan(-bound, bound, color="C0", alpha=0.15, lw=0)
+            ax.stem(lags[1:], self.autocorrelation[1:, i, i], basefmt="k-", markerfmt="C0.")
+            ax.set_ylabel(f"auto e{i}" if l > 1 else "auto e")
+        for i in range(l):
+            for j in range(m):
+                ax = axes[l + i * m + j]
+                bound = float(self.cross_correlation_bound[0, i, j])
+                ax.axhspan(-bound, bound, color="C1", alpha=0.15, lw=0)
+                ax.stem(lags, self.cross_correlation[:, i, j], basefmt="k-", markerfmt="C1.")
+                ax.set_ylabel(f"e{i}, u{j}" if l * m > 1 else "e, u")
+        axes[-1].set_xlabel(f"lag ({unit}; input leads the error)")
+        verdict = {True: "passes", False: "fails"}
+        fig.suptitle(
+            f"whiteness {verdict[self.white]} (Q = {self.whiteness_statistic:.3g} vs "
+            f"{self.whiteness_threshold:.3g}); independence {verdict[self.independent]} "
+            f"(ζ = {self.independence_statistic:.3g} vs {self.independence_threshold:.3g}); "
+            f"{100 * self.confidence:g} %",
+            fontsize="medium",
+        )
+        return fig
+
+
+def residual_test(
+    fit: IdentifiedModel | control.StateSpace,
+    u: Any,
+    y: Any,
+    *,
+    max_lag: int = 25,
+    confidence: float = 0.99,
+    initial: str = "fit",
+) -> ResidualTest:
+    """Test the one-step prediction errors of a model for whiteness and independence.
+
+    The check before a model is used for design, as MATLAB's ``resid``: run it on data
+    held back from the identification (:meth:`cvib.records.Record.split`). See the module
+    docstring for the two statistics and the bands. A model of too low an order leaves
+    structure in the errors (a missing resonance rings in them: not white) that the input
+    explains (not independent); an over-fitted model can pass on the identification data
+    and fail on fresh data.
+
+    Parameters
+    ----------
+    fit : IdentifiedModel or control.StateSpace
+        The model: an :class:`~cvib.subspace.IdentifiedModel` (its innovation form, Kalman
+        gain ``fit.K``, gives the predictor) or a discrete ``control.StateSpace`` (no noise
+        model: the errors are its simulation errors, ``K = 0``).
+    u : array_like, shape (N,) or (N, m)
+        Input record, at the model's sample time (same units as in identification).
+    y : array_like, shape (N,) or (N, l)
+        Output record, same length.
+    max_lag : int, default 25
+        Largest lag ``M`` in samples (``>= 1``, and below ``N / 4``).
+    confidence : float, default 0.99
+        Confidence level of the tests and bands, in ``(0.5, 1)``.
+    initial : {"fit", "discard"}, default "fit"
+        The predictor's initial state: ``"fit"`` estimates it by least squares from the
+        record (every sample kept); ``"discard"`` starts from zero and drops the samples
+        until the predictor's slowest mode has decayed to :data:`DISCARD_DECAY` (1 %).
+
+    Returns
+    -------
+    ResidualTest
+        ``white``, ``independent``, the statistics, the correlations and their bands, the
+        errors and their covariance; ``.plot()``.
+
+    Raises
+    ------
+    TypeError
+        `fit` neither an ``IdentifiedModel`` nor a ``StateSpace``; a non-integer `max_lag`.
+    ValueError
+        A continuous model, `u` or `y` of the wrong width or length, NaN or Inf, a
+        `max_lag` too large for the record, `confidence` outside ``(0.5, 1)``, an unknown
+        `initial`, errors that are identically zero.
+
+    Warns
+    -----
+    UserWarning
+        An unstable predictor (``A − K C`` with a pole on or outside the unit circle): its
+        errors grow and the test says little.
+
+    Examples
+    --------
+    A two-mode model tested with the right order and with one mode missing:
+
+    >>> import numpy as np, control, cvib
+    >>> modes = [control.tf([w**2], [1, 0.04 * w, w**2]) for w in (2 * np.pi * 5, 2 * np.pi * 17)]
+    >>> true = control.ss(control.parallel(*modes)).sample(0.01)
+    >>> rng = np.random.default_rng(2)
+    >>> u = rng.standard_normal(5000)
+    >>> y0 = control.forced_response(true, U=u).outputs
+    >>> y = y0 + 0.1 * np.std(y0) * rng.standard_normal(5000)
+    >>> for order in (4, 2):
+    ...     fit = cvib.n4sid(u[:3750], y[:3750], order, dt=0.01)
+    ...     r = cvib.residual_test(fit, u[3750:], y[3750:])
+    ...     print(order, r.white, r.independent)
+    4 True True
+    2 False False
+    """
+    if isinstance(fit, IdentifiedModel):
+        model = check_system("fit.model", fit.model, discrete=True)
+        K = np.asarray(fit.K, dtype=float)
+    elif isinstance(fit, control.StateSpace | control.TransferFunction):
+        model = check_system("fit", fit, discrete=True)
+        K = np.zeros((model.nstates, model.noutputs))
+    else:
+        raise TypeError(
+            "fit must be an IdentifiedModel (from cvib.n4sid) or a discrete "
+            f"control.StateSpace, got {type(fit).__name__}"
+        )
+    initial = check_choice("initial", initial, INITIAL)
+    confidence = check_in_range("confidence", confidence, 0.5, 1.0, low_open=True, high_open=True)
+    max_lag = check_integer("max_lag", max_lag, minimum=1)
+    u2 = _columns("u", u, model.ninputs)
+    y2 = _columns("y", y, model.noutputs)
+    if len(u2) != len(y2):
+        raise ValueError(f"u and y must have the same length, got {len(u2)} and {len(y2)}")
+
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(model))
+    Ap = A - K @ C
+    radius = float(np.max(np.abs(np.linalg.eigvals(Ap)))) if Ap.size else 0.0
+    if radius >= 1.0:
+        warnings.warn(
+            f"the predictor A − K C is unstable (spectral radius {radius:.4g}): its errors "
+            "grow over the record, and the residual test says little; identify a stable "
+            "model (n4sid(..., stable=True)) or check K",
+            UserWarning,
+            stacklevel=2,
+        )
+    e, x0, n_discarded = _prediction_errors(Ap, B, C, D, K, u2, y2, initial, radius)
+    u_used = u2[n_discarded:]
+    n = len(e)
+    if n < 4 * max_lag or n - max_lag < u2.shape[1] * (max_lag + 1) + 1:
+        raise ValueError(
+            f"max_lag={max_lag} is too large for {n} samples"
+            + (f" (after discarding {n_discarded})" if n_discarded else "")
+            + f": use max_lag <= {max(1, n // 4 - 1)} or a longer record"
+        )
+    C0 = e.T @ e / n
+    if np.any(np.diag(C0) <= 0):
+        raise ValueError("the prediction errors are identically zero: nothing to test")
+
+    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
+    auto = _correlations(e, e, max_lag, n)  # (M+1, l, l), unnormalised
+    sd_e = np.sqrt(np.diag(C0))
+    auto_n = auto / np.outer(sd_e, sd_e)
+    C0_inv = np.linalg.inv(C0)
+    terms = [
+        np.trace(auto[tau].T @ C0_inv @ auto[tau] @ C0_inv) / (n - tau)
+        for tau in range(1, max_lag + 1)
+    ]
+    l, m = e.shape[1], u_used.shape[1]  # noqa: E741
+    q_stat = float(n * (n + 2) * np.sum(terms))
+    q_dof = l * l * max_lag
+    q_limit = float(scipy.stats.chi2.ppf(confidence, q_dof))
+
+    cross = _correlations(e, u_used, max_lag, n)  # (M+1, l, m): e[k] u[k-τ]
+    sd_u = np.sqrt(np.mean(u_used**2, axis=0))
+    sd_u = np.where(sd_u > 0, sd_u, 1.0)
+    cross_n = cross / np.outer(sd_e, sd_u)
+    uu = _correlations(u_used, u_used, max_lag, n)
+    rho_uu = np.array([uu[:, j, j] / max(uu[0, j, j], np.finfo(float).tiny) for j in range(m)])
+    rho_ee = np.array([auto_n[:, i, i] for i in range(l)])
+    # Σ_{|k|<=M} ρ_ee(k) ρ_uu(k) = 1 + 2 Σ_{k>=1}
+    bartlett = 1 + 2 * np.einsum("ik,jk->ij", rho_ee[:, 1:], rho_uu[:, 1:])
+    cross_bound = z * np.sqrt(np.maximum(bartlett, 0.0) / n)
+    cross_bound = np.broadcast_to(cross_bound, (max_lag + 1, l, m)).copy()
+    zeta, zeta_dof = _independence(e, u_used, max_lag)
+    zeta_limit = float(scipy.stats.chi2.ppf(confidence, zeta_dof))
+
+    return ResidualTest(
+        white=bool(q_stat <= q_limit),
+        independent=bool(zeta <= zeta_limit),
+        confidence=confidence,
+        max_lag=max_lag,
+        lags=np.arange(max_lag + 1),
+        autocorrelation=auto_n,
+        autocorrelation_bound=z / math.sqrt(n),
+        cross_correlation=cross_n,
+        cross_correlation_bound=cross_bound,
+        whiteness_statistic=q_stat,
+        whiteness_threshold=q_limit,
+        whiteness_dof=q_dof,
+        independence_statistic=zeta,
+        independence_threshold=zeta_limit,
+        independence_dof=zeta_dof,
+        initial=initial,
+        n_discarded=n_discarded,
+        residuals=e,
+        residual_covariance=C0,
+        x0=x0,
+    )
+
+
+def _columns(name: str, value: Any, width: int) -> np.ndarray:
+    arr = check_array(name, value, ndim=(1, 2), min_length=2)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.shape[1] != width:
+        raise ValueError(f"{name} must have {width} channel(s) like the model, got {arr.shape}")
+    return arr
+
+
+def _decay_samples(radius: float, fraction: float, cap: int) -> int:
+    """Samples for a mode of spectral radius ``radius`` to decay to ``fraction``."""
+    if radius <= 0.0:
+        return 1
+    if radius >= 1.0:
+        return cap
+    return min(cap, max(1, math.ceil(math.log(fraction) / math.log(radius))))
+
+
+def _prediction_errors(Ap, B, C, D, K, u2, y2, initial, radius):
+    """One-step prediction errors ``y − ŷ[k|k-1]``, the fitted x0, samples discarded."""
+    n_y = C.shape[0]
+    predictor = control.ss(
+        Ap, np.hstack([B - K @ D, K]), C, np.hstack([D, np.zeros((n_y, n_y))]), 1.0
+    )
+    uy = np.hstack([u2, y2])
+    e = y2 - simulate(predictor, uy)  # from a zero initial state
+    N, n = len(y2), Ap.shape[0]
+    if initial == "discard":
+        k = _decay_samples(radius, DISCARD_DECAY, N // 2)
+        return e[k:], None, k
+    if n == 0:
+        return e, np.zeros(0), 0
+    k = _decay_samples(radius, FIT_DECAY, N)
+    O = observability_rows(Ap, C, k).reshape(k * n_y, n)  # noqa: E741
+    x0, *_ = np.linalg.lstsq(O, e[:k].reshape(-1), rcond=None)
+    e = e.copy()
+    e[:k] -= (O @ x0).reshape(k, n_y)
+    return e, x0, 0
+
+
+def _correlations(a: np.ndarray, b: np.ndarray, max_lag: int, n: int) -> np.ndarray:
+    """``R[τ] = (1/n) Σ_k a[k] b[k-τ]ᵀ`` for ``τ = 0 … max_lag``, shape (M+1, p, q)."""
+    out = np.empty((max_lag + 1, a.shape[1], b.shape[1]))
+    for tau in range(max_lag + 1):
+        out[tau] = a[tau:].T @ b[: len(b) - tau] / n
+    return out
+
+
+def _independence(e: np.ndarray, u: np.ndarray, max_lag: int) -> tuple[float, int]:
+    """Ljung's χ² statistic of the correlation of ``e[k]`` with ``u[k], …, u[k-M]``."""
+    N = u.shape[0]
+    rows = N - max_lag
+    # φ[k] = [u[k]; u[k-1]; …; u[k-M]] for k = M … N-1
+    phi = np.hstack([u[max_lag - tau : N - tau] for tau in range(max_lag + 1)])
+    ek = e[max_lag:]
+    r = phi.T @ ek / rows  # (m(M+1), l)
+    R_phi = phi.T @ phi / rows
+    S_e = ek.T @ ek / rows
+    w, V = np.linalg.eigh(R_phi)
+    keep = w > INPUT_RANK_RTOL * max(float(w.max()), np.finfo(float).tiny)
+    proj = V[:, keep].T @ r  # whitened coordinates of r
+    zeta = rows * float(np.trace(np.linalg.solve(S_e, (proj / w[keep, None]).T @ proj)))
+    return zeta, int(keep.sum()) * e.shape[1]

@@ -1,0 +1,252 @@
+"""cvib.export: the JSON controller against the design, the C controller compiled with gcc
+against a float64 simulation of the JSON one, the realisations and the float32 rounding.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import control
+import numpy as np
+import pytest
+
+import cvib
+from cvib import _lti
+from cvib.export import _modal, controller_realization, export_controller, rounding_effect
+
+GCC = shutil.which("gcc")
+needs_gcc = pytest.mark.skipif(
+    GCC is None,
+    reason="gcc not found on PATH: the C export is compiled and checked in CI, which has gcc",
+)
+
+HARNESS = r"""
+#include <stdio.h>
+void cvib_controller_reset(void);
+double cvib_controller_step(double y);
+int main(void)
+{
+    double y;
+    cvib_controller_reset();
+    while (scanf("%lf", &y) == 1) {
+        printf("%.17g\n", cvib_controller_step(y));
+    }
+    return 0;
+}
+"""
+
+
+def modes(freqs_hz, dt, zeta=0.02) -> control.StateSpace:
+    """Modes ω²/(s² + 2ζωs + ω²) in parallel, one well-scaled 2 × 2 block each, ZOH."""
+    blocks = [np.array([[0.0, w], [-w, -2 * zeta * w]]) for w in 2 * np.pi * np.asarray(freqs_hz)]
+    n = 2 * len(blocks)
+    A = np.zeros((n, n))
+    for k, block in enumerate(blocks):
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = block
+    B = (
+        np.tile([[0.0], [1.0]], (len(blocks), 1))
+        * np.repeat(2 * np.pi * np.asarray(freqs_hz), 2)[:, None]
+    )
+    C = np.tile([1.0, 0.0], len(blocks))[None, :]
+    return control.c2d(control.ss(A, B, C, 0), dt)
+
+
+def lqg(plant, estimator="current", **kw):
+    B, C = plant.B, plant.C
+    return cvib.design(plant, 10.0 * C.T @ C, 1.0, 0.1 * B @ B.T, 1e-3, estimator=estimator, **kw)
+
+
+@pytest.fixture(scope="module")
+def beam():
+    """Two modes at 1 kHz (the paper's beam, roughly), current-estimator LQG."""
+    return lqg(modes([32.8, 195.0], 0.001))
+
+
+def simulate_json(k: dict, y: np.ndarray) -> np.ndarray:
+    """u of the JSON controller, in float64, one sample at a time."""
+    A, B, C, D = (np.asarray(k[name], dtype=float) for name in "ABCD")
+    x = np.zeros(A.shape[0])
+    u = np.empty(len(y))
+    for i, yk in enumerate(y):
+        u[i] = C[0] @ x + D[0, 0] * yk
+        x = A @ x + B[:, 0] * yk
+    return u
+
+
+def compile_controller(tmp_path, source: str, *defines: str):
+    (tmp_path / "controller.c").write_text(source)
+    (tmp_path / "main.c").write_text(HARNESS)
+    exe = tmp_path / "controller"
+    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", *defines]
+    subprocess.run(
+        [GCC, *flags, "controller.c", "main.c", "-o", str(exe)],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return exe
+
+
+def run(exe, y: np.ndarray) -> np.ndarray:
+    text = "\n".join(repr(float(v)) for v in y) + "\n"
+    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    return np.array([float(v) for v in out.stdout.split()])
+
+
+# ------------------------------------------------------------------------ JSON
+@pytest.mark.parametrize("realization", ["modal", "design", "companion"])
+def test_the_json_frequency_response_is_the_designs(beam, realization):
+    k = json.loads(export_controller(beam, "json", realization=realization))
+    K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
+    f = np.linspace(0.0, 500.0, 801)
+    expected = -_lti.frequency_response(beam.controller, f)  # u = -C(z) y
+    got = _lti.frequency_response(K, f)
+    tol = 1e-9 if realization != "companion" else 1e-6  # the polynomial route loses digits
+    assert np.max(np.abs(got - expected) / np.abs(expected)) < tol
+    assert k["dt"] == 0.001 and k["realization"] == realization
+
+
+def test_the_json_sign_closes_the_designs_loop(beam):
+    k = json.loads(export_controller(beam, "json"))
+    K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
+    loop = control.feedback(beam.model, K, sign=+1)  # u = K y, applied as computed
+    reference = control.feedback(beam.model, beam.controller)  # u = -C y
+    key = lambda p: (round(p.real, 9), round(p.imag, 9))  # noqa: E731
+    np.testing.assert_allclose(
+        sorted(loop.poles(), key=key), sorted(reference.poles(), key=key), atol=1e-9
+    )
+    assert np.max(np.abs(loop.poles())) < 1
+
+
+def test_the_json_floats_round_trip(beam):
+    text = export_controller(beam, "json", realization="design")
+    k = json.loads(text)
+    np.testing.assert_array_equal(k["A"], beam.controller.A)
+    np.testing.assert_array_equal(k["C"], -beam.controller.C)
+    assert list(k)[:5] == ["A", "B", "C", "D", "dt"]
+
+
+def test_mimo_json_and_its_frequency_response():
+    plant = control.append(modes([20.0], 0.002), modes([50.0], 0.002))
+    plant = control.ss(plant.A, plant.B @ [[1.0, 0.3], [0.2, 1.0]], plant.C, plant.D, 0.002)
+    d = cvib.design(plant, plant.C.T @ plant.C, np.eye(2), plant.B @ plant.B.T, 1e-3 * np.eye(2))
+    k = json.loads(export_controller(d, "json"))
+    K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
+    f = np.array([0.0, 10.0, 20.0, 50.0, 200.0])
+    np.testing.assert_allclose(
+        _lti.frequency_response(K, f), -_lti.frequency_response(d.controller, f), rtol=1e-9
+    )
+    with pytest.raises(ValueError, match='fmt="c" is for single-input single-output'):
+        export_controller(d, "c")
+
+
+# ------------------------------------------------------------------------ C
+@needs_gcc
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_the_c_controller_matches_the_json_one(tmp_path, beam, estimator):
+    design = beam if estimator == "current" else beam.with_estimator("predictor")
+    exe = compile_controller(tmp_path, export_controller(design, "c"))
+    y = np.random.default_rng(0).standard_normal(2000) * 10.0
+    u_c = run(exe, y)
+    u_py = simulate_json(json.loads(export_controller(design, "json")), y)
+    assert len(u_c) == 2000
+    assert np.max(np.abs(u_c - u_py)) <= 1e-9 * np.max(np.abs(u_py))
+    # and the design's own controller, simulated by python-control
+    u_ref = -control.forced_response(design.controller, U=y).outputs
+    assert np.max(np.abs(u_c - u_ref)) <= 1e-9 * np.max(np.abs(u_ref))
+
+
+@needs_gcc
+def test_the_clamp_limits_u_and_not_the_state(tmp_path, beam):
+    source = export_controller(beam, "c")
+    y = np.random.default_rng(1).standard_normal(2000) * 10.0
+    free = run(compile_controller(tmp_path, source), y)
+    u_max = float(0.5 * np.max(np.abs(free)))
+    clamped = run(compile_controller(tmp_path, source, f"-DCVIB_U_MAX={u_max!r}"), y)
+    np.testing.assert_allclose(clamped, np.clip(free, -u_max, u_max), rtol=0, atol=1e-15)
+    assert np.any(np.abs(free) > u_max)
+
+
+@needs_gcc
+def test_a_non_finite_measurement_resets_the_controller(tmp_path, beam):
+    exe = compile_controller(tmp_path, export_controller(beam, "c"))
+    y = np.random.default_rng(2).standard_normal(300)
+    y_bad = y.copy()
+    y_bad[100] = np.nan
+    u = run(exe, y_bad)
+    assert u[100] == 0.0
+    np.testing.assert_allclose(u[101:], run(exe, y[101:]), rtol=0, atol=1e-15)
+
+
+def test_the_c_source_needs_only_string_and_math(beam):
+    source = export_controller(beam, "c")
+    includes = [line for line in source.splitlines() if line.startswith("#include")]
+    assert includes == ["#include <string.h>", "#include <math.h>"]
+    assert "void cvib_controller_reset(void)" in source
+    assert "double cvib_controller_step(double y)" in source
+    assert "#ifdef CVIB_U_MAX" in source
+
+
+# ------------------------------------------------------------------------ realisations
+def test_the_modal_form_is_block_diagonal_with_balanced_modes(beam):
+    K, form = controller_realization(beam)
+    A, B, C = (np.asarray(x, float) for x in (K.A, K.B, K.C))
+    assert form == "modal"
+    k = 0
+    while k < A.shape[0]:
+        size = 2 if k + 1 < A.shape[0] and A[k + 1, k] != 0 else 1
+        block = A[k : k + size, k : k + size]
+        assert np.all(A[k : k + size, :k] == 0) and np.all(A[k : k + size, k + size :] == 0)
+        if size == 2:  # [[σ, ω], [-ω, σ]]
+            assert block[0, 0] == pytest.approx(block[1, 1], rel=1e-9)
+            assert block[0, 1] == pytest.approx(-block[1, 0], rel=1e-9)
+        assert np.linalg.norm(B[k : k + size]) == pytest.approx(np.linalg.norm(C[:, k : k + size]))
+        k += size
+
+
+def test_repeated_poles_fall_back_to_the_schur_form():
+    A = np.array([[0.9, 1.0], [0.0, 0.9]])  # a Jordan block: no eigenvector basis
+    (As, Bs, Cs), form = _modal(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
+    assert form == "schur"
+    g = lambda A, B, C, z: (C @ np.linalg.solve(z * np.eye(2) - A, B)).item()  # noqa: E731
+    assert g(As, Bs, Cs, 0.3j) == pytest.approx(
+        g(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), 0.3j)
+    )
+
+
+def test_a_disturbance_model_exports_its_undamped_poles():
+    plant = modes([32.8, 195.0], 0.001)
+    d = lqg(plant, disturbance_hz=20.0)
+    k = json.loads(export_controller(d, "json"))
+    poles = np.linalg.eigvals(np.asarray(k["A"]))
+    assert np.min(np.abs(np.abs(poles) - 1.0)) < 1e-12  # the internal model, on the circle
+    K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
+    f = np.array([10.0, 50.0, 300.0])
+    np.testing.assert_allclose(
+        _lti.frequency_response(K, f), -_lti.frequency_response(d.controller, f), rtol=1e-9
+    )
+
+
+def test_float32_rounding_hurts_the_companion_form_and_not_the_modal_one():
+    # three modes at 5 kHz: six controller poles crowded near z = 1
+    d = lqg(modes([32.8, 80.0, 195.0], 0.0002))
+    modal = rounding_effect(d)
+    companion = rounding_effect(d, realization="companion")
+    assert modal.realization == "modal" and modal.stable and modal.max_change_db < 1e-3
+    assert companion.max_change_db > 100 * modal.max_change_db
+    assert modal.peak == pytest.approx(companion.peak, rel=1e-6)
+    assert rounding_effect(d, dtype="float16").max_change_db > modal.max_change_db
+
+
+def test_argument_errors(beam):
+    with pytest.raises(ValueError, match="fmt must be one of"):
+        export_controller(beam, "matlab")
+    with pytest.raises(ValueError, match="realization must be one of"):
+        export_controller(beam, "json", realization="balanced")
+    with pytest.raises(TypeError, match="design must be an LQGDesign"):
+        export_controller(beam.controller, "json")
+    with pytest.raises(ValueError, match="dtype must be one of"):
+        rounding_effect(beam, dtype="int8")

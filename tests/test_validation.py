@@ -1,0 +1,210 @@
+"""cvib.validation.residual_test: the target case, the statistics against direct formulas,
+the calibration of the tests, the initial transient, errors.
+
+The target: a simulated two-mode structure (built here with python-control, not cvib.sim)
+with 10 % output noise and 5,000 samples, identified on the first 3,750 and tested on the
+last 1,250; the right order (4) passes both tests, an order too low (2) fails both, on each
+of five records. (In 40 records, seeds 100-178: 40 of 40 each way.)
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+import scipy.stats
+from matplotlib.figure import Figure
+
+import cvib
+from cvib.validation import residual_test
+
+DT = 0.01
+
+# n4sid warns that the order-2 model fits the held-back data poorly: that is the point
+pytestmark = pytest.mark.filterwarnings("ignore:the model fits the held-back")
+
+
+def two_modes() -> control.StateSpace:
+    """5 Hz and 17 Hz, 2 % damping, unit static gain each, sampled at 100 Hz (ZOH)."""
+    modes = [
+        control.tf([w**2], [1, 2 * 0.02 * w, w**2]) for w in (2 * np.pi * 5.0, 2 * np.pi * 17.0)
+    ]
+    return control.ss(control.parallel(*modes)).sample(DT)
+
+
+def record(seed: int, n: int = 5000, noise: float = 0.1):
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n)
+    y0 = control.forced_response(two_modes(), U=u).outputs
+    return u, y0 + noise * np.std(y0) * rng.standard_normal(n)
+
+
+@pytest.fixture(scope="module")
+def data():
+    """One 5,000-sample record, split as the book does: 3,750 identify, 1,250 validate."""
+    u, y = record(0)
+    return (u[:3750], y[:3750]), (u[3750:], y[3750:])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_the_right_order_passes_and_an_order_too_low_fails(seed):
+    u, y = record(seed)
+    (ui, yi), (uv, yv) = (u[:3750], y[:3750]), (u[3750:], y[3750:])
+    good = residual_test(cvib.n4sid(ui, yi, 4, dt=DT), uv, yv)
+    bad = residual_test(cvib.n4sid(ui, yi, 2, dt=DT), uv, yv)
+    assert good.white and good.independent and good.passed
+    assert not bad.white and not bad.independent and not bad.passed
+    # the errors of the right model are the sensor noise: 10 % of the output's RMS
+    noise_var = 0.01 * np.var(y) / 1.01  # (0.1 std(y0))², var(y) = 1.01 var(y0)
+    assert good.residual_covariance.item() == pytest.approx(noise_var, rel=0.2)
+    assert bad.residual_covariance.item() > 3 * noise_var
+
+
+def test_whiteness_also_tests_the_noise_model():
+    # On all 5,000 samples the test is sharp enough to see the error of n4sid's noise
+    # model: the truth has K = 0 (white output noise), the estimate has C K of about 0.03,
+    # and its predictor leaves a lag-1 autocorrelation of about -0.03 (2 σ at N = 5,000).
+    # The dynamics pass (independence); with K = 0 (the simulation errors) whiteness too.
+    u, y = record(6)
+    fit = cvib.n4sid(u, y, 4, dt=DT)
+    assert abs((fit.model.C @ fit.K).item()) > 0.02
+    with_k = residual_test(fit, u, y)
+    assert with_k.independent and not with_k.white
+    assert with_k.autocorrelation[1, 0, 0] < -0.02
+    without_k = residual_test(fit.model, u, y)
+    assert without_k.white and without_k.independent
+
+
+def test_discarding_the_transient_gives_the_same_verdicts(data):
+    (u, y), (uv, yv) = data
+    for order, verdict in ((4, True), (2, False)):
+        r = residual_test(cvib.n4sid(u, y, order, dt=DT), uv, yv, initial="discard")
+        assert r.initial == "discard" and r.x0 is None and r.n_discarded > 0
+        assert len(r.residuals) == len(uv) - r.n_discarded
+        assert r.white is verdict and r.independent is verdict
+
+
+def test_fitting_x0_removes_a_start_far_from_rest():
+    # a model started far from rest: the zero-state predictor's first errors are large
+    sys = control.ss([[0.95]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal(3000)
+    y = control.forced_response(sys, U=u, X0=[200.0]).outputs + 0.1 * rng.standard_normal(3000)
+    r = residual_test(sys, u, y)
+    assert r.white and r.x0 == pytest.approx([200.0], abs=0.5)
+    assert np.std(r.residuals) == pytest.approx(0.1, rel=0.05)
+
+
+def test_ljung_box_and_the_bands_against_direct_formulas():
+    rng = np.random.default_rng(5)
+    e = rng.standard_normal(800)
+    u = rng.standard_normal(800)
+    static = control.ss([[0.0]], [[0.0]], [[0.0]], [[0.0]], 1.0)  # ŷ = 0: the errors are y
+    r = residual_test(static, u, e, max_lag=10, initial="discard")
+    e = e[r.n_discarded :]
+    u = u[r.n_discarded :]
+    n = len(e)
+    acf = np.array([np.sum(e[k:] * e[: n - k]) for k in range(11)]) / np.sum(e * e)
+    np.testing.assert_allclose(r.autocorrelation[:, 0, 0], acf, rtol=1e-12)
+    q = n * (n + 2) * np.sum(acf[1:] ** 2 / (n - np.arange(1, 11)))
+    assert r.whiteness_statistic == pytest.approx(q, rel=1e-12)
+    assert r.whiteness_threshold == pytest.approx(scipy.stats.chi2.ppf(0.99, 10))
+    assert r.autocorrelation_bound == pytest.approx(scipy.stats.norm.ppf(0.995) / np.sqrt(n))
+    ccf = [
+        np.sum(e[k:] * u[: n - k]) / n / np.sqrt(np.mean(e**2) * np.mean(u**2)) for k in range(11)
+    ]
+    np.testing.assert_allclose(r.cross_correlation[:, 0, 0], ccf, rtol=1e-12)
+    # ζ is N' R² of the regression of e on u[k], …, u[k-10]
+    phi = np.column_stack([u[10 - k : n - k] for k in range(11)])
+    ek = e[10:]
+    fitted = phi @ np.linalg.lstsq(phi, ek, rcond=None)[0]
+    assert r.independence_statistic == pytest.approx(
+        len(ek) * np.sum(fitted**2) / np.sum(ek**2), rel=1e-10
+    )
+    assert r.independence_dof == 11
+
+
+def test_the_tests_reject_at_about_their_level():
+    # errors white and independent of a coloured input: rejections at about 1 - confidence
+    rng = np.random.default_rng(6)
+    static = control.ss([[0.0]], [[0.0]], [[0.0]], [[0.0]], 1.0)
+    white = independent = 0
+    runs = 200
+    for _ in range(runs):
+        u = np.convolve(rng.standard_normal(1500), 0.8 ** np.arange(30))[:1500]
+        r = residual_test(static, u, rng.standard_normal(1500), confidence=0.9)
+        white += not r.white
+        independent += not r.independent
+    # binomial(200, 0.1): mean 20, 3 sigma about 13
+    assert 7 <= white <= 33 and 7 <= independent <= 33
+
+
+def test_independence_sees_what_whiteness_does_not():
+    # an unmodelled delayed path from the input: the errors stay white (u is white)
+    rng = np.random.default_rng(7)
+    u = rng.standard_normal(4000)
+    y = 0.3 * np.roll(u, 3) + rng.standard_normal(4000)
+    y[:3] = rng.standard_normal(3)
+    static = control.ss([[0.0]], [[0.0]], [[0.0]], [[0.0]], 1.0)
+    r = residual_test(static, u, y)
+    assert r.white and not r.independent
+    assert np.argmax(np.abs(r.cross_correlation[:, 0, 0])) == 3
+    assert abs(r.cross_correlation[3, 0, 0]) > r.cross_correlation_bound[3, 0, 0]
+
+
+def test_two_outputs_and_two_inputs():
+    rng = np.random.default_rng(8)
+    sys = control.ss(
+        np.diag([0.9, 0.7]), np.eye(2), [[1.0, 0.5], [0.0, 1.0]], np.zeros((2, 2)), 1.0
+    )
+    u = rng.standard_normal((3000, 2))
+    y = control.forced_response(sys, U=u.T).outputs.T + 0.1 * rng.standard_normal((3000, 2))
+    fit = cvib.n4sid(u[:2000], y[:2000], 2, dt=1.0)
+    r = residual_test(fit, u[2000:], y[2000:], max_lag=15)
+    assert r.autocorrelation.shape == (16, 2, 2) and r.cross_correlation.shape == (16, 2, 2)
+    assert r.whiteness_dof == 4 * 15 and r.independence_dof == 2 * 2 * 16
+    assert r.passed
+    np.testing.assert_allclose(np.diagonal(r.autocorrelation[0]), 1.0)
+    fig = r.plot(dt=1.0)
+    assert isinstance(fig, Figure) and len(fig.axes) == 2 + 4
+
+
+def test_the_plot_shows_the_verdicts(data):
+    (u, y), (uv, yv) = data
+    fig = residual_test(cvib.n4sid(u, y, 2, dt=DT), uv, yv).plot(dt=DT)
+    assert len(fig.axes) == 2
+    assert "whiteness fails" in fig._suptitle.get_text()
+    assert fig.axes[-1].get_xlabel().startswith("lag (s")
+
+
+def test_an_unstable_predictor_warns():
+    sys = control.ss([[1.05]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+    u = np.random.default_rng(9).standard_normal(200)
+    with pytest.warns(UserWarning, match="predictor A − K C is unstable"):
+        residual_test(sys, u, control.forced_response(sys, U=u).outputs, max_lag=5)
+
+
+def test_argument_errors(data):
+    (u, y), _ = data
+    fit = cvib.n4sid(u, y, 4, dt=DT)
+    with pytest.raises(TypeError, match="fit must be an IdentifiedModel"):
+        residual_test("model", u, y)
+    with pytest.raises(ValueError, match="must be a discrete-time system"):
+        residual_test(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), u, y)
+    with pytest.raises(ValueError, match=r"u must have 1 channel\(s\) like the model"):
+        residual_test(fit, np.column_stack([u, u]), y)
+    with pytest.raises(ValueError, match="u and y must have the same length"):
+        residual_test(fit, u[:100], y)
+    with pytest.raises(ValueError, match="max_lag=2000 is too large for 3750 samples"):
+        residual_test(fit, u, y, max_lag=2000)
+    with pytest.raises(ValueError, match=r"confidence must lie in \(0\.5, 1\)"):
+        residual_test(fit, u, y, confidence=1.0)
+    with pytest.raises(ValueError, match="initial must be one of"):
+        residual_test(fit, u, y, initial="zero")
+    with pytest.raises(ValueError, match="identically zero"):
+        residual_test(
+            control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0),
+            np.zeros(200),
+            np.zeros(200),
+            max_lag=5,
+        )
