@@ -28,11 +28,16 @@ those into weights by a stated rule:
    (the peak counts three standard deviations of the noise part,
    :data:`PEAK_SIGMAS`). A larger ``ρ`` means more expensive control and less command;
    the bisection keeps the end that meets the budget.
+4. **Robustness.** A budget alone does not keep the loop robust: with a quiet sensor and
+   a generous budget the cheapest control drives the peak of ``|S|`` (the inverse of the
+   modulus margin) far above 1 (on the measured robot arm of the book, to 123 at
+   ``ρ = 10⁻⁸``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
+   :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB): the design is the most aggressive one that
+   meets both, and the report says which one limits it.
 
 The result reports what the design achieves: the command's RMS and peak, ``|S|`` at the
-disturbance frequency and its peak over frequency (the modulus margin is its inverse).
-The controller is then the budget's most aggressive one for this disturbance; check its
-margins (:func:`cvib.margins`) and its behaviour on other plants before the hardware.
+disturbance frequency and its peak over frequency. Check its margins
+(:func:`cvib.margins`) and its behaviour on other plants before the hardware.
 
 Examples
 --------
@@ -67,6 +72,10 @@ __all__ = ["BudgetDesign", "design_for_budget"]
 #: exceeds 3 σ in 0.27 % of the samples).
 PEAK_SIGMAS = 3.0
 
+#: Default bound on the peak of ``|S|``: 2 (6 dB), a modulus margin of 0.5, which
+#: guarantees a gain margin of at least 2 and a phase margin of at least 29°.
+MAX_SENSITIVITY = 2.0
+
 #: Bisection on ``log10 ρ`` stops when the bracket is narrower than this (a relative
 #: change of ρ of 0.02 %).
 LOG_RHO_TOLERANCE = 1e-4
@@ -91,9 +100,12 @@ class BudgetDesign:
         The command budget ``u_b`` (input unit).
     budget_kind : str
         ``"rms"`` or ``"peak"``.
-    binding : bool
-        Whether the budget limits the design. False when even the cheapest control tried
-        (``rho_range[0]``) stays within the budget.
+    limited_by : str
+        What stopped ``ρ`` from going lower (more aggressive control): ``"budget"`` (the
+        command would exceed it), ``"sensitivity"`` (the peak of ``|S|`` would exceed
+        `max_sensitivity`) or ``"rho_range"`` (neither, within the bracket).
+    max_sensitivity : float or None
+        The bound on the peak of ``|S|`` that was imposed (None: none).
     u_rms, u_peak : float
         Steady-state RMS and peak (``PEAK_SIGMAS`` rule) of the command (input unit).
     u_disturbance_amplitude : float
@@ -117,7 +129,8 @@ class BudgetDesign:
     V: np.ndarray = field(repr=False)
     budget: float
     budget_kind: str
-    binding: bool
+    limited_by: str
+    max_sensitivity: float | None
     u_rms: float
     u_peak: float
     u_disturbance_amplitude: float
@@ -157,7 +170,8 @@ class BudgetDesign:
             ("peak |S|", self.s_peak, "—"),
             ("frequency of peak |S|", self.s_peak_hz, "Hz"),
             ("rho (R = rho / budget²)", self.rho, "—"),
-            ("budget binding", float(self.binding), "—"),
+            ("bound on peak |S|", _or_nan(self.max_sensitivity), "—"),
+            ("limited by", self.limited_by, "—"),
         ]
         return pd.DataFrame(rows, columns=["quantity", "value", "unit"])
 
@@ -170,6 +184,7 @@ def design_for_budget(
     noise_variance: float,
     u_rms: float | None = None,
     u_peak: float | None = None,
+    max_sensitivity: float | None = MAX_SENSITIVITY,
     estimator: str = "current",
     rho_range: tuple[float, float] = (1e-8, 1e8),
     n_points: int = 4001,
@@ -178,10 +193,12 @@ def design_for_budget(
 
     Give exactly one of `u_rms` and `u_peak`. The rule (module docstring): Bryson scales
     ``Q = CᵀC / a²``, ``R = ρ / u_b²``; ``V`` the measured noise variance,
-    ``W = a² / (2 |P(f_d)|²) · B Bᵀ``; ``ρ`` by bisection on ``log10 ρ`` within
-    `rho_range` until the steady-state command (disturbance sinusoid plus sensor noise,
-    computed exactly from ``|C S|`` and ``‖C S‖₂``) meets the budget. The returned design
-    meets it (within the bisection's 0.02 % on ρ, on the feasible side).
+    ``W = a² / (2 |P(f_d)|²) · B Bᵀ``; ``ρ`` the smallest in `rho_range` (found by
+    bisection on ``log10 ρ``) for which the steady-state command (disturbance sinusoid
+    plus sensor noise, computed exactly from ``|C S|`` and ``‖C S‖₂``) meets the budget
+    and the peak of ``|S|`` stays at most `max_sensitivity`. The bisection assumes that
+    both grow as ``ρ`` falls; the returned design meets both (it is the feasible end of
+    the final bracket, 0.02 % wide in ρ).
 
     Parameters
     ----------
@@ -201,6 +218,9 @@ def design_for_budget(
     u_peak : float, optional
         Budget for its peak (input unit), > 0: the amplifier's voltage limit divided by
         its gain, for a command before the amplifier.
+    max_sensitivity : float or None, default 2.0
+        Bound on the peak of ``|S|`` over 0 … Nyquist (> 1); None for none (the budget
+        alone).
     estimator : {"current", "predictor"}, default "current"
         Kalman filter form, as in :func:`cvib.lqg.design`.
     rho_range : (float, float), default (1e-8, 1e8)
@@ -220,14 +240,14 @@ def design_for_budget(
     ValueError
         Neither or both budgets, non-positive values, a MIMO or continuous model,
         ``f_d`` outside ``(0, Nyquist)``, a plant with no gain at ``f_d``, a bad
-        `rho_range`, or a budget that even ``rho_range[1]`` (the most expensive control)
-        exceeds.
+        `rho_range`, ``max_sensitivity <= 1``, or a budget or bound that even
+        ``rho_range[1]`` (the most expensive control) violates.
 
     Warns
     -----
     UserWarning
-        When the budget does not bind within `rho_range`: the design is the cheapest
-        control tried, with command to spare.
+        When neither the budget nor `max_sensitivity` binds within `rho_range`: the design
+        is the cheapest control tried, with command to spare.
 
     Examples
     --------
@@ -236,8 +256,8 @@ def design_for_budget(
     >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     >>> b = cvib.design_for_budget(plant, u_peak=1.0, disturbance_hz=30.0,
     ...                            disturbance_amplitude=1.0, noise_variance=1e-4)
-    >>> round(b.u_peak, 4), b.budget_kind, bool(b.s_peak > 1)
-    (1.0, 'peak', True)
+    >>> round(b.u_peak, 4), b.limited_by, bool(1 < b.s_peak <= 2)
+    (1.0, 'budget', True)
     """
     if isinstance(model, IdentifiedModel):
         model = model.model
@@ -259,6 +279,12 @@ def design_for_budget(
     estimator = check_choice("estimator", estimator, ("current", "predictor"))
     n_points = check_integer("n_points", n_points, minimum=16)
     lo, hi = _check_range(rho_range)
+    s_max = None if max_sensitivity is None else check_positive("max_sensitivity", max_sensitivity)
+    if s_max is not None and s_max <= 1.0:
+        raise ValueError(
+            f"max_sensitivity must exceed 1 (the Bode integral forbids |S| < 1 everywhere), "
+            f"got {s_max:g}"
+        )
 
     gain = abs(complex(frequency_response(plant, f_d)))
     if not gain > 0:
@@ -268,7 +294,10 @@ def design_for_budget(
     W = a**2 / (2 * gain**2) * (B @ B.T)
     Vm = np.array([[V]])
 
-    def evaluate(rho: float):
+    f = np.unique(np.append(np.linspace(0.0, 0.5 / dt, n_points), f_d))
+    p_f = frequency_response(plant, f)
+
+    def evaluate(rho: float) -> _Trial:
         R = np.array([[rho / budget**2]])
         d = design(plant, Q, R, W, Vm, estimator=estimator)
         amp, noise_rms = _command(plant, d, f_d, a, V)
@@ -277,59 +306,87 @@ def design_for_budget(
             if kind == "rms"
             else (amp + PEAK_SIGMAS * noise_rms)
         )
-        return value, d, R, amp, noise_rms
+        s = np.abs(1.0 / (1.0 + p_f * frequency_response(d.controller, f)))
+        return _Trial(rho, d, R, amp, noise_rms, value, s)
+
+    def feasible(trial: _Trial) -> bool:
+        return trial.value <= budget and (s_max is None or trial.s_peak <= s_max)
 
     top = evaluate(hi)
-    if top[0] > budget:
+    if not feasible(top):
+        what = (
+            f"a command {kind} of {top.value:.4g} > the budget {budget:.4g}"
+            if top.value > budget
+            else f"a peak |S| of {top.s_peak:.4g} > max_sensitivity = {s_max:g}"
+        )
         raise ValueError(
-            f"even rho = {hi:g} (the most expensive control tried) needs a command {kind} "
-            f"of {top[0]:.4g} > the budget {budget:.4g}: raise rho_range[1], or the budget"
+            f"even rho = {hi:g} (the most expensive control tried) gives {what}: raise "
+            "rho_range[1], the budget or max_sensitivity"
         )
     bottom = evaluate(lo)
-    binding = bottom[0] > budget
-    if not binding:
+    if feasible(bottom):
         warnings.warn(
-            f"the budget does not bind: even rho = {lo:g} (the cheapest control tried) "
-            f"needs only a command {kind} of {bottom[0]:.4g} <= {budget:.4g}; the design "
-            "is that of rho_range[0]",
+            f"neither the budget nor max_sensitivity binds: even rho = {lo:g} (the cheapest "
+            f"control tried) needs only a command {kind} of {bottom.value:.4g} <= "
+            f"{budget:.4g}; the design is that of rho_range[0]",
             UserWarning,
             stacklevel=2,
         )
-        best, rho = bottom, lo
+        best, limited_by = bottom, "rho_range"
     else:
-        log_lo, log_hi, best = math.log10(lo), math.log10(hi), top
+        log_lo, log_hi, best, last_fail = math.log10(lo), math.log10(hi), top, bottom
         while log_hi - log_lo > LOG_RHO_TOLERANCE:
             mid = 0.5 * (log_lo + log_hi)
             trial = evaluate(10.0**mid)
-            if trial[0] <= budget:
+            if feasible(trial):
                 log_hi, best = mid, trial
             else:
-                log_lo = mid
-        rho = 10.0**log_hi
-    _, d, R, amp, noise_rms = best
-    f = np.unique(np.append(np.linspace(0.0, 0.5 / dt, n_points), f_d))
-    s = np.abs(_sensitivity(plant, d, f))
+                log_lo, last_fail = mid, trial
+        limited_by = "budget" if last_fail.value > budget else "sensitivity"
+    d, amp, noise_rms, s = best.design, best.amp, best.noise_rms, best.s
     k = int(np.argmax(s))
     return BudgetDesign(
         design=d,
-        rho=float(rho),
+        rho=float(best.rho),
         Q=Q,
-        R=R,
+        R=best.R,
         W=W,
         V=Vm,
         budget=budget,
         budget_kind=kind,
-        binding=bool(binding),
+        limited_by=limited_by,
+        max_sensitivity=s_max,
         u_rms=float(math.hypot(amp / math.sqrt(2), noise_rms)),
         u_peak=float(amp + PEAK_SIGMAS * noise_rms),
         u_disturbance_amplitude=float(amp),
         u_noise_rms=float(noise_rms),
         disturbance_hz=f_d,
         disturbance_amplitude=a,
-        s_at_disturbance=float(abs(_sensitivity(plant, d, np.array([f_d]))[0])),
+        s_at_disturbance=float(s[np.searchsorted(f, f_d)]),
         s_peak=float(s[k]),
         s_peak_hz=float(f[k]),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class _Trial:
+    """One design of the bisection and what it gives."""
+
+    rho: float
+    design: LQGDesign
+    R: np.ndarray
+    amp: float
+    noise_rms: float
+    value: float
+    s: np.ndarray
+
+    @property
+    def s_peak(self) -> float:
+        return float(np.max(self.s))
+
+
+def _or_nan(x: float | None) -> float:
+    return math.nan if x is None else float(x)
 
 
 def _check_range(rho_range) -> tuple[float, float]:
@@ -345,12 +402,6 @@ def _check_range(rho_range) -> tuple[float, float]:
 def _command_system(plant: control.StateSpace, d: LQGDesign) -> control.StateSpace:
     """``-C S``: from a disturbance at the sensor (or the sensor noise) to the command."""
     return control.feedback(-d.controller, plant, sign=1)  # u = -C (v + P u)
-
-
-def _sensitivity(plant: control.StateSpace, d: LQGDesign, f: np.ndarray) -> np.ndarray:
-    """``S = 1 / (1 + P C)`` at ``f`` Hz (negative feedback ``u = -C y``)."""
-    loop = frequency_response(plant, f) * frequency_response(d.controller, f)
-    return 1.0 / (1.0 + loop)
 
 
 def _command(plant, d, f_d, a, V) -> tuple[float, float]:

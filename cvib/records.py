@@ -34,6 +34,7 @@ Examples
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import re
 import warnings
@@ -54,6 +55,10 @@ __all__ = ["Record", "load_record"]
 
 #: File types :func:`load_record` reads, by suffix (case-insensitive).
 SUFFIXES = (".csv", ".npz", ".mat")
+
+#: Bytes at the start of a CSV file from which its separator is guessed
+#: (:class:`csv.Sniffer`: comma, semicolon or tab; comma when undecided).
+CSV_SNIFF_BYTES = 65536
 
 #: Time stamps count as uniform when every step lies within this fraction of the median
 #: and of the mean step (1 %: a time column printed with few digits still passes), and a
@@ -500,7 +505,8 @@ def load_record(
     """Read a measured record from a CSV, NPZ or MATLAB file, and check it.
 
     **Files.** ``.csv``: a header line with the column names, then one sample per line
-    (the separator is detected: comma, semicolon, tab); read by :func:`pandas.read_csv`.
+    (the separator, comma, semicolon or tab, is guessed from the start of the file); read
+    by :func:`pandas.read_csv`.
     ``.npz``: arrays by name (:func:`numpy.load`, no pickles). ``.mat``: MATLAB variables
     (:func:`scipy.io.loadmat`; MATLAB v4 to v7.2; v7.3 files are HDF5: save with ``-v7``).
     In an NPZ or MAT file a variable of shape ``(N,)``, ``(N, 1)`` or ``(1, N)`` is one
@@ -640,14 +646,18 @@ def load_record(
 # --------------------------------------------------------------------------------------
 def _read_csv(path: Path, wanted: list[str]) -> tuple[dict[str, np.ndarray], int | None, list]:
     try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            sample = handle.read(CSV_SNIFF_BYTES)
+        try:
+            sep = csv.Sniffer().sniff(sample, delimiters=",;\t").delimiter
+        except csv.Error:
+            sep = ","
         frame = pd.read_csv(
             path,
-            sep=None,
-            engine="python",
+            sep=sep,
             skip_blank_lines=False,
-            dtype=str,
-            keep_default_na=False,
             skipinitialspace=True,
+            encoding="utf-8-sig",
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not a readable CSV file with a header ({exc})") from None
@@ -657,10 +667,16 @@ def _read_csv(path: Path, wanted: list[str]) -> tuple[dict[str, np.ndarray], int
         raise ValueError(f"{path}: no column {missing[0]!r}; the header has {list(frame.columns)}")
     out = {}
     for name in wanted:
-        text = frame[name].str.strip()
+        column = frame[name]
+        if column.dtype.kind in "biuf":
+            out[name] = column.to_numpy(dtype=float)
+            continue
+        # a column pandas could not read as numbers: find the first cell that is neither a
+        # number nor empty (empty cells and NaN spellings are reported as NaN afterwards)
+        text = column.astype(str).str.strip()
         values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
-        # what pandas could not read as a number, apart from spellings of NaN and inf
-        bad = np.isnan(values) & ~text.str.lower().isin(("nan", "", "na", "n/a", "null"))
+        bad = np.isnan(values) & column.notna().to_numpy() & (text != "").to_numpy()
+        bad &= ~text.str.lower().isin(("nan", "na", "n/a", "null")).to_numpy()
         if np.any(bad):
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(

@@ -60,7 +60,7 @@ def amplitude(t, x, f=F_D):
 def rms_design():
     return design_for_budget(
         two_modes(),
-        u_rms=0.05,
+        u_rms=0.03,
         disturbance_hz=F_D,
         disturbance_amplitude=AMPLITUDE,
         noise_variance=NOISE_VAR,
@@ -69,8 +69,9 @@ def rms_design():
 
 def test_the_rms_budget_is_met_in_the_simulated_closed_loop(rms_design):
     b = rms_design
-    assert b.binding and b.budget_kind == "rms" and b.u_rms <= 0.05
-    assert b.u_rms == pytest.approx(0.05, rel=1e-3)  # the budget is used, not wasted
+    assert b.limited_by == "budget" and b.budget_kind == "rms" and b.u_rms <= 0.03
+    assert b.s_peak <= 2.0
+    assert b.u_rms == pytest.approx(0.03, rel=1e-3)  # the budget is used, not wasted
     t, u, y = closed_loop_run(two_modes(), b.design)
     assert np.sqrt(np.mean(u**2)) == pytest.approx(b.u_rms, rel=0.02)
     assert amplitude(t, u) == pytest.approx(b.u_disturbance_amplitude, rel=0.02)
@@ -96,7 +97,8 @@ def test_the_peak_budget_is_met_in_the_simulated_closed_loop():
         disturbance_amplitude=AMPLITUDE,
         noise_variance=NOISE_VAR,
     )
-    assert b.binding and b.u_peak == pytest.approx(0.1, rel=1e-3) and b.u_peak <= 0.1
+    assert b.limited_by == "budget" and b.u_peak == pytest.approx(0.1, rel=1e-3)
+    assert b.u_peak <= 0.1
     t, u, _ = closed_loop_run(two_modes(), b.design, seed=1)
     # the 3-sigma rule: a Gaussian noise part exceeds it in about 0.27 % of the samples
     assert np.mean(np.abs(u) > 0.1) < 0.01
@@ -127,7 +129,7 @@ def test_the_rule_the_docstring_states(rms_design):
     b, plant = rms_design, two_modes()
     gain = abs(complex(plant(np.exp(2j * np.pi * F_D * DT))))
     np.testing.assert_allclose(b.Q, plant.C.T @ plant.C / AMPLITUDE**2)
-    np.testing.assert_allclose(b.R, [[b.rho / 0.05**2]])
+    np.testing.assert_allclose(b.R, [[b.rho / 0.03**2]])
     np.testing.assert_allclose(b.W, AMPLITUDE**2 / (2 * gain**2) * plant.B @ plant.B.T)
     np.testing.assert_allclose(b.V, [[NOISE_VAR]])
     np.testing.assert_allclose(b.design.V, b.V)
@@ -136,13 +138,26 @@ def test_the_rule_the_docstring_states(rms_design):
 def test_a_larger_budget_suppresses_more():
     kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": NOISE_VAR}
     s = [
-        design_for_budget(two_modes(), u_rms=ub, **kw).s_at_disturbance for ub in (0.02, 0.05, 0.2)
+        design_for_budget(two_modes(), u_rms=ub, **kw).s_at_disturbance
+        for ub in (0.01, 0.02, 0.03)
     ]
     assert s[0] > s[1] > s[2]
 
 
+def test_a_generous_budget_is_limited_by_the_sensitivity_peak():
+    # a quiet sensor and plenty of command: the budget alone would allow a fragile loop
+    kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": 1e-6}
+    free = design_for_budget(two_modes(), u_rms=0.05, max_sensitivity=None, **kw)
+    assert free.limited_by == "budget" and free.s_peak > 5.0
+    safe = design_for_budget(two_modes(), u_rms=0.05, **kw)
+    assert safe.limited_by == "sensitivity" and safe.u_rms < 0.05
+    assert safe.s_peak <= 2.0 and safe.s_peak == pytest.approx(2.0, rel=0.01)
+    assert cvib.margins(safe.design).peak_sensitivity <= 2.0 * (1 + 1e-3)
+    assert safe.rho > free.rho and safe.s_at_disturbance > free.s_at_disturbance
+
+
 def test_a_budget_that_does_not_bind_warns():
-    with pytest.warns(UserWarning, match="the budget does not bind"):
+    with pytest.warns(UserWarning, match="neither the budget nor max_sensitivity binds"):
         b = design_for_budget(
             two_modes(),
             u_rms=100.0,
@@ -150,8 +165,9 @@ def test_a_budget_that_does_not_bind_warns():
             disturbance_amplitude=AMPLITUDE,
             noise_variance=NOISE_VAR,
             rho_range=(1e-2, 1e2),
+            max_sensitivity=None,
         )
-    assert not b.binding and b.rho == 1e-2 and b.u_rms < 100.0
+    assert b.limited_by == "rho_range" and b.rho == 1e-2 and b.u_rms < 100.0
 
 
 def test_an_identified_model_is_accepted():
@@ -160,11 +176,11 @@ def test_an_identified_model_is_accepted():
     y = control.forced_response(two_modes(), U=u).outputs + 0.01 * rng.standard_normal(4000)
     fit = cvib.n4sid(u, y, 4, dt=DT)
     b = design_for_budget(
-        fit, u_rms=0.05, disturbance_hz=F_D, disturbance_amplitude=AMPLITUDE, noise_variance=1e-4
+        fit, u_rms=0.02, disturbance_hz=F_D, disturbance_amplitude=AMPLITUDE, noise_variance=1e-4
     )
-    assert b.design.model is fit.model and b.u_rms == pytest.approx(0.05, rel=1e-3)
+    assert b.design.model is fit.model and b.u_rms == pytest.approx(0.02, rel=1e-3)
     table = b.summary()
-    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 12
+    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 13
 
 
 def test_argument_errors():
@@ -187,5 +203,7 @@ def test_argument_errors():
     # R = rho / budget² = 1 at the top of the bracket: far more command than 1e-6
     with pytest.raises(ValueError, match=r"even rho = 1e-12 .* > the budget 1e-06"):
         design_for_budget(plant, u_rms=1e-6, rho_range=(1e-13, 1e-12), **kw)
+    with pytest.raises(ValueError, match="max_sensitivity must exceed 1"):
+        design_for_budget(plant, u_rms=1.0, max_sensitivity=0.9, **kw)
     with pytest.raises(TypeError, match=r"model must be a control\.StateSpace"):
         design_for_budget("plant", u_rms=1.0, **kw)

@@ -101,6 +101,13 @@ def test_csv_separator_is_detected_and_names_are_stripped(tmp_path):
     assert rec.t.tolist() == [0.0, 0.5, 1.0, 1.5, 2.0]
 
 
+def test_csv_with_tabs_and_a_byte_order_mark(tmp_path):
+    path = tmp_path / "excel.csv"
+    path.write_bytes("\ufeffu\ty\n".encode() + b"1\t2\n3\t4\n5\t6\n")
+    rec = quiet_load(path, u="u", y="y", dt=1.0)
+    assert rec.y[:, 0].tolist() == [2.0, 4.0, 6.0]
+
+
 def test_a_given_dt_that_agrees_with_the_time_column_is_used(tmp_path):
     rows = [f"{0.001 * k:.4f},{k % 3},{k % 5}" for k in range(20)]
     path = write_csv(tmp_path / "r.csv", "t,u,y", rows)
