@@ -30,8 +30,8 @@ those into weights by a stated rule:
    the bisection keeps the end that meets the budget.
 4. **Robustness.** A budget alone does not keep the loop robust: with a quiet sensor and
    a generous budget the cheapest control drives the peak of ``|S|`` (the inverse of the
-   modulus margin) far above 1 (on the measured robot arm of the book, to 123 at
-   ``ρ = 10⁻⁸``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
+   modulus margin) far above 1 (above 100 for the measured robot arm of
+   ``data/external``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
    :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB): the design is the most aggressive one that
    meets both, and the report says which one limits it.
 

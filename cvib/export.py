@@ -10,8 +10,10 @@ discrete system that a target runs once per sample,
 from the measured output ``y`` to the command ``u``, **with the feedback sign included**:
 the design's controller is ``C(z)`` with ``u = -C(z) y`` (negative feedback), and the
 export is ``K(z) = -C(z)``, so the target applies ``u`` as computed. The sample time is
-the design's; ``u`` is applied in the same sample as ``y`` is read when ``D_K ≠ 0`` (the
-``"current"`` estimator), one sample later is the ``"predictor"`` design's.
+the design's. With the ``"current"`` estimator ``D_K ≠ 0``: ``u[k]`` depends on ``y[k]``,
+so apply it as soon as it is computed (the computation delay is not in the design); a
+``"predictor"`` design has ``D_K = 0``, and ``u[k]`` can be computed before ``y[k]``
+arrives.
 
 **Realisation.** The transfer function is fixed by the design; its state basis is not,
 and it matters once the coefficients are rounded (to float32 on a microcontroller, or by
