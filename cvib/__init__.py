@@ -2,12 +2,17 @@
 
 The package has three layers, and imports point down the list, never up:
 
-- ``cvib`` (this package), the core a user with measured data calls: excitation
+- ``cvib`` (this package), the core a user with measured data calls: measured records
+  (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
   :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
-  :func:`modal_table`, :mod:`~cvib.analysis`), LQG design (:func:`design`,
+  :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
+  (:func:`residual_test`, :mod:`~cvib.validation`), LQG design (:func:`design`,
   :mod:`~cvib.lqg`), loop analysis (:func:`sensitivity`, :func:`margins`,
-  :mod:`~cvib.loop`) and seeded parameter sweeps (:mod:`~cvib.sweeps`);
+  :mod:`~cvib.loop`), weights from a command budget (:func:`design_for_budget`,
+  :mod:`~cvib.budgets`), the controller for a real-time target
+  (:func:`export_controller`, :mod:`~cvib.export`) and seeded parameter sweeps
+  (:mod:`~cvib.sweeps`);
 - :mod:`cvib.sim`, the virtual rig: the piezo cantilever and the simulated experiment;
 - :mod:`cvib.book`, the book's own code: the paper's numbers, its protocol, the studies,
   verdicts, figures and explorers.
@@ -30,28 +35,55 @@ Examples
 1
 """
 
-from . import analysis, loop, lqg, metrics, signals, subspace, sweeps
+from . import (
+    analysis,
+    budgets,
+    export,
+    loop,
+    lqg,
+    metrics,
+    records,
+    signals,
+    subspace,
+    sweeps,
+    validation,
+)
 from .analysis import h1_estimate, modal_table
+from .budgets import BudgetDesign, design_for_budget
+from .export import export_controller
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
+from .records import Record, load_record
 from .subspace import IdentifiedModel, n4sid
+from .validation import ResidualTest, residual_test
 
 __version__ = "0.1.0"
 __all__ = [
+    "BudgetDesign",
     "IdentifiedModel",
     "LQGDesign",
+    "Record",
+    "ResidualTest",
     "__version__",
     "analysis",
+    "budgets",
     "design",
+    "design_for_budget",
+    "export",
+    "export_controller",
     "h1_estimate",
+    "load_record",
     "loop",
     "lqg",
     "margins",
     "metrics",
     "modal_table",
     "n4sid",
+    "records",
+    "residual_test",
     "sensitivity",
     "signals",
     "subspace",
     "sweeps",
+    "validation",
 ]
