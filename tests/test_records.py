@@ -80,7 +80,7 @@ def test_the_measured_path_loads_splits_and_identifies():
     ident, valid = rec.split(600 / 1024)
     assert (len(ident), len(valid)) == (600, 424)
     fit = cvib.n4sid(ident.u, ident.y, dt=ident.dt)
-    assert fit.fit(valid.u, valid.y) >= 90.0  # as tests/test_measured.py finds
+    assert fit.fit_percent(valid.u, valid.y) >= 90.0  # as tests/test_measured.py finds
 
 
 # ------------------------------------------------------------------------ CSV
