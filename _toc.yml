@@ -2,6 +2,7 @@
 # continuously across the numbered parts (Jupyter Book's multitoc numbering), so a figure is
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
 #   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-05),
+#   Your own structure (numbered: 05b_own_structure),
 #   Beyond the paper (numbered: 06_disturbance_model, 07_uncertainty, 08_subspace_accuracy),
 #   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
@@ -20,6 +21,10 @@ parts:
       - file: 03_identification_experiment
       - file: 04_lqg_control
       - file: 05_replication_report
+  - caption: Your own structure
+    numbered: true
+    chapters:
+      - file: 05b_own_structure
   - caption: Beyond the paper
     numbered: true
     chapters:
@@ -56,5 +61,6 @@ parts:
           - file: api/book/views
           - file: api/book/widgets
           - file: api/book/static_explorers
+          - file: api/book/own_data
       - file: references
       - file: status

@@ -1,0 +1,119 @@
+"""cvib.book.own_data: the explorer's computation against the core functions, bad files
+refused with a message, and the widget built and driven without a browser."""
+
+from pathlib import Path
+
+import control
+import matplotlib
+import numpy as np
+import pytest
+
+import cvib
+from cvib.book import own_data
+
+matplotlib.use("Agg")
+
+ROBOT = Path(__file__).parents[1] / "data" / "external" / "daisy-robot-arm" / "robot_arm_dat.mat"
+
+
+def _two_modes_csv(n=3000, seed=4):
+    modes = [control.tf([w**2], [1, 0.04 * w, w**2]) for w in (2 * np.pi * 5, 2 * np.pi * 17)]
+    plant = control.ss(control.parallel(*modes)).sample(0.01)
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n)
+    y0 = control.forced_response(plant, U=u).outputs
+    y = y0 + 0.1 * np.std(y0) * rng.standard_normal(n)
+    t = 0.01 * np.arange(n)
+    lines = ["time,force,accel"] + [
+        f"{a:.5f},{b:.9g},{c:.9g}" for a, b, c in zip(t, u, y, strict=True)
+    ]
+    return ("\n".join(lines) + "\n").encode(), u, y
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return cvib.load_record(ROBOT, u="robot_arm_dat[0]", y="robot_arm_dat[1]", dt=1.0)
+
+
+def test_analysis_agrees_with_the_core_path(robot):
+    a = own_data.analyse(robot)
+    ident, valid = robot.detrend().split(own_data.FRACTION)
+    fit = cvib.n4sid(ident.u, ident.y, dt=1.0)
+    assert a.fit.order == fit.order
+    assert a.validation_fit == pytest.approx(fit.fit_percent(valid.u, valid.y), rel=1e-9)
+    r = cvib.residual_test(fit, valid.u, valid.y)
+    assert (a.residuals.white, a.residuals.independent) == (r.white, r.independent)
+    assert a.budget is not None and a.budget.s_peak <= 2.0 + 1e-9
+    assert a.u_peak == pytest.approx(np.max(np.abs(robot.detrend().u)))
+    np.testing.assert_allclose(a.s_abs, np.abs(cvib.sensitivity(a.budget.design, a.f_hz)))
+    assert '"A"' in a.controller_json and "cvib_controller_step" in a.controller_c
+    table = own_data.summary_table(a)
+    assert table.loc[table.quantity == "model order (n4sid)", "value"].item() == str(fit.order)
+
+
+def test_a_simulated_two_mode_csv_passes_every_check():
+    content, _, _ = _two_modes_csv()
+    rec = own_data.record_from_csv(content, u="force", y="accel", time="time")
+    assert rec.dt == pytest.approx(0.01)
+    a = own_data.analyse(rec, fraction=0.75)
+    assert (
+        a.fit.order == 4 and a.residuals.passed and a.validation_fit > 85
+    )  # 10 % noise: at most about 90 %
+    assert a.budget.u_peak <= a.u_peak * (1 + 1e-9)
+
+
+def test_values_out_of_range_are_clamped(robot):
+    a = own_data.analyse(robot, fraction=5.0, disturbance_hz=10.0, order=2)
+    assert len(a.identification) == round(own_data.FRACTION_RANGE[1] * len(robot))
+    assert a.disturbance_hz < 0.5 and a.fit.order == 2
+
+
+@pytest.mark.parametrize(
+    ("content", "kwargs", "match"),
+    [
+        (b"", {}, "empty"),
+        (b"\xff\xfe\x00garbage", {}, "UTF-8"),
+        (b"justone\n1\n2\n", {}, "at least"),
+        (b"a,b\n1,2\n3,x\n4,5\n", {}, "b.*row|row.*b"),
+        (b"a,b\n1,2\n3,4\n", {"y": "c"}, "c"),
+        (b"a,b\n1,2\n3,4\n", {"y": "a"}, "different"),
+        (b"a,b\n1,2\n3,4\n", {"fs": None}, "fs"),
+    ],
+)
+def test_bad_files_are_refused_with_a_message(content, kwargs, match):
+    args = {"u": "a", "y": "b", "fs": 10.0} | kwargs
+    with pytest.raises(ValueError, match=match):
+        own_data.record_from_csv(content, **args)
+
+
+def test_the_message_names_the_upload_not_a_temporary_file():
+    with pytest.raises(ValueError) as err:
+        own_data.record_from_csv(b"a,b\n1,2\n3,nan\n4,5\n", u="a", y="b", fs=1.0, name="mine.csv")
+    assert "mine.csv" in str(err.value) and "tmp" not in str(err.value)
+
+
+def test_a_mimo_record_is_refused():
+    rec = cvib.Record.from_arrays(np.ones((10, 2)), np.ones(10), dt=1.0)
+    with pytest.raises(ValueError, match="one input and one output"):
+        own_data.analyse(rec)
+
+
+def test_the_widget_builds_and_updates_without_a_browser():
+    pytest.importorskip("ipywidgets")
+    content, _, _ = _two_modes_csv(n=1500)
+    box = own_data.own_data_explorer(content, name="two_modes.csv")
+    parts = box._own_data
+    assert "controller.json" in parts["text"].value and parts["image"].value[:4] == b"\x89PNG"
+    parts["u"].value, parts["y"].value = "force", "accel"
+    parts["time"].value = "time"
+    assert "controller.c" in parts["text"].value
+    parts["y"].value = "force"  # u == y: a message, no exception
+    assert "different columns" in parts["text"].value and parts["image"].value == b""
+    parts["load"](b"\xff\xfe", "bad.csv")
+    assert "UTF-8" in parts["text"].value
+
+
+def test_the_widget_starts_empty_with_an_instruction():
+    pytest.importorskip("ipywidgets")
+    box = own_data.own_data_explorer()
+    assert "Upload a CSV file" in box._own_data["text"].value
