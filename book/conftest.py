@@ -1,4 +1,17 @@
-"""A timing record of nbval's run of the chapters, for the book's status page.
+"""nbval's comparison of the chapters without figure bytes, and a timing record of its run.
+
+Figure bytes are not compared: a PNG differs in a few pixels from one CPU (or BLAS kernel) to
+another while every number behind it agrees to the digits that the book shows. nbval drops
+``image/png`` and ``image/jpeg`` from its comparison but not the images that myst-nb's
+``glue`` stores (``application/papermill.record/image/png``); :func:`pytest_itemcollected`
+widens nbval's own ``skip_compare`` list to every image MIME type, in the reference outputs
+and in the fresh ones alike. What a figure shows is checked through its data instead: the
+numbers behind it are glued (and compared as text) or asserted in the cell that draws it, and
+``tests/test_browser.py`` checks that the built book renders every image. Images embedded in
+glued HTML (the static explorers' frames) are replaced by a placeholder by
+``tests/nbval_sanitize.cfg``.
+
+The timing record is for the book's status page.
 
 The book is built from the outputs that nbval has just checked (``execute_notebooks: "off"``
 in ``_config.yml``), so the execution times the status page shows are nbval's: each
@@ -17,6 +30,26 @@ _RECORD = Path(__file__).parent / "_generated" / "nbval_times.json"
 _times: dict[str, float] = defaultdict(float)
 _cells: dict[str, int] = defaultdict(int)
 _failed: set[str] = set()
+
+
+def _is_image(mime: str) -> bool:
+    """Whether an output's MIME type is an image (plain or stored by myst-nb's glue)."""
+    return mime.startswith("image/") or "/image/" in mime
+
+
+class _SkipImages(tuple):
+    """nbval's ``skip_compare`` keys, plus every image MIME type."""
+
+    def __contains__(self, key: object) -> bool:
+        return tuple.__contains__(self, key) or (isinstance(key, str) and _is_image(key))
+
+
+def pytest_itemcollected(item):
+    """Leave images out of nbval's comparison of a notebook cell (see the module's doc)."""
+    notebook = item.parent
+    skip = getattr(notebook, "skip_compare", None)
+    if skip is not None and not isinstance(skip, _SkipImages):
+        notebook.skip_compare = _SkipImages(skip)
 
 
 def pytest_runtest_logreport(report):
