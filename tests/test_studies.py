@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -19,8 +19,6 @@ from cvib.book import studies
 from cvib.sim import rig
 
 GENERATED = Path(__file__).resolve().parent.parent / "data" / "generated"
-HAS_NOISE_FIT = "noise" in inspect.signature(lqg.design).parameters
-HAS_DISTURBANCE = "disturbance_hz" in inspect.signature(lqg.design).parameters
 
 
 # ----------------------------------------------------------------------------- two-mode beam
@@ -85,8 +83,14 @@ def test_true_first_mode_is_the_beams():
     assert z1 == pytest.approx(0.013)
 
 
-def test_identify_design_run_hand_weights_on_a_clean_record():
-    row = studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("lqg-hand",))
+@pytest.fixture(scope="module")
+def hand_chain():
+    """One chain with chapter 4's hand weights on a clean 30 s record at 200 Hz (seed 0)."""
+    return studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("lqg-hand",))
+
+
+def test_identify_design_run_hand_weights_on_a_clean_record(hand_chain):
+    row = hand_chain
     # the rig's default noise: the identified first mode is the beam's to 0.1 %
     assert abs(row["f1_err_pct"]) < 0.1 and abs(row["zeta1_err_pct"]) < 1.0
     assert row["horizon"] == 16  # 2.5 periods of 32.8 Hz at 200 Hz
@@ -97,9 +101,9 @@ def test_identify_design_run_hand_weights_on_a_clean_record():
     assert row["lqg-hand:error"] == ""
 
 
-def test_identify_design_run_suppression_matches_a_time_simulation():
+def test_identify_design_run_suppression_matches_a_time_simulation(hand_chain):
     """|S(35 Hz)| on the true beam equals the steady amplitude ratio of a simulated run."""
-    row = studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("lqg-hand",))
+    row = hand_chain
     # the same chain by hand (same seed: same record), then a time simulation of the loop
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
@@ -130,19 +134,24 @@ def test_identify_design_run_rejects_bad_arguments():
         studies.identify_design_run(200.0, 10.0, -1.0, rng=0)
 
 
-@pytest.mark.skipif(not HAS_NOISE_FIT, reason="lqg.design(noise=fit) not there yet (issue 9)")
 def test_identify_design_run_with_the_identified_noise_model():
     row = studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("lqg-fit",))
     assert row["lqg-fit:error"] == ""
     assert math.isfinite(row["lqg-fit:rho"])
 
 
-@pytest.mark.skipif(not HAS_DISTURBANCE, reason="lqg.design(disturbance_hz=) not there yet")
-def test_identify_design_run_disturbance_model_suppresses_35hz():
-    row = studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("dm-hand",))
-    assert row["dm-hand:error"] == ""
-    if not row["dm-hand:unstable"]:
-        assert row["dm-hand:s35"] < 0.05  # an internal model nulls its frequency
+def test_identify_design_run_disturbance_model_nulls_35hz():
+    row = studies.identify_design_run(200.0, 30.0, 1.0, rng=0, variants=("dm-hand", "dm-fit"))
+    assert row["dm-hand:error"] == row["dm-fit:error"] == ""
+    # on the model it was designed on, an internal model nulls its frequency (to rounding)
+    assert row["dm-hand:s35_model"] < 1e-12 and row["dm-fit:s35_model"] < 1e-12
+    # on the true beam the hand-picked W = w BBᵀ makes a fast disturbance estimator whose
+    # gain around 35 Hz breaks the loop (chapter 7): unstable, and no steady |S| exists
+    assert row["dm-hand:unstable"] and row["dm-hand:rho"] > 1.05
+    assert math.isnan(row["dm-hand:s35"]) and math.isnan(row["dm-hand:edge_hz"])
+    # the identified noise model gives a slow one: stable, and the null survives
+    assert not row["dm-fit:unstable"] and row["dm-fit:rho"] < 0.99
+    assert row["dm-fit:s35"] < 1e-12
 
 
 def test_long_form_and_summarize():
@@ -162,6 +171,59 @@ def test_long_form_and_summarize():
 
 
 # ------------------------------------------------------- stored studies: rerun and compare
+# A stored row is re-verified by rerunning it from its setting and seed: the same record,
+# the same identification, the same designs. Only the rounding differs from the machine that
+# made the CSVs (another CPU, another BLAS kernel), and how much a quantity moves with the
+# rounding is its conditioning. It was measured by rerunning sampled rows of each study
+# under three kernel sets: the machine that made the CSVs, an AMD EPYC (OpenBLAS's Haswell
+# kernels) and the same EPYC with OPENBLAS_CORETYPE=Prescott. The comparison follows it:
+#
+# - Well conditioned: a white input to the two-mode beam (subspace_accuracy,
+#   subspace_horizon) and the chain's chirp at 200 Hz, which sweeps the whole Nyquist band.
+#   The identified f1 and ζ1 agreed to 1e-11 and every design number (ρ, |S|, band edge)
+#   to 1e-13: compared to RTOL = 1e-9, flags, horizons and warning texts exactly.
+# - Zero to rounding: |S(35 Hz)| of a design with a 35 Hz internal model (a null, 1e-18 to
+#   3e-15, changing by 100 % from kernel to kernel): compared as "below NULL".
+# - Ill conditioned: a chirp 0–100 Hz at 500 Hz or 1 kHz (the chain's higher rates, and all
+#   of rig_horizon) is not persistently exciting of order 2·horizon: the numerical rank of
+#   its Hankel matrix is itself uncertain (61 to 64 of 78 on the three kernels), and the
+#   identified model moves with it. Such a row is compared by what it means, with
+#   tolerances of MARGIN times the largest spread measured (ILL_SPREAD, RIG_SPREAD below),
+#   and where a quantity is within that of a threshold, its side of the threshold is not
+#   compared (too close to call). The spread is kept in view, not hidden: rig_horizon row 0
+#   (horizon 10, eq. (8)) has no first mode near 32.8 Hz at all, and the spurious pair that
+#   stands in for it lies 138.66, 144.69 and 140.02 % above it on the three kernels: that
+#   row is compared only as "mode not found".
+RTOL = 1e-9
+NULL = 1e-12
+MARGIN = 3.0
+# chain_study at 500 and 1000 Hz: largest relative spread over rows 405, 410, 450, 505, 510
+# and 550 on the three kernel sets
+ILL_SPREAD = {
+    "f1_hz": 6e-4,
+    "zeta1": 0.03,
+    "lqg-hand:rho": 4e-3,
+    "lqg-hand:s35": 0.03,
+    "lqg-hand:edge_hz": 0.02,
+    "lqg-hand:s35_model": 0.02,
+    "lqg-fit:rho": 3e-3,
+    "lqg-fit:s35": 0.16,
+    "lqg-fit:edge_hz": 0.18,
+    "lqg-fit:s35_model": 0.18,
+    "dm-hand:rho": 0.03,
+    "dm-hand:edge_hz": 0.01,
+    "dm-fit:rho": 5e-3,
+    "dm-fit:edge_hz": 0.05,
+}
+# rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
+# damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
+# the horizon, the larger (0.005 points at 10 block rows, 3.8 at 40)
+RIG_SPREAD = {"f1": 3e-4, "zeta1_err_pct": 4.0}
+# rig_horizon: the first mode is found when its frequency error is below FOUND_PCT; every
+# row measured is either below 0.2 % or above 19 %, on all three kernels
+FOUND_PCT = 1.0
+
+
 def _stored(stem):
     path = GENERATED / f"{stem}.csv"
     meta = json.loads((GENERATED / f"{stem}.json").read_text())
@@ -181,32 +243,165 @@ def _rerun(func, frame, meta, index):
     return row, again.iloc[0]
 
 
-def _assert_same(stored, fresh):
-    for col, value in fresh.items():
-        old = stored[col]
-        if isinstance(value, float) and math.isnan(value):
-            assert isinstance(old, float) and math.isnan(old), col
-        elif isinstance(value, str):
-            assert ("" if pd.isna(old) else old) == value, col
+def _text(value) -> str:
+    return "" if value is None or (isinstance(value, float) and math.isnan(value)) else value
+
+
+def _kinds(text: str) -> str:
+    """A warning text without its numbers: which warnings, not their last digits."""
+    return re.sub(r"\d+(\.\d+)?(e[-+]?\d+)?", "#", _text(text))
+
+
+class _Compare:
+    """The differences of one rerun row from its stored row, collected for one assert."""
+
+    def __init__(self, stored, fresh):
+        self.stored, self.fresh, self.problems = stored, fresh, []
+
+    def values(self, col):
+        return float(self.stored[col]), float(self.fresh[col])
+
+    def exact(self, col, key=lambda v: v):
+        old, new = self.stored[col], self.fresh[col]
+        if any(isinstance(v, str) or (isinstance(v, float) and math.isnan(v)) for v in (old, new)):
+            old, new = _text(old), _text(new)
+        if key(old) != key(new):
+            self.problems.append(f"{col}: stored {old!r}, rerun {new!r}")
+
+    def close(self, col, rtol, *, atol=0.0):
+        old, new = self.values(col)
+        if math.isnan(old) or math.isnan(new):
+            if not (math.isnan(old) and math.isnan(new)):
+                self.problems.append(f"{col}: stored {old!r}, rerun {new!r}")
+        elif abs(new - old) > atol + rtol * abs(old):
+            self.problems.append(f"{col}: stored {old!r}, rerun {new!r} (rtol {rtol:g})")
+
+    def error_pct(self, col, rtol):
+        """An error 100·(x/x_true − 1) %, compared through x itself to ``rtol``."""
+        old, _ = self.values(col)
+        self.close(col, 0.0, atol=rtol * abs(100.0 + old))
+
+    def null_or_close(self, col, rtol):
+        """A null (|S| of an internal model) as below NULL, anything else to ``rtol``."""
+        old, new = self.values(col)
+        if old < NULL or new < NULL:
+            if not (old < NULL and new < NULL):
+                self.problems.append(f"{col}: stored {old!r}, rerun {new!r} (null {NULL:g})")
         else:
-            assert old == value, (col, old, value)  # exact: same seed, same numbers
+            self.close(col, rtol)
+
+    def side(self, col, threshold, band):
+        """Which side of ``threshold`` the value lies on, unless the stored one is within
+        ``band`` of it (relative): too close to call."""
+        old, new = self.values(col)
+        if math.isnan(old) or math.isnan(new):
+            return self.close(col, 0.0)
+        if abs(old - threshold) > band * abs(threshold) and (old < threshold) != (new < threshold):
+            self.problems.append(
+                f"{col}: stored {old!r}, rerun {new!r}: other side of {threshold:g}"
+            )
+
+
+def _compare_two_mode(c: _Compare):
+    c.exact("horizon_used")
+    c.exact("warnings")
+    c.error_pct("f1_err_pct", RTOL)
+    c.error_pct("zeta1_err_pct", RTOL)
+
+
+def _compare_rig(c: _Compare):
+    # every row is ill conditioned (the rig's chirp 0–100 Hz at 1 kHz)
+    c.exact("horizon_used")
+    c.exact("warnings", key=_kinds)
+    f1_old, f1_new = c.values("f1_err_pct")
+    found_old, found_new = abs(f1_old) < FOUND_PCT, abs(f1_new) < FOUND_PCT
+    if found_old != found_new:
+        c.problems.append(f"first mode found: stored {f1_old!r} %, rerun {f1_new!r} %")
+    elif found_old:  # the mode's numbers; a spurious pair's are not compared (see above)
+        c.error_pct("f1_err_pct", MARGIN * RIG_SPREAD["f1"])
+        c.close("zeta1_err_pct", 0.0, atol=MARGIN * RIG_SPREAD["zeta1_err_pct"])
+
+
+def _compare_chain(c: _Compare):
+    for col in ("identified", "horizon", *(f"{v}:error" for v in studies.VARIANTS)):
+        c.exact(col)
+    # the chirp sweeps 0–100 Hz: all of the Nyquist band at 200 Hz, and not persistently
+    # exciting at 500 and 1000 Hz, as the identification itself warns
+    ill = float(c.stored["fs"]) > 200.0
+    assert ill == ("persistently exciting" in _text(c.stored["warnings"])), c.stored["fs"]
+    if not ill:
+        c.exact("warnings")
+        for col in ("f1_hz", "zeta1"):
+            c.close(col, RTOL)
+        for col in ("f1_err_pct", "zeta1_err_pct"):
+            c.error_pct(col, RTOL)
+        for v in studies.VARIANTS:
+            c.exact(f"{v}:unstable")
+            c.close(f"{v}:rho", RTOL)
+            c.close(f"{v}:edge_hz", RTOL)
+            c.null_or_close(f"{v}:s35", RTOL)
+            c.null_or_close(f"{v}:s35_model", RTOL)
+        return
+    c.exact("warnings", key=_kinds)
+    for col in ("f1_hz", "zeta1"):
+        c.close(col, MARGIN * ILL_SPREAD[col])  # the errors in % follow from these
+    for v in studies.VARIANTS:
+        c.null_or_close(f"{v}:s35_model", MARGIN * ILL_SPREAD.get(f"{v}:s35_model", 0.0))
+        band = MARGIN * ILL_SPREAD[f"{v}:rho"]
+        rho_old, rho_new = c.values(f"{v}:rho")
+        c.close(f"{v}:rho", band)
+        if abs(rho_old - 1.0) > band:  # else stable or not is too close to call
+            c.exact(f"{v}:unstable")
+        if max(rho_old, rho_new) >= 1.0:
+            continue  # unstable on the beam: s35 and the band edge are undefined (NaN)
+        s35_old, _ = c.values(f"{v}:s35")
+        if s35_old < NULL:
+            c.null_or_close(f"{v}:s35", 0.0)
+            continue
+        rtol = MARGIN * ILL_SPREAD[f"{v}:s35"]
+        c.close(f"{v}:s35", rtol)
+        c.side(f"{v}:s35", 1.0, rtol)  # suppresses or amplifies 35 Hz
+        if abs(s35_old - 1.0) > rtol * s35_old:  # a band edge exists only where |S| < 1
+            c.close(f"{v}:edge_hz", MARGIN * ILL_SPREAD[f"{v}:edge_hz"])
 
 
 @pytest.mark.parametrize(
-    "stem, func, rows",
+    "stem, func, compare, rows",
     [
-        ("subspace_accuracy", studies.accuracy_run, [0, 1, 200, 400]),
-        ("subspace_horizon", studies.accuracy_run, [0, 100]),
-        ("rig_horizon", studies.rig_accuracy_run, [0, 25]),
-        ("chain_study", studies.identify_design_run, [0, 450, 550, 950]),
+        ("subspace_accuracy", studies.accuracy_run, _compare_two_mode, [0, 1, 200, 400]),
+        ("subspace_horizon", studies.accuracy_run, _compare_two_mode, [0, 100]),
+        ("rig_horizon", studies.rig_accuracy_run, _compare_rig, [0, 25, 145]),
+        ("chain_study", studies.identify_design_run, _compare_chain, [0, 450, 550, 950]),
     ],
 )
-def test_stored_rows_are_reproduced_exactly(stem, func, rows):
+def test_stored_rows_are_reproduced(stem, func, compare, rows):
     frame, meta = _stored(stem)
     assert meta["rows"] == len(frame)
+    problems = []
     for i in rows:
         stored, fresh = _rerun(func, frame, meta, i)
-        _assert_same(stored, fresh)
+        assert set(fresh.index) <= set(stored.index), set(fresh.index) - set(stored.index)
+        check = _Compare(stored, fresh)
+        compare(check)
+        problems += [f"row {i}: {p}" for p in check.problems]
+    assert not problems, "\n".join(problems)
+
+
+def test_stored_row_comparison_can_fail():
+    """The comparison above catches a change beyond rounding, in each kind of row."""
+    frame, _ = _stored("chain_study")
+    for i in (0, 450):
+        stored = frame.iloc[i]
+        bad = stored.copy()
+        bad["f1_hz"] = stored["f1_hz"] * 1.01
+        bad["lqg-hand:unstable"] = not stored["lqg-hand:unstable"]
+        check = _Compare(stored, bad)
+        _compare_chain(check)
+        assert any(p.startswith("f1_hz") for p in check.problems), i
+        assert any(p.startswith("lqg-hand:unstable") for p in check.problems), i
+        same = _Compare(stored, stored.copy())
+        _compare_chain(same)
+        assert same.problems == [], same.problems
 
 
 def test_chain_study_has_at_least_1000_chains():
