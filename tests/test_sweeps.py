@@ -160,8 +160,21 @@ def test_sweep_on_threads_equals_sequential():
 
 
 def test_sweeps_holds_only_the_generic_machinery():
+    """cvib.sweeps knows nothing of beams, models or the book: from cvib it imports only the
+    argument checks (lazy imports included), and each of its public names is its own."""
+    import ast
+    import inspect
+
     import cvib.sweeps
 
-    assert cvib.sweeps.__all__ == ["backends", "grid", "run_seed", "sweep"]
-    for name in ("identification_trial", "excitation", "FIRST_MODE_HZ", "TrialResult"):
-        assert not hasattr(cvib.sweeps, name), f"{name} belongs to cvib.book.protocol"
+    tree = ast.parse(inspect.getsource(cvib.sweeps))
+    from_cvib = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level > 0 or (node.module or "").split(".")[0] == "cvib":
+                from_cvib.add(node.module)
+        elif isinstance(node, ast.Import):
+            from_cvib |= {a.name for a in node.names if a.name.split(".")[0] == "cvib"}
+    assert from_cvib == {"_validate"}
+    for name in cvib.sweeps.__all__:
+        assert getattr(cvib.sweeps, name).__module__ == "cvib.sweeps", name
