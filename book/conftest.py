@@ -26,6 +26,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 _RECORD = Path(__file__).parent / "_generated" / "nbval_times.json"
 _times: dict[str, float] = defaultdict(float)
 _cells: dict[str, int] = defaultdict(int)
@@ -45,7 +47,10 @@ class _SkipImages(tuple):
 
 
 def pytest_itemcollected(item):
-    """Leave images out of nbval's comparison of a notebook cell (see the module's doc)."""
+    """Leave images out of nbval's comparison of a notebook cell (see the module's doc);
+    mark every cell ``slow`` (a notebook's cells run in one kernel, in order)."""
+    if str(item.fspath).endswith(".ipynb"):
+        item.add_marker(pytest.mark.slow)
     notebook = item.parent
     skip = getattr(notebook, "skip_compare", None)
     if skip is not None and not isinstance(skip, _SkipImages):
