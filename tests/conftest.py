@@ -27,6 +27,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# this file holds no doctests; collecting it as a module clashes with book/conftest.py
+collect_ignore = ["conftest.py"]
 _STALE = pytest.StashKey[str | None]()
 
 BROWSER_FILES = {"test_browser.py", "test_jupyterlab.py", "test_static_explorers.py"}
