@@ -188,12 +188,13 @@ def test_long_form_and_summarize():
 #   of rig_horizon) is not persistently exciting of order 2·horizon: the numerical rank of
 #   its Hankel matrix is itself uncertain (61 to 64 of 78 on the three kernels), and the
 #   identified model moves with it. Such a row is compared by what it means, with
-#   tolerances of MARGIN times the largest spread measured (ILL_SPREAD, RIG_SPREAD below),
-#   and where a quantity is within that of a threshold, its side of the threshold is not
-#   compared (too close to call). The spread is kept in view, not hidden: rig_horizon row 0
-#   (horizon 10, eq. (8)) has no first mode near 32.8 Hz at all, and the spurious pair that
-#   stands in for it lies 138.66, 144.69 and 140.02 % above it on the three kernels: that
-#   row is compared only as "mode not found".
+#   tolerances of MARGIN times the largest spread measured (ILL_SPREAD, RIG_SPREAD below);
+#   stable or not on the beam is compared unless the spectral radius lies within that
+#   tolerance of 1 (too close to call), a band edge only where |S(35 Hz)| is clear of 1.
+#   The spread is kept in view, not hidden: rig_horizon row 0 (horizon 10, eq. (8)) has no
+#   first mode near 32.8 Hz at all, and the spurious pair that stands in for it lies
+#   138.66, 144.69 and 140.02 % above it on the three kernels: that row is compared only
+#   as "mode not found".
 RTOL = 1e-9
 NULL = 1e-12
 MARGIN = 3.0
@@ -290,17 +291,6 @@ class _Compare:
         else:
             self.close(col, rtol)
 
-    def side(self, col, threshold, band):
-        """Which side of ``threshold`` the value lies on, unless the stored one is within
-        ``band`` of it (relative): too close to call."""
-        old, new = self.values(col)
-        if math.isnan(old) or math.isnan(new):
-            return self.close(col, 0.0)
-        if abs(old - threshold) > band * abs(threshold) and (old < threshold) != (new < threshold):
-            self.problems.append(
-                f"{col}: stored {old!r}, rerun {new!r}: other side of {threshold:g}"
-            )
-
 
 def _compare_two_mode(c: _Compare):
     c.exact("horizon_used")
@@ -358,11 +348,10 @@ def _compare_chain(c: _Compare):
         if s35_old < NULL:
             c.null_or_close(f"{v}:s35", 0.0)
             continue
-        rtol = MARGIN * ILL_SPREAD[f"{v}:s35"]
-        c.close(f"{v}:s35", rtol)
-        c.side(f"{v}:s35", 1.0, rtol)  # suppresses or amplifies 35 Hz
+        rtol = MARGIN * ILL_SPREAD.get(f"{v}:s35", 0.0)
+        c.close(f"{v}:s35", rtol)  # the suppression at 35 Hz, to its conditioning
         if abs(s35_old - 1.0) > rtol * s35_old:  # a band edge exists only where |S| < 1
-            c.close(f"{v}:edge_hz", MARGIN * ILL_SPREAD[f"{v}:edge_hz"])
+            c.close(f"{v}:edge_hz", MARGIN * ILL_SPREAD.get(f"{v}:edge_hz", 0.0))
 
 
 @pytest.mark.parametrize(
