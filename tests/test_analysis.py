@@ -129,7 +129,10 @@ def test_compare_models_is_similarity_invariant():
     other = random_similarity(sysd, seed=4)
     assert not np.allclose(other.A, sysd.A)
     cmp = compare_models(other, sysd)
-    assert cmp.relative_error < 1e-9
+    # the same model: the FRF error is rounding, amplified by the similarity's condition
+    # number and by the lightly damped resonances (measured 1e-10 to 2.4e-9 over seeds and
+    # BLAS kernel sets); a genuinely different model gives 1e-6 and more
+    assert cmp.relative_error < 1e-8
     np.testing.assert_allclose(cmp.modes["frequency_hz_a"], [32.8, 195.0], rtol=1e-9)
     np.testing.assert_allclose(cmp.modes["frequency_hz_a"], cmp.modes["frequency_hz_b"])
     np.testing.assert_allclose(cmp.modes["damping_a"], [0.013, 0.02], rtol=1e-6)
