@@ -359,7 +359,7 @@ def output_weighting(model, q: float, w: float) -> tuple[np.ndarray, ...]:
         Output weight, > 0 (per unit input weight), in (input unit / output unit)².
     w : float
         Input-noise variance, > 0 (per unit measurement-noise variance), in
-        (output unit / input unit)².
+        (input unit / output unit)², like ``q``.
 
     Returns
     -------

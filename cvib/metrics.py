@@ -6,7 +6,9 @@ shape, channel by channel (columns of a 2-D array). They do not care whether ``y
 :meth:`cvib.subspace.IdentifiedModel.simulate`) or a *k-step-ahead prediction* (the model
 corrected by the measured output up to ``k`` samples earlier,
 :meth:`cvib.subspace.IdentifiedModel.predict`): say which one you report, because a one-step
-prediction fit of a slowly sampled system is close to 100 % whatever the model.
+prediction fit of a fast-sampled system is close to 100 % whatever the model (even
+"the next sample equals the last one" scores high when the signal barely moves between
+samples).
 
 Definitions (``N`` samples, one channel)::
 
