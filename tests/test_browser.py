@@ -10,7 +10,8 @@ For each page it checks that the maths is typeset by the MathJax shipped with th
 raw ``\\(`` or ``\\[`` left, a MathJax container for every maths element), that nothing
 was requested from outside the build, that every image has loaded, that no ``NaN``,
 traceback or ``<Figure size …>`` text shows, that no code, output, table or equation block is
-wider than its column, and that every figure and every output table has a numbered caption.
+wider than its column (at 1366, 1280 and 1024 px), and that every figure and every output
+table has a numbered caption.
 A screenshot of each page goes to ``book/_build/screenshots/`` (next to the HTML folder).
 """
 
@@ -77,8 +78,28 @@ def driver(tmp_path_factory):
     browser.quit()
 
 
+# The blocks (code, outputs, tables, display maths, figures) that scroll sideways in their box.
+WIDE_BLOCKS = r"""
+const WIDE_BLOCKS = main => {
+  const visible = el => !!(el.offsetWidth || el.offsetHeight || el.getClientRects().length);
+  const wide = [];
+  for (const el of main.querySelectorAll(
+      "pre, div.highlight, div.cell_output, div.output, div.pst-scrollable-table-container,"
+      + " mjx-container[display='true'], div.math-wrapper, figure")) {
+    if (visible(el) && el.scrollWidth > el.clientWidth + 1) {
+      wide.push(el.tagName.toLowerCase() + "." + (el.className || "") + ": "
+                + el.scrollWidth + " > " + el.clientWidth + " px: "
+                + (el.innerText || "").slice(0, 80).replace(/\s+/g, " "));
+    }
+  }
+  return wide;
+};
+"""
+
 # Runs in the page; returns everything the assertions need in one round trip.
-INSPECT = r"""
+INSPECT = (
+    WIDE_BLOCKS
+    + r"""
 const done = arguments[arguments.length - 1];
 (async () => {
   // wait for the images and for MathJax (if the page loads it) to finish
@@ -90,16 +111,7 @@ const done = arguments[arguments.length - 1];
   const main = document.querySelector("main") || document.body;
   const visible = el => !!(el.offsetWidth || el.offsetHeight || el.getClientRects().length);
   const text = el => el.innerText || "";
-  const wide = [];
-  for (const el of main.querySelectorAll(
-      "pre, div.highlight, div.cell_output, div.output, div.pst-scrollable-table-container,"
-      + " mjx-container[display='true'], div.math-wrapper, figure")) {
-    if (visible(el) && el.scrollWidth > el.clientWidth + 1) {
-      wide.push(el.tagName.toLowerCase() + "." + (el.className || "") + ": "
-                + el.scrollWidth + " > " + el.clientWidth + " px: "
-                + text(el).slice(0, 80).replace(/\s+/g, " "));
-    }
-  }
+  const wide = WIDE_BLOCKS(main);
   const outputs = [...main.querySelectorAll("div.cell_output, div.output")];
   const uncaptionedTables = [];
   for (const out of outputs) {
@@ -146,6 +158,17 @@ const done = arguments[arguments.length - 1];
   });
 })();
 """
+)
+
+# The same page at narrower windows (sphinx-book-theme shows both sidebars from 1200 px, the
+# left one alone from 960 px): no block may scroll sideways at any of them.
+NARROWER = (1280, 1024)
+WIDE_AT = (
+    WIDE_BLOCKS
+    + r"""
+return WIDE_BLOCKS(document.querySelector("main") || document.body);
+"""
+)
 
 
 @pytest.mark.parametrize("page", PAGES or ["(no build)"])
@@ -184,6 +207,14 @@ def test_page_reads_well_offline(driver, page):
         problems.append(f"images that did not load: {info['brokenImages']}")
     if info["wide"]:
         problems.append("blocks wider than their column: " + "; ".join(info["wide"][:5]))
+    for width in NARROWER:
+        driver.set_window_size(width, 1000)
+        wide = driver.execute_script(WIDE_AT)
+        if wide:
+            problems.append(
+                f"at {width} px, blocks wider than their column ({len(wide)}): "
+                + "; ".join(wide[:5])
+            )
     for kind in ("uncaptionedTables", "uncaptionedImages", "uncaptionedFigures"):
         if info[kind]:
             problems.append(f"{kind}: {info[kind][:3]}")
