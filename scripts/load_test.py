@@ -9,7 +9,8 @@ Usage (from the top of the checkout, in the project's environment, with a built 
 The tests are ``tests/test_browser.py`` (every page of the built book),
 ``tests/test_jupyterlab.py`` (the live explorers in JupyterLab) and
 ``tests/test_static_explorers.py`` (the static explorers), run by pytest with ``CI=1`` and
-``CVIB_REQUIRE_BUILD=1``, so that a missing browser or build fails instead of skipping.
+``CVIB_REQUIRE_BUILD=1``, so that a missing browser or build fails instead of skipping
+(``CVIB_BOOK_HTML`` points at a build elsewhere, as for ``tests/test_browser.py``).
 ``--hogs`` processes (default 2, one per core of a 2-core machine) spin in a Python loop
 from before the first run until after the last; they are started by this script and
 stopped by their PIDs. Each run's pytest output goes to ``--log-dir``; the failed tests of
@@ -50,8 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.runs < 1 or args.hogs < 0:
         parser.error("--runs must be at least 1 and --hogs at least 0")
-    if not (ROOT / "book" / "_build" / "html" / "index.html").exists():
-        parser.error("no built book: run `jupyter-book build book/` first")
+    html = Path(os.environ.get("CVIB_BOOK_HTML", ROOT / "book" / "_build" / "html"))
+    if not (html / "index.html").exists():
+        parser.error(f"no built book in {html}: run `jupyter-book build book/` first")
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="cvib-load-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, CI="1", CVIB_REQUIRE_BUILD="1")

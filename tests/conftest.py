@@ -47,7 +47,7 @@ SLOW = {
 }
 
 BOOK = ROOT / "book"
-BUILD = BOOK / "_build" / "html"
+BUILD = Path(os.environ.get("CVIB_BOOK_HTML", BOOK / "_build" / "html"))  # as test_browser
 
 
 def _book_sources() -> list[Path]:
@@ -70,7 +70,7 @@ def _stale_build() -> str | None:
     names = ", ".join(str(p.relative_to(ROOT)) for p in newer[:3])
     more = f" and {len(newer) - 3} more" if len(newer) > 3 else ""
     return (
-        f"the built book in {BUILD.relative_to(ROOT)} is older than {names}{more}: "
+        f"the built book in {BUILD} is older than {names}{more}: "
         "run `jupyter-book build book/` first"
     )
 
