@@ -307,20 +307,44 @@ class Margins:
         Factor (not dB) by which the loop gain may change before instability, at the phase
         crossover where it is nearest 1: above 1 the gain may grow by it, below 1 it may
         shrink by it (a gain-reduction margin, as at 0 Hz when ``L(1) < -1``); inf if there
-        is no phase crossover.
+        is no phase crossover. One-sided: :attr:`stable_gain_range` gives both sides.
     phase_margin : float
         Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
-        the loop gain never crosses 1). Its magnitude is the phase change that brings the
-        Nyquist curve to -1; the sign says whether a lag (positive) or a lead (negative)
-        does. A negative value does not by itself mean an unstable loop when the loop gain
-        crosses 1 several times.
+        the loop gain never crosses 1), the smallest in magnitude over the crossovers
+        (:attr:`phase_margins` has them all). Its magnitude is the phase change that brings
+        the Nyquist curve to -1; the sign says whether a lag (positive) or a lead
+        (negative) does. A negative value does not by itself mean an unstable loop when
+        the loop gain crosses 1 several times.
     gain_crossover_hz, phase_crossover_hz : float
-        Frequencies of ``|PC| = 1`` and ``arg PC = -180°``, Hz (NaN if absent).
+        Frequencies of ``|PC| = 1`` (of :attr:`phase_margin`) and ``arg PC = -180°`` (of
+        :attr:`gain_margin`), Hz (NaN if absent).
     peak_sensitivity : float
-        ``max |S|``; its inverse is the modulus (disk) margin, the least distance of the
-        Nyquist curve from -1.
+        ``max |S|``; its inverse is the modulus margin, the least distance of the Nyquist
+        curve from -1.
     peak_sensitivity_hz : float
         Frequency of ``max |S|``, Hz.
+    gain_crossovers_hz : tuple of float
+        Every gain crossover ``|PC| = 1``, Hz, ascending.
+    phase_margins : tuple of float
+        The phase margin (degrees, wrapped to ``[-180°, 180°)``) at each of
+        :attr:`gain_crossovers_hz`.
+    stable_gain_range : tuple of float
+        ``(k_low, k_high)``: the loop ``k P C`` is stable for every gain factor
+        ``k_low < k < k_high`` (``k_low`` may be 0, ``k_high`` inf). A ``k_low > 0`` means a
+        conditionally stable loop: reducing the gain destabilises it. ``(nan, nan)`` if the
+        loop is unstable at ``k = 1``.
+    disk_margin : float
+        Balanced disk margin ``α = 1 / max |S - 1/2|`` (skew 0, as
+        :func:`control.disk_margins`): the loop stays stable for every simultaneous gain
+        and phase change ``f`` in the disk with diameter :attr:`disk_gain_range` on the
+        real axis. 0 if the loop is unstable.
+    disk_gain_range : tuple of float
+        ``((1 - α/2) / (1 + α/2), (1 + α/2) / (1 - α/2))``: gain factors (not dB) the disk
+        guarantees; ``(1, 1)`` if the loop is unstable.
+    disk_phase_margin : float
+        Degrees, the phase change (at unit gain) the disk guarantees; 0 if unstable.
+    disk_margin_hz : float
+        Frequency of ``max |S - 1/2|``, Hz (NaN if the loop is unstable).
     """
 
     gain_margin: float
@@ -329,11 +353,69 @@ class Margins:
     phase_crossover_hz: float
     peak_sensitivity: float
     peak_sensitivity_hz: float
+    gain_crossovers_hz: tuple[float, ...] = ()
+    phase_margins: tuple[float, ...] = ()
+    stable_gain_range: tuple[float, float] = (math.nan, math.nan)
+    disk_margin: float = 0.0
+    disk_gain_range: tuple[float, float] = (1.0, 1.0)
+    disk_phase_margin: float = 0.0
+    disk_margin_hz: float = math.nan
 
 
 def _closed_loop_radius(design, plant) -> float:
     """Spectral radius of ``plant`` in negative feedback with the controller."""
     return float(np.max(np.abs(control.feedback(plant, design.controller).poles())))
+
+
+def _radius_at_gain(design, plant, k: float) -> float:
+    """Spectral radius of the state-space loop ``k P`` in negative feedback with ``C``."""
+    scaled = control.ss(plant.A, k * plant.B, plant.C, k * plant.D, plant.dt)
+    return _closed_loop_radius(design, scaled)
+
+
+def _stable_gain_range(design, plant, critical) -> tuple[float, float]:
+    """The interval of gain factors around 1 with a stable loop.
+
+    Stability can change only at a gain ``k = 1 / |L|`` of a phase crossover (``critical``,
+    where ``-1/k`` is on the Nyquist curve); between two such gains it is constant. Each
+    interval is tested by the eigenvalues of the state-space loop at an inner point.
+    """
+    if _radius_at_gain(design, plant, 1.0) >= 1.0:
+        return math.nan, math.nan
+    above = sorted(c for c in critical if c > 1.0)
+    below = sorted((c for c in critical if c < 1.0), reverse=True)
+    k_high = math.inf
+    for i, c in enumerate(above):
+        nxt = above[i + 1] if i + 1 < len(above) else 2.0 * c
+        if _radius_at_gain(design, plant, math.sqrt(c * nxt)) >= 1.0:
+            k_high = c
+            break
+    k_low = 0.0
+    for i, c in enumerate(below):
+        nxt = below[i + 1] if i + 1 < len(below) else 0.5 * c
+        if _radius_at_gain(design, plant, math.sqrt(c * nxt)) >= 1.0:
+            k_low = c
+            break
+    return float(k_low), float(k_high)
+
+
+def _disk_margin(design, plant, f) -> tuple[float, float, float, float]:
+    """Balanced disk margin by :func:`control.disk_margins`, its peak refined locally."""
+    lp = control.series(design.controller, plant)  # the state-space loop C then P
+    w = 2 * np.pi * f
+    with np.errstate(all="ignore"):
+        dm = np.asarray(control.disk_margins(lp, w, skew=0.0, returnall=True)[0])
+    i = int(np.nanargmin(dm))
+    fine = np.linspace(f[max(i - 1, 0)], f[min(i + 1, len(f) - 1)], 401)
+    with np.errstate(all="ignore"):
+        dm_f, dgm_f, dpm_f = control.disk_margins(lp, 2 * np.pi * fine, returnall=True)
+    j = int(np.nanargmin(dm_f))
+    if dm_f[j] > dm[i]:  # (cannot happen on a finer grid through the same points)
+        fine, j = f, i
+        dm_f, dgm_f, dpm_f = control.disk_margins(lp, w, returnall=True)
+    # python-control gives the gain margin in dB, 20 log10 of the upper gain factor
+    g = 10.0 ** (float(dgm_f[j]) / 20.0)
+    return float(dm_f[j]), g, float(dpm_f[j]), float(fine[j])
 
 
 def _roots(fun, f, g) -> list[float]:
@@ -346,7 +428,7 @@ def _roots(fun, f, g) -> list[float]:
 
 @_docs(n_points=8001)
 def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
-    """Gain, phase and modulus margins of the loop, frequencies in Hz.
+    """Gain, phase, modulus and disk margins and the stable gain range, frequencies in Hz.
 
     Computed on the loop gain ``L = P C`` in Hz (:func:`cvib._lti.frequency_response`, no
     transfer-function polynomials): the crossovers are located on a grid of ``n_points``
@@ -355,8 +437,27 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     negative (0 Hz and Nyquist included, where ``L`` is real), and the gain margin
     ``1 / |L|`` reported is the one closest to 1 (a value below 1 is a gain *reduction*
     margin); the phase margin ``arg L + 180°`` (wrapped to ``[-180°, 180°)``) is the
-    smallest in magnitude over the gain crossovers ``|L| = 1``. An undamped disturbance
-    model makes ``|L|`` infinite at its frequency; that is no crossover.
+    smallest in magnitude over the gain crossovers ``|L| = 1`` (all of them are reported, each
+    with its phase margin). An undamped disturbance model makes ``|L|`` infinite at its
+    frequency; that is no crossover.
+
+    Two further figures cover what a gain and a phase margin miss. The **stable gain range**
+    is the interval of loop-gain factors ``k`` around 1 for which ``k P C`` is stable: its
+    ends are among the ``1 / |L|`` of all phase crossovers, each interval tested by the
+    eigenvalues of the state-space loop (a lower end above 0 is a conditionally stable
+    loop). The balanced **disk margin** ``α = 1 / max |S - 1/2|`` is computed by
+    :func:`control.disk_margins` (skew 0) on the state-space loop, its peak refined on a
+    fine local grid; python-control reports the disk's gain margin in dB,
+    ``20 log10((1 + α/2) / (1 - α/2))``, here converted to the factors
+    ``disk_gain_range``.
+
+    Why not :func:`control.stability_margins` for the gain and phase margins: it finds the
+    crossovers as roots of transfer-function polynomials, and for the chapter-4 loop with
+    the current estimator it takes the real root ``z = 1.0166`` (next to the controller's
+    pole at ``1.0001`` and the plant's zero at ``1.0006``, nearly cancelling) for a 0 Hz
+    phase crossover with gain margin 1.32, where the loop gain on the unit circle has
+    ``L(1) = -3.51`` (a margin 0.285). Here the loop gain is evaluated on the unit circle
+    from the state-space systems, and stability is decided by eigenvalues.
 
     Parameters
     ----------
@@ -376,6 +477,14 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     >>> mg = cvib.loop.margins(d)
     >>> round(mg.gain_margin, 2), round(mg.phase_margin), round(mg.peak_sensitivity, 2)
     (1.72, 42, 2.39)
+    >>> [round(k, 3) for k in mg.stable_gain_range]
+    [0.285, 1.725]
+    >>> [round(x, 2) for x in mg.gain_crossovers_hz], [round(p) for p in mg.phase_margins]
+    ([0.01, 26.45, 39.85], [42, -84, 60])
+    >>> round(mg.disk_margin, 3), [round(g, 2) for g in mg.disk_gain_range]
+    (0.53, [0.58, 1.72])
+    >>> round(mg.disk_phase_margin, 1)
+    29.7
     """
     plant = _loop_plant(design, plant)
     f = _grid(design, n_points)
@@ -402,8 +511,18 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
         pms = np.array([np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0 for x in f_gc])
         k = int(np.argmin(np.abs(pms)))
         pm, f_pm = float(pms[k]), float(f_gc[k])
+    pms_all = tuple(
+        float(np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0) for x in sorted(f_gc)
+    )
+    with np.errstate(divide="ignore"):
+        critical = [1.0 / abs(at(x)) for x in f_pc]
+    k_range = _stable_gain_range(design, plant, critical)
     mag = np.abs(sensitivity(design, f, plant=plant))
     i = int(np.argmax(mag))
+    if np.isnan(k_range[0]):
+        dm, g_dm, dpm, f_dm = 0.0, 1.0, 0.0, math.nan
+    else:
+        dm, g_dm, dpm, f_dm = _disk_margin(design, plant, f)
     return Margins(
         gain_margin=gm,
         phase_margin=pm,
@@ -411,6 +530,13 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
         phase_crossover_hz=f_gm,
         peak_sensitivity=float(mag[i]),
         peak_sensitivity_hz=float(f[i]),
+        gain_crossovers_hz=tuple(sorted(f_gc)),
+        phase_margins=pms_all,
+        stable_gain_range=k_range,
+        disk_margin=dm,
+        disk_gain_range=(1.0 / g_dm, g_dm),
+        disk_phase_margin=dpm,
+        disk_margin_hz=f_dm,
     )
 
 

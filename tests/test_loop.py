@@ -203,3 +203,68 @@ def test_shared_docstring_paragraphs_are_expanded():
         assert "plant : control.StateSpace, optional" in doc
         assert "the true beam's control" in doc
     assert "(default 8001)" in loop.margins.__doc__
+
+
+# ------------------------------------------------------------ disk margins, stable gain range
+def _radius(plant, controller, k):
+    scaled = control.ss(plant.A, k * plant.B, plant.C, k * plant.D, DT)
+    return np.max(np.abs(control.feedback(scaled, controller).poles()))
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_disk_margin_and_stable_gain_range_against_an_independent_computation(estimator):
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator=estimator)
+    mg = loop.margins(d)
+    # disk margin: 1 / max |S - 1/2| on a fine grid of our own sensitivity
+    f = np.linspace(0, 100, 200001)
+    alpha = 1 / np.max(np.abs(loop.sensitivity(d, f) - 0.5))
+    assert mg.disk_margin == pytest.approx(alpha, rel=1e-6)
+    g_hi = (1 + alpha / 2) / (1 - alpha / 2)
+    assert mg.disk_gain_range[1] == pytest.approx(g_hi, rel=1e-5)
+    assert mg.disk_gain_range[0] == pytest.approx(1 / g_hi, rel=1e-5)
+    # at unit gain, the disk |f - (γ₋+γ₊)/2| ≤ (γ₊-γ₋)/2 meets |f| = 1 at this phase
+    phase = np.degrees(np.arccos(2 / (g_hi + 1 / g_hi)))
+    assert mg.disk_phase_margin == pytest.approx(phase, rel=1e-5)
+    # the stable gain range by a scan of the closed-loop eigenvalues over gain factors
+    ks = np.geomspace(0.05, 10.0, 400)
+    stable = np.array([_radius(m, d.controller, k) < 1 for k in ks])
+    assert stable[np.searchsorted(ks, 1.0)]
+    lo, hi = mg.stable_gain_range
+    assert np.all(stable[(ks > lo * 1.001) & (ks < hi / 1.001)])
+    assert not np.any(stable[(ks < lo / 1.001) & (ks > lo / 1.1)])
+    assert not np.any(stable[(ks > hi * 1.001) & (ks < hi * 1.1)])
+    for k in (lo, hi):  # at each end a closed-loop pole is on the unit circle
+        assert _radius(m, d.controller, k) == pytest.approx(1.0, abs=1e-7)
+    # the disk's gain interval lies inside the stable one
+    assert lo < mg.disk_gain_range[0] and mg.disk_gain_range[1] < hi
+    # every gain crossover, each with its phase margin
+    assert len(mg.gain_crossovers_hz) == len(mg.phase_margins) == 3
+    for fc, pm in zip(mg.gain_crossovers_hz, mg.phase_margins, strict=True):
+        L = complex(loop.loop_gain(d, [fc])[0])
+        assert abs(L) == pytest.approx(1.0, abs=1e-9)
+        wrapped = (np.degrees(np.angle(L)) + 360.0) % 360.0 - 180.0
+        assert pm == pytest.approx(wrapped, abs=1e-9)
+    assert mg.phase_margin in mg.phase_margins
+    assert min(mg.phase_margins) < -80  # the 26.45 Hz crossover
+
+
+def test_chapter_4_loop_margins():
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    mg = loop.margins(d)
+    assert mg.stable_gain_range == pytest.approx((0.2846, 1.7245), abs=1e-4)
+    assert mg.disk_margin == pytest.approx(0.530, abs=1e-3)
+    assert mg.disk_phase_margin == pytest.approx(29.7, abs=0.05)
+    assert mg.gain_crossovers_hz[1] == pytest.approx(26.45, abs=0.01)
+    assert mg.phase_margins[1] == pytest.approx(-84.2, abs=0.1)
+
+
+def test_margins_of_an_unstable_loop():
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    big = control.ss(m.A, 3 * m.B, m.C, 3 * m.D, DT)
+    mg = loop.margins(d, plant=big)
+    assert np.all(np.isnan(mg.stable_gain_range))
+    assert mg.disk_margin == 0.0 and mg.disk_gain_range == (1.0, 1.0)
+    assert np.isnan(mg.disk_margin_hz)
