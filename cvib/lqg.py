@@ -452,9 +452,22 @@ def _estimator_model(model, disturbance_hz, damping) -> _EstimatorModel:
     return _EstimatorModel(Ae, Be, Ce, D, Cd)
 
 
-def _default_disturbance_variance(B, W) -> float:
-    """The input-noise variance ``w`` that ``W`` represents: ``W = w BBᵀ`` gives ``w``."""
-    values = [float(b @ W @ b) / float(b @ b) ** 2 for b in B.T if float(b @ b) > 0]
+def _default_disturbance_variance(A, B, C, W, freqs, dt) -> float:
+    """The input-noise variance that ``W`` represents at the disturbance frequencies.
+
+    At each frequency ``f``, the output spectrum of the process noise ``W`` over that of
+    unit-variance noise at the inputs, ``tr(G W Gᴴ) / tr(G B Bᵀ Gᴴ)`` with
+    ``G = C (e^{j2πf dt} I - A)⁻¹``, averaged over ``freqs``. Both spectra are output
+    quantities, so the ratio does not depend on the state basis; ``W = w BBᵀ`` gives ``w``.
+    """
+    n = A.shape[0]
+    values = []
+    for f in freqs:
+        z = np.exp(2j * np.pi * f * dt)
+        G = C @ np.linalg.solve(z * np.eye(n) - A, np.eye(n))
+        den = float(np.real(np.trace(G @ B @ B.T @ G.conj().T)))
+        if den > 0 and np.isfinite(den):
+            values.append(float(np.real(np.trace(G @ W @ G.conj().T))) / den)
     return float(np.mean(values)) if values else 0.0
 
 
@@ -544,8 +557,12 @@ def design(
         ``|S|`` at ``disturbance_hz`` exactly, a positive value widens and flattens the notch.
     disturbance_variance : float, optional
         Variance per sample of the noise driving each disturbance state, in (input unit)²,
-        > 0. Default: the input-noise variance that ``W`` represents, ``bᵀWb / (bᵀb)²`` for
-        each column ``b`` of ``B`` (that is ``w`` for ``W = w BBᵀ``).
+        > 0. Default: the input-noise variance that ``W`` represents at the disturbance
+        frequencies, the output spectrum of ``W`` over that of unit input noise,
+        ``tr(G W Gᴴ) / tr(G B Bᵀ Gᴴ)`` with ``G = C (zI - A)⁻¹`` at ``z = e^{j2πf dt}``,
+        averaged over ``disturbance_hz`` (that is ``w`` for ``W = w BBᵀ``). Being a ratio
+        of output quantities it does not change with the state basis, as no default of
+        this function does (``bᵀWb / (bᵀb)²``, an earlier rule, did).
 
     Returns
     -------
@@ -625,10 +642,11 @@ def design(
     n_d = em.A.shape[0] - n
     if freqs:
         if disturbance_variance is None:
-            disturbance_variance = _default_disturbance_variance(B, W)
+            disturbance_variance = _default_disturbance_variance(A, B, C, W, freqs, dt)
             if disturbance_variance <= 0:
                 raise ValueError(
-                    "W puts no noise along B, so disturbance_variance has no default: give "
+                    "W puts no noise on the output at disturbance_hz, so disturbance_variance "
+                    "has no default: give "
                     "disturbance_variance > 0"
                 )
         disturbance_variance = check_positive("disturbance_variance", disturbance_variance)

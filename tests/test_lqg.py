@@ -405,7 +405,9 @@ def test_default_disturbance_variance_is_the_input_noise_variance_of_w():
     assert d.disturbance_variance == pytest.approx(250.0, rel=1e-12)
     np.testing.assert_allclose(d.W[d.disturbance_states, d.disturbance_states], 250.0 * np.eye(2))
     assert lqg.design(m, Q, R, W, V).disturbance_variance == 0.0
-    with pytest.raises(ValueError, match="W puts no noise along B, so disturbance_variance"):
+    with pytest.raises(
+        ValueError, match="W puts no noise on the output at disturbance_hz, so disturbance_var"
+    ):
         lqg.design(m, Q, R, np.zeros((4, 4)), V, disturbance_hz=35.0)
 
 
@@ -444,3 +446,75 @@ def test_disturbance_errors_name_the_argument():
     )  # y = u[k] - 2cos(θ) u[k-1] + u[k-2]
     with pytest.raises(ValueError, match=r"disturbance_hz: the disturbance model at \[25.0\] Hz"):
         lqg.design(notch, np.eye(2), 1.0, np.eye(2), 1.0, disturbance_hz=25.0)
+
+
+# ----------------------------------------------------------------------------- state basis
+def _random_basis(n, seed):
+    """A random well-conditioned similarity transform (condition number at most 4)."""
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return U @ np.diag(np.geomspace(0.5, 2.0, n)) @ V
+
+
+def _transformed(sys, T):
+    Ti = np.linalg.inv(T)
+    return control.ss(T @ sys.A @ Ti, T @ sys.B, sys.C @ Ti, sys.D, sys.dt)
+
+
+def _transformed_fit(fit, T):
+    import dataclasses
+
+    return dataclasses.replace(
+        fit, model=_transformed(fit.model, T), K=T @ fit.K, Q=T @ fit.Q @ T.T, S=T @ fit.S
+    )
+
+
+def _controller_change(d1, d2, f_hz):
+    c1 = frequency_response(d1.controller, f_hz)
+    c2 = frequency_response(d2.controller, f_hz)
+    return float(np.max(np.abs(c1 - c2)) / np.max(np.abs(c1)))
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+@pytest.mark.parametrize("disturbance", [(), 20.0])
+def test_every_default_is_invariant_to_the_state_basis(estimator, disturbance):
+    # noise=fit: the identified model and its noise model in a random basis
+    fit = identified_with_noise()
+    f = np.linspace(0.0, 49.0, 400)
+    f = f[np.abs(f - 20.0) > 0.2]  # (the undamped notch makes C infinite at 20 Hz)
+    kw = {"estimator": estimator, "disturbance_hz": disturbance}
+    ref = lqg.design(fit.model, 1e2 * fit.model.C.T @ fit.model.C, 1.0, noise=fit, **kw)
+    for seed in range(3):
+        T = _random_basis(2, seed)
+        other = _transformed_fit(fit, T)
+        d = lqg.design(other.model, 1e2 * other.model.C.T @ other.model.C, 1.0, noise=other, **kw)
+        assert d.disturbance_variance == pytest.approx(ref.disturbance_variance, rel=1e-10)
+        assert _controller_change(ref, d, f) < 1e-8
+    # output weighting (Q = q CᵀC, W = w BBᵀ) on the published model
+    m = published()
+    f = np.linspace(0.0, 99.0, 400)
+    kw = {"estimator": estimator, "disturbance_hz": 35.0 if disturbance else ()}
+    f = f[np.abs(f - 35.0) > 0.2]
+    ref = lqg.design(m, *weights(m, 0.1, 1e4), **kw)
+    for seed in range(3):
+        mt = _transformed(m, _random_basis(4, seed))
+        d = lqg.design(mt, *weights(mt, 0.1, 1e4), **kw)
+        assert d.disturbance_variance == pytest.approx(ref.disturbance_variance, rel=1e-10)
+        assert _controller_change(ref, d, f) < 1e-8
+
+
+def test_the_former_disturbance_variance_rule_was_not_basis_invariant():
+    # bᵀWb / (bᵀb)² with the identified W: it changes with the basis, the new rule does not
+    fit = identified_with_noise()
+    old, new = [], []
+    for seed in range(3):
+        other = _transformed_fit(fit, _random_basis(2, seed))
+        b = np.asarray(other.model.B, float)[:, 0]
+        old.append(float(b @ other.Q @ b) / float(b @ b) ** 2)
+        d = lqg.design(
+            other.model, other.model.C.T @ other.model.C, 1.0, noise=other, disturbance_hz=20.0
+        )
+        new.append(d.disturbance_variance)
+    assert np.ptp(old) / np.mean(old) > 0.05
+    assert np.ptp(new) / np.mean(new) < 1e-10
