@@ -27,6 +27,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Iterable
@@ -50,13 +51,16 @@ __all__ = [
     "HAND_Q",
     "HAND_W",
     "NOISE_MODELS",
+    "ROBUST_FALLBACKS",
     "TWO_MODE_HZ",
     "TWO_MODE_ZETA",
     "VARIANTS",
     "accuracy_run",
     "identify_design_run",
     "long_form",
+    "oscillatory_part",
     "rig_accuracy_run",
+    "robust_model",
     "summarize",
     "true_first_mode",
     "two_mode_beam",
@@ -66,10 +70,17 @@ __all__ = [
 #: Controller structures: plain LQG, and LQG with an undamped 35 Hz disturbance model.
 DESIGNS = ("lqg", "dm")
 #: Where the Kalman filter's noise covariances come from: hand-picked ``W = w BBᵀ, V = 1``
-#: (:func:`cvib.lqg.output_weighting`) or the identified noise model (``noise=fit``).
-NOISE_MODELS = ("hand", "fit")
-#: The four controllers of one chain, ``"<design>-<noise>"``.
-VARIANTS = tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS)
+#: (:func:`cvib.lqg.output_weighting`), the identified noise model (``noise=fit``), or
+#: ``"robust"``: the identified noise model of the oscillatory part of a stable
+#: identified model (:func:`robust_model`).
+NOISE_MODELS = ("hand", "fit", "robust")
+#: The controllers of one chain, ``"<design>-<noise>"``: the four of chapter 7's first
+#: study, then ``"dm-robust"``, the design procedure of :func:`robust_model`.
+VARIANTS = (*tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS[:2]), "dm-robust")
+#: Orders tried, in turn, when the chain's 4th-order identification fails or is unstable
+#: (the robust procedure): the order of the largest singular-value gap of the rig's
+#: records (2: the first mode), then 4 with ``stable=True``.
+ROBUST_FALLBACKS = ({"order": 2}, {"order": 4, "stable": True})
 #: Hand-picked weights ``q`` and ``w`` of :func:`cvib.lqg.output_weighting` (``Q = q CᵀC``,
 #: ``R = 1``, ``W = w BBᵀ``, ``V = 1``): the design chapter 4 runs on the true beam.
 HAND_Q = 0.1
@@ -118,6 +129,129 @@ def _first_pair(poles: np.ndarray, dt: float, f_ref: float) -> tuple[float, floa
     return float(f[k]), float(z[k])
 
 
+def oscillatory_part(fit):
+    """The identified model and its noise model restricted to its complex pole pairs.
+
+    In the real modal basis of ``A`` (each complex pair a 2 × 2 block, each real pole a
+    1 × 1 block), the states of the real poles are dropped from ``A``, ``B``, ``C``, the
+    Kalman gain ``K`` and the noise covariances ``Q``, ``S`` (``R`` is kept). The result
+    depends on the input-output model only, not on its state basis. Real poles of a model
+    identified from detrended data sit near ``z = 1`` (drift, no resonance) or near the
+    Nyquist frequency, where the identification has no information.
+
+    Parameters
+    ----------
+    fit : IdentifiedModel
+        From :func:`cvib.n4sid`.
+
+    Returns
+    -------
+    IdentifiedModel
+        Same fields, with the reduced ``model``, ``order``, ``K``, ``Q``, ``S``.
+
+    Raises
+    ------
+    ValueError
+        If the model has no complex pole pair.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> sys = control.ss(np.diag([0.5, 0.9]), [[1.0], [1.0]], [[1.0, 1.0]], 0, 0.01)
+    >>> sys = control.append(sys, control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1], [0]],
+    ...                                      [[1, 0]], 0, 0.01))
+    >>> sys = control.ss(sys.A, sys.B @ [[1.0], [1.0]], sys.C.sum(0, keepdims=True), 0, 0.01)
+    >>> u = np.random.default_rng(0).standard_normal(3000)
+    >>> y = control.forced_response(sys, U=u).outputs
+    >>> fit = cvib.n4sid(u, y, 4, dt=0.01, horizon=10, feedthrough=False)
+    >>> oscillatory_part(fit).order
+    2
+    """
+    A, B, C = (np.asarray(x, dtype=float) for x in (fit.model.A, fit.model.B, fit.model.C))
+    lam, vec = np.linalg.eig(A)
+    cols, keep = [], []
+    for i in np.argsort(-lam.imag, kind="stable"):
+        if lam[i].imag > 1e-9 * max(1.0, abs(lam[i])):
+            keep += [len(cols), len(cols) + 1]
+            cols += [vec[:, i].real, vec[:, i].imag]
+        elif abs(lam[i].imag) <= 1e-9 * max(1.0, abs(lam[i])):
+            cols.append(vec[:, i].real)
+    if not keep:
+        raise ValueError("fit has no complex pole pair: no oscillatory part")
+    T = np.column_stack(cols)
+    Ti = np.linalg.inv(T)
+    k = np.array(keep)
+    model = control.ss(
+        (Ti @ A @ T)[np.ix_(k, k)], (Ti @ B)[k], (C @ T)[:, k], fit.model.D, fit.model.dt
+    )
+    return dataclasses.replace(
+        fit,
+        model=model,
+        order=len(k),
+        K=(Ti @ fit.K)[k],
+        Q=(Ti @ fit.Q @ Ti.T)[np.ix_(k, k)],
+        S=(Ti @ fit.S)[k],
+    )
+
+
+def robust_model(u, y, fit, **options):
+    """The model the robust procedure (``"dm-robust"``) designs on.
+
+    1. The 4th-order identification ``fit``, if it succeeded with a stable ``A``; else
+       :func:`cvib.n4sid` again with each of :data:`ROBUST_FALLBACKS` in turn (same
+       ``options``), the first stable one.
+    2. Its oscillatory part (:func:`oscillatory_part`): no real poles (drift near
+       ``z = 1``, where the model's gain is the fit's least reliable).
+
+    The controller is then LQG with the identified noise model of that part
+    (``noise=``, so a realistic ``V``), an undamped disturbance model at
+    :data:`DISTURBANCE_HZ` with the basis-invariant default ``disturbance_variance``, and
+    ``Q = HAND_Q CᵀC``, ``R = 1``.
+
+    Parameters
+    ----------
+    u, y : numpy.ndarray
+        The identification record.
+    fit : IdentifiedModel or None
+        The chain's 4th-order identification (None: it failed).
+    **options
+        Keyword arguments of :func:`cvib.n4sid` other than the order.
+
+    Returns
+    -------
+    IdentifiedModel
+
+    Raises
+    ------
+    ValueError
+        If no identification is stable.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> sys = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> u = np.random.default_rng(0).standard_normal(2000)
+    >>> y = control.forced_response(sys, U=u).outputs
+    >>> robust_model(u, y, None, dt=0.01, horizon=10, feedthrough=False).order
+    2
+    """
+    if fit is None or np.max(np.abs(fit.poles)) >= 1.0:
+        fit = None
+        for extra in ROBUST_FALLBACKS:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)
+                    cand = n4sid(u, y, **extra, **options)
+            except (ValueError, np.linalg.LinAlgError):
+                continue
+            if np.max(np.abs(cand.poles)) < 1.0:
+                fit = cand
+                break
+        if fit is None:
+            raise ValueError("no stable identification: the robust procedure has no model")
+    return oscillatory_part(fit)
+
+
 def _design(fit, variant: str, q: float, w: float):
     """One of :data:`VARIANTS` on the identified model ``fit``."""
     structure, noise = variant.split("-")
@@ -126,7 +260,7 @@ def _design(fit, variant: str, q: float, w: float):
     extra: dict[str, Any] = {"estimator": "current"}
     if structure == "dm":
         extra["disturbance_hz"] = (DISTURBANCE_HZ,)
-    if noise == "fit":
+    if noise in ("fit", "robust"):  # (robust: fit is already robust_model's)
         return lqg.design(model, Q, R, noise=fit, **extra)
     return lqg.design(model, Q, R, W, V, **extra)
 
@@ -175,7 +309,9 @@ def identify_design_run(
        (:func:`cvib.lqg.design`, ``Q = q CᵀC``, ``R = 1``, the current estimator):
        ``"lqg-hand"`` with ``W = w BBᵀ``, ``V = 1``; ``"lqg-fit"`` with the identified noise
        model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
-       :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``).
+       :data:`DISTURBANCE_HZ` (``disturbance_hz=(35.0,)``); ``"dm-robust"`` the
+       procedure of :func:`robust_model` (its own fallback identification when the
+       chain's fails or is unstable, the oscillatory part, the disturbance model).
     4. Each controller is closed around the true control channel (control patch → beam
        with 3 modes → averaged sensor, sampled at ``fs``: :meth:`cvib.sim.rig.Rig.plant`).
        With the disturbance entering anywhere upstream of the sensor, its steady
@@ -239,49 +375,56 @@ def identify_design_run(
         true_ctrl = rig.Rig(fs).plant()[0, 1]
     if horizon is None:
         horizon = suggest_horizon(f_true, dt)
+    options = {
+        "dt": dt,
+        "horizon": horizon,
+        "weighting": weighting,
+        "estimator": estimator,
+        "feedthrough": False,
+    }
     try:
-        fit = n4sid(
-            rec.u,
-            rec.y,
-            order,
-            dt=dt,
-            horizon=horizon,
-            weighting=weighting,
-            estimator=estimator,
-            feedthrough=False,
-        )
+        fit = n4sid(rec.u, rec.y, order, **options)
+        why = ""
     except (ValueError, np.linalg.LinAlgError) as exc:  # no model: the chain fails here
-        why = f"no model: {type(exc).__name__}: {exc}"[:160]
-        nan = math.nan
+        fit, why = None, f"no model: {type(exc).__name__}: {exc}"[:160]
+    nan = math.nan
+    if fit is None:
         row = {"identified": False, "f1_hz": nan, "zeta1": nan, "f1_err_pct": nan}
         row |= {"zeta1_err_pct": nan, "horizon": int(horizon)}
-        for v in variants:
-            res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
-            row |= {f"{v}:{k}": val for k, val in (res | {"s35_model": nan, "error": why}).items()}
-        return row
-    f_id, z_id = _first_pair(fit.poles, dt, f_true)
-    row: dict[str, Any] = {
-        "identified": True,
-        "f1_hz": f_id,
-        "zeta1": z_id,
-        "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
-        "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
-        "horizon": int(fit.horizon),
-    }
+    else:
+        f_id, z_id = _first_pair(fit.poles, dt, f_true)
+        row = {
+            "identified": True,
+            "f1_hz": f_id,
+            "zeta1": z_id,
+            "f1_err_pct": 100.0 * (f_id / f_true - 1.0),
+            "zeta1_err_pct": 100.0 * (z_id / zeta_true - 1.0),
+            "horizon": int(fit.horizon),
+        }
     for v in variants:
         try:
-            dsg = _design(fit, v, q, w)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            nan = math.nan
+            if v == "dm-robust":
+                dsg = _design(robust_model(rec.u, rec.y, fit, **options), v, q, w)
+            elif fit is None:
+                raise _NoModel(why)
+            else:
+                dsg = _design(fit, v, q, w)
+        except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
             res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
             res["s35_model"] = nan
-            res["error"] = f"{type(exc).__name__}: {exc}"[:160]
+            res["error"] = (
+                str(exc) if isinstance(exc, _NoModel) else (f"{type(exc).__name__}: {exc}"[:160])
+            )
         else:
             res = _true_loop(dsg, true_ctrl, DISTURBANCE_HZ)
             s35_model = abs(loop.sensitivity(dsg, [DISTURBANCE_HZ])[0])
             res |= {"s35_model": float(s35_model), "error": ""}
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
+
+
+class _NoModel(Exception):
+    """The chain's identification failed (its message is the row's error)."""
 
 
 def long_form(frame: pd.DataFrame) -> pd.DataFrame:
