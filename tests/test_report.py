@@ -115,3 +115,25 @@ def test_table_formats_and_checks():
         report.table(frame, caption="two\nlines", label="l")
     with pytest.raises(TypeError, match="DataFrame"):
         report.table([[1]], caption="c", label="l")
+
+
+def test_consistent_by_construction_at_its_edge():
+    assert report.by_construction(1.28, 1.30, rel_tol=0.02) == "consistent by construction"
+    assert report.by_construction(1.25, 1.30, rel_tol=0.02) == "not reproduced"
+    word = report.by_construction(38.5, 38.7, rel_tol=0.01, expect="consistent by construction")
+    assert word == "consistent by construction"
+    with pytest.raises(report.VerdictChanged, match="consistent by construction"):
+        report.by_construction(40.0, 38.7, rel_tol=0.01, expect="consistent by construction")
+    assert "consistent by construction" in report.VERDICTS
+
+
+def test_feasible_keeps_the_count():
+    assert report.feasible(1, 120) == "feasible: 1 of 120 designs"
+    assert report.feasible(3, 7, unit="chains", expect="feasible") == "feasible: 3 of 7 chains"
+    assert report.feasible(0, 120) == "not reproduced"
+    with pytest.raises(report.VerdictChanged, match="0 of 120 designs"):
+        report.feasible(0, 120, expect="feasible")
+    with pytest.raises(ValueError, match="n_meeting must be at most n_designs"):
+        report.feasible(5, 4)
+    with pytest.raises(TypeError, match="n_designs must be an integer"):
+        report.feasible(1, 4.0)

@@ -14,6 +14,13 @@ Every verdict word the book prints (*reproduced*, *partly*, *not reproduced*,
   *not reproduced* otherwise.
 - :func:`consistency`, two of the paper's own numbers that should agree: *contradiction* if
   they differ by more than ``rel_tol``, *reproduced* otherwise.
+- :func:`by_construction`, a number our computation was *made* to match (an input of the
+  virtual rig taken from the paper, or a target of a weight search): *consistent by
+  construction* if it agrees within ``rel_tol``, *not reproduced* otherwise. Agreement
+  there tests the code, not the paper.
+- :func:`feasible`, a claim met by some of a searched set of designs: *feasible: k of N
+  designs* if ``k ≥ 1``, *not reproduced* if none. It says the claim can be met, not that
+  it was met the paper's way.
 
 Each function takes ``expect=``: the verdict the surrounding prose was written for. If the
 computed verdict differs, :class:`VerdictChanged` is raised, so a verdict that flips when a
@@ -37,14 +44,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .._validate import check_choice, check_positive, check_real
+from .._validate import check_choice, check_integer, check_positive, check_real
 
 __all__ = [
     "VERDICTS",
     "Table",
     "VerdictChanged",
+    "by_construction",
     "claim",
     "consistency",
+    "feasible",
     "fmt",
     "ranking",
     "relative_error",
@@ -53,9 +62,18 @@ __all__ = [
     "verdict",
 ]
 
-#: The four verdict words, in order from best to worst agreement (the last one judges the
-#: paper's own consistency, not our reproduction).
-VERDICTS = ("reproduced", "partly", "not reproduced", "contradiction")
+#: The verdict words: the first three from best to worst agreement; *contradiction* judges
+#: the paper's own consistency, *consistent by construction* a number the computation was
+#: made to match, *feasible* (printed as "feasible: k of N designs") a claim that some of a
+#: searched set of designs meet.
+VERDICTS = (
+    "reproduced",
+    "partly",
+    "not reproduced",
+    "contradiction",
+    "consistent by construction",
+    "feasible",
+)
 
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 MISSING = "—"
@@ -313,6 +331,83 @@ def consistency(
     e = abs(relative_error(implied, stated))
     word = "contradiction" if e > rel_tol else "reproduced"
     return _settle(word, expect, f"implied {implied:.4g}, stated {stated:.4g}")
+
+
+def by_construction(
+    ours: float, paper: float, *, rel_tol: float, expect: str | None = None
+) -> str:
+    """Verdict on a number the computation was made to match.
+
+    Rule: *consistent by construction* if ``|ours − paper| ≤ rel_tol·|paper|``, *not
+    reproduced* otherwise. Use it where the paper's value went into the computation: the
+    virtual rig's damping set from the published A (then the identified damping agreeing
+    with the published one tests the identification, not the paper), or a target of a
+    weight search (the band edge the search was told to hit).
+
+    Parameters
+    ----------
+    ours, paper : float
+        Our number and the paper's, same unit (``paper`` non-zero).
+    rel_tol : float
+        Largest relative difference that is agreement.
+    expect : str, optional
+        The verdict the prose was written for (see :func:`verdict`).
+
+    Returns
+    -------
+    str
+        ``"consistent by construction"`` or ``"not reproduced"``.
+
+    Examples
+    --------
+    >>> by_construction(1.28, 1.30, rel_tol=0.05)
+    'consistent by construction'
+    """
+    rel_tol = check_positive("rel_tol", rel_tol, strict=False)
+    e = abs(relative_error(ours, paper))
+    word = "consistent by construction" if e <= rel_tol else "not reproduced"
+    return _settle(
+        word, expect, f"ours {ours:.4g}, paper {paper:.4g}, relative difference {e:.3g}"
+    )
+
+
+def feasible(
+    n_meeting: int, n_designs: int, *, unit: str = "designs", expect: str | None = None
+) -> str:
+    """Verdict on a claim that some designs of a searched set meet.
+
+    Rule: ``"feasible: k of N designs"`` if ``k = n_meeting ≥ 1``, *not reproduced* if no
+    design meets it. The count stays in the verdict: 1 of 120 designs with four knobs tuned
+    to three targets shows that the claim can be met, not how robustly.
+
+    Parameters
+    ----------
+    n_meeting : int
+        Designs that meet the claim, ``0 ≤ n_meeting ≤ n_designs``.
+    n_designs : int
+        Designs searched, ``≥ 1``.
+    unit : str, optional
+        What was searched (default ``"designs"``).
+    expect : str, optional
+        ``"feasible"`` or ``"not reproduced"``: the verdict the prose was written for.
+
+    Returns
+    -------
+    str
+        ``"feasible: k of N <unit>"`` or ``"not reproduced"``.
+
+    Examples
+    --------
+    >>> feasible(1, 120)
+    'feasible: 1 of 120 designs'
+    """
+    n_designs = check_integer("n_designs", n_designs, minimum=1)
+    n_meeting = check_integer("n_meeting", n_meeting, minimum=0)
+    if n_meeting > n_designs:
+        raise ValueError(f"n_meeting must be at most n_designs ({n_designs}), got {n_meeting}")
+    word = "feasible" if n_meeting else "not reproduced"
+    _settle(word, expect, f"{n_meeting} of {n_designs} {unit}")
+    return f"feasible: {n_meeting} of {n_designs} {unit}" if n_meeting else word
 
 
 def _boolean(name: str, value: Any) -> bool:
