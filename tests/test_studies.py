@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import math
@@ -15,6 +16,7 @@ import pytest
 
 import cvib
 from cvib import loop, lqg, signals, sweeps
+from cvib.analysis import frequency_response
 from cvib.book import studies
 from cvib.sim import rig
 
@@ -143,6 +145,61 @@ def test_identify_design_run_disturbance_model_suppresses_35hz():
     assert row["dm-hand:error"] == ""
     if not row["dm-hand:unstable"]:
         assert row["dm-hand:s35"] < 0.05  # an internal model nulls its frequency
+
+
+def test_oscillatory_part_keeps_the_complex_pairs_in_any_basis():
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(4000)
+    osc = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    drift = control.ss([[0.5]], [[1.0]], [[1.0]], 0, 0.01)
+    y = control.forced_response(control.parallel(osc, drift), U=u).outputs
+    y = y + 0.05 * rng.standard_normal(len(u))
+    fit = cvib.n4sid(u, y, 3, dt=0.01, horizon=10, feedthrough=False)
+    red = studies.oscillatory_part(fit)
+    assert red.order == 2 and red.K.shape == (2, 1) and red.Q.shape == (2, 2)
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(red.model.A)),
+        np.sort_complex(fit.poles[np.abs(fit.poles.imag) > 1e-9]),
+        rtol=1e-10,
+    )
+    T = np.array([[1.0, 0.4, 0.0], [0.2, 1.5, -0.3], [0.0, 0.1, 0.8]])
+    Ti = np.linalg.inv(T)
+    m = fit.model
+    other = dataclasses.replace(
+        fit,
+        model=control.ss(T @ m.A @ Ti, T @ m.B, m.C @ Ti, m.D, m.dt),
+        K=T @ fit.K,
+        Q=T @ fit.Q @ T.T,
+        S=T @ fit.S,
+    )
+    red2 = studies.oscillatory_part(other)
+    f = np.linspace(0.0, 49.0, 50)
+    np.testing.assert_allclose(
+        frequency_response(red2.model, f), frequency_response(red.model, f), rtol=1e-8
+    )
+    d1 = lqg.design(red.model, red.model.C.T @ red.model.C, 1.0, noise=red)
+    d2 = lqg.design(red2.model, red2.model.C.T @ red2.model.C, 1.0, noise=red2)
+    np.testing.assert_allclose(
+        frequency_response(d2.controller, f), frequency_response(d1.controller, f), rtol=1e-8
+    )
+
+
+def test_robust_model_falls_back_to_a_stable_identification():
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(3000)
+    osc = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    y = control.forced_response(osc, U=u).outputs + 0.01 * rng.standard_normal(3000)
+    red = studies.robust_model(u, y, None, dt=0.01, horizon=10, feedthrough=False)
+    assert red.order == 2 and np.max(np.abs(red.poles)) < 1
+    with pytest.raises(ValueError, match="no complex pole pair"):
+        studies.oscillatory_part(cvib.n4sid(u, u, 1, dt=0.01, horizon=5, feedthrough=False))
+
+
+def test_identify_design_run_robust_procedure():
+    row = studies.identify_design_run(200.0, 15.0, 300.0, rng=3, variants=("dm-robust",))
+    assert row["dm-robust:error"] == ""
+    assert not row["dm-robust:unstable"] and row["dm-robust:s35"] < 1e-6
+    assert 0 < row["dm-robust:alpha_model"] <= 2
 
 
 def test_long_form_and_summarize():

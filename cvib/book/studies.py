@@ -265,6 +265,18 @@ def _design(fit, variant: str, q: float, w: float):
     return lqg.design(model, Q, R, W, V, **extra)
 
 
+def _model_disk_margin(dsg) -> float:
+    """Balanced disk margin ``1 / max |S - 1/2|`` of ``dsg`` on its own model (801 points).
+
+    A figure the designer has from the data alone, before the loop meets the beam; 0 if
+    the loop is unstable on the model.
+    """
+    if np.max(np.abs(dsg.closed_loop_poles)) >= 1.0:
+        return 0.0
+    f = np.linspace(0.0, 0.5 / dsg.dt, 801)
+    return float(1.0 / np.max(np.abs(loop.sensitivity(dsg, f) - 0.5)))
+
+
 def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
     """Spectral radius, |S(35 Hz)| and band edge of ``dsg`` on the true beam."""
     closed = control.feedback(true_ctrl, dsg.controller)
@@ -351,7 +363,9 @@ def identify_design_run(
         ``v:s35`` (``|S|`` at 35 Hz, NaN if unstable), ``v:edge_hz`` (upper edge of the
         band around 35 Hz where ``|S| < 1``, on a grid of 401 frequencies refined by root
         finding; NaN if unstable or no band), ``v:s35_model`` (``|S|`` at 35 Hz on the model the
-        controller was designed for) and ``v:error`` (empty, or why the design failed; the
+        controller was designed for), ``v:alpha_model`` (the balanced disk margin
+        ``1 / max |S − 1/2|`` on that model, 801 frequencies: a figure known before the
+        loop meets the beam) and ``v:error`` (empty, or why the design failed; the
         loop then counts as unstable).
 
     Examples
@@ -412,13 +426,18 @@ def identify_design_run(
         except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
             res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
             res["s35_model"] = nan
+            res["alpha_model"] = nan
             res["error"] = (
                 str(exc) if isinstance(exc, _NoModel) else (f"{type(exc).__name__}: {exc}"[:160])
             )
         else:
             res = _true_loop(dsg, true_ctrl, DISTURBANCE_HZ)
             s35_model = abs(loop.sensitivity(dsg, [DISTURBANCE_HZ])[0])
-            res |= {"s35_model": float(s35_model), "error": ""}
+            res |= {
+                "s35_model": float(s35_model),
+                "alpha_model": _model_disk_margin(dsg),
+                "error": "",
+            }
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
 
