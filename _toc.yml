@@ -36,6 +36,7 @@ parts:
         sections:
           - file: api/signals
           - file: api/subspace
+          - file: api/stabilization
           - file: api/metrics
           - file: api/analysis
           - file: api/lqg

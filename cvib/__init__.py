@@ -3,7 +3,8 @@
 The package has three layers, and imports point down the list, never up:
 
 - ``cvib`` (this package), the core a user with measured data calls: excitation
-  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
+  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`), the
+  stabilization diagram (:func:`stabilization`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
   :func:`modal_table`, :mod:`~cvib.analysis`), LQG design (:func:`design`,
   :mod:`~cvib.lqg`), loop analysis (:func:`sensitivity`, :func:`margins`,
@@ -34,6 +35,7 @@ from . import analysis, loop, lqg, metrics, signals, subspace, sweeps
 from .analysis import h1_estimate, modal_table
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
+from .stabilization import stabilization
 from .subspace import IdentifiedModel, n4sid
 
 __version__ = "0.1.0"
@@ -52,6 +54,7 @@ __all__ = [
     "n4sid",
     "sensitivity",
     "signals",
+    "stabilization",
     "subspace",
     "sweeps",
 ]

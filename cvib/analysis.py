@@ -140,6 +140,62 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
     return frame.sort_values("frequency_hz", kind="stable").reset_index(drop=True)
 
 
+def _modes(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | None) -> dict:
+    """Poles (upper half plane), frequencies, damping, shapes and modal contributions.
+
+    Mode ``k`` of ``A = V Λ V⁻¹`` has the shape ``C v_k`` (one complex entry per output)
+    and the residue ``R_k = (C v_k)(w_k B)``, ``w_k`` the row ``k`` of ``V⁻¹``. Its
+    contribution is the energy of its impulse response (a complex pair counted together,
+    summed over the input/output pairs) over the sum of the modes' energies: for a
+    discrete pole ``λ``, ``Σ_j |R λ^j + R̄ λ̄^j|² = 2 Re(R²/(1 − λ²)) + 2|R|²/(1 − |λ|²)``
+    elementwise; for a continuous pole ``s`` the same with ``−1/(2 Re s)`` and
+    ``−1/(2 s)``. Unstable modes (infinite energy) get NaN and are left out of the sum.
+    """
+    A = np.asarray(A, dtype=float)
+    lam, V_all = np.linalg.eig(A)
+    V = V_all
+    keep = lam.imag >= -1e-12 * np.maximum(1.0, np.abs(lam))
+    lam, V = lam[keep], V[:, keep]
+    order = np.argsort(np.abs(np.log(lam) / dt) if dt else np.abs(lam), kind="stable")
+    lam, V = lam[order], V[:, order]
+    shapes = np.asarray(C, dtype=float) @ V
+    # normalise each shape to its largest entry (real and positive there)
+    big = shapes[np.argmax(np.abs(shapes), axis=0), np.arange(shapes.shape[1])]
+    big = np.where(np.abs(big) > 0, big, 1.0)
+    freq, damping = pole_frequencies(lam, dt)
+    contribution = np.full(len(lam), np.nan)
+    if B is not None and len(lam):
+        try:
+            W = np.linalg.solve(V_all, np.asarray(B, dtype=float))[keep][order]
+        except np.linalg.LinAlgError:  # a defective A: no modal decomposition
+            W = None
+        if W is not None:
+            R = shapes[:, :, None] * W[None, :, :]  # (l, k, m)
+            real = np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))
+            with np.errstate(all="ignore"):
+                if dt:
+                    cross = R**2 / (1 - lam[None, :, None] ** 2)
+                    own = np.abs(R) ** 2 / (1 - np.abs(lam[None, :, None]) ** 2)
+                    stable = np.abs(lam) < 1.0
+                else:
+                    cross = R**2 / (-2 * lam[None, :, None])
+                    own = np.abs(R) ** 2 / (-2 * lam.real[None, :, None])
+                    stable = lam.real < 0.0
+                pair = 2 * cross.real + 2 * own
+                energy = np.where(real[None, :, None], cross.real, pair).sum(axis=(0, 2))
+            total = np.sum(energy[stable])
+            if total > 0:
+                contribution = np.where(stable, energy / total, np.nan)
+    return {
+        "pole": lam,
+        "f_hz": freq,
+        "zeta": damping,
+        "magnitude": np.abs(lam),
+        "shape": shapes / big,
+        "contribution": contribution,
+    }
+
+
 @dataclass(frozen=True)
 class SampleTimeInference:
     """Result of :func:`infer_sample_time`.

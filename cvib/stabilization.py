@@ -1,0 +1,406 @@
+"""The stabilization diagram: poles of every model order from one subspace factorization.
+
+The vibration engineer's own order tool (MATLAB's ``modalsd``, the stabilization charts of
+strid and pyOMA): identify models of many orders, plot their poles' frequencies against the
+order, and read the physical modes as the vertical lines of poles that persist from one
+order to the next. Here all orders come from one triangular factor of the Hankel data and
+one SVD (:func:`cvib.n4sid`'s steps 1–3 at one horizon); each order then costs its
+shift-invariance ``A, C`` and an output-error ``B`` (:func:`cvib.subspace.output_error_bd`).
+
+Persistence alone marks spurious poles stable: noise modes of a high-order model often
+repeat from order to order. A pole is therefore marked ``stable`` only when it also carries
+a significant part of the response: its *modal contribution* (the share of the mode pair in
+the summed impulse-response energies of all modes, :func:`cvib.analysis.modal_table`) is
+at least `min_contribution`.
+
+Examples
+--------
+>>> import numpy as np, control, cvib
+>>> wn, zeta = 2 * np.pi * np.array([5.0, 12.0]), 0.02
+>>> modes = [control.tf([w**2], [1, 2 * zeta * w, w**2]) for w in wn]
+>>> plant = control.ss(modes[0] + modes[1]).sample(0.01)
+>>> u = np.random.default_rng(0).standard_normal(3000)
+>>> y = control.forced_response(plant, U=u).outputs
+>>> table = cvib.stabilization(u, y, dt=0.01, orders=range(2, 13))
+>>> stable = table[table["stable"]]
+>>> sorted(set(np.round(stable["f_hz"], 1)))
+[5.0, 12.0]
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ._validate import check_positive
+from .analysis import _modes
+from .subspace import (
+    SELECTION_SAMPLES,
+    WEIGHTINGS,
+    _as_columns,
+    _check_not_constant,
+    _default_horizon,
+    _longest_horizon,
+    _lstsq_cols,
+    _output_error_regressors,
+    _output_error_solve,
+    _subspace,
+)
+
+__all__ = ["DEFAULT_MAX_ORDER", "STATUSES", "plot_stabilization", "stabilization"]
+
+#: Largest order of the default grid (``orders=None``), also capped by ``horizon · l − 1``.
+DEFAULT_MAX_ORDER = 40
+
+#: Status of a pole in the diagram, from least to most persistent.
+STATUSES = ("new", "frequency", "frequency and damping", "stable")
+
+
+def stabilization(
+    u: Any,
+    y: Any,
+    *,
+    dt: float,
+    orders: Iterable[int] | None = None,
+    horizon: int | None = None,
+    freq_tol: float = 0.01,
+    damping_tol: float = 0.05,
+    mac_min: float = 0.98,
+    min_contribution: float = 0.01,
+    weighting: str = "moesp",
+    method: str = "auto",
+) -> pd.DataFrame:
+    """Poles of the models of every order in `orders`, with their persistence marks.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        Input record (e.g. V before the ×30 amplifier), means removed.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Output record (e.g. µm), same length.
+    dt : float
+        Sample time in s (``> 0``).
+    orders : iterable of int, optional
+        Model orders, positive integers with the largest below ``horizon · n_outputs``
+        (sorted, duplicates dropped). Default ``1 … min(40, horizon · n_outputs − 1)``.
+        Orders above what the record allows (the longest horizon that fits it) are
+        dropped, with a warning.
+    horizon : int, optional
+        Block rows ``i``. Default: :func:`cvib.subspace.default_horizon`, raised to
+        ``max(orders) // n_outputs + 1`` where the orders need it, within the record.
+    freq_tol : float, default 0.01
+        A pole is frequency-stable when a pole of the previous order of the grid lies
+        within this relative distance in frequency (1 %).
+    damping_tol : float, default 0.05
+        ... and damping-stable when that pole's damping ratio is within this relative
+        distance (5 %).
+    mac_min : float, default 0.98
+        With several outputs, the two poles' mode shapes (``C`` · eigenvector) must also
+        have a MAC of at least this.
+    min_contribution : float, default 0.01
+        The significance criterion: a pole is ``stable`` only if its modal contribution
+        (its share of the summed impulse-response energies of the model's modes, over all
+        input/output pairs) is at least this (1 %).
+    weighting : {"moesp", "n4sid", "cva"}, default "moesp"
+        Weighting of the SVD, as in :func:`cvib.n4sid`.
+    method : {"auto", "qr", "correlation"}, default "auto"
+        Triangular factor of the Hankel data, as in :func:`cvib.n4sid`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per pole per order (one per complex pair, upper half plane): ``order``,
+        ``f_hz`` (Hz), ``zeta`` (damping ratio), ``magnitude`` (``|z|``),
+        ``contribution`` (modal contribution, 0–1; NaN where the model is unstable),
+        ``freq_stable``, ``damping_stable``, ``shape_stable`` (True with one output),
+        ``significant``, ``stable`` and ``status`` (one of :data:`STATUSES`). The table's
+        ``attrs`` hold ``horizon``, ``singular_values`` and the criteria.
+
+    Raises
+    ------
+    ValueError
+        `orders` not positive integers, empty, or with the largest ``>= horizon ·
+        n_outputs``; a record too short for any order of the grid; NaN/inf or constant
+        channels in the data (as :func:`cvib.n4sid`); a tolerance out of range.
+
+    Warns
+    -----
+    UserWarning
+        Orders dropped because the record is too short for them.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> plant = control.ss(control.tf([1.0], [1, 0.4, 100.0])).sample(0.01)
+    >>> u = np.random.default_rng(1).standard_normal(2000)
+    >>> y = control.forced_response(plant, U=u).outputs
+    >>> table = cvib.stabilization(u, y, dt=0.01, orders=[2, 3, 4, 5, 6])
+    >>> row = table[table["stable"]].iloc[0]
+    >>> int(row["order"]), round(float(row["f_hz"]), 3), round(float(row["zeta"]), 3)
+    (3, 1.592, 0.02)
+    """
+    dt = check_positive("dt", dt)
+    for name, value in (("freq_tol", freq_tol), ("damping_tol", damping_tol)):
+        check_positive(name, value)
+    if not 0.0 <= mac_min <= 1.0:
+        raise ValueError(f"mac_min must be in [0, 1], got {mac_min}")
+    if not 0.0 <= min_contribution < 1.0:
+        raise ValueError(f"min_contribution must be in [0, 1), got {min_contribution}")
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    u2 = _as_columns("u", u)
+    y2 = _as_columns("y", y, length=len(u2))
+    _check_not_constant("u", u2)
+    _check_not_constant("y", y2)
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    grid = None if orders is None else _check_orders(orders)
+    i_max = _longest_horizon(n_samples, m, l)
+    if i_max < 1 or i_max * l < 2:
+        raise ValueError(
+            f"u and y ({n_samples} samples) are too short for any order: need at least "
+            f"{2 * (2 * (m + l) + 2) - 1} samples"
+        )
+    if horizon is None:
+        i = _default_horizon(u2, y2, dt, None)
+        if grid is not None:
+            i = max(i, grid[-1] // l + 1)
+        if i > i_max:
+            i = i_max
+    else:
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        i = int(horizon)
+        if i < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if grid is not None and grid[-1] >= i * l:
+            raise ValueError(
+                f"orders: the largest order must be < horizon·n_outputs = {i * l}, got "
+                f"{grid[-1]}; pass a larger horizon or smaller orders"
+            )
+        if i > i_max:
+            raise ValueError(
+                f"horizon={i} is too long for {n_samples} samples: at most {i_max} block "
+                f"rows fit (n_samples − 2·horizon + 1 >= 2·horizon·(n_inputs + n_outputs))"
+            )
+    if grid is None:
+        grid = list(range(1, min(DEFAULT_MAX_ORDER, i * l - 1) + 1))
+    elif grid[-1] >= i * l:
+        kept = [n for n in grid if n < i * l]
+        if not kept:
+            raise ValueError(
+                f"orders: {n_samples} samples allow at most {i} block rows, so orders "
+                f"< {i * l}; got orders from {grid[0]}: pass a longer record or smaller orders"
+            )
+        warnings.warn(
+            f"orders: {n_samples} samples allow at most {i} block rows, so orders < "
+            f"{i * l}; the orders {[n for n in grid if n >= i * l]} are dropped",
+            UserWarning,
+            stacklevel=2,
+        )
+        grid = kept
+    sub = _subspace(u2, y2, i, weighting, method, warn=False)
+    # B by output error on (at most) the last SELECTION_SAMPLES samples: enough to weigh
+    # the modes, at a cost independent of the record's length
+    tail = slice(max(0, n_samples - SELECTION_SAMPLES), n_samples)
+    frames = []
+    previous = None
+    for n in grid:
+        A, C = _shift_ac(sub, n)
+        B = _output_error_b(A, C, u2[tail], y2[tail])
+        modes = _modes(A, B, C, dt)
+        frame = _persistence(modes, previous, freq_tol, damping_tol, mac_min, l)
+        frame.insert(0, "order", n)
+        frames.append(frame)
+        previous = modes
+    table = pd.concat(frames, ignore_index=True)
+    table["significant"] = table["contribution"] >= min_contribution
+    table["stable"] = (
+        table["freq_stable"]
+        & table["damping_stable"]
+        & table["shape_stable"]
+        & table["significant"]
+        & (table["magnitude"] < 1.0)
+    )
+    status = np.where(table["freq_stable"], "frequency", "new")
+    status = np.where(table["freq_stable"] & table["damping_stable"], STATUSES[2], status)
+    table["status"] = np.where(table["stable"], "stable", status)
+    table = table.drop(columns=["shape"])
+    table.attrs.update(
+        horizon=i,
+        singular_values=sub.sv,
+        freq_tol=freq_tol,
+        damping_tol=damping_tol,
+        mac_min=mac_min,
+        min_contribution=min_contribution,
+        dt=dt,
+    )
+    return table
+
+
+def _check_orders(orders: Any) -> list[int]:
+    try:
+        values = list(orders)
+    except TypeError:
+        raise ValueError(
+            f"orders must be an iterable of positive integers, got {orders!r}"
+        ) from None
+    if not values:
+        raise ValueError("orders must not be empty")
+    for value in values:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"orders must be positive integers, got {value!r}")
+        if value < 1:
+            raise ValueError(f"orders must be positive integers, got {value!r}")
+    return sorted({int(v) for v in values})
+
+
+def _shift_ac(sub, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``A, C`` of order ``n`` by the shift invariance of ``Γ_i`` (as ``estimator="shift"``)."""
+    l = sub.rows.l  # noqa: E741
+    U1 = sub.Us[:, :n] * np.sqrt(sub.sv[:n])
+    Gam = U1 if sub.W1inv is None else sub.W1inv @ U1
+    return _lstsq_cols(Gam[: (sub.rows.i - 1) * l], Gam[l:]), Gam[:l]
+
+
+def _output_error_b(A, C, u2, y2):
+    """Output-error ``B`` (``D = 0``) for fixed ``A, C``; None where it cannot run."""
+    fallback = None  # (a mildly unstable spurious pole still leaves finite regressors)
+    with np.errstate(all="ignore"):
+        regressors = _output_error_regressors(A, C, u2)
+    if not np.all(np.isfinite(regressors)):
+        return fallback
+    try:
+        B, _ = _output_error_solve(regressors, u2, y2, False)
+    except (ValueError, np.linalg.LinAlgError):
+        return fallback
+    return B if np.all(np.isfinite(B)) else fallback
+
+
+def _mac(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """MAC of the columns of ``a`` against the columns of ``b`` (complex shapes)."""
+    num = np.abs(a.conj().T @ b) ** 2
+    den = np.outer(np.sum(np.abs(a) ** 2, axis=0), np.sum(np.abs(b) ** 2, axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def _persistence(modes, previous, freq_tol, damping_tol, mac_min, l):  # noqa: E741
+    """The order's poles with the marks against the previous order's poles."""
+    frame = pd.DataFrame(
+        {
+            "f_hz": modes["f_hz"],
+            "zeta": modes["zeta"],
+            "magnitude": modes["magnitude"],
+            "contribution": modes["contribution"],
+            "shape": list(modes["shape"].T),
+        }
+    )
+    k = len(frame)
+    freq_ok = np.zeros(k, bool)
+    damp_ok = np.zeros(k, bool)
+    shape_ok = np.zeros(k, bool) if l > 1 else np.ones(k, bool)
+    if previous is not None and len(previous["f_hz"]):
+        f0, z0 = previous["f_hz"], previous["zeta"]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            df = np.abs(modes["f_hz"][:, None] - f0[None, :]) / np.maximum(f0[None, :], 1e-300)
+        nearest = np.argmin(np.where(np.isfinite(df), df, np.inf), axis=1)
+        d_near = df[np.arange(k), nearest]
+        freq_ok = d_near <= freq_tol
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dz = np.abs(modes["zeta"] - z0[nearest]) / np.abs(z0[nearest])
+        damp_ok = freq_ok & (dz <= damping_tol)
+        if l > 1:
+            mac = _mac(modes["shape"], previous["shape"])[np.arange(k), nearest]
+            shape_ok = freq_ok & (mac >= mac_min)
+    frame["freq_stable"] = freq_ok
+    frame["damping_stable"] = damp_ok
+    frame["shape_stable"] = shape_ok
+    return frame
+
+
+def plot_stabilization(
+    table: pd.DataFrame,
+    y: Any = None,
+    *,
+    ax: Any = None,
+    nperseg: int | None = None,
+):
+    """Draw a stabilization diagram: frequency (Hz) on x, order on y.
+
+    Markers: ``·`` a new pole, ``o`` frequency-stable, ``d`` frequency- and
+    damping-stable, ``+`` stable (persistent and significant). With `y`, the largest
+    singular value of the outputs' cross-spectral matrix (Welch, dB) is drawn behind, on
+    a second axis.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The table of :func:`stabilization`.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs), optional
+        The output record the table was computed from.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw on; default a new figure.
+    nperseg : int, optional
+        Welch segment length of the background spectrum; default ``min(N, 1024)``.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes of the diagram.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> plant = control.ss(control.tf([1.0], [1, 0.4, 100.0])).sample(0.01)
+    >>> u = np.random.default_rng(1).standard_normal(2000)
+    >>> y = control.forced_response(plant, U=u).outputs
+    >>> table = cvib.stabilization(u, y, dt=0.01, orders=range(2, 9))
+    >>> from cvib.stabilization import plot_stabilization
+    >>> ax = plot_stabilization(table, y)
+    >>> ax.get_xlabel()
+    'frequency (Hz)'
+    """
+    import matplotlib.pyplot as plt
+    import scipy.signal
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 4.5))
+    dt = float(table.attrs.get("dt", np.nan))
+    if y is not None and np.isfinite(dt):
+        y2 = _as_columns("y", y)
+        seg = min(len(y2), 1024) if nperseg is None else nperseg
+        l = y2.shape[1]  # noqa: E741
+        f = scipy.signal.csd(y2[:, 0], y2[:, 0], fs=1 / dt, nperseg=seg)[0]
+        S = np.empty((len(f), l, l), dtype=complex)
+        for a in range(l):
+            for b in range(l):
+                S[:, a, b] = scipy.signal.csd(y2[:, a], y2[:, b], fs=1 / dt, nperseg=seg)[1]
+        sv1 = np.linalg.svd(S, compute_uv=False)[:, 0]
+        back = ax.twinx()
+        back.plot(f, 10 * np.log10(np.maximum(sv1, 1e-300)), color="0.6", lw=1.0)
+        back.set_ylabel("output spectrum, largest singular value (dB)", color="0.4")
+        ax.set_zorder(back.get_zorder() + 1)
+        ax.patch.set_visible(False)
+    styles = {
+        "new": dict(marker=".", color="0.55", ls="none", ms=4),
+        "frequency": dict(marker="o", mfc="none", color="tab:blue", ls="none", ms=5),
+        "frequency and damping": dict(marker="d", mfc="none", color="tab:orange", ls="none", ms=5),
+        "stable": dict(marker="+", color="tab:red", ls="none", ms=8, mew=1.6),
+    }
+    finite = table[np.isfinite(table["f_hz"])]
+    for status, style in styles.items():
+        rows = finite[finite["status"] == status]
+        ax.plot(rows["f_hz"], rows["order"], label=status, **style)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("model order")
+    if np.isfinite(dt):
+        ax.set_xlim(0, 0.5 / dt)
+    ax.legend(loc="upper left", fontsize="small", ncol=4)
+    return ax
