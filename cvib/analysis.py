@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -50,6 +51,7 @@ __all__ = [
     "hinf_norm",
     "infer_sample_time",
     "modal_table",
+    "mode_mac",
     "pole_frequencies",
 ]
 
@@ -101,18 +103,28 @@ def pole_frequencies(poles: Sequence[complex] | np.ndarray, dt: float | None = N
 
 
 def modal_table(sys: control.StateSpace) -> pd.DataFrame:
-    """One row per pole (one per complex pair, upper half plane): |z|, angle, Hz, damping.
+    """One row per pole (one per complex pair, upper half plane): Hz, damping, shape, share.
 
     Parameters
     ----------
     sys : control.StateSpace
-        Continuous or discrete system.
+        Continuous or discrete system, any number of inputs and outputs.
 
     Returns
     -------
     pandas.DataFrame
-        Columns ``pole`` (complex, z- or s-plane), ``magnitude``, ``angle_deg`` (of ``z``,
-        NaN for continuous systems), ``frequency_hz``, ``damping`` sorted by frequency.
+        Sorted by frequency, with the columns
+
+        - ``pole`` (complex, z- or s-plane), ``magnitude``, ``angle_deg`` (of ``z``, NaN
+          for continuous systems), ``frequency_hz`` (Hz), ``damping`` (ratio);
+        - ``contribution``: the modal contribution, the mode's (pair's) share of the summed
+          impulse-response energies of all stable modes over all input/output pairs, with
+          residues ``R_k = (C v_k)(w_k B)`` (``v_k`` the eigenvector, ``w_k`` the row of
+          ``V⁻¹``); NaN for an unstable mode, 0 for one that ``B`` or ``C`` do not reach;
+        - ``shape_0 … shape_{l-1}``: the mode shape ``C v_k`` at each output (complex,
+          scaled so that its largest entry is 1).
+
+        Compare two models' modes with :func:`mode_mac`.
 
     Examples
     --------
@@ -122,6 +134,8 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
     >>> i = table["damping"].idxmin()  # the lightly damped first mode
     >>> round(float(table.loc[i, "frequency_hz"]), 1), round(float(table.loc[i, "damping"]), 4)
     (33.3, 0.0128)
+    >>> bool(table.loc[i, "contribution"] > 0.5)  # it carries most of the response
+    True
     """
     sys = check_system("sys", sys)
     poles = np.asarray(sys.poles(), dtype=complex)
@@ -137,7 +151,81 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
             "damping": damping,
         }
     )
+    frame = _with_modes(frame, sys, dt)
     return frame.sort_values("frequency_hz", kind="stable").reset_index(drop=True)
+
+
+def _with_modes(frame: pd.DataFrame, sys: control.StateSpace, dt: float | None) -> pd.DataFrame:
+    """Add the contribution and shape columns of :func:`_modes`, matched pole by pole."""
+    A, B, C = (np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C))
+    l = C.shape[0]  # noqa: E741
+    modes = _modes(A, B, C, dt)
+    contribution = np.full(len(frame), np.nan)
+    shapes = np.full((len(frame), l), np.nan + 0j)
+    if len(modes["pole"]) and len(frame):
+        # nearest eigenvalue of eig() to each pole of sys.poles(): the same up to rounding
+        near = np.argmin(np.abs(frame["pole"].to_numpy()[:, None] - modes["pole"]), axis=1)
+        contribution = modes["contribution"][near]
+        shapes = modes["shape"][:, near].T
+    frame["contribution"] = contribution
+    for o in range(l):
+        frame[f"shape_{o}"] = shapes[:, o]
+    return frame
+
+
+def mode_mac(a: Any, b: Any) -> pd.DataFrame:
+    """MAC matrix between the modes of two models (or two tables of :func:`modal_table`).
+
+    ``MAC(φ, ψ) = |φᴴψ|² / ((φᴴφ)(ψᴴψ))`` of the mode shapes at the outputs: 1 for the
+    same shape, 0 for orthogonal ones. Two identifications of one structure (two records,
+    two orders, two methods) are compared mode by mode: a mode of `a` is found again in
+    `b` where its row has an entry near 1 at a column of about the same frequency.
+
+    Parameters
+    ----------
+    a, b : control.StateSpace or pandas.DataFrame
+        Models with the same outputs (in the same order), or their :func:`modal_table`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Rows: the modes of `a`, columns: the modes of `b`, each labelled by its frequency
+        in Hz (rounded to 0.01 Hz), in the order of :func:`modal_table`.
+
+    Raises
+    ------
+    ValueError
+        `a` and `b` with different numbers of outputs.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> from cvib.analysis import mode_mac
+    >>> def two_modes(shape2):
+    ...     wn = 2 * np.pi * np.array([5.0, 12.0])
+    ...     A = np.zeros((4, 4))
+    ...     for k, w in enumerate(wn):
+    ...         A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0, 1], [-w * w, -0.04 * w]]
+    ...     C = np.array([[1.0, 0, 1.0, 0], [0.5, 0, shape2, 0]])
+    ...     return control.ss(A, np.ones((4, 1)), C, 0)
+    >>> mode_mac(two_modes(-2.0), two_modes(-2.1)).round(3).to_numpy().tolist()
+    [[1.0, 0.0], [0.0, 1.0]]
+    """
+    ta = a if isinstance(a, pd.DataFrame) else modal_table(a)
+    tb = b if isinstance(b, pd.DataFrame) else modal_table(b)
+    sa = ta[[c for c in ta.columns if str(c).startswith("shape_")]].to_numpy(dtype=complex)
+    sb = tb[[c for c in tb.columns if str(c).startswith("shape_")]].to_numpy(dtype=complex)
+    if sa.shape[1] != sb.shape[1]:
+        raise ValueError(
+            f"a and b must have the same outputs, got {sa.shape[1]} and {sb.shape[1]}"
+        )
+    num = np.abs(sa.conj() @ sb.T) ** 2
+    den = np.outer(np.sum(np.abs(sa) ** 2, axis=1), np.sum(np.abs(sb) ** 2, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mac = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    index = pd.Index(np.round(ta["frequency_hz"].to_numpy(), 2), name="a (Hz)")
+    columns = pd.Index(np.round(tb["frequency_hz"].to_numpy(), 2), name="b (Hz)")
+    return pd.DataFrame(mac, index=index, columns=columns)
 
 
 def _modes(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | None) -> dict:

@@ -18,6 +18,7 @@ from cvib.analysis import (
     hinf_norm,
     infer_sample_time,
     modal_table,
+    mode_mac,
     pole_frequencies,
 )
 from cvib.subspace import output_error_bd
@@ -289,3 +290,51 @@ def test_property_invariants_do_not_depend_on_the_state_basis(pair):
     np.testing.assert_allclose(tb["frequency_hz"], ta["frequency_hz"], rtol=1e-7)
     np.testing.assert_allclose(tb["damping"], ta["damping"], rtol=1e-6, atol=1e-9)
     assert compare_models(a, b).relative_error < 1e-8
+
+
+def _modal_system(freqs, zetas, gains, C):
+    wn = 2 * np.pi * np.asarray(freqs)
+    n = 2 * len(wn)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    for k, (w, z, g) in enumerate(zip(wn, zetas, gains, strict=True)):
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0, 1], [-w * w, -2 * z * w]]
+        B[2 * k + 1, 0] = g
+    return control.ss(A, B, np.asarray(C, dtype=float), 0)
+
+
+def test_modal_table_shapes_and_contributions_of_a_modal_model():
+    # two modes at two outputs: shapes [1, 0.5] and [1, -2] (displacement states)
+    C = [[1.0, 0, 1.0, 0], [0.5, 0, -2.0, 0]]
+    sys = _modal_system([5.0, 12.0], [0.02, 0.02], [1.0, 1.0], C)
+    table = modal_table(sys)
+    np.testing.assert_allclose(table["frequency_hz"], [5.0, 12.0], rtol=1e-3)
+    np.testing.assert_allclose(table["shape_0"], [1.0, -0.5], atol=1e-9)  # scaled to max 1
+    np.testing.assert_allclose(table["shape_1"], [0.5, 1.0], atol=1e-9)
+    assert table["contribution"].sum() == pytest.approx(1.0)
+    # impulse-response energy of g/(s² + 2ζωs + ω²) is g²/(4ζω³), times |shape|²
+    wn = 2 * np.pi * np.array([5.0, 12.0])
+    energy = np.array([1.25, 5.0]) / (4 * 0.02 * wn**3)
+    np.testing.assert_allclose(table["contribution"], energy / energy.sum(), rtol=1e-6)
+    # discretising keeps the shares
+    td = modal_table(sys.sample(0.002))
+    np.testing.assert_allclose(td["contribution"], table["contribution"], rtol=0.05)
+
+
+def test_modal_contribution_is_zero_for_an_unexcited_mode():
+    sys = _modal_system([5.0, 12.0], [0.02, 0.02], [1.0, 0.0], [[1.0, 0, 1.0, 0]])
+    table = modal_table(sys)
+    assert table["contribution"].iloc[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_mode_mac_pairs_the_same_modes_of_two_models():
+    C1 = [[1.0, 0, 1.0, 0], [0.5, 0, -2.0, 0]]
+    C2 = [[1.0, 0, 1.1, 0], [0.52, 0, -2.1, 0]]
+    a = _modal_system([5.0, 12.0], [0.02, 0.02], [1.0, 1.0], C1)
+    b = _modal_system([5.05, 12.1], [0.03, 0.02], [1.0, 1.0], C2)
+    mac = mode_mac(a, b)
+    assert mac.shape == (2, 2)
+    assert np.all(np.diag(mac) > 0.99) and np.all(mac.to_numpy()[[0, 1], [1, 0]] < 0.01)
+    assert list(mac.columns) == [5.05, 12.1]
+    with pytest.raises(ValueError, match="same outputs"):
+        mode_mac(a, _modal_system([5.0], [0.02], [1.0], [[1.0, 0]]))
