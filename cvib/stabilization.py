@@ -46,7 +46,7 @@ from .subspace import (
     _default_horizon,
     _longest_horizon,
     _lstsq_cols,
-    _output_error_regressors,
+    _output_error_factor,
     _output_error_solve,
     _subspace,
 )
@@ -271,11 +271,11 @@ def _output_error_b(A, C, u2, y2):
     """Output-error ``B`` (``D = 0``) for fixed ``A, C``; None where it cannot run."""
     fallback = None  # (a mildly unstable spurious pole still leaves finite regressors)
     with np.errstate(all="ignore"):
-        regressors = _output_error_regressors(A, C, u2)
-    if not np.all(np.isfinite(regressors)):
+        factor = _output_error_factor(A, C, u2, y2, False)
+    if factor is None:
         return fallback
     try:
-        B, _ = _output_error_solve(regressors, u2, y2, False)
+        B, _ = _output_error_solve(factor, A.shape[0], u2.shape[1], y2.shape[1], False)
     except (ValueError, np.linalg.LinAlgError):
         return fallback
     return B if np.all(np.isfinite(B)) else fallback

@@ -713,63 +713,115 @@ def output_error_bd(
             f"u and y must have at least {-(-n_par // l)} samples for {n_par} unknowns, "
             f"got {len(u2)}"
         )
-    regressors = _output_error_regressors(A, C, u2)
-    if not np.all(np.isfinite(regressors)):
+    factor = _output_error_factor(A, C, u2, y2, bool(feedthrough))
+    if factor is None:
         radius = float(np.max(np.abs(np.linalg.eigvals(A))))
         raise ValueError(
             "the output-error step for B, D needs a stable A: the A it was given has "
             f"spectral radius {radius:.4g}, so its responses over {len(u2)} samples "
             f"overflow; {_OE_FIX}"
         )
-    B, D = _output_error_solve(regressors, u2, y2, bool(feedthrough))
+    B, D = _output_error_solve(factor, n, m, l, bool(feedthrough))
     return control.ss(A, B, C, D, sys.dt)
 
 
-def _output_error_regressors(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np.ndarray:
-    """Columns of the output-error least squares, shape ``(N · l, n · m + n)``.
+#: Samples per block of the output-error least squares (divided by the number of outputs):
+#: its regressors are formed and folded into a triangular factor one block at a time, so
+#: its memory does not grow with the record.
+OE_BLOCK_ROWS = 32768
+
+
+def _output_error_regressors(
+    A: np.ndarray, C: np.ndarray, u2: np.ndarray, carry: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Columns of the output-error least squares, shape ``(N · l, n · m + n)``, and the carry.
 
     Column ``r · m + s`` is the output ``C x_k`` of ``x_{k+1} = A x_k + e_r u_s[k]``
     (the response to ``B[r, s] = 1``), column ``n · m + r`` the free response ``C A^k e_r``.
-    Rows are sample-major, output-minor. For an unstable ``A`` they may overflow to inf:
-    the callers check.
+    Rows are sample-major, output-minor. ``carry`` (shape ``(n, n · m + n)``) holds the
+    states of all these responses at the block's first sample (None: the record's start);
+    the second return value is the carry for the next block. For an unstable ``A`` they
+    may overflow to inf: the callers check.
     """
     n, (N, m), l = A.shape[0], u2.shape, C.shape[0]  # noqa: E741
     cols = np.empty((N, l, n * m + n))
     eye = np.eye(n)
+    if carry is None:
+        carry = np.hstack([np.zeros((n, n * m)), eye])
+    nxt = np.empty_like(carry)
     with np.errstate(over="ignore", invalid="ignore"):
         for r in range(n):
             for s in range(m):
-                cols[:, :, r * m + s] = state_trajectory(A, eye[:, [r]], u2[:, [s]]) @ C.T
-        cols[:, :, n * m :] = observability_rows(A, C, N)
-    return cols.reshape(N * l, n * m + n)
+                c = r * m + s
+                X = state_trajectory(A, eye[:, [r]], u2[:, [s]], carry[:, c])
+                cols[:, :, c] = X @ C.T
+                nxt[:, c] = A @ X[-1] + eye[:, r] * u2[-1, s]
+        cols[:, :, n * m :] = observability_rows(A, C, N) @ carry[:, n * m :]
+        nxt[:, n * m :] = np.linalg.matrix_power(A, N) @ carry[:, n * m :]
+    return cols.reshape(N * l, n * m + n), nxt
+
+
+def _output_error_factor(
+    A: np.ndarray, C: np.ndarray, u2: np.ndarray, y2: np.ndarray, with_d: bool
+) -> np.ndarray | None:
+    """Triangular factor ``R`` of ``[Φ_B, Φ_x0, (Φ_D), y]``, accumulated block by block.
+
+    ``Φ = Q R`` with ``Q`` orthonormal, so every least squares over a subset of the columns
+    of ``Φ`` against ``y`` has the same solution on the rows of ``R`` (the ``D = 0``
+    problem drops the ``Φ_D`` columns). Memory ``O(OE_BLOCK_ROWS · (n · m + n + l · m))``,
+    independent of the record's length. None where the responses of ``A`` overflow.
+    """
+    (N, m), l = u2.shape, y2.shape[1]  # noqa: E741
+    step = max(1, OE_BLOCK_ROWS // l)
+    R = None
+    carry = None
+    for start in range(0, N, step):
+        stop = min(N, start + step)
+        Phi, carry = _output_error_regressors(A, C, u2[start:stop], carry)
+        parts = [Phi]
+        if with_d:  # column for D[o, s]: u_s[k] in the rows of output o
+            d_cols = np.zeros((stop - start, l, l * m))
+            for o in range(l):
+                d_cols[:, o, o * m : (o + 1) * m] = u2[start:stop]
+            parts.append(d_cols.reshape(-1, l * m))
+        parts.append(y2[start:stop].reshape(-1, 1))
+        block = np.hstack(parts)
+        if not np.all(np.isfinite(block)):
+            return None
+        stacked = block if R is None else np.vstack([R, block])
+        try:
+            R = np.linalg.qr(stacked, mode="r")
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(R)):
+            return None
+    return R
 
 
 def _output_error_solve(
-    regressors: np.ndarray, u2: np.ndarray, y2: np.ndarray, feedthrough: bool
+    R: np.ndarray, n: int, m: int, l: int, feedthrough: bool  # noqa: E741
 ) -> tuple[np.ndarray, np.ndarray]:
-    """B, D (x₀ dropped) from the regressors of :func:`_output_error_regressors`."""
-    (N, m), l = u2.shape, y2.shape[1]  # noqa: E741
-    n = regressors.shape[1] // (m + 1)
-    if feedthrough:  # column for D[o, s]: u_s[k] in the rows of output o
-        d_cols = np.zeros((N, l, l * m))
-        for o in range(l):
-            d_cols[:, o, o * m : (o + 1) * m] = u2
-        Phi = np.hstack([regressors, d_cols.reshape(N * l, l * m)])
-    else:
-        Phi = regressors
+    """B, D (x₀ dropped) from the factor of :func:`_output_error_factor`.
+
+    ``R`` from ``with_d=True`` serves both ``feedthrough`` values; one from ``with_d=False``
+    only ``feedthrough=False``.
+    """
+    width = n * m + n
+    cols = list(range(width + (l * m if feedthrough else 0)))
+    G, rhs = R[:, cols], R[:, -1]
     with np.errstate(over="ignore", invalid="ignore"):
-        scale = np.linalg.norm(Phi, axis=0)
+        scale = np.linalg.norm(G, axis=0)
     scale[scale == 0] = 1.0
     try:
-        theta, *_ = np.linalg.lstsq(Phi / scale, y2.reshape(-1), rcond=None)
+        theta, *_ = np.linalg.lstsq(G / scale, rhs, rcond=None)
     except np.linalg.LinAlgError:  # responses so large that LAPACK's SVD gives up
         raise ValueError(
             "the output-error least squares for B, D failed: the responses of the A it was "
-            f"given grow too large over {N} samples (an unstable A); {_OE_FIX}"
+            f"given grow too large over the record (an unstable A); {_OE_FIX}"
         ) from None
     theta = theta / scale
     B = theta[: n * m].reshape(n, m)
-    D = theta[n * m + n :].reshape(l, m) if feedthrough else np.zeros((l, m))
+    D = theta[width:].reshape(l, m) if feedthrough else np.zeros((l, m))
     return B, D
 
 
@@ -1216,11 +1268,12 @@ def _output_error_or_none(
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Output-error B, D, or (None, None) where an unstable A makes the step impossible."""
     with np.errstate(all="ignore"):
-        regressors = _output_error_regressors(A, C, u2)
-    if not np.all(np.isfinite(regressors)):
+        factor = _output_error_factor(A, C, u2, y2, feedthrough)
+    if factor is None:
         return None, None
+    n, m, l = A.shape[0], u2.shape[1], y2.shape[1]  # noqa: E741
     try:
-        B, D = _output_error_solve(regressors, u2, y2, feedthrough)
+        B, D = _output_error_solve(factor, n, m, l, feedthrough)
     except ValueError:  # LAPACK gave up on responses too large
         return None, None
     if not (np.all(np.isfinite(B)) and np.all(np.isfinite(D))):
@@ -1362,10 +1415,12 @@ def _score_candidates(
         fits = {}
         if radius < 1.0:
             if estimator == "output-error":
-                regressors = _output_error_regressors(A, C, u2[head])
+                factor = _output_error_factor(A, C, u2[head], y2[head], max(d_options))
             for with_d in d_options:
                 if estimator == "output-error":
-                    B, D = _output_error_solve(regressors, u2[head], y2[head], with_d)
+                    if factor is None:
+                        continue
+                    B, D = _output_error_solve(factor, n, m, l, with_d)
                 elif with_d:
                     A, B, C, D, _ = _system_matrices(sub, n, estimator, True, stable)
                 fits[with_d] = _held_back_fit(A, B, C, D, u2[tail], y2[tail])
