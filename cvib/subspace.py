@@ -732,20 +732,41 @@ OE_BLOCK_ROWS = 32768
 
 
 def _output_error_regressors(
-    A: np.ndarray, C: np.ndarray, u2: np.ndarray, carry: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+    A: np.ndarray,
+    C: np.ndarray,
+    u2: np.ndarray,
+    carry: np.ndarray | None = None,
+    *,
+    need_carry: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Columns of the output-error least squares, shape ``(N · l, n · m + n)``, and the carry.
 
     Column ``r · m + s`` is the output ``C x_k`` of ``x_{k+1} = A x_k + e_r u_s[k]``
     (the response to ``B[r, s] = 1``), column ``n · m + r`` the free response ``C A^k e_r``.
     Rows are sample-major, output-minor. ``carry`` (shape ``(n, n · m + n)``) holds the
     states of all these responses at the block's first sample (None: the record's start);
-    the second return value is the carry for the next block. For an unstable ``A`` they
-    may overflow to inf: the callers check.
+    the second return value is the carry for the next block (None with
+    ``need_carry=False``: a record in one block, whose forced responses are then FFT
+    convolutions of the inputs with ``C A^k``). For an unstable ``A`` they may overflow to
+    inf (or NaN): the callers check.
     """
     n, (N, m), l = A.shape[0], u2.shape, C.shape[0]  # noqa: E741
     cols = np.empty((N, l, n * m + n))
     eye = np.eye(n)
+    if carry is None and not need_carry:
+        # from rest, and no block after: the forced responses are convolutions of the
+        # inputs with the free responses C A^k (FFT), no state recursion at all
+        with np.errstate(over="ignore", invalid="ignore"):
+            free = observability_rows(A, C, N)  # (N, l, n)
+            cols[:, :, n * m :] = free
+            cols[0, :, : n * m] = 0.0
+            if N > 1:
+                for s in range(m):
+                    conv = scipy.signal.fftconvolve(
+                        free[: N - 1], u2[: N - 1, s][:, None, None], axes=0
+                    )[: N - 1]
+                    cols[1:, :, s : n * m : m] = conv
+        return cols.reshape(N * l, n * m + n), None
     if carry is None:
         carry = np.hstack([np.zeros((n, n * m)), eye])
     nxt = np.empty_like(carry)
@@ -777,7 +798,9 @@ def _output_error_factor(
     carry = None
     for start in range(0, N, step):
         stop = min(N, start + step)
-        Phi, carry = _output_error_regressors(A, C, u2[start:stop], carry)
+        Phi, carry = _output_error_regressors(
+            A, C, u2[start:stop], carry, need_carry=start > 0 or stop < N
+        )
         parts = [Phi]
         if with_d:  # column for D[o, s]: u_s[k] in the rows of output o
             d_cols = np.zeros((stop - start, l, l * m))
@@ -1410,7 +1433,9 @@ def _score_candidates(
     estimator, stable = opts.estimator, opts.stable is True
     rows = []
     for n in orders:
-        A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable)
+        # output error replaces B, D: A, C alone (no projections' B, D per candidate)
+        only_ac = estimator == "output-error"
+        A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable, need_bd=not only_ac)
         radius = float(np.max(np.abs(np.linalg.eigvals(A))))
         fits = {}
         if radius < 1.0:
@@ -1639,12 +1664,20 @@ def _weighted_svd(
 
 
 def _system_matrices(
-    sub: _Subspace, n: int, estimator: str, feedthrough: bool, stable: bool
+    sub: _Subspace,
+    n: int,
+    estimator: str,
+    feedthrough: bool,
+    stable: bool,
+    *,
+    need_bd: bool = True,
 ) -> tuple[np.ndarray, ...]:
     """Step 4: ``A, B, C, D`` and the residual ``[ρ_w; ρ_v]`` for order ``n``.
 
     For ``"output-error"`` the ``B, D`` returned are those of ``"shift"``; the caller
     replaces them by the output-error estimate (the residual does not depend on them).
+    ``need_bd=False`` (``"shift"`` and ``"output-error"`` only): ``B, D`` and the residual
+    are not computed (None), for callers that need only ``A, C``.
     """
     rows, i, l = sub.rows, sub.rows.i, sub.rows.l  # noqa: E741
     U1 = sub.Us[:, :n] * np.sqrt(sub.sv[:n])
@@ -1665,6 +1698,8 @@ def _system_matrices(
         A = _lstsq_cols(Gam, np.vstack([Gam[l:], np.zeros((l, n))]))
         C = Gam[:l]
         from_projections = True
+    if from_projections and not need_bd:
+        return A, None, C, None, None
     if from_projections:
         # B, D (and the residuals) as in [VODM] Figure 4.6 (p. 121): orthogonal projections
         # Z_i = Y_f / [W_p; U_f], Z_{i+1} = Y_f⁻ / [W_p⁺; U_f⁻]
