@@ -5,9 +5,10 @@ above a fresh import):
 
 - ``siso_1e5``: the 4th-order SISO system of bench_n4sid.py, N = 10⁵, 20 dB: the
   all-defaults call ``n4sid(u, y, dt=0.005)`` against the explicit call
-  ``n4sid(u, y, 4, dt=0.005, horizon=20, feedthrough=False)`` (best of 3 each);
-- ``siso_1e6``: ``n4sid(u, y, 4, dt=0.005, horizon=20)`` at N = 10⁶: time (one call after
-  a warm-up) and the tracemalloc peak of a second call (every NumPy buffer allocated
+  ``n4sid(u, y, 4, dt=0.005, horizon=20, feedthrough=False)`` (CPU time of the process,
+  best of 3 each);
+- ``siso_1e6``: ``n4sid(u, y, 4, dt=0.005, horizon=20)`` at N = 10⁶: CPU time (best of 2
+  after a warm-up) and the tracemalloc peak of a second call (every NumPy buffer allocated
   during the call, above what was held before it: the data, the import).
 
 Run from the top level: ``python benchmarks/bench_scale.py [--code DIR] [--out FILE]``;
@@ -34,9 +35,11 @@ import cvib
 case = {case!r}
 out = {{}}
 def best(f, k):
+    # CPU time of this process (one BLAS thread): far less sensitive than the wall clock
+    # to the other jobs of a shared machine
     t = []
     for _ in range(k):
-        t0 = time.perf_counter(); r = f(); t.append(time.perf_counter() - t0)
+        t0 = time.process_time(); r = f(); t.append(time.process_time() - t0)
     return min(t), r
 import warnings
 warnings.simplefilter("ignore")
@@ -49,9 +52,7 @@ if case == "siso_1e5":
 elif case == "siso_1e6":
     u, y = make_data(1_000_000)
     cvib.n4sid(u[:20000], y[:20000], 4, dt=0.005, horizon=20)  # warm up
-    t0 = time.perf_counter()
-    cvib.n4sid(u, y, 4, dt=0.005, horizon=20)
-    elapsed = time.perf_counter() - t0
+    elapsed, _ = best(lambda: cvib.n4sid(u, y, 4, dt=0.005, horizon=20), 2)
     import tracemalloc
     tracemalloc.start()
     cvib.n4sid(u, y, 4, dt=0.005, horizon=20)

@@ -385,7 +385,7 @@ def plot_stabilization(
         sv1 = np.linalg.svd(S, compute_uv=False)[:, 0]
         back = ax.twinx()
         back.plot(f, 10 * np.log10(np.maximum(sv1, 1e-300)), color="0.6", lw=1.0)
-        back.set_ylabel("output spectrum, largest singular value (dB)", color="0.4")
+        back.set_ylabel("output spectrum (dB)", color="0.4")
         ax.set_zorder(back.get_zorder() + 1)
         ax.patch.set_visible(False)
     styles = {
@@ -402,5 +402,5 @@ def plot_stabilization(
     ax.set_ylabel("model order")
     if np.isfinite(dt):
         ax.set_xlim(0, 0.5 / dt)
-    ax.legend(loc="upper left", fontsize="small", ncol=4)
+    ax.legend(loc="lower right", fontsize="x-small", ncol=2, framealpha=0.9)
     return ax
