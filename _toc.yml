@@ -42,6 +42,7 @@ parts:
           - file: api/records
           - file: api/signals
           - file: api/subspace
+          - file: api/stabilization
           - file: api/metrics
           - file: api/analysis
           - file: api/validation

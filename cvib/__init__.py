@@ -4,7 +4,8 @@ The package has three layers, and imports point down the list, never up:
 
 - ``cvib`` (this package), the core a user with measured data calls: measured records
   (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
-  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`),
+  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`), the
+  stabilization diagram (:func:`stabilization`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
   :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
   (:func:`residual_test`, :mod:`~cvib.validation`), LQG design (:func:`design`,
@@ -54,6 +55,7 @@ from .export import export_controller
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
 from .records import Record, load_record
+from .stabilization import stabilization
 from .subspace import IdentifiedModel, n4sid
 from .validation import ResidualTest, residual_test
 
@@ -83,6 +85,7 @@ __all__ = [
     "residual_test",
     "sensitivity",
     "signals",
+    "stabilization",
     "subspace",
     "sweeps",
     "validation",
