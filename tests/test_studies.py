@@ -272,6 +272,10 @@ ILL_SPREAD = {
     "dm-hand:edge_hz": 0.01,
     "dm-fit:rho": 5e-3,
     "dm-fit:edge_hz": 0.05,
+    # dm-robust (added later): the same rows on two kernel sets only (the EPYC's Haswell
+    # and Prescott kernels), largest spread 5.0e-4 (rho) and 8.4e-3 (edge_hz)
+    "dm-robust:rho": 6e-4,
+    "dm-robust:edge_hz": 0.01,
 }
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
