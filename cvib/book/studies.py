@@ -282,7 +282,7 @@ def robust_model(u, y, fit, **options):
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", UserWarning)
-                    cand = n4sid(u, y, **extra, **options)
+                    cand = n4sid(u, y, **{**options, **extra})
             except (ValueError, np.linalg.LinAlgError):
                 continue
             if np.max(np.abs(cand.poles)) < 1.0:
@@ -439,6 +439,10 @@ def identify_design_run(
         "weighting": weighting,
         "estimator": estimator,
         "feedthrough": False,
+        # the chain as the paper runs it: an identification whose A is unstable fails the
+        # chain (n4sid's default stable="auto" would quietly substitute a stable model; the
+        # robust procedure asks for that explicitly, in ROBUST_FALLBACKS)
+        "stable": False,
     }
     try:
         fit = n4sid(rec.u, rec.y, order, **options)
