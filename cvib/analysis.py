@@ -244,7 +244,9 @@ def _modes(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float | None) -> dic
     V = V_all
     keep = lam.imag >= -1e-12 * np.maximum(1.0, np.abs(lam))
     lam, V = lam[keep], V[:, keep]
-    order = np.argsort(np.abs(np.log(lam) / dt) if dt else np.abs(lam), kind="stable")
+    with np.errstate(divide="ignore", invalid="ignore"):  # a pole at z = 0 sorts last
+        speed = np.abs(np.log(lam) / dt) if dt else np.abs(lam)
+    order = np.argsort(np.where(np.isnan(speed), np.inf, speed), kind="stable")
     lam, V = lam[order], V[:, order]
     shapes = np.asarray(C, dtype=float) @ V
     # normalise each shape to its largest entry (real and positive there)
