@@ -354,7 +354,7 @@ class _Compare:
 
 
 def _compare_two_mode(c: _Compare):
-    c.exact("horizon_used")
+    c.exact("horizon")  # the setting, or the horizon the run chose
     c.exact("warnings")
     c.error_pct("f1_err_pct", RTOL)
     c.error_pct("zeta1_err_pct", RTOL)
@@ -362,7 +362,7 @@ def _compare_two_mode(c: _Compare):
 
 def _compare_rig(c: _Compare):
     # every row is ill conditioned (the rig's chirp 0–100 Hz at 1 kHz)
-    c.exact("horizon_used")
+    c.exact("horizon")  # the setting, or the horizon the run chose
     c.exact("warnings", key=_kinds)
     f1_old, f1_new = c.values("f1_err_pct")
     found_old, found_new = abs(f1_old) < FOUND_PCT, abs(f1_new) < FOUND_PCT

@@ -224,7 +224,7 @@ def lqg_explorer(
 
     The design is :func:`cvib.lqg.design` with :func:`cvib.lqg.output_weighting`
     (``Q = q CᵀC, R = 1, W = w BBᵀ, V = 1``); ``q`` and ``w`` are on log sliders (released
-    slider: one update). Each update is :func:`lqg_view`; the text line is its
+    slider: one update). Each update is :func:`~cvib.book.views.lqg_view`; the text line is its
     :attr:`LQGView.summary` ("no suppression", "suppressed 73.5 %", "amplified ×1.64").
 
     Parameters
@@ -354,9 +354,10 @@ def identification_explorer(
 ):
     """Controls for the identification protocol, showing the identified model live.
 
-    Each change is :func:`identification_view`: the identified magnitude against the exact
-    sampled rig, the poles in the z-plane, and a text line with the validation fit, RMSE,
-    horizon, poles in Hz with damping and any warning (its advice naming these controls).
+    Each change is :func:`~cvib.book.views.identification_view`: the identified magnitude
+    against the exact sampled rig, the poles in the z-plane, and a text line with the
+    validation fit, RMSE, horizon, poles in Hz with damping and any warning (its advice
+    naming these controls).
     Records are cached per (excitation, fs, seed, length, noise), so changing only the
     order or the horizon re-identifies on the same data. While "auto horizon" is ticked the
     horizon slider is disabled, in the browser itself (``ipywidgets.jsdlink``: keys pressed
