@@ -436,3 +436,27 @@ def observability_rows(A: object, C: object, N: int) -> np.ndarray:
     ALb = _powers(_powers(A, L + 1)[L], nb)  # (nb, n, n): A^(bL)
     out = np.einsum("rpi,bij->brpj", CF, ALb).reshape(nb * L, C.shape[0], n)
     return out[:N]
+
+
+def _check_discrete(name: str, sys, *, siso: bool = False) -> control.StateSpace:
+    """:func:`cvib._lti.check_system` for a discrete system with at least one state."""
+    sys = check_system(name, sys, discrete=True, siso=siso)
+    if sys.nstates < 1:
+        raise ValueError(f"{name} must have at least one state, got a static gain")
+    return sys
+
+
+def _connect(blocks, feed, inputs, outputs, dt) -> control.StateSpace:
+    """Blocks closed by a static interconnection, as :func:`control.connect` does.
+
+    The blocks are appended (:func:`control.append`; state: theirs, in order) and closed by
+    :func:`control.feedback` with the static positive feedback ``feed``: block inputs
+    ``u_b = e + feed y_b``. Returned: the map from the external inputs ``e[inputs]`` to
+    ``outputs @ y_b``. (``control.interconnect`` resolves algebraic loops by iteration and
+    fails on a biproper controller with a biproper plant; ``feedback`` solves them.)
+    """
+    sys = control.append(*blocks)
+    closed = control.feedback(sys, control.ss([], [], [], feed), sign=1)
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(closed))
+    outputs = np.asarray(outputs, dtype=float)
+    return control.ss(A, B[:, inputs], outputs @ C, outputs @ D[:, inputs], dt)

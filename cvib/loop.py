@@ -41,9 +41,9 @@ import numpy as np
 import scipy.optimize
 
 from ._docstrings import fill_doc
-from ._lti import _nyquist, check_system, frequency_response, simulate
+from ._lti import _check_discrete, _connect, _nyquist, check_system, frequency_response, simulate
 from ._validate import check_choice, check_in_range, check_integer, check_positive
-from .lqg import LQGDesign, _check_discrete, _connect
+from .lqg import LQGDesign
 
 __all__ = [
     "BodeIntegral",

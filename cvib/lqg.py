@@ -65,7 +65,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._lti import check_system
+from ._lti import _check_discrete, _connect, check_system
 from ._validate import (
     check_choice,
     check_in_range,
@@ -84,14 +84,6 @@ _PBH_RTOL = 1e-9
 
 
 # --------------------------------------------------------------------------- validation
-def _check_discrete(name: str, sys, *, siso: bool = False) -> control.StateSpace:
-    """:func:`cvib._lti.check_system` for a discrete system with at least one state."""
-    sys = check_system(name, sys, discrete=True, siso=siso)
-    if sys.nstates < 1:
-        raise ValueError(f"{name} must have at least one state, got a static gain")
-    return sys
-
-
 def _uncontrollable_modes(A, B, threshold=1.0):
     """Eigenvalues with ``|λ| >= threshold`` that fail the PBH rank test ``[A - λI, B]``."""
     n = A.shape[0]
@@ -783,22 +775,6 @@ def _controller_matrices(em: _EstimatorModel, K, L, M, dt, integral, estimator):
     else:
         Ac, Bc, Cc = Ax + Bu @ Fx, By + Bu @ Fy, Fx
     return Ac, Bc, Cc, Fy
-
-
-def _connect(blocks, feed, inputs, outputs, dt) -> control.StateSpace:
-    """Blocks closed by a static interconnection, as :func:`control.connect` does.
-
-    The blocks are appended (:func:`control.append`; state: theirs, in order) and closed by
-    :func:`control.feedback` with the static positive feedback ``feed``: block inputs
-    ``u_b = e + feed y_b``. Returned: the map from the external inputs ``e[inputs]`` to
-    ``outputs @ y_b``. (``control.interconnect`` resolves algebraic loops by iteration and
-    fails on a biproper controller with a biproper plant; ``feedback`` solves them.)
-    """
-    sys = control.append(*blocks)
-    closed = control.feedback(sys, control.ss([], [], [], feed), sign=1)
-    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(closed))
-    outputs = np.asarray(outputs, dtype=float)
-    return control.ss(A, B[:, inputs], outputs @ C, outputs @ D[:, inputs], dt)
 
 
 def _close(model, ctrl_pos, integral) -> control.StateSpace:
