@@ -27,6 +27,8 @@ from __future__ import annotations
 import control
 import numpy as np
 
+from ._validate import counted
+
 __all__ = [
     "check_system",
     "frequency_response",
@@ -117,8 +119,8 @@ control.ss(A, B, C, D, 0.005), or dt=0 for a continuous system
             )
     if siso and (sys.ninputs != 1 or sys.noutputs != 1):
         raise ValueError(
-            f"{name} must be single-input single-output, got {sys.ninputs} input(s) and "
-            f"{sys.noutputs} output(s): select one channel, e.g. {name}[0, 1]"
+            f"{name} must be single-input single-output, got {counted(sys.ninputs, 'input')} "
+            f"and {counted(sys.noutputs, 'output')}: select one channel, e.g. {name}[0, 1]"
         )
     if not all(np.all(np.isfinite(np.asarray(m, dtype=float))) for m in control.ssdata(sys)):
         raise ValueError(f"{name} has non-finite entries in its (A, B, C, D) matrices")
@@ -240,7 +242,9 @@ def _as_input(u: object, m: int) -> np.ndarray:
         a = a[:, None]
     if a.ndim != 2 or a.shape[1] != m:
         hint = "(N,) or (N, 1)" if m == 1 else f"(N, {m})"
-        raise ValueError(f"u must have shape {hint} for {m} input(s), got shape {a.shape}")
+        raise ValueError(
+            f"u must have shape {hint} for {counted(m, 'input')}, got shape {a.shape}"
+        )
     if not np.all(np.isfinite(a)):
         raise ValueError("u must be finite")
     return a

@@ -128,7 +128,8 @@ def check_array(
         allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
         if arr.ndim not in allowed:
             raise ValueError(
-                f"{name} must have {_or(allowed)} dimension(s), got shape {arr.shape}"
+                f"{name} must have {_or(allowed)} {noun(max(allowed), 'dimension')}, "
+                f"got shape {arr.shape}"
             )
     if shape is not None:
         if arr.ndim != len(shape) or any(
@@ -141,7 +142,7 @@ def check_array(
         raise ValueError(f"{name} must have at least {min_length} samples, got {found}")
     if not np.all(np.isfinite(arr)):
         bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
-        raise ValueError(f"{name} must be finite: it holds {bad} NaN or inf value(s)")
+        raise ValueError(f"{name} must be finite: it holds {counted(bad, 'NaN or inf value')}")
     return arr
 
 
@@ -180,3 +181,21 @@ def check_symmetric_psd(
 
 def _or(options: tuple[int, ...]) -> str:
     return " or ".join(str(o) for o in options)
+
+
+def noun(count: int, singular: str, plural: str | None = None) -> str:
+    """The noun for ``count`` things: ``noun(1, "state")`` is "state", else "states".
+
+    >>> noun(1, "column"), noun(3, "column"), noun(2, "matrix", "matrices")
+    ('column', 'columns', 'matrices')
+    """
+    return singular if count == 1 else (plural or singular + "s")
+
+
+def counted(count: int, singular: str, plural: str | None = None) -> str:
+    """``count`` and its noun, as prose writes them: "1 state", "10 states", "0 states".
+
+    >>> counted(1, "state"), counted(10, "state"), counted(0, "input")
+    ('1 state', '10 states', '0 inputs')
+    """
+    return f"{count} {noun(count, singular, plural)}"

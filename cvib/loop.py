@@ -4,11 +4,11 @@ Every function here takes an :class:`cvib.lqg.LQGDesign` (single input, single o
 optionally, another ``plant`` with the design's sample time, so that a controller designed on
 an identified model can be analysed on the plant it will actually meet (the true beam's
 control channel, say). The convention is that of :mod:`cvib.lqg`, **negative feedback**
-``u = -C(z) y``:
+``u = -F(z) y``:
 
 .. math::
 
-    L = P C, \qquad S = \frac{1}{1 + P C}, \qquad T = \frac{P C}{1 + P C} = 1 - S.
+    L = G F, \qquad S = \frac{1}{1 + G F}, \qquad T = \frac{G F}{1 + G F} = 1 - S.
 
 Frequency responses are evaluated on the state-space systems in Hz
 (:func:`cvib._lti.frequency_response`, no transfer-function polynomials); grids run from 0
@@ -107,7 +107,7 @@ def _loop_plant(design: LQGDesign, plant):
 
 @_docs()
 def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Loop gain ``P(z) C(z)`` (negative feedback ``u = -C y``) at the frequencies ``f_hz``.
+    """Loop gain ``G(z) F(z)`` (negative feedback ``u = -F y``) at the frequencies ``f_hz``.
 
     Parameters
     ----------
@@ -137,7 +137,7 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
 
 @_docs()
 def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Sensitivity ``S = 1 / (1 + P C)`` at the frequencies ``f_hz``.
+    """Sensitivity ``S = 1 / (1 + G F)`` at the frequencies ``f_hz``.
 
     ``|S(f)|`` is the ratio of closed- to open-loop steady amplitude of a sinusoidal
     disturbance of frequency ``f`` at the sensor, whatever route it takes to the sensor
@@ -163,14 +163,14 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     """
     with np.errstate(invalid="ignore"):
         lg = loop_gain(design, f_hz, plant=plant)
-    # an undamped disturbance model makes P C infinite at its frequency: there S = 0
+    # an undamped disturbance model makes G F infinite at its frequency: there S = 0
     finite = np.isfinite(lg)
     return np.where(finite, 1.0 / (1.0 + np.where(finite, lg, 0.0)), 0.0)
 
 
 @_docs()
 def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
-    """Complementary sensitivity ``T = P C / (1 + P C)`` at ``f_hz``; ``S + T = 1``.
+    """Complementary sensitivity ``T = G F / (1 + G F)`` at ``f_hz``; ``S + T = 1``.
 
     Parameters
     ----------
@@ -299,7 +299,7 @@ def band_edge(
 
 @dataclass(frozen=True)
 class Margins:
-    """Stability margins of the loop ``P C`` (negative feedback).
+    """Stability margins of the loop ``G F`` (negative feedback).
 
     Attributes
     ----------
@@ -316,7 +316,7 @@ class Margins:
         (negative) does. A negative value does not by itself mean an unstable loop when
         the loop gain crosses 1 several times.
     gain_crossover_hz, phase_crossover_hz : float
-        Frequencies of ``|PC| = 1`` (of :attr:`phase_margin`) and ``arg PC = -180°`` (of
+        Frequencies of ``|GF| = 1`` (of :attr:`phase_margin`) and ``arg GF = -180°`` (of
         :attr:`gain_margin`), Hz (NaN if absent).
     peak_sensitivity : float
         ``max |S|``; its inverse is the modulus margin, the least distance of the Nyquist
@@ -324,12 +324,12 @@ class Margins:
     peak_sensitivity_hz : float
         Frequency of ``max |S|``, Hz.
     gain_crossovers_hz : tuple of float
-        Every gain crossover ``|PC| = 1``, Hz, ascending.
+        Every gain crossover ``|GF| = 1``, Hz, ascending.
     phase_margins : tuple of float
         The phase margin (degrees, wrapped to ``[-180°, 180°)``) at each of
         :attr:`gain_crossovers_hz`.
     stable_gain_range : tuple of float
-        ``(k_low, k_high)``: the loop ``k P C`` is stable for every gain factor
+        ``(k_low, k_high)``: the loop ``k G F`` is stable for every gain factor
         ``k_low < k < k_high`` (``k_low`` may be 0, ``k_high`` inf). A ``k_low > 0`` means a
         conditionally stable loop: reducing the gain destabilises it. ``(nan, nan)`` if the
         loop is unstable at ``k = 1``.
@@ -368,7 +368,7 @@ def _closed_loop_radius(design, plant) -> float:
 
 
 def _radius_at_gain(design, plant, k: float) -> float:
-    """Spectral radius of the state-space loop ``k P`` in negative feedback with ``C``."""
+    """Spectral radius of the state-space loop ``k G`` in negative feedback with ``F``."""
     scaled = control.ss(plant.A, k * plant.B, plant.C, k * plant.D, plant.dt)
     return _closed_loop_radius(design, scaled)
 
@@ -401,7 +401,7 @@ def _stable_gain_range(design, plant, critical) -> tuple[float, float]:
 
 def _disk_margin(design, plant, f) -> tuple[float, float, float, float]:
     """Balanced disk margin by :func:`control.disk_margins`, its peak refined locally."""
-    lp = control.series(design.controller, plant)  # the state-space loop C then P
+    lp = control.series(design.controller, plant)  # the state-space loop F then G
     w = 2 * np.pi * f
     with np.errstate(all="ignore"):
         dm = np.asarray(control.disk_margins(lp, w, skew=0.0, returnall=True)[0])
@@ -430,7 +430,7 @@ def _roots(fun, f, g) -> list[float]:
 def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     """Gain, phase, modulus and disk margins and the stable gain range, frequencies in Hz.
 
-    Computed on the loop gain ``L = P C`` in Hz (:func:`cvib._lti.frequency_response`, no
+    Computed on the loop gain ``L = G F`` in Hz (:func:`cvib._lti.frequency_response`, no
     transfer-function polynomials): the crossovers are located on a grid of ``n_points``
     frequencies from 0 to Nyquist and refined by root finding. The conventions are those
     of :func:`control.stability_margins`: the phase crossovers are where ``L`` is real and
@@ -442,7 +442,7 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     frequency; that is no crossover.
 
     Two further figures cover what a gain and a phase margin miss. The **stable gain range**
-    is the interval of loop-gain factors ``k`` around 1 for which ``k P C`` is stable: its
+    is the interval of loop-gain factors ``k`` around 1 for which ``k G F`` is stable: its
     ends are among the ``1 / |L|`` of all phase crossovers, each interval tested by the
     eigenvalues of the state-space loop (a lower end above 0 is a conditionally stable
     loop). The balanced **disk margin** ``α = 1 / max |S - 1/2|`` is computed by
@@ -569,8 +569,8 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
         \\frac{1}{\\pi} \\int_0^{\\pi} \\ln |S(e^{j\\theta})| \\, d\\theta
         = \\sum_i \\ln |p_i| + \\ln |S(\\infty)|,
 
-    the sum over the poles ``p_i`` of the loop gain ``P C`` outside the unit circle and
-    ``S(∞) = 1 / (1 + P(∞) C(∞))`` (1 for a strictly proper plant). In Hz,
+    the sum over the poles ``p_i`` of the loop gain ``G F`` outside the unit circle and
+    ``S(∞) = 1 / (1 + G(∞) F(∞))`` (1 for a strictly proper plant). In Hz,
     ``∫_0^{f_N} ln|S| df = f_N × (left side)``, with ``f_N`` the Nyquist frequency.
 
     An undamped disturbance model makes ``S`` vanish at ``θ₀ = 2π f dt``: ``ln|S|`` has an
@@ -753,7 +753,7 @@ def suppression(
     if g_f == 0:
         raise ValueError(f"the disturbance path has zero gain at {f_hz:g} Hz")
 
-    # The loop: y = G_d d + P u, u = C₊ y (positive form of the controller).
+    # The loop: y = G_d d + G u, u = F₊ y (positive form of the controller).
     # Blocks: plant (input u), disturbance path (input d), controller (input y).
     feed = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
     out = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # y = y_p + y_d; u

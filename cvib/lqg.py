@@ -29,11 +29,11 @@ Names
 
 Sign convention
 ---------------
-**Negative feedback**: :attr:`LQGDesign.controller` is :math:`C(z)` with
-:math:`u = -C(z)\,y`, so that the loop gain is :math:`L = P C`, the output sensitivity is
-:math:`S = (I + P C)^{-1}` and :math:`T = P C (I + P C)^{-1}`. MATLAB's ``lqg`` returns the
-controller for *positive* feedback, i.e. :math:`-C(z)`; :attr:`LQGDesign.controller_positive`
-is that form.
+**Negative feedback**: :attr:`LQGDesign.controller` is :math:`F(z)` with
+:math:`u = -F(z)\,y`, so that for the plant :math:`G(z)` the loop gain is :math:`L = G F`,
+the output sensitivity is :math:`S = (I + G F)^{-1}` and :math:`T = G F (I + G F)^{-1}`.
+MATLAB's ``lqg`` returns the controller for *positive* feedback, i.e. :math:`-F(z)`;
+:attr:`LQGDesign.controller_positive` is that form.
 
 Disturbance model
 -----------------
@@ -72,6 +72,8 @@ from ._validate import (
     check_positive,
     check_square,
     check_symmetric_psd,
+    counted,
+    noun,
 )
 from .subspace import IdentifiedModel
 
@@ -165,10 +167,10 @@ class LQGDesign:
         ``A_e - L C_e`` (the estimator model). By the separation principle the closed-loop
         poles are their union. Neither depends on ``estimator``.
     controller : control.StateSpace
-        ``C(z)`` from ``y`` to ``u`` for **negative** feedback, ``u = -C(z) y``
+        ``F(z)`` from ``y`` to ``u`` for **negative** feedback, ``u = -F(z) y``
         (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i]``.
     controller_positive : control.StateSpace
-        The same controller for positive feedback, ``u = C₊(z) y`` with ``C₊ = -C``
+        The same controller for positive feedback, ``u = F₊(z) y`` with ``F₊ = -F``
         (MATLAB's ``lqg`` convention).
     closed_loop : control.StateSpace
         Plant and controller connected (appended by :func:`control.append` and closed by a
@@ -559,7 +561,7 @@ def design(
     Returns
     -------
     LQGDesign
-        Gains, Riccati solutions, controller (negative-feedback convention ``u = -C(z) y``)
+        Gains, Riccati solutions, controller (negative-feedback convention ``u = -F(z) y``)
         and closed loop.
 
     Raises
@@ -599,14 +601,14 @@ def design(
     bad = _uncontrollable_modes(A, B)
     if bad:
         raise ValueError(
-            f"model is not stabilisable: the mode(s) {_fmt_poles(bad)} on or outside the unit "
-            "circle cannot be moved by the input"
+            f"model is not stabilisable: the {noun(len(bad), 'mode')} {_fmt_poles(bad)} on or "
+            "outside the unit circle cannot be moved by the input"
         )
     bad = _uncontrollable_modes(A.T, C.T)
     if bad:
         raise ValueError(
-            f"model is not detectable: the mode(s) {_fmt_poles(bad)} on or outside the unit "
-            "circle are not seen by the output"
+            f"model is not detectable: the {noun(len(bad), 'mode')} {_fmt_poles(bad)} on or "
+            f"outside the unit circle {'is' if len(bad) == 1 else 'are'} not seen by the output"
         )
     if integral:  # the plant and the integrator x_i[k+1] = x_i[k] + dt (r[k] - y[k])
         Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
@@ -741,7 +743,7 @@ def _check_q(Q, nz, integral, n, p) -> np.ndarray:
     if shape != (nz, nz):
         hint = ""
         if integral and shape == (n, n):
-            hint = f": with integral=True, Q also weights the {p} integrator state(s)"
+            hint = f": with integral=True, Q also weights the {counted(p, 'integrator state')}"
         elif not integral and shape == (n + p, n + p):
             hint = ": a Q of this size is for integral=True"
         raise ValueError(f"Q must have shape ({nz}, {nz}), got {shape}{hint}")

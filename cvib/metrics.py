@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import check_array
+from ._validate import check_array, noun
 
 __all__ = ["nrmse_fit", "rmse"]
 
@@ -127,7 +127,7 @@ def nrmse_fit(y: Any, y_hat: Any) -> float | np.ndarray:
         misfit = _half_norm(y, y_hat)
     if np.any(spread == 0):
         flat = np.flatnonzero(np.atleast_1d(spread) == 0).tolist()
-        where = "" if y.ndim == 1 else f" (channel(s) {flat})"
+        where = "" if y.ndim == 1 else f" ({noun(len(flat), 'channel')} {flat})"
         raise ValueError(
             f"y must not be constant{where}: nrmse_fit divides by ‖y − mean(y)‖, found 0"
         )

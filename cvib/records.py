@@ -49,7 +49,7 @@ import pandas as pd
 import scipy.io
 import scipy.signal
 
-from ._validate import check_choice, check_integer, check_positive, check_real
+from ._validate import check_choice, check_integer, check_positive, check_real, counted, noun
 
 __all__ = ["Record", "load_record"]
 
@@ -189,7 +189,8 @@ class Record:
         unknown = sorted(set(units) - set(inputs + outputs) - {"t"})
         if unknown:
             raise ValueError(
-                f"units names channel(s) {unknown} that the record does not have; its "
+                f"units names {noun(len(unknown), 'channel')} {unknown} that the record does not "
+                f"have; its "
                 f"channels are {list(inputs + outputs)}"
             )
         if any(not isinstance(v, str) for v in units.values()):
@@ -435,7 +436,8 @@ class Record:
         above = [f for f in self.resonances_hz() if f > new_nyquist]
         if above:
             warnings.warn(
-                f"decimate({q}): the resonance(s) at {_hz(above)} lie above the new Nyquist "
+                f"decimate({q}): the {noun(len(above), 'resonance')} at {_hz(above)} "
+                f"{'lies' if len(above) == 1 else 'lie'} above the new Nyquist "
                 f"frequency {new_nyquist:.4g} Hz and are filtered out of the record",
                 UserWarning,
                 stacklevel=2,
@@ -531,9 +533,9 @@ def load_record(
     path : str or pathlib.Path
         The file; its suffix (``.csv``, ``.npz``, ``.mat``, any case) says how to read it.
     u : str or sequence of str
-        The input column(s) or variable(s), in order.
+        The input columns or variables (one or more), in order.
     y : str or sequence of str
-        The output column(s) or variable(s), in order.
+        The output columns or variables (one or more), in order.
     dt : float, optional
         Sample time in s (``> 0``); required unless `time` is given.
     time : str, optional
@@ -596,7 +598,9 @@ def load_record(
     wanted = inputs + outputs + ([time] if time is not None else [])
     dup = sorted({x for x in wanted if wanted.count(x) > 1})
     if dup:
-        raise ValueError(f"{path}: column(s) {dup} named more than once in u, y and time")
+        raise ValueError(
+            f"{path}: {noun(len(dup), 'column')} {dup} named more than once in u, y and time"
+        )
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise ValueError(
@@ -613,7 +617,7 @@ def load_record(
         raise ValueError(f"{path}: the channels have different lengths {lengths}")
     n_samples = n.pop()
     if n_samples < 2:
-        raise ValueError(f"{path}: {n_samples} sample(s); a record needs at least 2")
+        raise ValueError(f"{path}: {counted(n_samples, 'sample')}; a record needs at least 2")
     for name in wanted:
         _check_finite(path, name, columns[name], line_offset)
     if time is not None:
@@ -748,7 +752,8 @@ def _pick(
         else:
             width = 1 if arr.ndim == 1 else arr.shape[1]
             raise ValueError(
-                f"{path}: {kind} {name!r} has {width} column(s), no column {col} ({want!r})"
+                f"{path}: {kind} {name!r} has {counted(width, 'column')}, "
+                f"no column {col} ({want!r})"
             )
     return out
 
@@ -767,7 +772,7 @@ def _check_finite(path: Path, name: str, values: np.ndarray, line_offset: int | 
         what = "empty or NaN" if np.isnan(values[k]) else f"{values[k]:g}"
         raise ValueError(
             f"{path}: column {name!r}, {_where(k, line_offset)}: the value is {what} "
-            f"({int(bad.sum())} non-finite value(s) in the column)"
+            f"({counted(int(bad.sum()), 'non-finite value')} in the column)"
         )
 
 
@@ -818,7 +823,8 @@ def _check_units(
     unknown = sorted(set(units) - set(channels))
     if unknown:
         raise ValueError(
-            f"{path}: units names column(s) {unknown} that are not loaded; the channels are "
+            f"{path}: units names {noun(len(unknown), 'column')} {unknown} that are not loaded; "
+            "the channels are "
             f"{channels}"
         )
     return dict(units)
@@ -859,7 +865,8 @@ def _quality_warnings(record: Record) -> list[str]:
     slow = [f for f in record.resonances_hz() if f * MIN_SAMPLES_PER_PERIOD > record.fs]
     if slow:
         messages.append(
-            f"the sample rate {record.fs:.4g} Hz is too low for the resonance(s) at "
+            f"the sample rate {record.fs:.4g} Hz is too low for the "
+            f"{noun(len(slow), 'resonance')} at "
             f"{_hz(slow)}: fewer than {MIN_SAMPLES_PER_PERIOD:g} samples per period, in the "
             "upper half of the Nyquist band, where the anti-alias filter distorts them and "
             "modes above Nyquist fold onto the record; sample faster if you can"
@@ -919,7 +926,7 @@ def _names(arg: str, names: Sequence[str], count: int, prefix: str) -> tuple[str
     if not names:
         return tuple(f"{prefix}{k}" for k in range(count))
     if len(names) != count or not all(isinstance(n, str) and n for n in names):
-        raise ValueError(f"{arg} must hold {count} non-empty name(s), got {list(names)}")
+        raise ValueError(f"{arg} must hold {counted(count, 'non-empty name')}, got {list(names)}")
     return names
 
 
@@ -931,7 +938,7 @@ def _finite_array(name: str, value: Any, ndim: int) -> np.ndarray:
     if ndim == 2 and arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != ndim or (ndim == 2 and arr.shape[1] < 1):
-        raise ValueError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
+        raise ValueError(f"{name} must have {counted(ndim, 'dimension')}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         k = int(np.flatnonzero(~np.all(np.isfinite(arr.reshape(len(arr), -1)), axis=1))[0])
         raise ValueError(f"{name} must be finite: row {k} holds NaN or Inf")

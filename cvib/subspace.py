@@ -101,7 +101,7 @@ import scipy.signal
 from threadpoolctl import threadpool_limits
 
 from ._lti import check_system, observability_rows, state_trajectory
-from ._validate import check_array, check_choice, check_integer, check_positive
+from ._validate import check_array, check_choice, check_integer, check_positive, counted
 
 __all__ = [
     "IdentifiedModel",
@@ -1181,7 +1181,8 @@ def _horizon(
         need = 2 * (2 * (m + l) + 2) - 1  # the shortest record with i_max >= 2
         raise ValueError(
             f"too few samples for an automatic order: horizon={i} block rows of "
-            f"{l} output(s) leave no order to choose (order < horizon·n_outputs = {i * l}); "
+            f"{counted(l, 'output')} leave no order to choose "
+            f"(order < horizon·n_outputs = {i * l}); "
             + (
                 "pass horizon >= 2 or a longer record"
                 if i < i_max
@@ -1733,7 +1734,7 @@ def _as_columns(
     if arr.ndim == 1:
         arr = arr[:, None]
     if width is not None and arr.shape[1] != width:
-        raise ValueError(f"{name} must have {width} channel(s), got shape {arr.shape}")
+        raise ValueError(f"{name} must have {counted(width, 'channel')}, got shape {arr.shape}")
     if length is not None and arr.shape[0] != length:
         raise ValueError(f"{name} must have {length} samples like u, got {arr.shape[0]}")
     return np.ascontiguousarray(arr)

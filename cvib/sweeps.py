@@ -42,7 +42,7 @@ from joblib import Parallel, delayed, parallel_config
 from joblib import parallel as _joblib_parallel
 from tqdm import tqdm
 
-from ._validate import check_integer
+from ._validate import check_integer, noun
 
 __all__ = ["backends", "grid", "run_seed", "sweep"]
 
@@ -336,7 +336,8 @@ def sweep(
             clash = set(result) & (set(setting) | {"seed", "warnings"})
             if clash:
                 raise ValueError(
-                    f"func returned result name(s) {sorted(clash)} that collide with setting "
+                    f"func returned result {noun(len(clash), 'name')} {sorted(clash)} that "
+                    f"{'collides' if len(clash) == 1 else 'collide'} with setting "
                     "keys or the reserved 'seed'/'warnings' columns"
                 )
             row = {**setting, "seed": seed, **result}

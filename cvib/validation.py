@@ -76,7 +76,7 @@ import numpy as np
 import scipy.stats
 
 from ._lti import check_system, observability_rows, simulate
-from ._validate import check_array, check_choice, check_in_range, check_integer
+from ._validate import check_array, check_choice, check_in_range, check_integer, counted
 from .subspace import IdentifiedModel
 
 __all__ = ["ResidualTest", "residual_test"]
@@ -409,7 +409,9 @@ def _columns(name: str, value: Any, width: int) -> np.ndarray:
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.shape[1] != width:
-        raise ValueError(f"{name} must have {width} channel(s) like the model, got {arr.shape}")
+        raise ValueError(
+            f"{name} must have {counted(width, 'channel')} like the model, got {arr.shape}"
+        )
     return arr
 
 

@@ -68,5 +68,5 @@ def test_a_diverged_model_gives_finite_numbers_without_overflow():
 
 def test_a_constant_channel_is_named():
     y = np.column_stack([[1.0, 2.0, 3.0], [4.0, 4.0, 4.0]])
-    with pytest.raises(ValueError, match=r"y must not be constant \(channel\(s\) \[1\]\)"):
+    with pytest.raises(ValueError, match=r"y must not be constant \(channel \[1\]\)"):
         metrics.nrmse_fit(y, y)

@@ -200,7 +200,7 @@ def test_a_mat_file_without_the_variable(tmp_path):
     scipy.io.savemat(tmp_path / "r.mat", {"u": np.ones(5), "y": np.ones(5)})
     with pytest.raises(ValueError, match=r"r\.mat: no variable 'volt'; the file has \['u', 'y'\]"):
         load_record(tmp_path / "r.mat", u="volt", y="y", dt=1.0)
-    with pytest.raises(ValueError, match=r"variable 'u' has 1 column\(s\), no column 3"):
+    with pytest.raises(ValueError, match=r"variable 'u' has 1 column, no column 3"):
         load_record(tmp_path / "r.mat", u="u[3]", y="y", dt=1.0)
 
 
@@ -241,15 +241,15 @@ def test_other_argument_errors(tmp_path):
     path = write_csv(tmp_path / "r.csv", "u,y", ["1,2", "3,4"])
     with pytest.raises(ValueError, match="no such file"):
         load_record(tmp_path / "none.csv", u="u", y="y", dt=1.0)
-    with pytest.raises(ValueError, match=r"column\(s\) \['u'\] named more than once"):
+    with pytest.raises(ValueError, match=r"column \['u'\] named more than once"):
         load_record(path, u="u", y=["y", "u"], dt=1.0)
     with pytest.raises(TypeError, match="u must be a column name"):
         load_record(path, u=3, y="y", dt=1.0)
     with pytest.raises(ValueError, match="dt must be > 0"):
         load_record(path, u="u", y="y", dt=-1.0)
-    with pytest.raises(ValueError, match=r"units names column\(s\) \['z'\]"):
+    with pytest.raises(ValueError, match=r"units names column \['z'\]"):
         load_record(path, u="u", y="y", dt=1.0, units={"z": "V"})
-    with pytest.raises(ValueError, match=r"1 sample\(s\)"):
+    with pytest.raises(ValueError, match=r"1 sample;"):
         load_record(write_csv(tmp_path / "one.csv", "u,y", ["1,2"]), u="u", y="y", dt=1.0)
 
 
@@ -292,7 +292,7 @@ def test_record_checks_its_arguments():
         Record(t=[0.0, 1.0, 2.0], u=[1.0, 2.0, 3.0], y=[1.0, 2.0], dt=1.0)
     with pytest.raises(ValueError, match=r"t must be spaced by dt = 1 s: the step to sample 2"):
         Record(t=[0.0, 1.0, 3.0], u=[1.0, 2.0, 3.0], y=[1.0, 2.0, 3.0], dt=1.0)
-    with pytest.raises(ValueError, match=r"input_names must hold 2 non-empty name\(s\)"):
+    with pytest.raises(ValueError, match=r"input_names must hold 2 non-empty names"):
         Record.from_arrays(np.ones((3, 2)), np.ones(3), dt=1.0, input_names=["a"])
     with pytest.raises(ValueError, match=r"channel names must differ, got \['a'\]"):
         Record.from_arrays(np.ones(3), np.ones(3), dt=1.0, input_names=["a"], output_names="a")
@@ -356,5 +356,5 @@ def test_decimate_is_scipys_filter_on_every_channel():
 def test_decimate_warns_when_a_resonance_is_filtered_out():
     u, y = mode_record(8000, f_hz=120.0)
     rec = Record.from_arrays(u, y, dt=0.001)
-    with pytest.warns(UserWarning, match=r"resonance\(s\) at 1[12]\d\.?\d* Hz lie above the new"):
+    with pytest.warns(UserWarning, match=r"resonance at 1[12]\d\.?\d* Hz lies above the new"):
         rec.decimate(5)  # new Nyquist 100 Hz

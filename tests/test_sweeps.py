@@ -128,7 +128,7 @@ def test_sweep_rejects_result_name_clash():
     def clash(n, rng):
         return {"n": n}
 
-    with pytest.raises(ValueError, match=r"result name\(s\) \['n'\] that collide with setting"):
+    with pytest.raises(ValueError, match=r"result name \['n'\] that collides with setting"):
         sweep(clash, [{"n": 1}], progress=False)
 
 

@@ -191,7 +191,7 @@ def test_argument_errors(data):
         residual_test("model", u, y)
     with pytest.raises(ValueError, match="must be a discrete-time system"):
         residual_test(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), u, y)
-    with pytest.raises(ValueError, match=r"u must have 1 channel\(s\) like the model"):
+    with pytest.raises(ValueError, match=r"u must have 1 channel like the model"):
         residual_test(fit, np.column_stack([u, u]), y)
     with pytest.raises(ValueError, match="u and y must have the same length"):
         residual_test(fit, u[:100], y)

@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 
 from .. import analysis, budgets, export, loop, records, subspace, validation
+from .._validate import counted
 from ..records import Record
 
 __all__ = [
@@ -119,7 +120,8 @@ def csv_columns(content: bytes) -> list[str]:
     names = [c.strip() for c in next(csv.reader([head], delimiter=sep))]
     if len(names) < 2:
         raise ValueError(
-            f"the header line {head[:60]!r} names {len(names)} column(s): expected at least "
+            f"the header line {head[:60]!r} names {counted(len(names), 'column')}: expected at "
+            "least "
             "an input and an output, separated by commas, semicolons or tabs"
         )
     return names
