@@ -23,6 +23,7 @@ __all__ = [
     "mode_shapes",
     "residual_traces",
     "singular_value_plot",
+    "weight_search_maps",
 ]
 
 
@@ -730,4 +731,134 @@ def experiment_schematic(
         color="0.35",
     )
     fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# The LQG chapter: the weight search
+# --------------------------------------------------------------------------------------
+def weight_search_maps(
+    grid,
+    panels,
+    *,
+    peak_column: str = "peak_S",
+    peak_max: float | None = None,
+    best: tuple[float, float] | None = None,
+):
+    """Maps of a weight search over ``(q, w)``, one panel per quantity, read at a target.
+
+    Each panel colours ``value / target`` on a diverging logarithmic scale centred at the
+    target (white): blue below it, red above, equal ratios in equal colours, so the eye finds
+    where a design meets the target before it reads a number. A labelled black contour marks
+    the target itself where the grid reaches it (a note says so where it does not), and a
+    dashed contour the largest usable peak ``|S|``. Both axes are logarithmic.
+
+    Parameters
+    ----------
+    grid : pandas.DataFrame
+        One row per ``(q, w)``: columns ``"q"`` (output weight, (V/µm)²), ``"w"`` (noise
+        ratio, (V/µm)²), the panels' columns and, with `peak_max`, `peak_column`.
+    panels : sequence of (str, str, float)
+        ``(column, title, target)`` of each panel; the target is in the column's unit and
+        must be positive, as every value is (``|S|`` at a frequency, a band edge in Hz).
+    peak_column : str, default "peak_S"
+        The column of the peak ``|S|`` of each design.
+    peak_max : float, optional
+        The largest usable peak ``|S|``: a dashed contour on every panel.
+    best : (float, float), optional
+        ``(q, w)`` of the chosen design: a star on every panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> q, w = np.meshgrid(np.logspace(-2, 2, 5), np.logspace(-1, 3, 5))
+    >>> grid = pd.DataFrame({"q": q.ravel(), "w": w.ravel()})
+    >>> grid["S35"] = 1 / (1 + grid.q * np.sqrt(grid.w))
+    >>> grid["peak_S"] = 1 + 0.1 * grid.q
+    >>> fig = weight_search_maps(grid, [("S35", "|S(35 Hz)|", 0.05)], peak_max=1.5,
+    ...                          best=(1.0, 10.0))
+    >>> len(fig.axes)  # the panel and its colour bar
+    2
+    >>> plt.close(fig)
+    """
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+
+    panels = list(panels)
+    if not panels:
+        raise ValueError("panels must name at least one (column, title, target)")
+    qs, ws = np.unique(grid["q"]), np.unique(grid["w"])
+
+    def table(column):
+        z = grid.pivot_table(index="w", columns="q", values=column, aggfunc="first")
+        return z.reindex(index=ws, columns=qs).to_numpy(dtype=float)
+
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(3.8 * len(panels), 3.9), sharey=True, squeeze=False
+    )
+    axes = axes[0]
+    for ax, (column, title, target) in zip(axes, panels, strict=True):
+        target = check_positive("target", target)
+        r = np.log10(table(column) / target)  # 0 at the target
+        lo, hi = float(np.nanmin(r)), float(np.nanmax(r))
+        span = max(abs(lo), abs(hi), 1e-3)  # symmetric: equal colours, equal ratios
+        norm = Normalize(vmin=-span, vmax=span)
+        im = ax.pcolormesh(qs, ws, r, shading="nearest", cmap="RdBu_r", norm=norm)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        bar = fig.colorbar(im, ax=ax, pad=0.02)
+        # ticks: round values of the quantity inside the bar, none crowding the target's
+        rounded = {float(f"{target * 10**v:.2g}") for v in np.linspace(-span, span, 7)}
+        ticks = [target] + [
+            v for v in rounded if 0.15 * span < abs(np.log10(v / target)) <= span
+        ]
+        ticks.sort()
+        bar.set_ticks([np.log10(v / target) for v in ticks])
+        bar.set_ticklabels([f"{v:g}" for v in ticks])
+        bar.ax.tick_params(labelsize=7.5)
+        if lo < 0 < hi:
+            cs = ax.contour(qs, ws, r, levels=[0.0], colors="k", linewidths=1.5)
+            ax.clabel(cs, fmt={0.0: f"paper {target:g}"}, fontsize=8)
+        else:
+            where = "above" if lo >= 0 else "below"
+            ax.text(
+                0.03,
+                0.03,
+                f"never reaches the paper's {target:g}:\nevery design lies {where} it",
+                transform=ax.transAxes,
+                fontsize=7.5,
+                va="bottom",
+                bbox={"fc": "white", "ec": "0.6", "alpha": 0.9},
+            )
+        if peak_max is not None:
+            ax.contour(
+                qs,
+                ws,
+                table(peak_column),
+                levels=[peak_max],
+                colors="0.15",
+                linewidths=1.0,
+                linestyles="--",
+            )
+        if best is not None:
+            ax.plot(*best, marker="*", color="gold", mec="k", ms=13, ls="none")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("output weight q (V/µm)²")
+    axes[0].set_ylabel("noise ratio w (V/µm)²")
+    keys = [
+        Line2D([], [], color="k", lw=1.5, label="the paper's value (blue: below, red: above)")
+    ]
+    if peak_max is not None:
+        dashed = {"color": "0.15", "lw": 1.0, "ls": "--"}
+        keys.append(Line2D([], [], label=f"peak |S| = {peak_max:g}", **dashed))
+    if best is not None:
+        keys.append(
+            Line2D([], [], marker="*", color="gold", mec="k", ms=11, ls="none", label="chosen")
+        )
+    fig.legend(handles=keys, loc="lower center", ncol=len(keys), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig
