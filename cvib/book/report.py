@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from .._validate import check_choice, check_integer, check_positive, check_real
+from .._validate import counted as _counted
 
 __all__ = [
     "VERDICTS",
@@ -53,6 +54,7 @@ __all__ = [
     "by_construction",
     "claim",
     "consistency",
+    "counted",
     "feasible",
     "fmt",
     "ranking",
@@ -636,3 +638,27 @@ def table(
         note=missing if any_missing else None,
         align=align,
     )
+
+
+def counted(count: int, singular: str, plural: str | None = None) -> str:
+    """A count and its noun as prose writes them, for glued text: "1 pole", "3 poles".
+
+    Parameters
+    ----------
+    count : int
+        How many (0 or more).
+    singular : str
+        The noun for one.
+    plural : str, optional
+        The noun for any other count; default `singular` + "s".
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> counted(1, "pole"), counted(2, "pole"), counted(0, "matrix", "matrices")
+    ('1 pole', '2 poles', '0 matrices')
+    """
+    return _counted(check_integer("count", count, minimum=0), singular, plural)
