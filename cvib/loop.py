@@ -19,7 +19,12 @@ to the Nyquist frequency ``1 / (2 dt)``.
 - robustness: :func:`margins` (:class:`Margins`) and the Bode sensitivity integral
   :func:`bode_integral` (:class:`BodeIntegral`);
 - time domain: :func:`suppression` (:class:`SuppressionResult`), a simulated sinusoidal
-  disturbance, open and closed loop.
+  disturbance, open and closed loop;
+- implementation: :func:`delay_line` (a computation delay of whole samples),
+  :func:`anti_alias_filter` (a Butterworth low-pass at the controller rate),
+  :func:`implemented_plant` (the plant the controller then meets) and
+  :func:`implementation_effect` (:class:`ImplementationEffect`: ``|S|``, peak ``|S|``,
+  stability and disk margin of the loop with them).
 
 Examples
 --------
@@ -39,6 +44,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 import scipy.optimize
+import scipy.signal
 
 from ._docstrings import fill_doc
 from ._lti import _check_discrete, _connect, _nyquist, check_system, frequency_response, simulate
@@ -47,11 +53,16 @@ from .lqg import LQGDesign
 
 __all__ = [
     "BodeIntegral",
+    "ImplementationEffect",
     "Margins",
     "SuppressionResult",
+    "anti_alias_filter",
     "band_edge",
     "bode_integral",
     "complementary_sensitivity",
+    "delay_line",
+    "implementation_effect",
+    "implemented_plant",
     "loop_gain",
     "margins",
     "sensitivity",
@@ -789,4 +800,295 @@ def suppression(
         open_amplitude=_amplitude(t[win], y_ol[win], f_hz),
         closed_amplitude=_amplitude(t[win], yu[win, 0], f_hz),
         settle_samples=k0,
+    )
+
+
+# --------------------------------------------------------------------------- implementation
+def delay_line(n_samples: int, dt: float) -> control.StateSpace:
+    """A pure delay of ``n_samples`` samples, ``z^-n``, as a discrete state-space system.
+
+    A controller that needs a whole sample to compute its command applies ``u_k`` at
+    ``t_{k+1}``: put ``delay_line(1, dt)`` in the loop (:func:`implemented_plant`). Its
+    frequency response is ``exp(-j 2π f n dt)``: gain 1, a phase lag of ``360° f n dt``.
+
+    Parameters
+    ----------
+    n_samples : int
+        Delay in samples (>= 0; 0 gives the static gain 1).
+    dt : float
+        Sample time in s (> 0); the delay is ``n_samples · dt`` s.
+
+    Returns
+    -------
+    control.StateSpace
+        SISO, ``n_samples`` states (a shift register), sample time ``dt``.
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> z1 = cvib.loop.delay_line(1, 0.005)
+    >>> z1.nstates, z1.dt
+    (1, 0.005)
+    >>> h = cvib._lti.frequency_response(cvib.loop.delay_line(2, 0.005), 35.0)
+    >>> round(float(abs(h)), 12), round(float(-np.degrees(np.angle(h))), 6)  # 360·35·0.01
+    (1.0, 126.0)
+    """
+    n = check_integer("n_samples", n_samples, minimum=0)
+    dt = check_positive("dt", dt)
+    if n == 0:
+        return control.ss([], [], [], [[1.0]], dt)
+    A = np.eye(n, k=-1)  # x_{k+1}[0] = u_k, x_{k+1}[i] = x_k[i-1]
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = np.zeros((1, n))
+    C[0, -1] = 1.0
+    return control.ss(A, B, C, [[0.0]], dt)
+
+
+def anti_alias_filter(cutoff_hz: float, dt: float, *, order: int = 2) -> control.StateSpace:
+    """A Butterworth low-pass at the controller rate, as a discrete state-space system.
+
+    Designed by :func:`scipy.signal.butter` with ``fs = 1 / dt``: the analog Butterworth
+    of ``order`` mapped by the bilinear transform, its cutoff pre-warped, so that the
+    discrete filter has gain 1 at 0 Hz and ``1/√2`` (−3 dB) at ``cutoff_hz`` exactly. It
+    stands for an anti-alias filter in front of the sampler: in the loop it brings the
+    analog filter's phase lag below the Nyquist frequency (close to the analog one well
+    below it; :func:`cvib._lti.frequency_response` on both shows the difference). It does
+    not model what the analog filter removes above Nyquist (that is folded into the
+    sampled plant before any discrete filter acts).
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        −3 dB frequency in Hz, strictly between 0 and the Nyquist frequency ``1 / (2 dt)``.
+    dt : float
+        Sample time in s (> 0).
+    order : int, default 2
+        Filter order (>= 1); the phase lag at low frequency grows with it.
+
+    Returns
+    -------
+    control.StateSpace
+        SISO, ``order`` states, sample time ``dt``.
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> aaf = cvib.loop.anti_alias_filter(80.0, 0.005)
+    >>> aaf.nstates, aaf.dt
+    (2, 0.005)
+    >>> h = cvib._lti.frequency_response(aaf, [0.0, 80.0])
+    >>> np.round(np.abs(h), 6).tolist()  # 1 at 0 Hz, 1/√2 at the cutoff
+    [1.0, 0.707107]
+    """
+    dt = check_positive("dt", dt)
+    nyq = 0.5 / dt
+    cutoff_hz = check_positive("cutoff_hz", cutoff_hz)
+    if cutoff_hz >= nyq:
+        raise ValueError(
+            f"cutoff_hz must be below the Nyquist frequency {nyq:g} Hz, got {cutoff_hz:g}"
+        )
+    order = check_integer("order", order, minimum=1)
+    z, p, k = scipy.signal.butter(order, cutoff_hz, btype="low", output="zpk", fs=1.0 / dt)
+    A, B, C, D = scipy.signal.zpk2ss(z, p, k)
+    return control.ss(A, B, C, D, dt)
+
+
+def implemented_plant(
+    plant, *, delay_samples: int = 0, anti_alias=None
+) -> control.StateSpace:
+    """The plant as the implemented controller meets it: ``F(z) z^-k P(z)``.
+
+    In a single loop the order of linear blocks does not change the loop gain, so a
+    computation delay ``z^-k`` (:func:`delay_line`) at the controller's output and an
+    anti-alias filter ``F`` (:func:`anti_alias_filter`) at the sensor's output can both
+    be put in series with the plant. The loop functions (:func:`sensitivity`,
+    :func:`margins`, :func:`implementation_effect`) then take the result as their
+    ``plant``. ``|S|`` of that loop is still the ratio of closed- to open-loop amplitude at
+    the true sensor: with ``y = d + P u``, ``u = -C F z^-k y`` gives
+    ``y = d / (1 + P C F z^-k)``.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        SISO discrete plant from the control input to the sensor (the design model, or the
+        true beam's control channel).
+    delay_samples : int, default 0
+        Computation delay in samples (>= 0).
+    anti_alias : control.StateSpace, optional
+        SISO discrete filter with the plant's sample time (default: none).
+
+    Returns
+    -------
+    control.StateSpace
+        SISO, the plant's sample time; the plant's states first.
+
+    Examples
+    --------
+    >>> import numpy as np, cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> aaf = cvib.loop.anti_alias_filter(80.0, 0.005)
+    >>> p = cvib.loop.implemented_plant(m, delay_samples=1, anti_alias=aaf)
+    >>> p.nstates - m.nstates
+    3
+    >>> f = [35.0]
+    >>> h = cvib._lti.frequency_response
+    >>> bool(np.allclose(h(p, f), h(m, f) * np.exp(-2j * np.pi * 35.0 * 0.005) * h(aaf, f)))
+    True
+    """
+    plant = _check_discrete("plant", plant, siso=True)
+    dt = float(plant.dt)
+    blocks = [plant]
+    if check_integer("delay_samples", delay_samples, minimum=0) > 0:
+        blocks.append(delay_line(delay_samples, dt))
+    if anti_alias is not None:
+        anti_alias = check_system("anti_alias", anti_alias, discrete=True, siso=True)
+        if not math.isclose(float(anti_alias.dt), dt, rel_tol=1e-9):
+            raise ValueError(
+                f"anti_alias must have the plant's sample time {dt:g} s, "
+                f"got {float(anti_alias.dt):g} s"
+            )
+        blocks.append(anti_alias)
+    if len(blocks) == 1:
+        return plant
+    out = control.series(*blocks)  # plant first, then the delay, then the filter
+    return control.ss(*control.ssdata(out), dt)
+
+
+@dataclass(frozen=True)
+class ImplementationEffect:
+    """The loop of a design with a computation delay and an anti-alias filter in it.
+
+    Result of :func:`implementation_effect`.
+
+    Attributes
+    ----------
+    delay_samples : int
+        Computation delay, samples.
+    delay_s : float
+        The same in s (``delay_samples · dt``).
+    f_hz : tuple of float
+        Frequencies of :attr:`sensitivity`, Hz.
+    sensitivity : tuple of float
+        ``|S|`` at :attr:`f_hz`; NaN if the loop is unstable (no steady state).
+    spectral_radius : float
+        Largest closed-loop pole modulus (eigenvalues of the state-space loop).
+    stable : bool
+        ``spectral_radius < 1``.
+    peak_sensitivity : float
+        ``max |S|`` over 0 to Nyquist (:func:`margins`); NaN if unstable.
+    peak_sensitivity_hz : float
+        Its frequency, Hz; NaN if unstable.
+    disk_margin : float
+        Balanced disk margin ``α`` (:func:`margins`); 0 if unstable.
+    disk_phase_margin : float
+        Degrees; 0 if unstable.
+    stable_gain_range : tuple of float
+        Loop-gain factors that keep the loop stable (:func:`margins`); ``(nan, nan)`` if
+        unstable.
+    """
+
+    delay_samples: int
+    delay_s: float
+    f_hz: tuple[float, ...]
+    sensitivity: tuple[float, ...]
+    spectral_radius: float
+    stable: bool
+    peak_sensitivity: float
+    peak_sensitivity_hz: float
+    disk_margin: float
+    disk_phase_margin: float
+    stable_gain_range: tuple[float, float]
+
+
+@_docs(n_points=8001)
+def implementation_effect(
+    design: LQGDesign,
+    f_hz,
+    *,
+    plant=None,
+    delay_samples: int = 0,
+    anti_alias=None,
+    n_points: int = 8001,
+) -> ImplementationEffect:
+    """``|S|``, peak ``|S|``, stability and disk margin with a delay and a filter in the loop.
+
+    The design's controller, unchanged, is closed around
+    :func:`implemented_plant` ``(plant, delay_samples=, anti_alias=)``; stability is
+    decided by the eigenvalues of that state-space loop (:func:`control.feedback`), the
+    margins by :func:`margins` and ``|S|`` by :func:`sensitivity` on the same plant. An
+    unstable loop has no steady state: its ``|S|`` and peak are NaN and its disk margin 0.
+
+    Parameters
+    ----------
+    %(design)s
+    %(f_hz)s
+    %(plant)s
+    delay_samples : int, default 0
+        Computation delay in samples (>= 0): the command computed from ``y_k`` is applied
+        at ``t_{k + delay_samples}``.
+    anti_alias : control.StateSpace, optional
+        A SISO discrete filter on the sensor signal with the design's sample time, e.g.
+        :func:`anti_alias_filter` (default: none).
+    %(n_points)s
+
+    Returns
+    -------
+    ImplementationEffect
+
+    Examples
+    --------
+    A one-sample computation delay (5 ms) destabilises the chapter-4 loop on the
+    published model; a 2nd-order anti-alias filter at 80 Hz costs disk margin:
+
+    >>> import cvib
+    >>> m = cvib.book.paper.published_model(0.005)
+    >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    >>> ideal = cvib.loop.implementation_effect(d, [35.0, 50.0])
+    >>> [round(s, 3) for s in ideal.sensitivity], round(ideal.disk_margin, 2), ideal.stable
+    ([0.265, 1.639], 0.53, True)
+    >>> late = cvib.loop.implementation_effect(d, [35.0], delay_samples=1)
+    >>> late.stable, late.delay_s, late.sensitivity
+    (False, 0.005, (nan,))
+    >>> aaf = cvib.loop.anti_alias_filter(80.0, 0.005)
+    >>> filt = cvib.loop.implementation_effect(d, [35.0], anti_alias=aaf)
+    >>> filt.stable, filt.disk_margin < ideal.disk_margin
+    (True, True)
+    """
+    plant = _loop_plant(design, plant)
+    n = check_integer("delay_samples", delay_samples, minimum=0)
+    if anti_alias is not None:
+        anti_alias = check_system("anti_alias", anti_alias, discrete=True, siso=True)
+        if not math.isclose(float(anti_alias.dt), design.dt, rel_tol=1e-9):
+            raise ValueError(
+                f"anti_alias must have the design's sample time {design.dt:g} s, "
+                f"got {float(anti_alias.dt):g} s"
+            )
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    if f.ndim != 1 or f.size == 0:
+        raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
+    p = implemented_plant(plant, delay_samples=n, anti_alias=anti_alias)
+    rho = _closed_loop_radius(design, p)
+    stable = bool(rho < 1.0)
+    nan = math.nan
+    if stable:
+        mg = margins(design, plant=p, n_points=n_points)
+        s = tuple(float(x) for x in np.abs(sensitivity(design, f, plant=p)))
+        peak, peak_hz = mg.peak_sensitivity, mg.peak_sensitivity_hz
+        dm, dpm, sgr = mg.disk_margin, mg.disk_phase_margin, mg.stable_gain_range
+    else:
+        s = (nan,) * f.size
+        peak, peak_hz, dm, dpm, sgr = nan, nan, 0.0, 0.0, (nan, nan)
+    return ImplementationEffect(
+        delay_samples=n,
+        delay_s=n * design.dt,
+        f_hz=tuple(float(x) for x in f),
+        sensitivity=s,
+        spectral_radius=rho,
+        stable=stable,
+        peak_sensitivity=peak,
+        peak_sensitivity_hz=peak_hz,
+        disk_margin=dm,
+        disk_phase_margin=dpm,
+        stable_gain_range=sgr,
     )
