@@ -15,12 +15,16 @@ once, when it is made. It does three things:
 * :meth:`Rig.simulate` is the same chain without noise, offset, drift or detrending: the
   averaged sensor reading (µm) of the commands;
 * :meth:`Rig.plant` is that noise-free chain, commands → averaged reading, as an exact
-  discrete :class:`control.StateSpace` (for the controller chapter's true loop).
+  discrete :class:`control.StateSpace` (for the controller chapter's true loop);
+* :meth:`Rig.run_closed_loop` closes a discrete controller around the control patch, sample
+  by sample, with the amplifier's voltage limit (``voltage_limit_v``) and an optional
+  computation delay: a :class:`ClosedLoopRecord`.
 
 How the chain is simulated:
 
 * The DAQ writes ``u[k]`` at ``t_k = k / fs`` and holds it (zero-order hold) until
-  ``t_{k+1}``; the amplifier is an ideal gain (:data:`AMPLIFIER_GAIN`).
+  ``t_{k+1}``; the amplifier is an ideal gain (:data:`AMPLIFIER_GAIN`), unless a voltage
+  limit is set (``voltage_limit_v``: the control patch's voltage is clipped to it).
 * The beam is :class:`cvib.sim.beam.CantileverBeam`'s modal model with ``n_modes`` modes,
   simulated *exactly* for the held input (each mode is an exact ZOH second-order section,
   run by :func:`scipy.signal.lfilter`), at rest at ``t = 0``.
@@ -75,11 +79,13 @@ from .beam import CantileverBeam
 __all__ = [
     "ALIASING_GAIN",
     "AMPLIFIER_GAIN",
+    "ClosedLoopRecord",
     "DRIFT_UM_PER_S",
     "MOVING_AVERAGE",
     "NOISE_STD_UM",
     "OFFSET_UM",
     "SENSOR_RATE_HZ",
+    "VOLTAGE_LIMIT_V",
     "Record",
     "Rig",
     "moving_average_response",
@@ -105,6 +111,13 @@ NOISE_STD_UM = 1.0
 OFFSET_UM = 25_000.0
 #: Slow drift of the reading (thermal), µm/s. ASSUMPTION; removed by the detrending.
 DRIFT_UM_PER_S = 0.2
+
+#: Largest voltage the amplifier can put on the control patch, V (after the ×30 amplifier,
+#: either sign). ASSUMPTION: the paper gives none. A 0.5 mm PZT patch
+#: (:data:`cvib.sim.beam.PATCH_THICKNESS`) is driven against its poling up to about
+#: 0.4 kV/mm, that is ±200 V; it also keeps a ±10 V DAQ output (±300 V after ×30) inside
+#: the amplifier's range. :class:`Rig` applies it only when asked (``voltage_limit_v``).
+VOLTAGE_LIMIT_V = 200.0
 
 #: Gain of the sensor filter at a simulated mode above which :meth:`Rig.run` and
 #: :meth:`Rig.plant` warn that this mode aliases (fs below twice its frequency).
@@ -474,6 +487,13 @@ class Rig:
         Standard deviation (V, at the exciter patch, *after* the amplifier, >= 0) of an
         unmeasured white voltage added to the exciter's drive in :meth:`run`: a process
         disturbance that the record's ``u`` does not show.
+    voltage_limit_v : float or None, default None
+        Saturation of the control patch's amplifier: the voltage at the control patch
+        (V, *after* the amplifier, > 0) is clipped to ``±voltage_limit_v`` in :meth:`run`,
+        :meth:`simulate` and :meth:`run_closed_loop` (None: an ideal, unlimited amplifier;
+        :data:`VOLTAGE_LIMIT_V` is the book's assumption). The exciter's drive, which stands
+        for the disturbance, is not limited. :meth:`plant` is the linear chain and ignores
+        the limit.
 
     Raises
     ------
@@ -512,6 +532,7 @@ class Rig:
     drift_um_per_s: float = DRIFT_UM_PER_S
     detrend: str = "linear"
     disturbance_std_v: float = 0.0
+    voltage_limit_v: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.beam, CantileverBeam):
@@ -530,6 +551,8 @@ class Rig:
                 "disturbance_std_v", self.disturbance_std_v, strict=False
             ),
         }
+        if self.voltage_limit_v is not None:
+            checked["voltage_limit_v"] = check_positive("voltage_limit_v", self.voltage_limit_v)
         for name, value in checked.items():
             object.__setattr__(self, name, value)
         self.beam.natural_frequencies(self.n_modes)  # the beam's own check of n_modes
@@ -559,8 +582,14 @@ class Rig:
                 raise ValueError(
                     f"u_control must have {u.size} samples like u, got {u_control.size}"
                 )
-            drive[:, 1] = self.amplifier_gain * u_control
+            drive[:, 1] = self._limit(self.amplifier_gain * u_control)
         return u, u_control, drive
+
+    def _limit(self, v: np.ndarray) -> np.ndarray:
+        """Control-patch voltage ``v`` (V after the amplifier) clipped to the voltage limit."""
+        if self.voltage_limit_v is None:
+            return v
+        return np.clip(v, -self.voltage_limit_v, self.voltage_limit_v)
 
     def _reading(self, v: np.ndarray) -> np.ndarray:
         """Averaged sensor reading (µm) of held patch voltages ``v`` (V), shape ``(n, m)``."""
@@ -832,6 +861,11 @@ class Rig:
             "drift_um_per_s": self.drift_um_per_s,
             "detrend": self.detrend,
             "disturbance_std_v": self.disturbance_std_v,
+            **(
+                {"voltage_limit_v": self.voltage_limit_v}
+                if self.voltage_limit_v is not None
+                else {}
+            ),
             "control_input": u_control is not None,
             "excitation": (
                 json.loads(json.dumps(dict(excitation), default=_to_json)) if excitation else None
@@ -850,6 +884,213 @@ class Rig:
             y_raw=y_raw,
             u_control=u_control,
         )
+
+    # --- the closed loop ----------------------------------------------------------------
+
+    def run_closed_loop(
+        self,
+        controller: Any,
+        u: np.ndarray,
+        *,
+        delay_samples: int = 0,
+        rng: np.random.Generator | int | None = None,
+    ) -> ClosedLoopRecord:
+        """Close a discrete controller around the control patch and run it, sample by sample.
+
+        The loop of a real-time controller on the rig: at ``t_k`` the DAQ reads the
+        averaged sensor ``y_k`` (µm: the displacement with the sensor noise, taken from a
+        zeroed reading, so without offset or drift), the controller computes the command
+        ``c_k`` (V before the amplifier), and the command computed ``delay_samples``
+        samples earlier is written and held; the amplifier puts
+        ``v = clip(amplifier_gain · c, ±voltage_limit_v)`` on the control patch, while the
+        exciter is driven by ``u`` (unlimited: it stands for the disturbance). The beam
+        and the sensor are the exact sampled chain of :meth:`plant`, so without a limit
+        this is the linear loop ``control.feedback(plant()[0, 1], controller)``.
+
+        A saturating amplifier breaks the loop: the controller's internal model still
+        sees its own command ``c``, not the voltage applied, so a controller with
+        undamped poles (an integrator, or the oscillator of a disturbance model) can wind
+        up, its state and its command growing while the plant's input stays clipped.
+        :attr:`ClosedLoopRecord.controller_state_norm` shows it.
+
+        Parameters
+        ----------
+        controller : control.StateSpace or cvib.lqg.LQGDesign
+            SISO discrete controller with the rig's sample time ``1 / fs``, in the
+            negative-feedback convention of :mod:`cvib.lqg`: ``c = -C(z) y`` (an
+            :class:`~cvib.lqg.LQGDesign` gives its ``controller``). Input µm, output V
+            before the amplifier.
+        u : array_like
+            Exciter command in V before the amplifier, one value per DAQ sample.
+        delay_samples : int, default 0
+            Computation delay in samples (>= 0): ``c_k`` is written at ``t_{k + delay}``.
+        rng : numpy.random.Generator or int or None
+            Source of the sensor noise and the exciter's ``disturbance_std_v`` (as
+            :meth:`run`).
+
+        Returns
+        -------
+        ClosedLoopRecord
+
+        Warns
+        -----
+        UserWarning
+            As :meth:`run`, for each mode that aliases.
+
+        Examples
+        --------
+        Without a limit the run is the linear loop; a limit clips the patch voltage:
+
+        >>> import numpy as np, control
+        >>> bench = Rig(1000.0, noise_std_um=0.0)
+        >>> c = control.ss([[0.5]], [[1.0]], [[0.002]], [[0.001]], 0.001)  # V per µm
+        >>> u = np.sin(2 * np.pi * 35.0 * np.arange(2000) / 1000.0)
+        >>> run = bench.run_closed_loop(c, u, rng=0)
+        >>> p = bench.plant()
+        >>> s = control.feedback(1, control.series(c, p[0, 1]))  # S = 1 / (1 + P C)
+        >>> y = control.forced_response(control.series(p[0, 0], s), U=u).outputs
+        >>> bool(np.allclose(run.y_true, y, atol=1e-9 * np.abs(y).max()))
+        True
+        >>> limited = Rig(1000.0, noise_std_um=0.0, voltage_limit_v=1.0)
+        >>> run2 = limited.run_closed_loop(c, 100 * u, rng=0)
+        >>> float(np.max(np.abs(run2.v_control))), bool(run2.saturated.any())
+        (1.0, True)
+        """
+        from ..lqg import LQGDesign  # the core, imported where it is needed
+
+        if isinstance(controller, LQGDesign):
+            controller = controller.controller
+        if isinstance(controller, control.TransferFunction):
+            controller = control.ss(controller)
+        if not isinstance(controller, control.StateSpace):
+            raise TypeError(
+                "controller must be a control.StateSpace or an LQGDesign, "
+                f"got {type(controller).__name__}"
+            )
+        if controller.ninputs != 1 or controller.noutputs != 1:
+            raise ValueError(
+                f"controller must be single-input single-output, got {controller.ninputs} "
+                f"input(s) and {controller.noutputs} output(s)"
+            )
+        dt = 1.0 / self.fs
+        c_dt = controller.dt
+        if c_dt in (None, True) or not np.isclose(float(c_dt), dt, rtol=1e-9):
+            raise ValueError(f"controller must have the rig's sample time {dt:g} s, got {c_dt}")
+        u = check_signal("u", u)
+        delay = check_integer("delay_samples", delay_samples, minimum=0)
+        gen, rng_note = _rng_and_note(rng)
+        self._warn_aliasing(self.beam.natural_frequencies(self.n_modes), stacklevel=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # warned once, above
+            plant = self.plant()
+        A, B, C, D = (np.asarray(m, dtype=float) for m in control.ssdata(plant))
+        Ac, Bc, Cc, Dc = (np.asarray(m, dtype=float) for m in control.ssdata(controller))
+        n = u.size
+        gain = self.amplifier_gain
+        u_exc = u.copy()
+        if self.disturbance_std_v > 0:
+            u_exc = u_exc + self.disturbance_std_v * gen.standard_normal(n) / gain
+        noise = np.zeros(n)
+        if self.noise_std_um > 0:
+            noise = sensor_noise(
+                n,
+                std=self.noise_std_um,
+                moving_average=self.moving_average,
+                oversampling=self.oversampling,
+                rng=gen,
+            )
+        b_exc, b_ctl = B[:, 0], B[:, 1]
+        c_row, d_exc = C[0], D[0, 0]  # D[0, 1] = 0: the window ends at t_k (plant())
+        ac, bc, cc, dc = Ac, Bc[:, 0], Cc[0], float(Dc[0, 0])
+        x = np.zeros(A.shape[0])
+        xc = np.zeros(Ac.shape[0])
+        y_true = np.empty(n)
+        cmd = np.empty(n)
+        xc_norm = np.empty(n)
+        for k in range(n):
+            y_true[k] = c_row @ x + d_exc * u_exc[k]
+            yk = y_true[k] + noise[k]
+            cmd[k] = -(cc @ xc + dc * yk)
+            xc = ac @ xc + bc * yk
+            xc_norm[k] = float(np.sqrt(xc @ xc))
+            applied = cmd[k - delay] if k >= delay else 0.0
+            v = float(self._limit(np.array(gain * applied)))
+            x = A @ x + b_exc * u_exc[k] + b_ctl * (v / gain)
+        written = np.concatenate([np.zeros(min(delay, n)), cmd[: n - delay]])
+        settings = {
+            "fs_hz": self.fs,
+            "n_samples": int(n),
+            "amplifier_gain": gain,
+            "voltage_limit_v": self.voltage_limit_v,
+            "delay_samples": delay,
+            "noise_std_um": self.noise_std_um,
+            "disturbance_std_v": self.disturbance_std_v,
+            "controller_states": int(Ac.shape[0]),
+            **rng_note,
+        }
+        return ClosedLoopRecord(
+            t=np.arange(n) / self.fs,
+            u=u,
+            y=y_true + noise,
+            y_true=y_true,
+            u_control=cmd,
+            v_control=self._limit(gain * written),
+            controller_state_norm=xc_norm,
+            fs=self.fs,
+            settings=settings,
+        )
+
+
+@dataclass(frozen=True)
+class ClosedLoopRecord:
+    """One closed-loop run on the rig (:meth:`Rig.run_closed_loop`).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times in s, ``t_k = k / fs``.
+    u : numpy.ndarray
+        Exciter command (the disturbance's drive) in V before the amplifier.
+    y : numpy.ndarray
+        The sensor reading the controller saw, µm (averaged displacement plus sensor
+        noise; a zeroed reading, no offset or drift).
+    y_true : numpy.ndarray
+        The same without sensor noise, µm.
+    u_control : numpy.ndarray
+        The command the controller computed at each sample, V before the amplifier.
+    v_control : numpy.ndarray
+        The voltage on the control patch, V after the amplifier: the command written (after
+        the computation delay) ×``amplifier_gain``, clipped to the voltage limit.
+    controller_state_norm : numpy.ndarray
+        Euclidean norm of the controller's state after each sample (its own units): it
+        grows without bound when the controller winds up.
+    fs : float
+        Sample rate in Hz.
+    settings : dict
+        The rig's loop settings and the seed.
+    """
+
+    t: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    y: np.ndarray = field(repr=False)
+    y_true: np.ndarray = field(repr=False)
+    u_control: np.ndarray = field(repr=False)
+    v_control: np.ndarray = field(repr=False)
+    controller_state_norm: np.ndarray = field(repr=False)
+    fs: float
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Boolean, per sample: the amplifier clipped the control patch's voltage."""
+        limit = self.settings.get("voltage_limit_v")
+        if limit is None:
+            return np.zeros(self.t.size, dtype=bool)
+        gain = self.settings["amplifier_gain"]
+        delay = self.settings["delay_samples"]
+        n = self.t.size
+        written = np.concatenate([np.zeros(min(delay, n)), self.u_control[: n - delay]])
+        return np.abs(gain * written) > limit
 
 
 def _rng_and_note(rng: Any) -> tuple[np.random.Generator, dict[str, Any]]:
