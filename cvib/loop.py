@@ -894,9 +894,7 @@ def anti_alias_filter(cutoff_hz: float, dt: float, *, order: int = 2) -> control
     return control.ss(A, B, C, D, dt)
 
 
-def implemented_plant(
-    plant, *, delay_samples: int = 0, anti_alias=None
-) -> control.StateSpace:
+def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> control.StateSpace:
     """The plant as the implemented controller meets it: ``F(z) z^-k P(z)``.
 
     In a single loop the order of linear blocks does not change the loop gain, so a

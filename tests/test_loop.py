@@ -268,3 +268,117 @@ def test_margins_of_an_unstable_loop():
     assert np.all(np.isnan(mg.stable_gain_range))
     assert mg.disk_margin == 0.0 and mg.disk_gain_range == (1.0, 1.0)
     assert np.isnan(mg.disk_margin_hz)
+
+
+# ----------------------------------------------------------------------------- implementation
+def ch4_design():
+    m = published()
+    return lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+
+
+def independent_radius(plant, controller, delay):
+    """Spectral radius of the delayed loop, built with python-control alone."""
+    z_inv = control.tf([1.0], [1.0, 0.0], DT)  # z^-1
+    delayed = control.ss(plant)
+    for _ in range(delay):
+        delayed = control.series(delayed, control.ss(z_inv))
+    return float(np.max(np.abs(control.feedback(delayed, controller).poles())))
+
+
+def test_delay_line_is_a_pure_delay():
+    f = np.array([0.0, 10.0, 35.0, 99.0])
+    for n in (0, 1, 3):
+        h = frequency_response(loop.delay_line(n, DT), f)
+        # exact in closed form: rounding only
+        np.testing.assert_allclose(h, np.exp(-2j * np.pi * f * n * DT), atol=1e-12)
+    assert loop.delay_line(3, DT).nstates == 3
+
+
+def test_a_one_sample_delay_destabilises_the_chapter4_loop():
+    d = ch4_design()
+    ideal = loop.implementation_effect(d, [35.0])
+    late = loop.implementation_effect(d, [35.0], delay_samples=1)
+    assert ideal.stable and not late.stable
+    # the same verdict from python-control's feedback on the delayed loop (the radius is a
+    # well-conditioned eigenvalue modulus, away from 1 on both sides)
+    for n, eff in ((0, ideal), (1, late)):
+        rho = independent_radius(d.model, d.controller, n)
+        assert abs(eff.spectral_radius - rho) < 1e-8
+    assert independent_radius(d.model, d.controller, 1) > 1.01
+    assert np.isnan(late.sensitivity[0]) and late.disk_margin == 0.0
+    assert late.delay_s == pytest.approx(DT)
+
+
+def test_delay_stability_agrees_with_python_control_over_several_delays():
+    m = published()
+    for d in (ch4_design(), lqg.design(m, *weights(m), estimator="current")):
+        for n in range(4):
+            eff = loop.implementation_effect(d, [35.0], delay_samples=n)
+            rho = independent_radius(d.model, d.controller, n)
+            assert eff.stable == (rho < 1.0)
+            assert abs(eff.spectral_radius - rho) < 1e-8
+
+
+def test_no_delay_no_filter_is_the_plain_loop():
+    d = ch4_design()
+    eff = loop.implementation_effect(d, [35.0, 50.0])
+    mg = loop.margins(d)
+    s = np.abs(loop.sensitivity(d, [35.0, 50.0]))
+    np.testing.assert_allclose(eff.sensitivity, s, rtol=1e-12)
+    assert eff.disk_margin == pytest.approx(mg.disk_margin, rel=1e-12)
+    assert eff.peak_sensitivity == pytest.approx(mg.peak_sensitivity, rel=1e-12)
+    assert eff.stable_gain_range == pytest.approx(mg.stable_gain_range, rel=1e-12)
+
+
+def test_anti_alias_filter_is_scipys_butterworth():
+    import scipy.signal
+
+    f = np.linspace(0.0, 99.0, 50)
+    for order in (1, 2, 4):
+        aaf = loop.anti_alias_filter(60.0, DT, order=order)
+        b, a = scipy.signal.butter(order, 60.0, fs=1 / DT)
+        _, h = scipy.signal.freqz(b, a, worN=f, fs=1 / DT)
+        # a well-conditioned low-order filter: agreement to rounding
+        np.testing.assert_allclose(frequency_response(aaf, f), h, atol=1e-10)
+        assert abs(frequency_response(aaf, 60.0)) == pytest.approx(2**-0.5, rel=1e-9)
+
+
+def test_implemented_plant_is_the_product_of_its_blocks():
+    m = published()
+    aaf = loop.anti_alias_filter(80.0, DT, order=4)
+    p = loop.implemented_plant(m, delay_samples=2, anti_alias=aaf)
+    f = np.linspace(1.0, 99.0, 40)
+    expect = frequency_response(m, f) * np.exp(-4j * np.pi * f * DT)
+    expect = expect * frequency_response(aaf, f)
+    np.testing.assert_allclose(frequency_response(p, f), expect, rtol=1e-9)
+    bare = loop.implemented_plant(m)
+    np.testing.assert_allclose(frequency_response(bare, f), frequency_response(m, f))
+    assert p.nstates == m.nstates + 6
+
+
+def test_a_filter_costs_disk_margin_and_stability_agrees_with_feedback():
+    d = ch4_design()
+    for fc, order in ((90.0, 2), (80.0, 2), (40.0, 4)):
+        aaf = loop.anti_alias_filter(fc, DT, order=order)
+        eff = loop.implementation_effect(d, [35.0], anti_alias=aaf)
+        p = control.series(d.model, aaf)
+        rho = float(np.max(np.abs(control.feedback(p, d.controller).poles())))
+        assert eff.stable == (rho < 1.0)
+    eff = loop.implementation_effect(d, [35.0], anti_alias=loop.anti_alias_filter(80.0, DT))
+    assert eff.disk_margin < loop.margins(d).disk_margin
+
+
+def test_implementation_argument_errors():
+    d = ch4_design()
+    with pytest.raises(ValueError, match="n_samples"):
+        loop.delay_line(-1, DT)
+    with pytest.raises(ValueError, match="cutoff_hz must be below the Nyquist"):
+        loop.anti_alias_filter(100.0, DT)
+    with pytest.raises(ValueError, match="delay_samples"):
+        loop.implementation_effect(d, [35.0], delay_samples=-2)
+    with pytest.raises(ValueError, match="anti_alias must have the design's sample time"):
+        loop.implementation_effect(d, [35.0], anti_alias=loop.anti_alias_filter(80.0, 0.001))
+    with pytest.raises(ValueError, match="anti_alias must have the plant's sample time"):
+        loop.implemented_plant(d.model, anti_alias=loop.anti_alias_filter(80.0, 0.001))
+    with pytest.raises(ValueError, match="f_hz"):
+        loop.implementation_effect(d, [])

@@ -412,3 +412,95 @@ def test_plant_warns_like_run():
         rig.Rig(1000.0).plant()  # 575 Hz mode passed with gain 0.016: silent
     with pytest.warns(UserWarning, match="575.3 Hz"):
         rig.Rig(1000.0, moving_average=1).plant()  # no average: the 3rd mode aliases
+
+
+# --------------------------------------------------------------------------- closed loop
+def _quiet_plant(bench):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return bench.plant()
+
+
+def _radius(plant, controller, delay, dt):
+    z_inv = control.ss(control.tf([1.0], [1.0, 0.0], dt))
+    p = plant
+    for _ in range(delay):
+        p = control.series(p, z_inv)
+    return float(np.max(np.abs(control.feedback(p, controller).poles())))
+
+
+def test_closed_loop_without_limit_is_the_linear_loop():
+    bench = rig.Rig(1000.0, noise_std_um=0.0)
+    c = control.ss([[0.5]], [[1.0]], [[0.002]], [[0.001]], 0.001)
+    u = np.sin(2 * np.pi * 35.0 * np.arange(3000) / 1000.0)
+    run = bench.run_closed_loop(c, u, rng=0)
+    p = bench.plant()
+    s = control.feedback(1, control.series(c, p[0, 1]))
+    y = control.forced_response(control.series(p[0, 0], s), U=u).outputs
+    # the same linear recursion in two orders of summation: rounding only
+    np.testing.assert_allclose(run.y_true, y, atol=1e-9 * np.abs(y).max())
+    np.testing.assert_array_equal(run.v_control, 30.0 * run.u_control)
+    assert not run.saturated.any()
+
+
+def test_closed_loop_noise_is_the_runs_sensor_noise():
+    bench = rig.Rig(1000.0)
+    c = control.ss([], [], [], [[0.0]], 0.001)  # no feedback: the open loop
+    u = np.zeros(500)
+    run = bench.run_closed_loop(c, u, rng=3)
+    rec = bench.run(u, rng=3)
+    trend = bench.offset_um + bench.drift_um_per_s * rec.t
+    # the same noise draw: equal to rounding of the 25 000 µm offset
+    np.testing.assert_allclose(run.y - run.y_true, rec.y_raw - trend, atol=1e-8)
+
+
+def test_closed_loop_delay_destabilises_as_the_linear_analysis_says():
+    # a static gain (c = +0.03 y: u = -C y with C = -0.03 V/µm) that is stable without a
+    # delay and unstable with two samples of it, by python-control's feedback (radii
+    # 0.94 and 1.04, well away from 1); the simulated loop must do the same
+    fs, delay, k = 200.0, 2, -0.03
+    bench = rig.Rig(fs, noise_std_um=0.0)
+    p = _quiet_plant(bench)[0, 1]
+    c = control.ss([], [], [], [[k]], 1 / fs)
+    assert _radius(p, c, 0, 1 / fs) < 0.95 and _radius(p, c, delay, 1 / fs) > 1.03
+    u = np.zeros(2000)
+    u[:5] = 1.0  # a kick
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        calm = bench.run_closed_loop(c, u)
+        late = bench.run_closed_loop(c, u, delay_samples=delay)
+    assert np.abs(calm.y_true[-200:]).max() < 1e-3 * np.abs(calm.y_true).max()
+    assert np.abs(late.y_true[-200:]).max() > 1e6 * np.abs(late.y_true[:200]).max()
+    assert late.settings["delay_samples"] == delay
+
+
+def test_voltage_limit_clips_the_control_patch_only():
+    fs = 1000.0
+    u = 20.0 * np.sin(2 * np.pi * 35.0 * np.arange(2000) / fs)
+    free, lim = rig.Rig(fs), rig.Rig(fs, voltage_limit_v=100.0)
+    # the exciter is not limited: 20 V × 30 = 600 V on it, as without a limit
+    np.testing.assert_array_equal(free.simulate(u), lim.simulate(u))
+    zero = np.zeros_like(u)
+    np.testing.assert_allclose(
+        lim.simulate(zero, u), free.simulate(zero, np.clip(u, -100 / 30, 100 / 30))
+    )
+    assert lim.run(zero, u_control=u, rng=0).settings["voltage_limit_v"] == 100.0
+    assert "voltage_limit_v" not in free.run(zero, rng=0).settings
+    c = control.ss([], [], [], [[-0.5]], 1 / fs)  # positive feedback of 0.5 V/µm: clips
+    run = lim.run_closed_loop(c, u, rng=0)
+    assert np.abs(run.v_control).max() == 100.0 and run.saturated.any()
+    np.testing.assert_array_equal(run.saturated, np.abs(30.0 * run.u_control) > 100.0)
+
+
+def test_closed_loop_argument_errors():
+    bench = rig.Rig(1000.0)
+    with pytest.raises(ValueError, match="voltage_limit_v must be > 0"):
+        rig.Rig(1000.0, voltage_limit_v=0.0)
+    with pytest.raises(ValueError, match="controller must have the rig's sample time"):
+        bench.run_closed_loop(control.ss([], [], [], [[1.0]], 0.005), np.zeros(10))
+    with pytest.raises(TypeError, match=r"controller must be a control\.StateSpace"):
+        bench.run_closed_loop(1.0, np.zeros(10))
+    with pytest.raises(ValueError, match="delay_samples"):
+        bench.run_closed_loop(
+            control.ss([], [], [], [[1.0]], 0.001), np.zeros(10), delay_samples=-1
+        )
