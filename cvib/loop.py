@@ -851,11 +851,15 @@ def anti_alias_filter(cutoff_hz: float, dt: float, *, order: int = 2) -> control
     Designed by :func:`scipy.signal.butter` with ``fs = 1 / dt``: the analog Butterworth
     of ``order`` mapped by the bilinear transform, its cutoff pre-warped, so that the
     discrete filter has gain 1 at 0 Hz and ``1/√2`` (−3 dB) at ``cutoff_hz`` exactly. It
-    stands for an anti-alias filter in front of the sampler: in the loop it brings the
-    analog filter's phase lag below the Nyquist frequency (close to the analog one well
-    below it; :func:`cvib._lti.frequency_response` on both shows the difference). It does
-    not model what the analog filter removes above Nyquist (that is folded into the
-    sampled plant before any discrete filter acts).
+    is a *digital* low-pass on the sampled sensor signal (a decimation or smoothing stage
+    of the controller). As a stand-in for an *analog* anti-alias filter in front of the
+    sampler it is close only for a cutoff well below the Nyquist frequency: the
+    pre-warping compresses the analog filter's frequency axis, and with a cutoff near
+    Nyquist the digital filter's phase lag at low frequency is far smaller than the
+    analog one's (for a 2nd-order filter at 95 Hz and ``dt`` = 5 ms: 4° at 35 Hz instead
+    of 31°). Nor does it remove what the analog filter removes above Nyquist (that is
+    already folded into the sampled plant). The virtual rig models the analog filter
+    exactly (``cvib.sim.rig.Rig(fs, anti_alias_hz=...)``, in its ``plant()``).
 
     Parameters
     ----------

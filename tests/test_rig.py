@@ -504,3 +504,33 @@ def test_closed_loop_argument_errors():
         bench.run_closed_loop(
             control.ss([], [], [], [[1.0]], 0.001), np.zeros(10), delay_samples=-1
         )
+
+
+def test_anti_alias_filter_in_the_plant_is_the_zoh_model_of_beam_and_filter():
+    import scipy.signal
+
+    from cvib._lti import frequency_response
+
+    fs = 1000.0
+    bench = rig.Rig(fs, moving_average=1, anti_alias_hz=120.0, anti_alias_order=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the 575 Hz mode aliases: intended
+        plant = bench.plant()
+        h0 = frequency_response(rig.Rig(fs, moving_average=1).plant()[0, 1], 35.0)
+    beam = bench.beam.state_space(3)
+    b, a = scipy.signal.butter(3, 2 * np.pi * 120.0, analog=True)
+    chain = control.series(beam, control.ss(control.tf(b, a)))
+    ref = control.c2d(30.0 * chain, 1 / fs, method="zoh")
+    f = np.linspace(1.0, 450.0, 60)
+    for j in range(2):  # exact ZOH models of the same chain: agreement to rounding
+        np.testing.assert_allclose(
+            frequency_response(plant[0, j], f), frequency_response(ref[0, j], f), rtol=1e-7
+        )
+    # the filter adds the analog Butterworth's lag: at 35 Hz about its phase
+    h1 = frequency_response(plant[0, 1], 35.0)
+    _, hf = scipy.signal.freqs(b, a, worN=[2 * np.pi * 35.0])
+    assert abs(np.angle(h1 / h0) - np.angle(hf[0])) < np.radians(0.5)
+    with pytest.raises(ValueError, match="anti_alias_hz is modelled by plant"):
+        bench.simulate(np.zeros(10))
+    with pytest.raises(ValueError, match="anti_alias_order"):
+        rig.Rig(fs, anti_alias_hz=100.0, anti_alias_order=0)

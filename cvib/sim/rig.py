@@ -487,6 +487,13 @@ class Rig:
         Standard deviation (V, at the exciter patch, *after* the amplifier, >= 0) of an
         unmeasured white voltage added to the exciter's drive in :meth:`run`: a process
         disturbance that the record's ``u`` does not show.
+    anti_alias_hz : float or None, default None
+        Cutoff (−3 dB, Hz, > 0) of an analog Butterworth anti-alias filter between the
+        sensor's analog output and the DAQ (None: no filter). Modelled exactly in
+        :meth:`plant` and :meth:`run_closed_loop` (its states join the beam's); :meth:`run`
+        and :meth:`simulate` do not model it and raise.
+    anti_alias_order : int, default 2
+        Order of that filter (>= 1).
     voltage_limit_v : float or None, default None
         Saturation of the control patch's amplifier: the voltage at the control patch
         (V, *after* the amplifier, > 0) is clipped to ``±voltage_limit_v`` in :meth:`run`,
@@ -533,6 +540,8 @@ class Rig:
     detrend: str = "linear"
     disturbance_std_v: float = 0.0
     voltage_limit_v: float | None = None
+    anti_alias_hz: float | None = None
+    anti_alias_order: int = 2
 
     def __post_init__(self) -> None:
         if not isinstance(self.beam, CantileverBeam):
@@ -551,6 +560,11 @@ class Rig:
                 "disturbance_std_v", self.disturbance_std_v, strict=False
             ),
         }
+        checked["anti_alias_order"] = check_integer(
+            "anti_alias_order", self.anti_alias_order, minimum=1
+        )
+        if self.anti_alias_hz is not None:
+            checked["anti_alias_hz"] = check_positive("anti_alias_hz", self.anti_alias_hz)
         if self.voltage_limit_v is not None:
             checked["voltage_limit_v"] = check_positive("voltage_limit_v", self.voltage_limit_v)
         for name, value in checked.items():
@@ -593,6 +607,11 @@ class Rig:
 
     def _reading(self, v: np.ndarray) -> np.ndarray:
         """Averaged sensor reading (µm) of held patch voltages ``v`` (V), shape ``(n, m)``."""
+        if self.anti_alias_hz is not None:
+            raise ValueError(
+                "anti_alias_hz is modelled by plant() and run_closed_loop() only; "
+                "run() and simulate() need anti_alias_hz=None"
+            )
         mm = self.beam.modal_model(self.n_modes)
         taus = np.arange(self.moving_average) / self.internal_rate_hz
         # modal forces, one column per mode, scaled by the output gain (a single BLAS call)
@@ -660,6 +679,30 @@ class Rig:
                     stacklevel=stacklevel + 1,
                 )
 
+    def _continuous_chain(self) -> control.StateSpace:
+        """The beam's modal model, followed by the analog anti-alias filter if there is one."""
+        cont = self.beam.state_space(self.n_modes)
+        if self.anti_alias_hz is None:
+            return cont
+        z, p, k = scipy.signal.butter(
+            self.anti_alias_order, 2 * np.pi * self.anti_alias_hz, analog=True, output="zpk"
+        )
+        Af, Bf, Cf, Df = scipy.signal.zpk2ss(z, p, k)
+        A, B, C = (np.asarray(x) for x in (cont.A, cont.B, cont.C))
+        n, nf = A.shape[0], Af.shape[0]
+        Aa = np.block([[A, np.zeros((n, nf))], [Bf @ C, Af]])
+        Ba = np.vstack([B, np.zeros((nf, B.shape[1]))])
+        Ca = np.hstack([Df @ C, Cf])
+        return control.ss(
+            Aa,
+            Ba,
+            Ca,
+            np.zeros((1, B.shape[1])),
+            inputs=list(cont.input_labels),
+            outputs=list(cont.output_labels),
+            states=[*cont.state_labels, *(f"aaf{i}" for i in range(nf))],
+        )
+
     def plant(self) -> control.StateSpace:
         """Exact discrete model of the rig: both commands (V) → averaged sensor reading (µm).
 
@@ -684,6 +727,10 @@ class Rig:
         back two samples) and the model has 22 states; the state grows with the window's
         length in DAQ samples (54 states at 1 kHz). With ``moving_average=1`` it is
         ``amplifier_gain`` × the ZOH discretisation of :meth:`CantileverBeam.state_space`.
+        With an analog anti-alias filter (``anti_alias_hz``) the filter's states follow
+        the beam's in ``x``: the filter acts on the sensor's analog output, and as both are
+        linear the mean of the filtered displacement is the filtered mean, so the model
+        stays exact.
 
         Returns
         -------
@@ -718,7 +765,7 @@ class Rig:
         (22, ['exciter_cmd', 'control_cmd'], ['y_um'], 0.005)
         """
         beam, n_avg = self.beam, self.moving_average
-        cont = beam.state_space(self.n_modes)
+        cont = self._continuous_chain()
         self._warn_aliasing(beam.natural_frequencies(self.n_modes), stacklevel=2)
 
         A, B, C = (np.asarray(x) for x in (cont.A, cont.B, cont.C))
@@ -905,7 +952,9 @@ class Rig:
         ``v = clip(amplifier_gain · c, ±voltage_limit_v)`` on the control patch, while the
         exciter is driven by ``u`` (unlimited: it stands for the disturbance). The beam
         and the sensor are the exact sampled chain of :meth:`plant`, so without a limit
-        this is the linear loop ``control.feedback(plant()[0, 1], controller)``.
+        this is the linear loop ``control.feedback(plant()[0, 1], controller)``. With an
+        anti-alias filter (``anti_alias_hz``) the sensor noise is added after it (the
+        filter's smoothing of the noise is not modelled).
 
         A saturating amplifier breaks the loop: the controller's internal model still
         sees its own command ``c``, not the voltage applied, so a controller with
