@@ -10,8 +10,10 @@ For each page it checks that the maths is typeset by the MathJax shipped with th
 raw ``\\(`` or ``\\[`` left, a MathJax container for every maths element), that nothing
 was requested from outside the build, that every image has loaded, that no ``NaN``,
 traceback or ``<Figure size …>`` text shows, that no code, output, table or equation block is
-wider than its column (at 1366, 1280 and 1024 px), and that every figure and every output
-table has a numbered caption.
+wider than its column (at 1366, 1280 and 1024 px), that every figure and every output
+table has a numbered caption, and that no chapter page (every page but the API reference) is
+taller than 15,000 px at 1280 px: a longer page is split, or its audit of the paper is folded
+into a collapsed admonition.
 A screenshot of each page goes to ``book/_build/screenshots/`` (next to the HTML folder).
 """
 
@@ -170,6 +172,22 @@ return WIDE_BLOCKS(document.querySelector("main") || document.body);
 """
 )
 
+# The tallest a chapter page may be at 1280 px (CSS pixels); the API reference is exempt (a
+# reference page is searched, not read from top to bottom).
+MAX_HEIGHT, HEIGHT_AT = 15_000, 1280
+assert HEIGHT_AT in NARROWER  # measured in the loop over the narrower windows
+# The page's height once the browser has laid it out at the new width: two animation frames
+# after the resize (the first runs before the layout, the second after it).
+HEIGHT = r"""
+const done = arguments[arguments.length - 1];
+requestAnimationFrame(() => requestAnimationFrame(
+    () => done(document.documentElement.scrollHeight)));
+"""
+
+
+def _is_chapter(page: str) -> bool:
+    return not page.startswith("api")
+
 
 @pytest.mark.parametrize("page", PAGES or ["(no build)"])
 def test_page_reads_well_offline(driver, page):
@@ -215,6 +233,13 @@ def test_page_reads_well_offline(driver, page):
                 f"at {width} px, blocks wider than their column ({len(wide)}): "
                 + "; ".join(wide[:5])
             )
+        if width == HEIGHT_AT and _is_chapter(page):
+            height = driver.execute_async_script(HEIGHT)
+            if height > MAX_HEIGHT:
+                problems.append(
+                    f"at {width} px the page is {height} px tall, more than {MAX_HEIGHT}: "
+                    "split it, or fold its audit of the paper into a collapsed admonition"
+                )
     for kind in ("uncaptionedTables", "uncaptionedImages", "uncaptionedFigures"):
         if info[kind]:
             problems.append(f"{kind}: {info[kind][:3]}")

@@ -65,7 +65,7 @@ def lqg_block_diagram(*, estimator: str = "current", integral: bool = False):
         Label the Kalman filter block with the current (``x̂[k|k]``) or predictor
         (``x̂[k|k-1]``, eq. (9)) estimate.
     integral : bool, optional
-        Draw the discrete integrator ``x_i[k+1] = x_i[k] + dt (r - y)`` of LQI.
+        Draw the discrete integrator ``x_int[k+1] = x_int[k] + dt (r - y)`` of LQI.
 
     Returns
     -------
@@ -107,18 +107,19 @@ def lqg_block_diagram(*, estimator: str = "current", integral: bool = False):
     ax.plot([4.85, 4.85], [3.5, 1.4], color="0.15", lw=1.0, ls="--")
     arrow((4.85, 1.4), (5.2, 1.4), None, ls="--")
     if integral:
-        box(2.0, 2.05, 1.6, 0.75, "integrator\n$x_i^+ = x_i + T(r - y)$", "#f6f0c8")
+        integrator = "integrator\n$x_\\mathrm{int}^+ = x_\\mathrm{int} + \\Delta t\\,(r - y)$"
+        box(2.0, 2.05, 1.6, 0.75, integrator, "#f6f0c8")
         arrow((9.3, 2.42), (3.6, 2.42), "$y$", offset=(2.0, 0.02))
         arrow((2.8, 2.05), (2.8, 1.6), None)
         ax.text(0.2, 2.42, "$r$", fontsize=10)
         arrow((0.4, 2.42), (2.0, 2.42))
-        ax.text(3.0, 0.1, r"$\hat z = [\hat x;\ x_i]$", fontsize=9, ha="center")
+        ax.text(3.0, 0.1, r"$\hat z = [\hat x;\ x_\mathrm{int}]$", fontsize=9, ha="center")
     else:
         ax.text(2.8, 0.1, r"$\hat z = \hat x$", fontsize=9, ha="center")
     ax.text(
         5.0,
         0.05,
-        "controller  $C(z)$:  $u = -C(z)\\,y$",
+        "controller  $F(z)$:  $u = -F(z)\\,y$",
         fontsize=9.5,
         ha="left",
         color="0.3",
