@@ -91,7 +91,7 @@ class BudgetDesign:
     Attributes
     ----------
     design : LQGDesign
-        The controller (:attr:`cvib.lqg.LQGDesign.controller`, ``u = -C(z) y``).
+        The controller (:attr:`cvib.lqg.LQGDesign.controller`, ``u = -F(z) y``).
     rho : float
         The free number of the rule, ``R = ρ / u_b²`` (dimensionless).
     Q, R, W, V : numpy.ndarray

@@ -29,11 +29,11 @@ Names
 
 Sign convention
 ---------------
-**Negative feedback**: :attr:`LQGDesign.controller` is :math:`C(z)` with
-:math:`u = -C(z)\,y`, so that the loop gain is :math:`L = P C`, the output sensitivity is
-:math:`S = (I + P C)^{-1}` and :math:`T = P C (I + P C)^{-1}`. MATLAB's ``lqg`` returns the
-controller for *positive* feedback, i.e. :math:`-C(z)`; :attr:`LQGDesign.controller_positive`
-is that form.
+**Negative feedback**: :attr:`LQGDesign.controller` is :math:`F(z)` with
+:math:`u = -F(z)\,y` (the book's notation: :math:`G` the plant, :math:`F` the controller),
+so that the loop gain is :math:`G F`, the output sensitivity is :math:`S = (I + G F)^{-1}`
+and :math:`T = G F (I + G F)^{-1}`. MATLAB's ``lqg`` returns the controller for *positive*
+feedback, i.e. :math:`-F(z)`; :attr:`LQGDesign.controller_positive` is that form.
 
 Disturbance model
 -----------------
@@ -165,7 +165,7 @@ class LQGDesign:
         ``A_e - L C_e`` (the estimator model). By the separation principle the closed-loop
         poles are their union. Neither depends on ``estimator``.
     controller : control.StateSpace
-        ``C(z)`` from ``y`` to ``u`` for **negative** feedback, ``u = -C(z) y``
+        ``F(z)`` from ``y`` to ``-u`` for **negative** feedback, ``u = -F(z) y``
         (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i]``.
     controller_positive : control.StateSpace
         The same controller for positive feedback, ``u = C₊(z) y`` with ``C₊ = -C``
@@ -559,7 +559,7 @@ def design(
     Returns
     -------
     LQGDesign
-        Gains, Riccati solutions, controller (negative-feedback convention ``u = -C(z) y``)
+        Gains, Riccati solutions, controller (negative-feedback convention ``u = -F(z) y``)
         and closed loop.
 
     Raises
