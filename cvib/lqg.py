@@ -30,10 +30,10 @@ Names
 Sign convention
 ---------------
 **Negative feedback**: :attr:`LQGDesign.controller` is :math:`F(z)` with
-:math:`u = -F(z)\,y`, so that for the plant :math:`G(z)` the loop gain is :math:`L = G F`,
-the output sensitivity is :math:`S = (I + G F)^{-1}` and :math:`T = G F (I + G F)^{-1}`.
-MATLAB's ``lqg`` returns the controller for *positive* feedback, i.e. :math:`-F(z)`;
-:attr:`LQGDesign.controller_positive` is that form.
+:math:`u = -F(z)\,y` (the book's notation: :math:`G` the plant, :math:`F` the controller),
+so that the loop gain is :math:`G F`, the output sensitivity is :math:`S = (I + G F)^{-1}`
+and :math:`T = G F (I + G F)^{-1}`. MATLAB's ``lqg`` returns the controller for *positive*
+feedback, i.e. :math:`-F(z)`; :attr:`LQGDesign.controller_positive` is that form.
 
 Disturbance model
 -----------------
@@ -167,7 +167,7 @@ class LQGDesign:
         ``A_e - L C_e`` (the estimator model). By the separation principle the closed-loop
         poles are their union. Neither depends on ``estimator``.
     controller : control.StateSpace
-        ``F(z)`` from ``y`` to ``u`` for **negative** feedback, ``u = -F(z) y``
+        ``F(z)`` from ``y`` to ``-u`` for **negative** feedback, ``u = -F(z) y``
         (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i]``.
     controller_positive : control.StateSpace
         The same controller for positive feedback, ``u = F₊(z) y`` with ``F₊ = -F``

@@ -66,7 +66,7 @@ def lqg_block_diagram(*, estimator: str = "current", integral: bool = False):
         Label the Kalman filter block with the current (``x̂[k|k]``) or predictor
         (``x̂[k|k-1]``, eq. (9)) estimate.
     integral : bool, optional
-        Draw the discrete integrator ``x_i[k+1] = x_i[k] + dt (r - y)`` of LQI.
+        Draw the discrete integrator ``x_int[k+1] = x_int[k] + dt (r - y)`` of LQI.
 
     Returns
     -------
