@@ -16,15 +16,25 @@ from pathlib import Path
 
 
 def main(checkout: Path) -> None:
-    import numpy as np
-
+    """Check that cvib comes from an installed wheel, then :func:`exercise` it."""
     import cvib
 
     here = Path(cvib.__file__).resolve()
     assert checkout not in here.parents, f"cvib imported from the checkout: {here}"
     assert "site-packages" in here.parts, f"cvib not from an installed wheel: {here}"
     print(f"cvib {cvib.__version__} from {here.parent}")
+    exercise()
 
+
+def exercise() -> None:
+    """Package data, the rig, n4sid and an LQG design: what a user of the wheel meets first.
+
+    ``tests/test_wheel_smoke.py`` runs this from the checkout, so that an API change that
+    breaks the script fails the unit tests, not only CI's last stage.
+    """
+    import numpy as np
+
+    import cvib
     from cvib import design, lqg, n4sid, signals
     from cvib.book import paper
     from cvib.sim import rig
@@ -43,7 +53,7 @@ def main(checkout: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the 2nd mode at 200 Hz
         u = signals.prbs(10.0, fs, rng=0)
-        record = rig.run_experiment(u, fs, rng=1)
+        record = rig.Rig(fs).run(u, rng=1)
         fit = n4sid(record.u, record.y, 4, dt=1.0 / fs)
     assert np.all(np.abs(fit.poles) < 1.0), fit.poles
     f_id = first_pair_hz(fit.poles, 1.0 / fs)
