@@ -75,11 +75,24 @@ import control
 import numpy as np
 import scipy.stats
 
-from ._lti import check_system, observability_rows, simulate
-from ._validate import check_array, check_choice, check_in_range, check_integer
-from .subspace import IdentifiedModel
+from ._lti import check_system, observability_rows, simulate, state_trajectory
+from ._validate import (
+    check_array,
+    check_choice,
+    check_in_range,
+    check_integer,
+    check_rng,
+)
+from .subspace import IdentifiedModel, n4sid
 
-__all__ = ["ResidualTest", "residual_test"]
+__all__ = [
+    "ModelSet",
+    "ResidualTest",
+    "Robustness",
+    "bootstrap_models",
+    "residual_test",
+    "robustness_over",
+]
 
 INITIAL = ("fit", "discard")
 
@@ -467,3 +480,335 @@ def _independence(e: np.ndarray, u: np.ndarray, max_lag: int) -> tuple[float, in
     proj = V[:, keep].T @ r  # whitened coordinates of r
     zeta = rows * float(np.trace(np.linalg.solve(S_e, (proj / w[keep, None]).T @ proj)))
     return zeta, int(keep.sum()) * e.shape[1]
+
+
+# --------------------------------------------------------------------------------------
+# A model set from one record, and a controller's robustness over it
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ModelSet:
+    """Models the data allow: re-identifications of bootstrap records (:func:`bootstrap_models`).
+
+    Attributes
+    ----------
+    nominal : IdentifiedModel
+        The model the bootstrap records were made from.
+    models : tuple of IdentifiedModel
+        The members: one re-identification per bootstrap record that succeeded (and, with
+        ``stable_only``, has a stable ``A``).
+    n_records : int
+        Bootstrap records made (``n_models``).
+    n_failed : int
+        Re-identifications that raised (no model).
+    n_unstable : int
+        Re-identifications left out because their ``A`` has an eigenvalue on or outside
+        the unit circle (``stable_only=True``; else 0).
+    block_length : int
+        Length of the resampled blocks of prediction errors, samples.
+    options : dict
+        The :func:`cvib.n4sid` keyword arguments of every re-identification.
+    """
+
+    nominal: IdentifiedModel
+    models: tuple[IdentifiedModel, ...]
+    n_records: int
+    n_failed: int
+    n_unstable: int
+    block_length: int
+    options: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.models)
+
+
+def _bootstrap_options(fit: IdentifiedModel, options: dict) -> dict:
+    """:func:`cvib.n4sid` options that reproduce ``fit``'s structure, updated by ``options``."""
+    D = np.asarray(fit.model.D, dtype=float)
+    base = {
+        "order": fit.order,
+        "dt": fit.dt,
+        "horizon": fit.horizon,
+        "weighting": fit.weighting,
+        "estimator": fit.estimator,
+        "feedthrough": bool(np.any(D != 0.0)),
+    }
+    return {**base, **options}
+
+
+def bootstrap_models(
+    u: Any,
+    y: Any,
+    fit: IdentifiedModel,
+    *,
+    n_models: int = 50,
+    rng: np.random.Generator | int | None,
+    block_length: int | None = None,
+    stable_only: bool = True,
+    **options: Any,
+) -> ModelSet:
+    r"""A set of models from one record: a residual (innovation) bootstrap of an identification.
+
+    The record is not resampled as it is (a chirp's blocks would carry different frequency
+    bands); its *prediction errors* are. With the one-step prediction errors ``e`` of
+    ``fit`` on ``(u, y)`` (its Kalman predictor, initial state fitted: the innovations of
+    eq. ``x[k+1] = A x[k] + B u[k] + K e[k]``, ``y[k] = C x[k] + D u[k] + e[k]``), each
+    bootstrap record keeps the input ``u`` and replaces the output by the innovation form
+    of ``fit`` driven by ``u`` and a resampled error sequence ``e*`` (moving blocks of
+    ``block_length`` samples drawn with replacement, centred; zero initial state):
+
+    .. math::
+
+        x^*[k+1] = A x^*[k] + B u[k] + K e^*[k], \qquad y^*[k] = C x^*[k] + D u[k] + e^*[k].
+
+    :func:`cvib.n4sid` then identifies each bootstrap record with the options of ``fit``
+    (order, horizon, weighting, estimator, feedthrough; ``options`` override them). The
+    spread of the members is the estimation error of the identification *for this model
+    structure and this input*: it sees the noise, not a structure the model lacks
+    (unmodelled modes, another actuator channel), nor the bias the true system would add.
+    A user who knows the structure is stable (a passive beam) keeps only stable members
+    (``stable_only``).
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        The identification record's input (e.g. V before the ×30 amplifier).
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Its output (e.g. µm).
+    fit : IdentifiedModel
+        The identification of ``(u, y)`` (:func:`cvib.n4sid`); its ``A`` must be stable,
+        for its innovation form is simulated.
+    n_models : int, default 50
+        Bootstrap records (``>= 1``).
+    rng : numpy.random.Generator or int
+        Source of the resampling.
+    block_length : int, optional
+        Samples per resampled block (``>= 1``); default ``ceil(n_samples ** (1/3))``, which
+        keeps a short correlation the errors may have left.
+    stable_only : bool, default True
+        Leave out members whose ``A`` has an eigenvalue on or outside the unit circle.
+    **options
+        Keyword arguments of :func:`cvib.n4sid` for the re-identifications, overriding
+        those taken from ``fit`` (``order``, ``dt``, ``horizon``, ``weighting``,
+        ``estimator``, ``feedthrough``: ``D = 0`` if ``fit``'s is); e.g. ``stable=False``.
+
+    Returns
+    -------
+    ModelSet
+
+    Raises
+    ------
+    TypeError
+        If ``fit`` is not an :class:`~cvib.subspace.IdentifiedModel`.
+    ValueError
+        If ``fit``'s ``A`` is unstable, ``u``/``y`` do not match it, or ``n_models`` or
+        ``block_length`` is below 1.
+
+    Warns
+    -----
+    UserWarning
+        If no member is left.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> true = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> gen = np.random.default_rng(0)
+    >>> u = gen.standard_normal(2000)
+    >>> y = control.forced_response(true, U=u).outputs + 0.3 * gen.standard_normal(2000)
+    >>> fit = cvib.n4sid(u, y, 2, dt=0.01, horizon=10, feedthrough=False)
+    >>> models = cvib.validation.bootstrap_models(u, y, fit, n_models=10, rng=1)
+    >>> len(models), models.n_failed, models.n_unstable
+    (10, 0, 0)
+    >>> poles = np.array([np.sort_complex(m.poles) for m in models.models])
+    >>> bool(np.all(np.abs(poles - np.sort_complex(fit.poles)) < 0.05))  # near the fit's
+    True
+    """
+    if not isinstance(fit, IdentifiedModel):
+        raise TypeError(f"fit must be an IdentifiedModel, got {type(fit).__name__}")
+    n_models = check_integer("n_models", n_models, minimum=1)
+    gen = check_rng("rng", rng, allow_none=True)
+    radius = float(np.max(np.abs(fit.poles)))
+    if radius >= 1.0:
+        raise ValueError(
+            f"fit must have a stable A for a residual bootstrap (it simulates the model), "
+            f"got a pole of modulus {radius:.6g}; identify with stable=True"
+        )
+    A, B, C, D = (
+        np.asarray(x, dtype=float) for x in (fit.model.A, fit.model.B, fit.model.C, fit.model.D)
+    )
+    u2 = _columns("u", u, B.shape[1])
+    y2 = _columns("y", y, C.shape[0])
+    if len(u2) != len(y2):
+        raise ValueError(f"u and y must have the same length, got {len(u2)} and {len(y2)}")
+    n = len(u2)
+    if block_length is None:
+        block_length = math.ceil(n ** (1.0 / 3.0))
+    block_length = check_integer("block_length", block_length, minimum=1)
+    block_length = min(block_length, n)
+    e = y2 - fit.predict(u2, y2).reshape(y2.shape)
+    opts = _bootstrap_options(fit, options)
+    order = opts.pop("order")
+    n_blocks = math.ceil(n / block_length)
+    offsets = np.arange(block_length)
+    BK = np.hstack([B, np.asarray(fit.K, dtype=float)])
+    models, failed, unstable = [], 0, 0
+    for _ in range(n_models):
+        starts = gen.integers(0, n - block_length + 1, size=n_blocks)
+        e_star = e[(starts[:, None] + offsets).reshape(-1)[:n]]
+        e_star = e_star - e_star.mean(axis=0)
+        X = state_trajectory(A, BK, np.hstack([u2, e_star]))
+        y_star = X @ C.T + u2 @ D.T + e_star
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # the fit's own notes, again
+                member = n4sid(u2, y_star, order, **opts)
+        except (ValueError, np.linalg.LinAlgError):
+            failed += 1
+            continue
+        if stable_only and np.max(np.abs(member.poles)) >= 1.0:
+            unstable += 1
+            continue
+        models.append(member)
+    if not models:
+        warnings.warn(
+            f"no member left of {n_models} bootstrap records ({failed} failed, "
+            f"{unstable} unstable)",
+            stacklevel=2,
+        )
+    return ModelSet(
+        nominal=fit,
+        models=tuple(models),
+        n_records=n_models,
+        n_failed=failed,
+        n_unstable=unstable,
+        block_length=block_length,
+        options={"order": order, **opts},
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Robustness:
+    """A controller over a set of plant models (:func:`robustness_over`).
+
+    Attributes
+    ----------
+    disk_margins : numpy.ndarray, shape (n_models,)
+        Balanced disk margin ``α = 1 / max |S − 1/2|`` of the loop with each member
+        (dimensionless, on a grid from 0 to Nyquist); 0 where the loop is unstable.
+    unstable : numpy.ndarray of bool, shape (n_models,)
+        The loop with the member is unstable (closed-loop spectral radius ``>= 1``).
+    nominal_disk_margin : float
+        The same figure on the design's own model.
+    """
+
+    disk_margins: np.ndarray
+    unstable: np.ndarray
+    nominal_disk_margin: float
+
+    @property
+    def n_models(self) -> int:
+        """Members of the set."""
+        return int(self.disk_margins.size)
+
+    @property
+    def unstable_fraction(self) -> float:
+        """Fraction of the members the controller destabilises (NaN for an empty set)."""
+        return float(np.mean(self.unstable)) if self.n_models else math.nan
+
+    @property
+    def worst_disk_margin(self) -> float:
+        """Least disk margin over the set (0 if a member is destabilised; NaN if empty)."""
+        return float(np.min(self.disk_margins)) if self.n_models else math.nan
+
+    def disk_margin_quantile(self, q: float) -> float:
+        """The ``q`` quantile (0–1) of the disk margins over the set (NaN if empty)."""
+        q = check_in_range("q", q, 0.0, 1.0)
+        return float(np.quantile(self.disk_margins, q)) if self.n_models else math.nan
+
+
+def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
+    """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller."""
+    from .loop import sensitivity
+
+    closed = control.feedback(plant, design.controller)
+    if np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))) >= 1.0:
+        return True, 0.0
+    s = sensitivity(design, f, plant=plant)
+    return False, float(1.0 / np.max(np.abs(s - 0.5)))
+
+
+def robustness_over(design: Any, models: Any, *, n_points: int = 801) -> Robustness:
+    """Disk margin and stability of one controller over a set of plant models.
+
+    For each member ``P_k`` the loop ``P_k C`` (negative feedback, the controller of
+    ``design`` unchanged) is tested for stability by the eigenvalues of the state-space
+    loop, and its balanced disk margin ``α_k = 1 / max |S_k − 1/2|`` is read on
+    ``n_points`` frequencies from 0 to Nyquist (a grid: a peak between grid points is
+    missed, so ``α_k`` can be a little high at a sharp resonance; :func:`cvib.loop.margins`
+    refines it for one loop). A design made on one identified model and checked over the
+    models the data allow (:func:`bootstrap_models`) says, before it meets the structure,
+    how much of its margin the estimation error could take away.
+
+    Parameters
+    ----------
+    design : LQGDesign
+        A single-input single-output design (:func:`cvib.lqg.design`).
+    models : ModelSet or iterable
+        The plants: a :class:`ModelSet`, or :class:`~cvib.subspace.IdentifiedModel` or
+        discrete ``control.StateSpace`` objects with the design's sample time.
+    n_points : int, default 801
+        Frequencies of the grid from 0 to Nyquist (``>= 2``).
+
+    Returns
+    -------
+    Robustness
+
+    Raises
+    ------
+    TypeError
+        If ``design`` is not an LQGDesign.
+    ValueError
+        If a member is not SISO or has another sample time.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> true = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> gen = np.random.default_rng(0)
+    >>> u = gen.standard_normal(2000)
+    >>> y = control.forced_response(true, U=u).outputs + 0.3 * gen.standard_normal(2000)
+    >>> fit = cvib.n4sid(u, y, 2, dt=0.01, horizon=10, feedthrough=False)
+    >>> d = cvib.design(fit.model, *cvib.lqg.output_weighting(fit.model, 1.0, 1.0)[:2],
+    ...                 noise=fit)
+    >>> rob = cvib.validation.robustness_over(
+    ...     d, cvib.validation.bootstrap_models(u, y, fit, n_models=10, rng=1))
+    >>> rob.n_models, rob.unstable_fraction
+    (10, 0.0)
+    >>> a0, worst = rob.nominal_disk_margin, rob.worst_disk_margin
+    >>> bool(0.5 * a0 < worst <= 1.2 * a0)
+    True
+    """
+    from .lqg import LQGDesign
+
+    if not isinstance(design, LQGDesign):
+        raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
+    n_points = check_integer("n_points", n_points, minimum=2)
+    members = models.models if isinstance(models, ModelSet) else tuple(models)
+    f = np.linspace(0.0, 0.5 / design.dt, n_points)
+    unstable, alphas = [], []
+    for k, m in enumerate(members):
+        plant = m.model if isinstance(m, IdentifiedModel) else m
+        if not isinstance(plant, control.StateSpace):
+            raise TypeError(
+                f"models[{k}] must be an IdentifiedModel or a control.StateSpace, "
+                f"got {type(m).__name__}"
+            )
+        bad, alpha = _loop_disk_margin(design, plant, f)
+        unstable.append(bad)
+        alphas.append(alpha)
+    _, nominal = _loop_disk_margin(design, design.model, f)
+    return Robustness(
+        disk_margins=np.asarray(alphas, dtype=float),
+        unstable=np.asarray(unstable, dtype=bool),
+        nominal_disk_margin=nominal,
+    )

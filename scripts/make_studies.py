@@ -12,6 +12,7 @@ Run from the repository's top level, one BLAS thread per process::
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py accuracy --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py horizon --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py rig-horizon --n-jobs 2
+    OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py robustness --n-jobs 2
 
 ``--time-one`` times one run of each setting instead (to plan the precomputation).
 """
@@ -47,6 +48,12 @@ CHAIN_BASE = {"fs": 200.0, "duration": 60.0, "noise_std_um": 300.0}
 CHAIN_AXES = {"fs": [500.0, 1000.0], "duration": [15.0, 240.0], "noise_std_um": [1.0, 3000.0]}
 CHAIN_SEEDS_BASE = 400
 CHAIN_SEEDS_OTHER = 100
+#: Robustness predicted from the data alone (chapter 7): the chain study's first chains of
+#: every setting (the same records: seed keys fs, duration, noise_std_um), each with a
+#: bootstrap set of PRED_MODELS re-identifications.
+PRED_SEEDS = 20
+PRED_MODELS = 20
+PRED_SEED_KEYS = ("fs", "duration", "noise_std_um")
 
 #: Accuracy study (chapter 8): two-mode beam at 1 kHz, baseline 10⁵ samples, 20 dB, 20 block
 #: rows; every weighting × estimator; the data depend only on (n_samples, snr_db) and the
@@ -98,6 +105,11 @@ def chain_settings() -> list[tuple[dict, range]]:
     return [(sets[0], range(CHAIN_SEEDS_BASE))] + [(s, range(CHAIN_SEEDS_OTHER)) for s in sets[1:]]
 
 
+def prediction_settings() -> list[tuple[dict, range]]:
+    """(setting, seeds) of the robustness prediction: the chain study's first chains."""
+    return [({**s, "n_models": PRED_MODELS}, range(PRED_SEEDS)) for s, _ in chain_settings()]
+
+
 def accuracy_settings() -> list[tuple[dict, range]]:
     """Every setting × method; ``"output-error"`` only along the record length up to 10⁵.
 
@@ -139,6 +151,12 @@ STUDIES = {
     "accuracy": (studies.accuracy_run, accuracy_settings, ACC_SEED_KEYS, "subspace_accuracy"),
     "horizon": (studies.accuracy_run, horizon_settings, ACC_SEED_KEYS, "subspace_horizon"),
     "rig-horizon": (studies.rig_accuracy_run, rig_settings, (), "rig_horizon"),
+    "robustness": (
+        studies.robustness_prediction_run,
+        prediction_settings,
+        PRED_SEED_KEYS,
+        "robustness_prediction",
+    ),
 }
 
 

@@ -32,14 +32,14 @@ import dataclasses
 import math
 import warnings
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import control
 import numpy as np
 import pandas as pd
 import scipy.signal
 
-from .. import loop, lqg, signals
+from .. import loop, lqg, signals, validation
 from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
 from ..sim import rig
 from ..sim.beam import CantileverBeam
@@ -62,6 +62,7 @@ __all__ = [
     "oscillatory_part",
     "rig_accuracy_run",
     "robust_model",
+    "robustness_prediction_run",
     "summarize",
     "true_first_mode",
     "two_mode_beam",
@@ -276,6 +277,11 @@ def robust_model(u, y, fit, **options):
     >>> robust_model(u, y, None, dt=0.01, horizon=10, feedthrough=False).order
     2
     """
+    return oscillatory_part(_robust_fit(u, y, fit, **options))
+
+
+def _robust_fit(u, y, fit, **options):
+    """The stable identification :func:`robust_model` reduces (``fit`` or a fallback)."""
     if fit is None or np.max(np.abs(fit.poles)) >= 1.0:
         fit = None
         for extra in ROBUST_FALLBACKS:
@@ -290,7 +296,7 @@ def robust_model(u, y, fit, **options):
                 break
         if fit is None:
             raise ValueError("no stable identification: the robust procedure has no model")
-    return oscillatory_part(fit)
+    return fit
 
 
 def _design(fit, variant: str, q: float, w: float):
@@ -424,31 +430,10 @@ def identify_design_run(
     f_true, zeta_true = true_first_mode()
     f_dist = disturbance_hz()
     dt = 1.0 / fs
-    f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
-        u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
-        rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
-        true_ctrl = rig.Rig(fs).plant()[0, 1]
-    chosen = horizon is None  # report the horizon only when this run chose it
-    if chosen:
-        horizon = suggest_horizon(f_true, dt)
-    options = {
-        "dt": dt,
-        "horizon": horizon,
-        "weighting": weighting,
-        "estimator": estimator,
-        "feedthrough": False,
-        # the chain as the paper runs it: an identification whose A is unstable fails the
-        # chain (n4sid's default stable="auto" would quietly substitute a stable model; the
-        # robust procedure asks for that explicitly, in ROBUST_FALLBACKS)
-        "stable": False,
-    }
-    try:
-        fit = n4sid(rec.u, rec.y, order, **options)
-        why = ""
-    except (ValueError, np.linalg.LinAlgError) as exc:  # no model: the chain fails here
-        fit, why = None, f"no model: {type(exc).__name__}: {exc}"[:160]
+    rec, true_ctrl, options, fit, why, chosen = _chain(
+        fs, duration, noise_std_um, rng, order, horizon, weighting, estimator, chirp_hz, rms
+    )
+    horizon = options["horizon"]
     nan = math.nan
     if fit is None:
         row = {"identified": False, "f1_hz": nan, "zeta1": nan, "f1_err_pct": nan}
@@ -482,6 +467,170 @@ def identify_design_run(
             }
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
+
+
+def robustness_prediction_run(
+    fs: float,
+    duration: float,
+    noise_std_um: float,
+    *,
+    rng: np.random.Generator | int | None,
+    n_models: int = 20,
+    variants: Iterable[str] = VARIANTS,
+    order: int = 4,
+    horizon: int | None = None,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+    chirp_hz: tuple[float, float] = (0.0, 100.0),
+    rms: float = 1.0,
+    q: float = HAND_Q,
+    w: float = HAND_W,
+) -> dict[str, Any]:
+    """One chain's robustness figures predicted from its record alone, before the true beam.
+
+    Steps 1–3 of :func:`identify_design_run` with the same arguments and the same ``rng``
+    (so, in a sweep with the chain study's seeds and ``seed_keys=("fs", "duration",
+    "noise_std_um")``, the same record, model and controllers as its chain), then, in
+    place of the true beam, a model set: :func:`cvib.validation.bootstrap_models` of the
+    identification the controller was designed from (``n_models`` bootstrap records,
+    the chain's identification options, stable members only; its resampling continues
+    ``rng`` after the record), and each controller over it
+    (:func:`cvib.validation.robustness_over`, 801 frequencies). ``"dm-robust"``'s set is
+    that of its own identification (:func:`robust_model`: the chain's when stable, else
+    its stable fallback), the full model, not the oscillatory part it designs on.
+
+    Parameters
+    ----------
+    fs, duration, noise_std_um, rng, variants, order, horizon, weighting, estimator,
+    chirp_hz, rms, q, w
+        As :func:`identify_design_run`.
+    n_models : int, default 20
+        Bootstrap records per identification.
+
+    Returns
+    -------
+    dict
+        ``identified`` and, for each variant ``v``: ``v:alpha_nominal`` (the disk margin on
+        the design's own model, :func:`identify_design_run`'s ``alpha_model``),
+        ``v:alpha_min`` and ``v:alpha_median`` (least and median disk margin over the set,
+        0 for a destabilised member), ``v:unstable_frac`` (fraction of the set the
+        controller destabilises), ``v:n_models`` (members of the set) and ``v:error``
+        (empty, or why there is no prediction: no model, no design, an unstable
+        identification that a residual bootstrap cannot simulate, an empty set; every
+        figure is then NaN).
+
+    Examples
+    --------
+    >>> row = robustness_prediction_run(200.0, 20.0, 300.0, rng=0, n_models=4,
+    ...                                 variants=("lqg-hand",))
+    >>> row["lqg-hand:n_models"], row["lqg-hand:unstable_frac"]
+    (4, 0.0)
+    >>> bool(row["lqg-hand:alpha_min"] <= row["lqg-hand:alpha_median"])
+    True
+    """
+    fs = check_positive("fs", fs)
+    duration = check_positive("duration", duration)
+    noise_std_um = check_positive("noise_std_um", noise_std_um, strict=False)
+    order = check_integer("order", order, minimum=1)
+    n_models = check_integer("n_models", n_models, minimum=1)
+    variants = tuple(check_choice("variants", v, VARIANTS) for v in variants)
+    gen = check_rng("rng", rng, allow_none=True)
+    rec, _, options, fit, why, _ = _chain(
+        fs, duration, noise_std_um, gen, order, horizon, weighting, estimator, chirp_hz, rms
+    )
+    sets: dict[int, Any] = {}
+
+    def model_set(base):
+        if id(base) not in sets:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                extra = {"stable": options["stable"]}
+                sets[id(base)] = (
+                    base,
+                    validation.bootstrap_models(
+                        rec.u, rec.y, base, n_models=n_models, rng=gen, **extra
+                    ),
+                )
+        return sets[id(base)][1]
+
+    nan = math.nan
+    row: dict[str, Any] = {"identified": fit is not None}
+    for v in variants:
+        res = {k: nan for k in ("alpha_nominal", "alpha_min", "alpha_median", "unstable_frac")}
+        res |= {"n_models": 0, "error": ""}
+        try:
+            if v == "dm-robust":
+                base = _robust_fit(rec.u, rec.y, fit, **options)
+                dsg = _design(oscillatory_part(base), v, q, w)
+            elif fit is None:
+                raise _NoModel(why)
+            else:
+                base = fit
+                dsg = _design(fit, v, q, w)
+            if np.max(np.abs(base.poles)) >= 1.0:
+                raise _NoModel("unstable identification: no residual bootstrap")
+            rob = validation.robustness_over(dsg, model_set(base))
+        except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
+            res["error"] = (
+                str(exc) if isinstance(exc, _NoModel) else (f"{type(exc).__name__}: {exc}"[:160])
+            )
+        else:
+            res["n_models"] = rob.n_models
+            if rob.n_models == 0:
+                res["error"] = "empty model set"
+            else:
+                res |= {
+                    "alpha_nominal": rob.nominal_disk_margin,
+                    "alpha_min": rob.worst_disk_margin,
+                    "alpha_median": rob.disk_margin_quantile(0.5),
+                    "unstable_frac": rob.unstable_fraction,
+                }
+        row |= {f"{v}:{k}": val for k, val in res.items()}
+    return row
+
+
+class _Chain(NamedTuple):
+    """The record, the true control channel and the identification of one chain."""
+
+    rec: Any
+    true_ctrl: control.StateSpace
+    options: dict[str, Any]
+    fit: Any
+    why: str
+    chosen: bool
+
+
+def _chain(
+    fs, duration, noise_std_um, rng, order, horizon, weighting, estimator, chirp_hz, rms
+) -> _Chain:
+    """Steps 1 and 2 of :func:`identify_design_run`: record and identification."""
+    dt = 1.0 / fs
+    f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
+        u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
+        rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
+        true_ctrl = rig.Rig(fs).plant()[0, 1]
+    chosen = horizon is None  # report the horizon only when this run chose it
+    if chosen:
+        horizon = suggest_horizon(true_first_mode()[0], dt)
+    options = {
+        "dt": dt,
+        "horizon": horizon,
+        "weighting": weighting,
+        "estimator": estimator,
+        "feedthrough": False,
+        # the chain as the paper runs it: an identification whose A is unstable fails the
+        # chain (n4sid's default stable="auto" would quietly substitute a stable model; the
+        # robust procedure asks for that explicitly, in ROBUST_FALLBACKS)
+        "stable": False,
+    }
+    try:
+        fit = n4sid(rec.u, rec.y, order, **options)
+        why = ""
+    except (ValueError, np.linalg.LinAlgError) as exc:  # no model: the chain fails here
+        fit, why = None, f"no model: {type(exc).__name__}: {exc}"[:160]
+    return _Chain(rec, true_ctrl, options, fit, why, chosen)
 
 
 class _NoModel(Exception):
