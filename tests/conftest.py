@@ -43,6 +43,7 @@ SLOW = {
     ("test_subspace.py", "test_defaults_give_a_stable_model_that_validates"),
     ("test_subspace.py", "test_error_falls_like_one_over_sqrt_n"),
     ("test_sweeps.py", "test_sweep_in_processes_equals_sequential"),
+    ("test_validation.py", "test_the_bootstrap_spread_is_the_identifications_spread"),
     ("test_widgets.py", "test_identification_static_explorer_has_every_excitation_and_rate"),
 }
 

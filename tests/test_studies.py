@@ -415,9 +415,29 @@ def _compare_chain(c: _Compare):
             c.close(f"{v}:edge_hz", MARGIN * ILL_SPREAD.get(f"{v}:edge_hz", 0.0))
 
 
+def _compare_prediction(c: _Compare):
+    # rerun only at 200 Hz (well conditioned, see above): the bootstrap members are
+    # identifications of records like the chain's, and their disk margins and stability
+    # are as well conditioned as the chain's own designs; n_models and the errors exactly
+    assert float(c.stored["fs"]) == 200.0, "rows at 500 or 1000 Hz are ill conditioned"
+    c.exact("identified")
+    for v in studies.VARIANTS:
+        c.exact(f"{v}:error")
+        c.exact(f"{v}:n_models")
+        c.exact(f"{v}:unstable_frac")
+        for m in ("alpha_nominal", "alpha_min", "alpha_median"):
+            c.close(f"{v}:{m}", RTOL)
+
+
 @pytest.mark.parametrize(
     "stem, func, compare, rows",
     [
+        (
+            "robustness_prediction",
+            studies.robustness_prediction_run,
+            _compare_prediction,
+            [0, 70],
+        ),
         ("subspace_accuracy", studies.accuracy_run, _compare_two_mode, [0, 1, 200, 400]),
         ("subspace_horizon", studies.accuracy_run, _compare_two_mode, [0, 100]),
         ("rig_horizon", studies.rig_accuracy_run, _compare_rig, [0, 25, 145]),
@@ -458,3 +478,25 @@ def test_chain_study_has_at_least_1000_chains():
     frame, meta = _stored("chain_study")
     assert len(frame) >= 1000
     assert "seed" in meta["seeding"] and meta["command"].startswith("OPENBLAS")
+
+
+def test_robustness_prediction_sees_the_chain_studys_records():
+    # the prediction's chains are the chain study's (same setting keys and seeds): its
+    # disk margin on the design's own model is the chain's alpha_model. Both files were
+    # made on one machine with the same code, so they agree to rounding in every row.
+    pred, meta = _stored("robustness_prediction")
+    chain, _ = _stored("chain_study")
+    assert meta["seed_keys"] == ["fs", "duration", "noise_std_um"]
+    keys = ["fs", "duration", "noise_std_um", "seed"]
+    both = pred.merge(chain, on=keys, how="left", validate="one_to_one")
+    assert len(both) == len(pred) == 7 * 20
+    for v in studies.VARIANTS:
+        a, b = both[f"{v}:alpha_nominal"].to_numpy(), both[f"{v}:alpha_model"].to_numpy()
+        has = ~np.isnan(a)
+        assert has.sum() >= 100, v
+        np.testing.assert_allclose(a[has], b[has], rtol=RTOL, err_msg=v)
+        # where the prediction has a figure, the set is not empty and within [0, 1]
+        frac = both.loc[has, f"{v}:unstable_frac"]
+        assert ((frac >= 0) & (frac <= 1)).all() and (both.loc[has, f"{v}:n_models"] > 0).all()
+        lo, mid = both.loc[has, f"{v}:alpha_min"], both.loc[has, f"{v}:alpha_median"]
+        assert (lo <= mid).all()

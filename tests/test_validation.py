@@ -9,6 +9,8 @@ of five records. (In 40 records, seeds 100-178: 40 of 40 each way.)
 
 from __future__ import annotations
 
+import dataclasses
+
 import control
 import numpy as np
 import pytest
@@ -208,3 +210,119 @@ def test_argument_errors(data):
             np.zeros(200),
             max_lag=5,
         )
+
+
+# ------------------------------------------------------------- model sets and robustness
+TRUE_2 = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+
+
+def _record(seed, n=2000, noise=0.3):
+    gen = np.random.default_rng(seed)
+    u = gen.standard_normal(n)
+    y = control.forced_response(TRUE_2, U=u).outputs + noise * gen.standard_normal(n)
+    return u, y
+
+
+def _fit(u, y):
+    return cvib.n4sid(u, y, 2, dt=0.01, horizon=10, feedthrough=False)
+
+
+def _pole_angle(fit):
+    return float(np.max(np.angle(fit.poles)))
+
+
+def test_the_bootstrap_spread_is_the_identifications_spread():
+    # What a model set must get right: its members scatter as identifications from
+    # independent records of the same system do. Monte Carlo over 60 records against the
+    # bootstrap of one record, for the resonance's pole angle (frequency). The standard
+    # deviation of 60 draws is known to about ±18 % (1 / sqrt(2 · 59)), of 60 bootstrap
+    # members likewise; a factor 1.6 either way fails with a probability far below 1e-3
+    # for a right bootstrap, and catches one that, say, forgot to resample (spread 0) or
+    # doubled the noise.
+    mc = np.std([_pole_angle(_fit(*_record(s))) for s in range(100, 160)], ddof=1)
+    u, y = _record(0)
+    fit = _fit(u, y)
+    models = cvib.validation.bootstrap_models(u, y, fit, n_models=60, rng=1)
+    assert len(models) == 60 and models.n_failed == 0 and models.n_unstable == 0
+    boot = np.std([_pole_angle(m) for m in models.models], ddof=1)
+    assert 1 / 1.6 < boot / mc < 1.6, (boot, mc)
+
+
+def test_the_bootstrap_is_seeded_and_keeps_the_fits_structure():
+    u, y = _record(0)
+    fit = _fit(u, y)
+    a = cvib.validation.bootstrap_models(u, y, fit, n_models=3, rng=5)
+    b = cvib.validation.bootstrap_models(u, y, fit, n_models=3, rng=np.random.default_rng(5))
+    for ma, mb in zip(a.models, b.models, strict=True):
+        np.testing.assert_array_equal(ma.model.A, mb.model.A)  # same seed: same members
+    assert a.options == {
+        "order": 2,
+        "dt": 0.01,
+        "horizon": 10,
+        "weighting": "moesp",
+        "estimator": "output-error",
+        "feedthrough": False,
+    }
+    assert all(np.all(m.model.D == 0) for m in a.models)
+    assert a.block_length == 13  # ceil(2000 ** (1/3))
+    c = cvib.validation.bootstrap_models(u, y, fit, n_models=2, rng=5, order=3, horizon=8)
+    assert {m.order for m in c.models} == {3} and c.options["horizon"] == 8
+
+
+def test_the_bootstrap_refuses_what_it_cannot_simulate():
+    u, y = _record(0)
+    fit = _fit(u, y)
+    with pytest.raises(ValueError, match="n_models"):
+        cvib.validation.bootstrap_models(u, y, fit, n_models=0, rng=0)
+    with pytest.raises(ValueError, match="block_length"):
+        cvib.validation.bootstrap_models(u, y, fit, n_models=1, rng=0, block_length=0)
+    with pytest.raises(TypeError, match="fit"):
+        cvib.validation.bootstrap_models(u, y, fit.model, n_models=1, rng=0)
+    with pytest.raises(ValueError, match="same length"):
+        cvib.validation.bootstrap_models(u, y[:-1], fit, n_models=1, rng=0)
+    A = np.asarray(fit.model.A) * 1.2  # |poles| about 1.14
+    bad = dataclasses.replace(fit, model=control.ss(A, fit.model.B, fit.model.C, 0, 0.01))
+    with pytest.raises(ValueError, match="fit must have a stable A"):
+        cvib.validation.bootstrap_models(u, y, bad, n_models=1, rng=0)
+
+
+def _design_on(fit, q=1.0):
+    return cvib.design(fit.model, *cvib.lqg.output_weighting(fit.model, q, 1.0)[:2], noise=fit)
+
+
+def test_robustness_over_agrees_with_the_loops_margins():
+    u, y = _record(0)
+    fit = _fit(u, y)
+    d = _design_on(fit)
+    rob = cvib.validation.robustness_over(d, [fit, TRUE_2])
+    assert rob.n_models == 2 and not rob.unstable.any() and rob.unstable_fraction == 0.0
+    # the grid's α is 1 / max over 801 points: at least the refined one of loop.margins,
+    # and close to it (a smooth loop: the grid misses less than 1 % of the peak here)
+    for alpha, plant in zip(rob.disk_margins, [fit.model, TRUE_2], strict=True):
+        exact = cvib.loop.margins(d, plant=plant).disk_margin
+        assert exact - 1e-12 <= alpha <= 1.01 * exact
+    assert rob.nominal_disk_margin == rob.disk_margins[0]
+    assert rob.worst_disk_margin == rob.disk_margins.min()
+    assert rob.disk_margin_quantile(0.5) == pytest.approx(np.median(rob.disk_margins))
+
+
+def test_robustness_over_counts_a_destabilised_member():
+    u, y = _record(0)
+    fit = _fit(u, y)
+    d = _design_on(fit, q=100.0)
+    k_high = cvib.loop.margins(d).stable_gain_range[1]
+    assert np.isfinite(k_high)
+    plant = fit.model
+    scaled = [control.ss(plant.A, k * plant.B, plant.C, 0, 0.01) for k in (1.0, 1.1 * k_high)]
+    rob = cvib.validation.robustness_over(d, scaled)
+    assert list(rob.unstable) == [False, True] and rob.unstable_fraction == 0.5
+    assert rob.disk_margins[1] == 0.0 and rob.worst_disk_margin == 0.0
+    empty = cvib.validation.robustness_over(d, [])
+    assert empty.n_models == 0 and np.isnan(empty.unstable_fraction)
+    assert np.isnan(empty.worst_disk_margin) and np.isnan(empty.disk_margin_quantile(0.1))
+    with pytest.raises(TypeError, match="design"):
+        cvib.validation.robustness_over(fit, [fit])
+    with pytest.raises(TypeError, match=r"models\[0\]"):
+        cvib.validation.robustness_over(d, ["not a model"])
+    with pytest.raises(ValueError, match="q"):
+        rob.disk_margin_quantile(1.5)
