@@ -51,6 +51,16 @@ gives its simulation errors). Its initial state is unknown; by default it is fit
 least squares (what MATLAB's ``resid`` does with ``InitialCondition='estimate'``), or the
 first samples, until the predictor's slowest mode has decayed to 1 %, are discarded.
 
+**A model set from one record.** One identification is one draw; how far could another
+noise realisation have moved it? :func:`bootstrap_models` answers from the record itself,
+by a residual bootstrap: the one-step prediction errors are resampled in blocks and fed,
+with the same input, through the model's innovation form, and each new record is
+identified again with the same options (:class:`ModelSet`). :func:`robustness_over`
+closes a controller designed on the nominal model around every member: its worst disk
+margin over the set and the fraction it destabilises (:class:`Robustness`), figures known
+before the loop meets the structure. The set holds the estimation error of the model
+structure, not what the structure lacks (another actuator, an unmodelled mode).
+
 Examples
 --------
 >>> import numpy as np, control, cvib
@@ -721,7 +731,18 @@ class Robustness:
         return float(np.min(self.disk_margins)) if self.n_models else math.nan
 
     def disk_margin_quantile(self, q: float) -> float:
-        """The ``q`` quantile (0–1) of the disk margins over the set (NaN if empty)."""
+        """A quantile of the disk margins over the set.
+
+        Parameters
+        ----------
+        q : float
+            Probability, 0 to 1 (0.05: the disk margin 95 % of the members exceed).
+
+        Returns
+        -------
+        float
+            The quantile (linear interpolation), NaN for an empty set.
+        """
         q = check_in_range("q", q, 0.0, 1.0)
         return float(np.quantile(self.disk_margins, q)) if self.n_models else math.nan
 

@@ -1,6 +1,6 @@
 """Monte Carlo studies of the whole chain: identify, design, run on the true beam.
 
-Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settings plus an
+Reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settings plus an
 ``rng``, a flat dict of scalars back):
 
 - :func:`identify_design_run`: one chain of the book's "Beyond the paper" part. A chirp
@@ -10,6 +10,10 @@ Two reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settin
   (:func:`disturbance_hz`), with hand-picked
   noise covariances or the identified noise model), and each controller is closed, unchanged,
   around the *true* control channel of the beam (:meth:`cvib.sim.rig.Rig.plant`).
+- :func:`robustness_prediction_run`: the same chain up to the designs, then, in place of
+  the true beam, each controller over a bootstrap set of models of the chain's own record
+  (:func:`cvib.validation.bootstrap_models`, :func:`cvib.validation.robustness_over`):
+  the robustness a user predicts from one record.
 - :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
   identification of a known two-mode beam (:func:`two_mode_beam`), for a record length, an
   SNR, a horizon, a weighting and an estimator.
