@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,6 +94,8 @@ from ._validate import (
     check_integer,
     check_rng,
 )
+from .loop import sensitivity
+from .lqg import LQGDesign
 from .subspace import IdentifiedModel, n4sid
 
 __all__ = [
@@ -749,8 +752,6 @@ class Robustness:
 
 def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
     """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller."""
-    from .loop import sensitivity
-
     closed = control.feedback(plant, design.controller)
     if np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))) >= 1.0:
         return True, 0.0
@@ -758,7 +759,12 @@ def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
     return False, float(1.0 / np.max(np.abs(s - 0.5)))
 
 
-def robustness_over(design: Any, models: Any, *, n_points: int = 801) -> Robustness:
+def robustness_over(
+    design: LQGDesign,
+    models: ModelSet | Iterable[IdentifiedModel | control.StateSpace],
+    *,
+    n_points: int = 801,
+) -> Robustness:
     """Disk margin and stability of one controller over a set of plant models.
 
     For each member ``P_k`` the loop ``P_k C`` (negative feedback, the controller of
@@ -809,8 +815,6 @@ def robustness_over(design: Any, models: Any, *, n_points: int = 801) -> Robustn
     >>> bool(0.5 * a0 < worst <= 1.2 * a0)
     True
     """
-    from .lqg import LQGDesign
-
     if not isinstance(design, LQGDesign):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
     n_points = check_integer("n_points", n_points, minimum=2)
