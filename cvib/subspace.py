@@ -96,11 +96,12 @@ from typing import Any, TypeVar
 import control
 import numpy as np
 import pandas as pd
+import scipy.fft
 import scipy.linalg
 import scipy.signal
 from threadpoolctl import threadpool_limits
 
-from ._lti import check_system, observability_rows, state_trajectory
+from ._lti import _powers, _recursion, check_system, observability_rows, state_trajectory
 from ._validate import check_array, check_choice, check_integer, check_positive
 
 __all__ = [
@@ -121,6 +122,14 @@ METHODS = ("auto", "qr", "correlation")
 #: the number of Hankel rows) stays below this many multiply-adds, the lagged-product
 #: correlation above it. A choice of speed against rounding: see :func:`n4sid`.
 AUTO_QR_LIMIT = 2.0e8
+
+#: The correlation method's lagged products ``Σ_k z[k] z[k + lag]ᵀ`` for all ``2 i`` lags
+#: come from FFT cross-correlations when ``2 i >= FFT_LAG_ROWS · min(d, 4) / 4`` (``d = m +
+#: l`` channels; the crossover measured at 6 000 and 10⁵ samples: about 50 lags for
+#: ``d = 2``, 120 for ``d >= 4``) and ``N · d² <= FFT_MAX`` (the FFTs' memory, ``~ 16 N d²``
+#: bytes), else from ``2 i`` dot products.
+FFT_LAG_ROWS = 110
+FFT_MAX = 2**21
 
 #: Samples per block in the sequential QR and the lagged products (memory ~ block · p · 8 B).
 BLOCK_SAMPLES = 8192
@@ -165,10 +174,23 @@ BAND_LIMITED_COVERAGE = 0.5
 #: ``n_val · l`` values is not counted) plus :data:`ORDER_FIT_TOLERANCE` percentage points.
 VALIDATION_FRACTION = 0.25
 MAX_AUTO_ORDER = 12
+#: The candidates' grid starts at ``1 … MAX_AUTO_ORDER`` and doubles while the held-back
+#: fit still improves at its top, up to :func:`_order_cap`: ``horizon · l − 1`` and the
+#: order whose output-error fit has this many values per unknown.
+VALUES_PER_PARAMETER = 20
 ORDER_FIT_TOLERANCE = 0.05
 #: Long records: the candidates' B, D are fitted on the last this-many samples before the
 #: held-back part and scored on its first this-many samples (A, C use the whole first part).
 SELECTION_SAMPLES = 10_000
+#: Records of at least this many samples (with ``estimator="output-error"``) identify the
+#: candidates' ``A, C`` from the factor and SVD of the whole record, which the final model
+#: uses too (one factorization, one SVD); shorter ones from the first 75 % alone, so that
+#: nothing of the score is fitted on the held-back part. The optimism of ``A, C`` fitted
+#: on the held-back 25 % too falls as ``1 / n_samples``; below this length it changed the
+#: decisions (the 600-sample robot arm of tests/test_measured.py chose ``D = 0``, within
+#: the tolerance, where its acceleration output has a feedthrough), above it the second
+#: factorization is what costs.
+SHARED_SVD_SAMPLES = 4 * SELECTION_SAMPLES
 #: Fewest held-back samples for which the validation is run (else: largest gap only).
 MIN_VALIDATION_SAMPLES = 50
 #: Candidates tried on the whole record, best first, until one gives a stable model.
@@ -738,6 +760,7 @@ def _output_error_regressors(
     carry: np.ndarray | None = None,
     *,
     need_carry: bool = True,
+    free: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Columns of the output-error least squares, shape ``(N · l, n · m + n)``, and the carry.
 
@@ -746,40 +769,73 @@ def _output_error_regressors(
     Rows are sample-major, output-minor. ``carry`` (shape ``(n, n · m + n)``) holds the
     states of all these responses at the block's first sample (None: the record's start);
     the second return value is the carry for the next block (None with
-    ``need_carry=False``: a record in one block, whose forced responses are then FFT
-    convolutions of the inputs with ``C A^k``). For an unstable ``A`` they may overflow to
-    inf (or NaN): the callers check.
+    ``need_carry=False``). ``free``: the free responses ``C A^k`` of at least ``N`` samples
+    (:func:`cvib._lti.observability_rows`), if the caller has them (they are the same for
+    every block). For an unstable ``A`` they may overflow to inf (or NaN): the callers
+    check.
+
+    The forced responses from rest come from the dual recursion: the response of output
+    ``o`` to ``B = e_r`` and input ``s``, ``Σ_q (C A^{k-1-q})[o, r] u_s[q]``, is state ``r``
+    of ``z_{k+1} = Aᵀ z_k + C[o]ᵀ u_s[k]``, so one ``n``-state trajectory gives all ``n``
+    columns of a pair ``(o, s)`` (``l · m`` trajectories, not ``n · m``).
     """
     n, (N, m), l = A.shape[0], u2.shape, C.shape[0]  # noqa: E741
-    cols = np.empty((N, l, n * m + n))
-    eye = np.eye(n)
-    if carry is None and not need_carry:
-        # from rest, and no block after: the forced responses are convolutions of the
-        # inputs with the free responses C A^k (FFT), no state recursion at all
-        with np.errstate(over="ignore", invalid="ignore"):
-            free = observability_rows(A, C, N)  # (N, l, n)
-            cols[:, :, n * m :] = free
-            cols[0, :, : n * m] = 0.0
-            if N > 1:
-                for s in range(m):
-                    conv = scipy.signal.fftconvolve(
-                        free[: N - 1], u2[: N - 1, s][:, None, None], axes=0
-                    )[: N - 1]
-                    cols[1:, :, s : n * m : m] = conv
-        return cols.reshape(N * l, n * m + n), None
-    if carry is None:
-        carry = np.hstack([np.zeros((n, n * m)), eye])
-    nxt = np.empty_like(carry)
+    nm = n * m
+    cols = np.empty((N, l, nm + n))
     with np.errstate(over="ignore", invalid="ignore"):
-        for r in range(n):
+        free = _free_responses(A, C, N) if free is None else free[:N]  # (N, l, n)
+        zero = np.zeros(n)
+        for o in range(l):
             for s in range(m):
-                c = r * m + s
-                X = state_trajectory(A, eye[:, [r]], u2[:, [s]], carry[:, c])
-                cols[:, :, c] = X @ C.T
-                nxt[:, c] = A @ X[-1] + eye[:, r] * u2[-1, s]
-        cols[:, :, n * m :] = observability_rows(A, C, N) @ carry[:, n * m :]
-        nxt[:, n * m :] = np.linalg.matrix_power(A, N) @ carry[:, n * m :]
-    return cols.reshape(N * l, n * m + n), nxt
+                cols[:, o, s:nm:m] = _recursion(A.T, C[o][:, None], u2[:, [s]], zero)
+        if carry is None:
+            cols[:, :, nm:] = free
+        else:  # the carried states' free responses (one 2-D product, not N small ones)
+            flat = cols.reshape(N * l, nm + n)
+            fr = free.reshape(N * l, n)
+            flat[:, :nm] += fr @ carry[:, :nm]
+            flat[:, nm:] = fr @ carry[:, nm:]
+        nxt = None
+        if need_carry:
+            start = np.hstack([np.zeros((n, nm)), np.eye(n)]) if carry is None else carry
+            nxt = np.linalg.matrix_power(A, N) @ start
+            # the forced states at the block's end: Σ_q A^(N-1-q) u_s[q], column r of input s
+            nxt[:, :nm] += _power_sum(A, u2).transpose(1, 2, 0).reshape(n, nm)
+    return cols.reshape(N * l, nm + n), nxt
+
+
+def _free_responses(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
+    """``C A^k``, ``k = 0 … N-1``, shape ``(N, l, n)``: :func:`cvib._lti.observability_rows`
+    with longer blocks (``C A^r``, ``r < 256``, times ``A^(256 b)`` in one batched product),
+    several times faster on the records of the output-error step."""
+    n, l = A.shape[0], C.shape[0]  # noqa: E741
+    L = max(1, min(256, N))
+    nb = -(-N // L)
+    CF = (C @ _powers(A, L + 1)[:L]).reshape(L * l, n)  # rows C A^r
+    step = np.linalg.matrix_power(A, L)
+    ALb = _powers(step, nb)  # (nb, n, n): A^(bL)
+    return np.matmul(CF[None], ALb).reshape(nb * L, l, n)[:N]
+
+
+def _power_sum(A: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """``Σ_q A^(N-1-q) u_s[q]`` for each input ``s``, shape ``(m, n, n)``, loop-free in ``N``.
+
+    With ``v_j = u[N-1-j]`` in chunks of ``c ≈ √N``: ``Σ_t (A^c)^t S_t``, ``S_t =
+    Σ_{r<c} v[t c + r] A^r`` (one matrix product for all chunks), summed by Horner's rule
+    over the ``N / c`` chunks.
+    """
+    N, m = u2.shape
+    n = A.shape[0]
+    c = max(1, math.isqrt(N))
+    T = -(-N // c)
+    v = np.zeros((T * c, m))
+    v[:N] = u2[::-1]
+    P = _powers(A, c + 1)  # A^0 … A^c
+    S = (v.reshape(T, c, m).transpose(0, 2, 1) @ P[:c].reshape(c, n * n)).reshape(T, m, n, n)
+    X = S[T - 1]
+    for t in range(T - 2, -1, -1):
+        X = P[c] @ X + S[t]
+    return X
 
 
 def _output_error_factor(
@@ -792,23 +848,18 @@ def _output_error_factor(
     problem drops the ``Φ_D`` columns). Memory ``O(OE_BLOCK_ROWS · (n · m + n + l · m))``,
     independent of the record's length. None where the responses of ``A`` overflow.
     """
-    (N, m), l = u2.shape, y2.shape[1]  # noqa: E741
+    N, l, n = u2.shape[0], y2.shape[1], A.shape[0]  # noqa: E741
     step = max(1, OE_BLOCK_ROWS // l)
+    with np.errstate(over="ignore", invalid="ignore"):
+        free = _free_responses(A, C, min(N, step))  # the same for every block
     R = None
     carry = None
     for start in range(0, N, step):
         stop = min(N, start + step)
         Phi, carry = _output_error_regressors(
-            A, C, u2[start:stop], carry, need_carry=start > 0 or stop < N
+            A, C, u2[start:stop], carry, need_carry=stop < N, free=free
         )
-        parts = [Phi]
-        if with_d:  # column for D[o, s]: u_s[k] in the rows of output o
-            d_cols = np.zeros((stop - start, l, l * m))
-            for o in range(l):
-                d_cols[:, o, o * m : (o + 1) * m] = u2[start:stop]
-            parts.append(d_cols.reshape(-1, l * m))
-        parts.append(y2[start:stop].reshape(-1, 1))
-        block = np.hstack(parts)
+        block = _with_d_and_y(Phi, u2[start:stop], y2[start:stop], n, with_d)
         if not np.all(np.isfinite(block)):
             return None
         stacked = block if R is None else np.vstack([R, block])
@@ -819,6 +870,25 @@ def _output_error_factor(
         if not np.all(np.isfinite(R)):
             return None
     return R
+
+
+def _with_d_and_y(
+    Phi: np.ndarray, u2: np.ndarray, y2: np.ndarray, n: int, with_d: bool
+) -> np.ndarray:
+    """``[Φ, (Φ_D), y]``: the regressors with the columns of ``D`` (if `with_d`) and ``y``.
+
+    Column ``n · m + n + o · m + s`` (for ``D[o, s]``) is ``u_s[k]`` in the rows of output
+    ``o`` and zero elsewhere.
+    """
+    (N, m), l = u2.shape, y2.shape[1]  # noqa: E741
+    width = Phi.shape[1]
+    block = np.zeros((N, l, width + (l * m if with_d else 0) + 1))
+    block[:, :, :width] = Phi.reshape(N, l, width)
+    if with_d:
+        for o in range(l):
+            block[:, o, width + o * m : width + (o + 1) * m] = u2
+    block[:, :, -1] = y2
+    return block.reshape(N * l, -1)
 
 
 def _output_error_solve(
@@ -1074,10 +1144,24 @@ def _n4sid(
 ) -> IdentifiedModel:
     """n4sid after argument checking; its warnings are re-issued by :func:`n4sid`."""
     i = _horizon(u2, y2, opts.dt, order, horizon)
+    # steps 1-3 once: the candidates of the automatic order and the final model share the
+    # Hankel factor and the SVD of the whole record (they do not depend on the order)
+    sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=True)
     if order is not None and opts.feedthrough != "auto":
-        fit, _ = _identify_or_stabilise(u2, y2, i, order, opts)
+        fit, _ = _identify_or_stabilise(u2, y2, i, order, opts, sub=sub)
         return fit
-    table, ranked = _select_order(u2, y2, i, order, opts)
+    while True:
+        with warnings.catch_warnings(record=True) as selection_warnings:
+            warnings.simplefilter("always")
+            table, ranked = _select_order(u2, y2, i, order, opts, sub, horizon is None)
+        longer = _longer_horizon(u2, y2, i, table) if horizon is None else i
+        if longer == i:
+            break
+        # the fit still improves at order horizon·l − 1: a longer horizon, as the order needs
+        i = longer
+        sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=True)
+    for w in selection_warnings:
+        warnings.warn(w.message, w.category, stacklevel=2)
     # the preferred candidate, or the next ones if it is unstable on the whole record
     attempts = ranked[:MAX_ORDER_ATTEMPTS]
     for attempt, (n, with_d) in enumerate(attempts):
@@ -1086,10 +1170,10 @@ def _n4sid(
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             if last:
-                fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate)
+                fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate, sub=sub)
             else:
                 try:
-                    fit, sub = _identify(u2, y2, i, n, candidate)
+                    fit, sub = _identify(u2, y2, i, n, candidate, sub=sub)
                 except _OutputErrorOverflow:
                     continue  # unstable beyond the output-error step: the next candidate
         stable_fit = np.max(np.abs(fit.poles)) < 1.0
@@ -1097,7 +1181,7 @@ def _n4sid(
             break
     if not stable_fit and order is None and opts.stable == "auto":
         n, with_d = ranked[0]
-        fit, sub, caught = _stabilised(u2, y2, i, n, with_d, fit, opts)
+        fit, sub, caught = _stabilised(u2, y2, i, n, with_d, fit, opts, sub)
     elif attempt > 0 and stable_fit:
         warnings.warn(
             f"order {ranked[0][0]}, the best on the held-back data, gives an unstable model "
@@ -1115,6 +1199,25 @@ def _n4sid(
     return fit
 
 
+def _longer_horizon(u2: np.ndarray, y2: np.ndarray, i: int, table: pd.DataFrame | None) -> int:
+    """A longer default horizon when the automatic order is capped by the horizon.
+
+    When the held-back fit still improves at the grid's top and the top has reached
+    ``horizon · n_outputs / 2`` (above :data:`MAX_AUTO_ORDER`; the rule of
+    :func:`default_horizon` for a given order, ``horizon >= 2 · order / n_outputs``), the
+    horizon doubles, within the bounds of :func:`default_horizon` (:data:`MAX_HORIZON`,
+    :data:`HORIZON_SAMPLES_PER_ROW` samples per block row and channel, the record); else
+    ``i`` is returned.
+    """
+    if table is None or not table.attrs.get("horizon_short", False):
+        return i
+    n_samples, m = u2.shape
+    l = y2.shape[1]  # noqa: E741
+    bound = min(MAX_HORIZON, n_samples // (HORIZON_SAMPLES_PER_ROW * (m + l)))
+    bound = min(bound, _longest_horizon(n_samples, m, l))
+    return max(i, min(2 * i, bound))
+
+
 def _stabilised(
     u2: np.ndarray,
     y2: np.ndarray,
@@ -1123,6 +1226,7 @@ def _stabilised(
     with_d: bool,
     unstable: IdentifiedModel,
     opts: _Options,
+    sub: _Subspace | None = None,
 ) -> tuple[IdentifiedModel, _Subspace, list[warnings.WarningMessage]]:
     """The preferred candidate with the stable construction, when none is stable as it is.
 
@@ -1132,7 +1236,7 @@ def _stabilised(
     candidate = dataclasses.replace(opts, feedthrough=with_d, stable=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate)
+        fit, sub = _identify_or_stabilise(u2, y2, i, n, candidate, sub=sub)
         radius = float(np.max(np.abs(unstable.poles)))
         causes = _leads_input(u2, y2) or _likely_causes(sub, u2, y2, opts.dt, n, opts.estimator)
         warnings.warn(
@@ -1212,12 +1316,19 @@ class _Subspace:
     def Zi(self) -> np.ndarray:
         """Orthogonal projection ``Z_i = Y_f / [W_p; U_f]`` (order-independent)."""
         r, i = self.rows, self.rows.i
+        k = 2 * i * r.m + i * r.l
+        if _leading_triangular(r, k):  # the leading k rows span the first k columns
+            return np.hstack([r.y(i, 2 * i)[:, :k], np.zeros((i * r.l, r.L.shape[1] - k))])
         return _project(r.y(i, 2 * i), np.vstack([r.u(0, i), r.y(0, i), r.u(i, 2 * i)]))
 
     @functools.cached_property
     def Zip1(self) -> np.ndarray:
         """``Z_{i+1} = Y_f⁻ / [W_p⁺; U_f⁻]`` (order-independent)."""
         r, i = self.rows, self.rows.i
+        k = 2 * i * r.m + (i + 1) * r.l
+        if _leading_triangular(r, k):
+            rest = np.zeros(((i - 1) * r.l, r.L.shape[1] - k))
+            return np.hstack([r.y(i + 1, 2 * i)[:, :k], rest])
         return _project(
             r.y(i + 1, 2 * i), np.vstack([r.u(0, i + 1), r.y(0, i + 1), r.u(i + 1, 2 * i)])
         )
@@ -1242,15 +1353,23 @@ class _OutputErrorOverflow(Exception):
 
 
 def _identify(
-    u2: np.ndarray, y2: np.ndarray, i: int, order: int, opts: _Options
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    order: int,
+    opts: _Options,
+    *,
+    sub: _Subspace | None = None,
 ) -> tuple[IdentifiedModel, _Subspace]:
     """Steps 1–5 of the module docstring for one order on the whole record.
 
     ``opts.feedthrough`` is a bool here. Raises :class:`_OutputErrorOverflow` when
     ``estimator="output-error"`` meets an ``A`` whose responses over the record overflow
-    (see :func:`_identify_or_stabilise`).
+    (see :func:`_identify_or_stabilise`). ``sub``: steps 1–3 of these data at horizon
+    ``i``, if the caller has them (its excitation warning is then the caller's).
     """
-    sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=True)
+    if sub is None:
+        sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=True)
     _check_noise_floor(sub.sv, order)
     A, B, C, D, residual = _system_matrices(
         sub, order, opts.estimator, opts.feedthrough, opts.stable is True
@@ -1305,7 +1424,13 @@ def _output_error_or_none(
 
 
 def _identify_or_stabilise(
-    u2: np.ndarray, y2: np.ndarray, i: int, order: int, opts: _Options
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    order: int,
+    opts: _Options,
+    *,
+    sub: _Subspace | None = None,
 ) -> tuple[IdentifiedModel, _Subspace]:
     """:func:`_identify`; where the output-error step cannot run, the stable construction.
 
@@ -1318,7 +1443,7 @@ def _identify_or_stabilise(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = _identify(u2, y2, i, order, opts)
+            result = _identify(u2, y2, i, order, opts, sub=sub)
         except _OutputErrorOverflow as exc:
             overflow = exc
         else:
@@ -1335,9 +1460,10 @@ def _identify_or_stabilise(
         )
     stabilised = dataclasses.replace(opts, stable=True)
     try:
-        fit, sub = _identify(u2, y2, i, order, stabilised)
+        fit, sub = _identify(u2, y2, i, order, stabilised, sub=sub)
     except _OutputErrorOverflow:  # not seen: the stable construction's A is stable
-        fit, sub = _identify(u2, y2, i, order, dataclasses.replace(stabilised, estimator="shift"))
+        shift = dataclasses.replace(stabilised, estimator="shift")
+        fit, sub = _identify(u2, y2, i, order, shift, sub=sub)
     causes = _leads_input(u2, y2) or _likely_causes(sub, u2, y2, opts.dt, order, opts.estimator)
     warnings.warn(
         f"the identified A is unstable (largest |eigenvalue| = {overflow.radius:.4g}) and its "
@@ -1391,14 +1517,23 @@ def _leads_input(u2: np.ndarray, y2: np.ndarray) -> str:
 
 
 def _select_order(
-    u2: np.ndarray, y2: np.ndarray, i: int, order: int | None, opts: _Options
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    order: int | None,
+    opts: _Options,
+    sub: _Subspace,
+    grow: bool = False,
 ) -> tuple[pd.DataFrame | None, list[tuple[int, bool]]]:
-    """Candidates (order, D free), best first: the scores, then the ranking rule."""
-    scored = _score_candidates(u2, y2, i, order, opts)
+    """Candidates (order, D free), best first: the scores, then the ranking rule.
+
+    ``sub``: steps 1–3 of the whole record at horizon ``i``; ``grow``: the horizon is the
+    default one (see :func:`_score_candidates`).
+    """
+    scored = _score_candidates(u2, y2, i, order, opts, sub, grow)
     if scored is None:  # too short to hold data back: the largest gap of the whole record
         l = y2.shape[1]  # noqa: E741
         if order is None:
-            sub = _subspace(u2, y2, i, opts.weighting, opts.method, warn=False)
             order = select_order(sub.sv, max_order=min(MAX_AUTO_ORDER, i * l - 1))
         return None, [(order, opts.feedthrough is True)]
     table, n_values = scored
@@ -1406,62 +1541,177 @@ def _select_order(
 
 
 def _score_candidates(
-    u2: np.ndarray, y2: np.ndarray, i: int, order: int | None, opts: _Options
+    u2: np.ndarray,
+    y2: np.ndarray,
+    i: int,
+    order: int | None,
+    opts: _Options,
+    sub: _Subspace,
+    grow: bool = False,
 ) -> tuple[pd.DataFrame, int] | None:
     """The candidates' table (one row per order) and the number of held-back values.
 
-    Each candidate is identified on the first 75 % of the record and scored by its
-    simulation fit on the held-back rest. None when the record is too short to hold back.
+    ``grow``: the horizon is the default one, which the caller may lengthen (then the
+    table's ``attrs["horizon_short"]`` says when the order is capped by the horizon).
+
+    Each candidate's ``B, D`` are fitted on the record before the held-back last 25 % and
+    scored by the simulation fit on it (initial state fitted; :func:`_score_output_error`
+    for ``estimator="output-error"``). On records of at least :data:`SHARED_SVD_SAMPLES`
+    samples and with ``estimator="output-error"``, the candidates' ``A, C`` come from
+    ``sub``, the SVD of the whole record that the final model uses too; otherwise (short
+    records, and the estimators whose ``B, D`` come from the projections) they are
+    identified on the first 75 % alone. None when the record is too short to hold back.
     """
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
     n_tail = round(VALIDATION_FRACTION * n_samples)
     n_head = n_samples - n_tail
-    i_head = min(i, _longest_horizon(n_head, m, l))
-    top = min(MAX_AUTO_ORDER, i_head * l - 1)
-    if n_tail < MIN_VALIDATION_SAMPLES or i_head < 2 or top < (order or 1):
-        return None
-    head = slice(0, n_head)
-    sub = _subspace(u2[head], y2[head], i_head, opts.weighting, opts.method, warn=False)
-    # B, D of the candidates from the last SELECTION_SAMPLES of the head, fit on the first
-    # SELECTION_SAMPLES of the tail (A, C always from the whole head)
+    shared = opts.estimator == "output-error" and n_samples >= SHARED_SVD_SAMPLES
+    i_head = i if shared else min(i, _longest_horizon(n_head, m, l))
     head = slice(max(0, n_head - SELECTION_SAMPLES), n_head)
     tail = slice(n_head, min(n_samples, n_head + SELECTION_SAMPLES))
-    orders = range(1, top + 1) if order is None else [order]
+    cap = _order_cap(i_head, head.stop - head.start, m, l)
+    top = min(MAX_AUTO_ORDER, cap)
+    if n_tail < MIN_VALIDATION_SAMPLES or i_head < 2 or max(top, cap) < (order or 1):
+        return None
+    if not shared:
+        sub = _subspace(u2[:n_head], y2[:n_head], i_head, opts.weighting, opts.method, warn=False)
+    # B, D of the candidates from the last SELECTION_SAMPLES of the head (`head`), fit on
+    # the first SELECTION_SAMPLES of the tail (`tail`)
     d_options = [False, True] if opts.feedthrough == "auto" else [bool(opts.feedthrough)]
-    gap_order = select_order(sub.sv, max_order=top)
     estimator, stable = opts.estimator, opts.stable is True
-    rows = []
-    for n in orders:
+    n_values = (tail.stop - tail.start) * l
+
+    def score(n: int) -> dict[str, Any]:
         # output error replaces B, D: A, C alone (no projections' B, D per candidate)
         only_ac = estimator == "output-error"
         A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable, need_bd=not only_ac)
         radius = float(np.max(np.abs(np.linalg.eigvals(A))))
         fits = {}
-        if radius < 1.0:
-            if estimator == "output-error":
-                factor = _output_error_factor(A, C, u2[head], y2[head], max(d_options))
+        if radius < 1.0 and only_ac:
+            fits = _score_output_error(A, C, u2, y2, head, tail, d_options)
+        elif radius < 1.0:
             for with_d in d_options:
-                if estimator == "output-error":
-                    if factor is None:
-                        continue
-                    B, D = _output_error_solve(factor, n, m, l, with_d)
-                elif with_d:
+                if with_d:
                     A, B, C, D, _ = _system_matrices(sub, n, estimator, True, stable)
                 fits[with_d] = _held_back_fit(A, B, C, D, u2[tail], y2[tail])
-        rows.append(
-            {
-                "order": n,
-                "singular value": float(sub.sv[n - 1]),
-                "log10 gap": float(np.log10(max(sub.sv[n - 1], 1e-300) / max(sub.sv[n], 1e-300))),
-                "largest gap": n == gap_order,
-                "max |pole|": radius,
-                "stable": radius < 1.0,
-                "fit, D = 0 (%)": fits.get(False, np.nan),
-                "fit, D free (%)": fits.get(True, np.nan),
-            }
-        )
-    return pd.DataFrame(rows), (tail.stop - tail.start) * l
+        return {
+            "order": n,
+            "singular value": float(sub.sv[n - 1]),
+            "log10 gap": float(np.log10(max(sub.sv[n - 1], 1e-300) / max(sub.sv[n], 1e-300))),
+            "largest gap": False,
+            "max |pole|": radius,
+            "stable": radius < 1.0,
+            "fit, D = 0 (%)": fits.get(False, np.nan),
+            "fit, D free (%)": fits.get(True, np.nan),
+        }
+
+    horizon_short = False
+    if order is not None:
+        rows = [score(order)]
+        top = max(top, order)
+    else:
+        rows = [score(n) for n in range(1, top + 1)]
+        # the grid doubles while the held-back fit still improves at its top; with the
+        # default horizon, beyond MAX_AUTO_ORDER only up to horizon · l / 2 (the caller
+        # then lengthens the horizon: see _longer_horizon)
+        limit = min(cap, max(top, i_head * l // 2)) if grow else cap
+        while True:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                first = _rank_candidates(
+                    pd.DataFrame(rows), n_values, given=None, feedthrough=opts.feedthrough
+                )[0][0]
+            if first < top:
+                break
+            if top >= limit:
+                horizon_short = top < cap
+                break
+            new_top = min(limit, 2 * top)
+            rows += [score(n) for n in range(top + 1, new_top + 1)]
+            top = new_top
+    table = pd.DataFrame(rows)
+    table.attrs["horizon_short"] = horizon_short
+    table["largest gap"] = table["order"] == select_order(sub.sv, max_order=top)
+    table.attrs["order_cap"] = cap
+    return table, n_values
+
+
+def _order_cap(i: int, n_fit: int, m: int, l: int) -> int:  # noqa: E741
+    """Largest candidate order of the automatic order at horizon ``i``.
+
+    ``horizon · n_outputs − 1`` (the SVD has ``i · l`` singular values, and ``Γ_{i-1}``
+    needs ``(i − 1) l >= n`` rows for the shift invariance), and at most the order whose
+    output-error fit (``n · m + n + l · m`` unknowns, ``B``, ``x₀`` and ``D``) has
+    :data:`VALUES_PER_PARAMETER` values per unknown among the ``n_fit · l`` it is fitted on.
+    """
+    by_data = (n_fit * l // VALUES_PER_PARAMETER - l * m) // (m + 1)
+    return max(1, min(i * l - 1, by_data))
+
+
+
+
+def _score_output_error(
+    A: np.ndarray,
+    C: np.ndarray,
+    u2: np.ndarray,
+    y2: np.ndarray,
+    head: slice,
+    tail: slice,
+    d_options: list[bool],
+) -> dict[bool, float]:
+    """Held-back fits (%) of the output-error ``B, D`` of ``A, C``, per ``D`` option.
+
+    One set of output-error regressors over ``head`` and ``tail`` (adjacent, from rest at
+    the start of ``head``) serves both: their ``head`` rows give ``B, D`` (and an initial
+    state) by least squares; on the ``tail`` rows the prediction ``Φ_B B + Φ_D D`` is
+    compared with ``y`` after the free responses ``C A^k`` of the tail are projected out of
+    the residual, which is the simulation fit with the tail's initial state fitted by least
+    squares (what :func:`_held_back_fit` computes by simulating again). The responses from
+    the start of ``head`` differ on the tail from those from the start of the tail by a
+    free response, which the projection removes. An empty dict where the responses of
+    ``A`` overflow.
+    """
+    from .metrics import nrmse_fit
+
+    n, m, l = A.shape[0], u2.shape[1], y2.shape[1]  # noqa: E741
+    nm = n * m
+    window = slice(head.start, tail.stop)
+    n_head, n_tail = head.stop - head.start, tail.stop - tail.start
+    with np.errstate(all="ignore"):
+        Phi, _ = _output_error_regressors(A, C, u2[window], need_carry=False)
+        if not np.all(np.isfinite(Phi)):
+            return {}
+        block = _with_d_and_y(Phi[: n_head * l], u2[head], y2[head], n, max(d_options))
+        try:
+            R = np.linalg.qr(block, mode="r")
+        except np.linalg.LinAlgError:
+            return {}
+        Phi_t = Phi[n_head * l :, :nm]
+        y_t, u_t = y2[tail], u2[tail]
+        resids = {}
+        for with_d in d_options:
+            try:
+                B, D = _output_error_solve(R, n, m, l, with_d)
+            except ValueError:
+                continue
+            resids[with_d] = y_t.ravel() - Phi_t @ B.ravel() - (u_t @ D.T).ravel()
+        if not resids:
+            return {}
+        # the tail's initial state by least squares on its free responses C A^k, k <
+        # n_tail (the first rows of the x0 columns), from one triangular factor of
+        # [C A^k, residuals]
+        free_t = Phi[: n_tail * l, nm:]
+        res = np.column_stack(list(resids.values()))
+        Rt = np.linalg.qr(np.hstack([free_t, res]), mode="r")
+        x0, *_ = np.linalg.lstsq(Rt[:n, :n], Rt[:n, n:], rcond=None)
+        res = res - free_t @ x0
+        fits = {}
+        for k, with_d in enumerate(resids):
+            if np.all(np.isfinite(res[:, k])):
+                y_hat = y_t - res[:, k].reshape(n_tail, l)
+                fits[with_d] = float(np.mean(nrmse_fit(y_t, y_hat)))
+    return fits
 
 
 def _rank_candidates(
@@ -1500,11 +1750,12 @@ def _rank_candidates(
     rest.sort(key=lambda rc: misfit[rc[0], rc[1]])
     ranked += [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in rest]
     top = int(table["order"].max())
-    if given is None and ranked[0][0] == top == MAX_AUTO_ORDER:
+    if given is None and ranked[0][0] == top >= table.attrs.get("order_cap", MAX_AUTO_ORDER):
         warnings.warn(
-            f"the held-back fit still improves at order {top}, the largest candidate tried: "
-            "the system may need more states (a structure with many modes) — pass a larger "
-            "order= explicitly and compare fits",
+            f"the held-back fit still improves at order {top}, the largest candidate tried "
+            "(the largest the horizon and the record allow: order < horizon·n_outputs): the "
+            "system may need more states (a structure with many modes) — pass a larger "
+            "horizon= (or a longer record), or a larger order= explicitly and compare fits",
             stacklevel=2,
         )
     return ranked
@@ -1634,9 +1885,47 @@ def _hankel_factor(u2: np.ndarray, y2: np.ndarray, i: int, method: str) -> _Hank
     return _HankelRows(R.T, m, l, i, n_samples - 2 * i + 1)
 
 
+#: The triangular shortcut of the projections (:func:`_leading_triangular`) is taken while
+#: the leading diagonal of ``L`` stays above this multiple of its largest entry.
+TRIANGULAR_RCOND = 1e-10
+
+
+def _leading_triangular(rows: _HankelRows, k: int) -> bool:
+    """Whether the first ``k`` rows of ``L`` span the first ``k`` coordinates.
+
+    ``L = Rᵀ`` from the QR or the Cholesky factor is lower triangular, and the Hankel rows
+    ``[U_{0|2i-1}; Y_{0|i-1}]`` (``[W_p; U_f]``) and ``[U; Y_{0|i}]`` (``[W_p⁺; U_f⁻]``) are
+    its leading rows: with a well-conditioned diagonal, a regression on them is a
+    triangular solve and the orthogonal projection on them keeps the first ``k`` columns.
+    False for the eigen-decomposition fallback of a singular correlation matrix and for a
+    nearly singular diagonal (an input not persistently exciting), where the
+    rank-revealing SVD solves are used.
+    """
+    Lk = rows.L[:k, :k]
+    d = np.abs(np.diag(Lk))
+    return k > 0 and d.min() > TRIANGULAR_RCOND * d.max() and not np.any(np.triu(Lk, 1))
+
+
+def _triangular_oblique(rows: _HankelRows, target: np.ndarray, past: list[range], k: int):
+    """``target /_{U_f} W_p`` where ``[W_p; U_f]`` are the leading ``k`` rows of ``L``."""
+    M = scipy.linalg.solve_triangular(
+        rows.L[:k, :k], target[:, :k].T, lower=True, trans="T", check_finite=False
+    ).T  # target[:, :k] = M L[:k, :k]
+    idx = np.concatenate([np.arange(r.start, r.stop) for r in past])
+    return M[:, idx] @ rows.L[idx]
+
+
 def _oblique_projections(rows: _HankelRows) -> tuple[np.ndarray, np.ndarray]:
     """Step 2: ``O_i = Y_f /_{U_f} W_p`` and ``O_{i-1} = Y_f⁻ /_{U_f⁻} W_p⁺``."""
-    i = rows.i
+    i, m, l = rows.i, rows.m, rows.l  # noqa: E741
+    off = 2 * i * m
+    k, k1 = off + i * l, off + (i + 1) * l
+    if _leading_triangular(rows, k1):
+        Oi = _triangular_oblique(rows, rows.y(i, 2 * i), [range(i * m), range(off, k)], k)
+        Oim1 = _triangular_oblique(
+            rows, rows.y(i + 1, 2 * i), [range((i + 1) * m), range(off, k1)], k1
+        )
+        return Oi, Oim1
     Wp = np.vstack([rows.u(0, i), rows.y(0, i)])
     Oi = _oblique(rows.y(i, 2 * i), rows.u(i, 2 * i), Wp)
     Wp_plus = np.vstack([rows.u(0, i + 1), rows.y(0, i + 1)])
@@ -1775,8 +2064,16 @@ def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
     # G4[r, s, r', s'] = Σ_{k<j} z[k+r, s] z[k+r', s'].  Row r = 0 by dot products:
     G4 = np.empty((h, d, h, d))
     head = z[:j]
-    for lag in range(h):
-        G4[0, :, lag, :] = head.T @ z[lag : lag + j]
+    if h * 4 >= FFT_LAG_ROWS * min(d, 4) and n_s * d * d <= FFT_MAX:
+        # all lags at once as FFT cross-correlations (cheaper for long horizons)
+        nf = scipy.fft.next_fast_len(n_s + h)
+        Z = scipy.fft.rfft(z, nf, axis=0)
+        Zh = np.conj(scipy.fft.rfft(head, nf, axis=0))
+        corr = scipy.fft.irfft(Zh[:, :, None] * Z[:, None, :], nf, axis=0)[:h]  # (h, d, d)
+        G4[0] = corr.transpose(1, 0, 2)
+    else:
+        for lag in range(h):
+            G4[0, :, lag, :] = head.T @ z[lag : lag + j]
     for r in range(1, h):
         G4[r, :, 0, :] = G4[0, :, r, :].T
         # shift along the diagonal: add the sample entering, remove the one leaving
