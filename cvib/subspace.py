@@ -182,15 +182,16 @@ ORDER_FIT_TOLERANCE = 0.05
 #: Long records: the candidates' B, D are fitted on the last this-many samples before the
 #: held-back part and scored on its first this-many samples (A, C use the whole first part).
 SELECTION_SAMPLES = 10_000
-#: Records of at least this many samples (with ``estimator="output-error"``) identify the
+#: Records of at least this many values, ``n_samples · n_outputs`` (with
+#: ``estimator="output-error"``), identify the
 #: candidates' ``A, C`` from the factor and SVD of the whole record, which the final model
 #: uses too (one factorization, one SVD); shorter ones from the first 75 % alone, so that
 #: nothing of the score is fitted on the held-back part. The optimism of ``A, C`` fitted
-#: on the held-back 25 % too falls as ``1 / n_samples``; below this length it changed the
+#: on the held-back 25 % too falls as ``1 / (n_samples · l)``; below this it changed the
 #: decisions (the 600-sample robot arm of tests/test_measured.py chose ``D = 0``, within
 #: the tolerance, where its acceleration output has a feedthrough), above it the second
 #: factorization is what costs.
-SHARED_SVD_SAMPLES = 4 * SELECTION_SAMPLES
+SHARED_SVD_VALUES = 4 * SELECTION_SAMPLES
 #: Fewest held-back samples for which the validation is run (else: largest gap only).
 MIN_VALIDATION_SAMPLES = 50
 #: Candidates tried on the whole record, best first, until one gives a stable model.
@@ -892,7 +893,11 @@ def _with_d_and_y(
 
 
 def _output_error_solve(
-    R: np.ndarray, n: int, m: int, l: int, feedthrough: bool  # noqa: E741
+    R: np.ndarray,
+    n: int,
+    m: int,
+    l: int,  # noqa: E741
+    feedthrough: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
     """B, D (x₀ dropped) from the factor of :func:`_output_error_factor`.
 
@@ -1556,9 +1561,10 @@ def _score_candidates(
 
     Each candidate's ``B, D`` are fitted on the record before the held-back last 25 % and
     scored by the simulation fit on it (initial state fitted; :func:`_score_output_error`
-    for ``estimator="output-error"``). On records of at least :data:`SHARED_SVD_SAMPLES`
-    samples and with ``estimator="output-error"``, the candidates' ``A, C`` come from
-    ``sub``, the SVD of the whole record that the final model uses too; otherwise (short
+    for ``estimator="output-error"``). On records of at least :data:`SHARED_SVD_VALUES`
+    values (samples × outputs) and with ``estimator="output-error"``, the candidates'
+    ``A, C`` come from ``sub``, the SVD of the whole record that the final model uses
+    too; otherwise (short
     records, and the estimators whose ``B, D`` come from the projections) they are
     identified on the first 75 % alone. None when the record is too short to hold back.
     """
@@ -1566,7 +1572,7 @@ def _score_candidates(
     l = y2.shape[1]  # noqa: E741
     n_tail = round(VALIDATION_FRACTION * n_samples)
     n_head = n_samples - n_tail
-    shared = opts.estimator == "output-error" and n_samples >= SHARED_SVD_SAMPLES
+    shared = opts.estimator == "output-error" and n_samples * l >= SHARED_SVD_VALUES
     i_head = i if shared else min(i, _longest_horizon(n_head, m, l))
     head = slice(max(0, n_head - SELECTION_SAMPLES), n_head)
     tail = slice(n_head, min(n_samples, n_head + SELECTION_SAMPLES))
@@ -1617,12 +1623,7 @@ def _score_candidates(
         # then lengthens the horizon: see _longer_horizon)
         limit = min(cap, max(top, i_head * l // 2)) if grow else cap
         while True:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                first = _rank_candidates(
-                    pd.DataFrame(rows), n_values, given=None, feedthrough=opts.feedthrough
-                )[0][0]
-            if first < top:
+            if not _still_improving(pd.DataFrame(rows), n_values):
                 break
             if top >= limit:
                 horizon_short = top < cap
@@ -1637,6 +1638,22 @@ def _score_candidates(
     return table, n_values
 
 
+def _still_improving(table: pd.DataFrame, n_values: int) -> bool:
+    """Whether the held-back fit improves significantly over the grid's last two orders.
+
+    A mode adds two states, so the fit at the top order ``t`` (the better of ``D = 0`` and
+    ``D`` free) is compared with that at ``t − 2``: significant when the misfit ``100 −
+    fit`` at ``t − 2`` exceeds ``1 + 1/√n_values`` times the misfit at ``t`` plus
+    :data:`ORDER_FIT_TOLERANCE`, the tolerance of :func:`_rank_candidates`.
+    """
+    best = table[["fit, D = 0 (%)", "fit, D free (%)"]].max(axis=1, skipna=True).to_numpy()
+    if len(best) < 3 or not np.isfinite(best[-1]):
+        return False
+    below = best[-3] if np.isfinite(best[-3]) else -np.inf
+    ratio = 1.0 + 1.0 / np.sqrt(n_values)
+    return bool(100.0 - below > ratio * (100.0 - best[-1]) + ORDER_FIT_TOLERANCE)
+
+
 def _order_cap(i: int, n_fit: int, m: int, l: int) -> int:  # noqa: E741
     """Largest candidate order of the automatic order at horizon ``i``.
 
@@ -1649,6 +1666,26 @@ def _order_cap(i: int, n_fit: int, m: int, l: int) -> int:  # noqa: E741
     return max(1, min(i * l - 1, by_data))
 
 
+def _score_factor(block: np.ndarray) -> np.ndarray | None:
+    """A triangular ``R`` with ``RᵀR = blockᵀ block`` for the candidates' scores.
+
+    From the Cholesky factor of the column-equilibrated Gram matrix (several times cheaper
+    than the QR for the tall regressors of many outputs; it squares their condition number,
+    which moves a held-back fit far less than its sampling scatter); the Householder QR
+    where the Gram matrix is not numerically positive definite. None where both fail.
+    """
+    scale = np.linalg.norm(block, axis=0)
+    scale[scale == 0] = 1.0
+    try:
+        R = np.linalg.cholesky(_sym((block.T @ block) / np.outer(scale, scale))).T * scale
+        if np.all(np.isfinite(R)):
+            return R
+    except np.linalg.LinAlgError:
+        pass
+    try:
+        return np.linalg.qr(block, mode="r")
+    except np.linalg.LinAlgError:
+        return None
 
 
 def _score_output_error(
@@ -1683,9 +1720,8 @@ def _score_output_error(
         if not np.all(np.isfinite(Phi)):
             return {}
         block = _with_d_and_y(Phi[: n_head * l], u2[head], y2[head], n, max(d_options))
-        try:
-            R = np.linalg.qr(block, mode="r")
-        except np.linalg.LinAlgError:
+        R = _score_factor(block)
+        if R is None:
             return {}
         Phi_t = Phi[n_head * l :, :nm]
         y_t, u_t = y2[tail], u2[tail]
@@ -1750,7 +1786,8 @@ def _rank_candidates(
     rest.sort(key=lambda rc: misfit[rc[0], rc[1]])
     ranked += [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in rest]
     top = int(table["order"].max())
-    if given is None and ranked[0][0] == top >= table.attrs.get("order_cap", MAX_AUTO_ORDER):
+    capped = top >= table.attrs.get("order_cap", MAX_AUTO_ORDER)
+    if given is None and capped and (ranked[0][0] == top or _still_improving(table, n_values)):
         warnings.warn(
             f"the held-back fit still improves at order {top}, the largest candidate tried "
             "(the largest the horizon and the record allow: order < horizon·n_outputs): the "
@@ -1878,9 +1915,8 @@ def _hankel_factor(u2: np.ndarray, y2: np.ndarray, i: int, method: str) -> _Hank
     """Step 1: the triangular factor of the Hankel data, as rows ``L = Rᵀ``."""
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
-    p = 2 * i * (m + l)
     if method == "auto":
-        method = "qr" if n_samples * p * p <= AUTO_QR_LIMIT else "correlation"
+        method = _auto_method(n_samples, m, l, i)
     R = _r_factor_qr(u2, y2, i) if method == "qr" else _r_factor_correlation(u2, y2, i)
     return _HankelRows(R.T, m, l, i, n_samples - 2 * i + 1)
 
@@ -1913,6 +1949,13 @@ def _triangular_oblique(rows: _HankelRows, target: np.ndarray, past: list[range]
     ).T  # target[:, :k] = M L[:k, :k]
     idx = np.concatenate([np.arange(r.start, r.stop) for r in past])
     return M[:, idx] @ rows.L[idx]
+
+
+def _auto_method(n_samples: int, m: int, l: int, i: int) -> str:  # noqa: E741
+    """``method="auto"``: ``"qr"`` while ``n_samples · p² <= AUTO_QR_LIMIT``, else
+    ``"correlation"`` (``p = 2 i (m + l)``)."""
+    p = 2 * i * (m + l)
+    return "qr" if n_samples * p * p <= AUTO_QR_LIMIT else "correlation"
 
 
 def _oblique_projections(rows: _HankelRows) -> tuple[np.ndarray, np.ndarray]:

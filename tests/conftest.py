@@ -42,6 +42,8 @@ SLOW = {
     ("test_studies.py", "test_two_mode_record_has_the_requested_snr"),
     ("test_subspace.py", "test_defaults_give_a_stable_model_that_validates"),
     ("test_subspace.py", "test_error_falls_like_one_over_sqrt_n"),
+    ("test_subspace.py", "test_automatic_order_goes_beyond_12_states_when_the_fit_still_improves"),
+    ("test_subspace.py", "test_default_horizon_grows_when_the_order_needs_it"),
     ("test_sweeps.py", "test_sweep_in_processes_equals_sequential"),
     ("test_widgets.py", "test_identification_static_explorer_has_every_excitation_and_rate"),
 }

@@ -961,3 +961,64 @@ def test_property_noise_free_data_give_the_system_exactly(case):
     fit = n4sid(u, y, A.shape[0], dt=1.0, horizon=8, feedthrough=True, method="qr", **options)
     assert rel(markov(*model_mats(fit)), markov(A, B, C, D)) < 1e-6, options
     assert rel(freq(*model_mats(fit)), freq(A, B, C, D)) < 1e-6, options
+
+
+# --------------------------------------------------------------------------------------
+# issue 19: the automatic order beyond 12 states
+# --------------------------------------------------------------------------------------
+def many_mode_record(n_samples=12_000, seed=0, lowest_hz=3.0):
+    """Nine lightly damped modes (8 Hz apart from `lowest_hz`, ζ = 2 %) at 200 Hz, SISO,
+    20 dB: 18 states."""
+    rng = np.random.default_rng(seed)
+    blocks, bs = [], []
+    for k in range(9):
+        w = 2 * np.pi * (lowest_hz + 8.0 * k)
+        Ac = np.array([[0.0, 1.0], [-(w**2), -2 * 0.02 * w]])
+        M = np.zeros((3, 3))
+        M[:2, :2], M[:2, 2] = Ac / 200.0, [0.0, w**2 * rng.uniform(0.5, 1.5) / 200.0]
+        E = scipy.linalg.expm(M)
+        blocks.append(E[:2, :2])
+        bs.append(E[:2, 2:])
+    A, B = scipy.linalg.block_diag(*blocks), np.vstack(bs)
+    C, D = np.tile([1.0, 0.0], 9)[None, :], np.zeros((1, 1))
+    u = rng.standard_normal((n_samples, 1))
+    y0 = simulate(A, B, C, D, u)
+    return u[:, 0], (y0 + 0.1 * y0.std() * rng.standard_normal(y0.shape))[:, 0]
+
+
+def test_automatic_order_goes_beyond_12_states_when_the_fit_still_improves():
+    u, y = many_mode_record()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = n4sid(u, y, dt=1 / 200.0, horizon=40)
+    table = fit.order_selection
+    # the grid doubled (12 -> 24, below the cap 39 = horizon · l − 1): 18 states need it,
+    # and the chosen order is above the old cap of 12
+    assert int(table["order"].max()) == 24
+    assert 12 < fit.order <= 24
+
+
+def test_default_horizon_grows_when_the_order_needs_it():
+    u, y = many_mode_record(lowest_hz=20.0)  # 2.5 periods of 20 Hz: 25 block rows
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = n4sid(u, y, dt=1 / 200.0)
+    start = default_horizon(u, y, dt=1 / 200.0)
+    # beyond 12, the order is capped at horizon / 2 with the default horizon: it doubles
+    assert fit.horizon >= 2 * start
+    assert fit.order > 12
+
+
+def test_order_cap_follows_the_horizon_and_the_record():
+    assert N4._order_cap(10, 10_000, 1, 1) == 9  # horizon · l − 1
+    assert N4._order_cap(10, 10_000, 2, 8) == 79
+    # 200 values: 10 per 20 values, minus D's 1, over m + 1 = 2 unknowns per state
+    assert N4._order_cap(100, 200, 1, 1) == 4
+
+
+def test_a_horizon_too_short_for_the_states_warns_at_its_cap():
+    u, y = many_mode_record(4000)
+    # horizon=8: candidates up to 7 = horizon · l − 1, the fit still rising there
+    with pytest.warns(UserWarning, match=r"still improves at order 7.*horizon="):
+        fit = n4sid(u, y, dt=1 / 200.0, horizon=8)
+    assert fit.order == 7 == int(fit.order_selection["order"].max())
