@@ -167,7 +167,8 @@ BAND_LIMITED_COVERAGE = 0.5
 
 #: Automatic order and feedthrough (``order=None`` or ``feedthrough="auto"``): the last
 #: :data:`VALIDATION_FRACTION` of the record is held back; candidates ``1 …
-#: min(MAX_AUTO_ORDER, horizon · l − 1)`` are identified on the rest and simulated on it.
+#: min(MAX_AUTO_ORDER, horizon · l − 1)`` (more while the fit still improves, see
+#: :data:`VALUES_PER_PARAMETER`) get ``B, D`` on the rest and are simulated on it.
 #: Chosen: the smallest order (``D = 0`` before ``D`` free) whose held-back misfit
 #: ``100 − fit`` (percent) is at most ``1 + 1/√(n_val · l)`` times the best stable
 #: candidate's (a difference within the relative sampling scatter of a misfit estimated from
@@ -269,7 +270,8 @@ class IdentifiedModel:
         Number of Hankel columns ``j = n_samples − 2 i + 1`` used.
     order_selection : pandas.DataFrame or None
         With ``order=None`` or ``feedthrough="auto"``: the table of the candidates, one row
-        per order, computed on the first 75 % of the record: ``order``, ``singular value``,
+        per order (``A, C`` from the whole record or the first 75 %, ``B, D`` from the
+        rest before the held-back part; see :func:`n4sid`): ``order``, ``singular value``,
         ``log10 gap`` (to the next one), ``largest gap`` (the order :func:`select_order`
         picks), ``max |pole|``, ``stable``, ``fit, D = 0 (%)`` and ``fit, D free (%)`` (the
         simulation fit on the held-back last 25 %; NaN when unstable or not tried),
@@ -962,17 +964,25 @@ def n4sid(
         Output samples (e.g. µm), same length as `u`.
     order : int, optional
         State dimension ``n`` (``1 <= n < horizon · n_outputs``). None (default): the last
-        25 % of the record is held back, models of orders ``1 … min(12, horizon · l − 1)``
-        are identified on the rest and simulated on it (initial state fitted), and the
-        smallest order whose held-back misfit ``100 − fit`` (%) is at most
-        ``1 + 1/√n_val`` times the best stable candidate's (+ 0.05) is chosen, ``n_val``
-        the number of held-back values (unstable candidates are out); the model is then
-        identified on the whole record with that order. The table
-        is :attr:`IdentifiedModel.order_selection`; its ``largest gap`` column marks the
-        order :func:`select_order` (largest singular-value gap) would pick. On long
-        records the candidates' ``B, D`` use the last 10 000 samples before the held-back
-        part and are scored on its first 10 000 (``A, C`` always use all of the first
-        75 %). Records too short to hold back 50 samples use the largest gap alone.
+        25 % of the record is held back, candidate models of orders ``1 … min(12,
+        horizon · l − 1)`` get ``B, D`` fitted on the rest and are simulated on it
+        (initial state fitted), and the smallest order whose held-back misfit ``100 −
+        fit`` (%) is at most ``1 + 1/√n_val`` times the best stable candidate's (+ 0.05) is
+        chosen, ``n_val`` the number of held-back values (unstable candidates are out);
+        the model is then identified on the whole record with that order. While the fit
+        at the grid's top order is significantly better (by the same tolerance) than two
+        orders below it, the grid doubles, up to the order cap: ``horizon · l − 1``, and
+        the order whose output-error fit has 20 values per unknown. With the default
+        horizon, orders beyond 12 are tried up to ``horizon · l / 2``; where the fit
+        still improves there, the horizon doubles (within its bounds) and the selection
+        runs again. The table is :attr:`IdentifiedModel.order_selection`; its ``largest
+        gap`` column marks the order :func:`select_order` (largest singular-value gap)
+        would pick. The candidates' ``B, D`` use the last 10 000 samples before the
+        held-back part and are scored on its first 10 000. Their ``A, C``: on records of
+        at least 40 000 values (samples × outputs), from the Hankel factor and SVD of the
+        whole record, which the final model reuses (one factorization for all); on
+        shorter records from the first 75 % alone. Records too short to hold back 50
+        samples use the largest gap alone.
     dt : float
         Sample time in s (``> 0``).
     horizon : int, optional
@@ -1017,8 +1027,11 @@ def n4sid(
         (eigen-decomposition if it is singular); it squares the condition number, so
         "noise-free" directions come out at ``~1e-8`` rather than ``~1e-16`` relative, far
         below any statistical error of a noisy record. ``"auto"`` picks ``"qr"`` when
-        ``n_samples · p² <= AUTO_QR_LIMIT`` (2e8), else ``"correlation"``. Memory is
-        ``O(p² + BLOCK_SAMPLES · p)`` either way.
+        ``n_samples · p² <= AUTO_QR_LIMIT`` (2e8, a QR of about 0.05 s), else
+        ``"correlation"``: the correlation method is 2–100× faster at every shape measured
+        (benchmarks/bench_method.py), so the QR is kept only where its cost is small in
+        absolute terms, for its accuracy. Memory is ``O(p² + BLOCK_SAMPLES · p)`` either
+        way.
 
     Returns
     -------
@@ -1047,7 +1060,7 @@ def n4sid(
         (band-limited input, order too high, horizon too short, an output that leads the
         input) and the option that fixes it; the stable construction used in its place
         (``stable="auto"``), with the cause; with ``order=None``, a held-back fit still
-        improving at the largest candidate order (12); a Riccati equation without a
+        improving at the order cap (``horizon · n_outputs − 1``); a Riccati equation without a
         stabilising solution (``K`` set to zero).
 
     Examples
