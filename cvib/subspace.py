@@ -1589,8 +1589,8 @@ def _score_candidates(
     i_head = i if shared else min(i, _longest_horizon(n_head, m, l))
     head = slice(max(0, n_head - SELECTION_SAMPLES), n_head)
     tail = slice(n_head, min(n_samples, n_head + SELECTION_SAMPLES))
-    cap = _order_cap(i_head, head.stop - head.start, m, l)
-    top = min(MAX_AUTO_ORDER, cap)
+    top = min(MAX_AUTO_ORDER, i_head * l - 1)  # the first grid
+    cap = max(top, _order_cap(i_head, head.stop - head.start, m, l))
     if n_tail < MIN_VALIDATION_SAMPLES or i_head < 2 or max(top, cap) < (order or 1):
         return None
     if not shared:
@@ -1636,7 +1636,13 @@ def _score_candidates(
         # then lengthens the horizon: see _longer_horizon)
         limit = min(cap, max(top, i_head * l // 2)) if grow else cap
         while True:
-            if not _still_improving(pd.DataFrame(rows), n_values):
+            table = pd.DataFrame(rows)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                first = _rank_candidates(
+                    table, n_values, given=None, feedthrough=opts.feedthrough
+                )[0][0]
+            if top < MAX_AUTO_ORDER or (first < top and not _still_improving(table, n_values)):
                 break
             if top >= limit:
                 horizon_short = top < cap
@@ -1799,8 +1805,9 @@ def _rank_candidates(
     rest.sort(key=lambda rc: misfit[rc[0], rc[1]])
     ranked += [(int(table["order"].iloc[r]), bool(c == 1)) for r, c in rest]
     top = int(table["order"].max())
-    capped = top >= table.attrs.get("order_cap", MAX_AUTO_ORDER)
-    if given is None and capped and (ranked[0][0] == top or _still_improving(table, n_values)):
+    capped = top >= max(MAX_AUTO_ORDER, table.attrs.get("order_cap", MAX_AUTO_ORDER))
+    improving = ranked[0][0] == top or (top > MAX_AUTO_ORDER and _still_improving(table, n_values))
+    if given is None and capped and improving:
         warnings.warn(
             f"the held-back fit still improves at order {top}, the largest candidate tried "
             "(the largest the horizon and the record allow: order < horizon·n_outputs): the "

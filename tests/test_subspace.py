@@ -1014,11 +1014,24 @@ def test_order_cap_follows_the_horizon_and_the_record():
     assert N4._order_cap(10, 10_000, 2, 8) == 79
     # 200 values: 10 per 20 values, minus D's 1, over m + 1 = 2 unknowns per state
     assert N4._order_cap(100, 200, 1, 1) == 4
+    # the first grid stays 1 … min(12, horizon · l − 1) whatever the data rule says
+    u, y = many_mode_record(600)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = n4sid(u, y, dt=1 / 200.0, horizon=14)
+    assert int(fit.order_selection["order"].max()) >= 12
 
 
-def test_a_horizon_too_short_for_the_states_warns_at_its_cap():
-    u, y = many_mode_record(4000)
-    # horizon=8: candidates up to 7 = horizon · l − 1, the fit still rising there
-    with pytest.warns(UserWarning, match=r"still improves at order 7.*horizon="):
-        fit = n4sid(u, y, dt=1 / 200.0, horizon=8)
-    assert fit.order == 7 == int(fit.order_selection["order"].max())
+def test_a_fit_still_improving_at_the_order_cap_warns():
+    # 24 candidates (the grid doubled), the cap 24 reached: the fit at 24 is clearly better
+    # than at 22 (misfit 5 vs 10) although 23 would be chosen within the scatter
+    fits = [*np.linspace(40.0, 90.0, 22), 95.0, 95.0]
+    table = score_table(fits, fits)
+    table.attrs["order_cap"] = 24
+    with pytest.warns(UserWarning, match=r"still improves at order 24.*horizon="):
+        N4._rank_candidates(table, 10_000, given=None, feedthrough="auto")
+    assert N4._still_improving(table, 10_000)
+    # a plateau does not count: 95 at 22 and at 24
+    plateau = [*fits[:21], 95.0, 95.0, 95.0]
+    flat = score_table(plateau, plateau)
+    assert not N4._still_improving(flat, 10_000)
