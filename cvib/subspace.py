@@ -1637,6 +1637,7 @@ def _score_candidates(
         limit = min(cap, max(top, i_head * l // 2)) if grow else cap
         while True:
             table = pd.DataFrame(rows)
+            table["largest gap"] = table["order"] == select_order(sub.sv, max_order=top)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 first = _rank_candidates(
