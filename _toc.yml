@@ -1,7 +1,7 @@
 # Table of contents (book/_toc.yml is a symbolic link to this file). Chapters are numbered
 # continuously across the numbered parts (Jupyter Book's multitoc numbering), so a figure is
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
-#   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-04, 04b, 05),
+#   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-03, 03b, 04, 04b, 05),
 #   Your own structure (numbered: 05b_own_structure),
 #   Beyond the paper (numbered: 06_disturbance_model, 07_uncertainty, 08_subspace_accuracy),
 #   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
@@ -19,6 +19,7 @@ parts:
       - file: 01_beam_model
       - file: 02_identification_theory
       - file: 03_identification_experiment
+      - file: 03b_model_checks
       - file: 04_lqg_control
       - file: 04b_closed_loop
       - file: 05_replication_report
