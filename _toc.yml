@@ -3,7 +3,7 @@
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
 #   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-03, 03b, 04, 04b, 05),
 #   Your own structure (numbered: 05b_own_structure),
-#   Beyond the paper (numbered: 06_disturbance_model, 07_uncertainty, 08_subspace_accuracy),
+#   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 07_uncertainty, 08_subspace_accuracy),
 #   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
 format: jb-book
@@ -31,6 +31,7 @@ parts:
     numbered: true
     chapters:
       - file: 06_disturbance_model
+      - file: 06b_implementation
       - file: 07_uncertainty
       - file: 08_subspace_accuracy
   - caption: Appendices
