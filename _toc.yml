@@ -1,9 +1,9 @@
 # Table of contents (book/_toc.yml is a symbolic link to this file). Chapters are numbered
 # continuously across the numbered parts (Jupyter Book's multitoc numbering), so a figure is
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
-#   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-04, 04b, 05),
+#   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-03, 03b, 04, 04b, 05),
 #   Your own structure (numbered: 05b_own_structure),
-#   Beyond the paper (numbered: 06_disturbance_model, 07_uncertainty,
+#   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
 #   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
@@ -20,6 +20,7 @@ parts:
       - file: 01_beam_model
       - file: 02_identification_theory
       - file: 03_identification_experiment
+      - file: 03b_model_checks
       - file: 04_lqg_control
       - file: 04b_closed_loop
       - file: 05_replication_report
@@ -31,6 +32,7 @@ parts:
     numbered: true
     chapters:
       - file: 06_disturbance_model
+      - file: 06b_implementation
       - file: 07_uncertainty
       - file: 07b_predicting_robustness
       - file: 08_subspace_accuracy
