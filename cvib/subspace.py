@@ -101,7 +101,7 @@ import scipy.linalg
 import scipy.signal
 from threadpoolctl import threadpool_limits
 
-from ._lti import _powers, _recursion, check_system, observability_rows, state_trajectory
+from ._lti import _powers, check_system, observability_rows, state_trajectory
 from ._validate import check_array, check_choice, check_integer, check_positive, counted
 
 __all__ = [
@@ -123,12 +123,14 @@ METHODS = ("auto", "qr", "correlation")
 #: correlation above it. A choice of speed against rounding: see :func:`n4sid`.
 AUTO_QR_LIMIT = 2.0e8
 
-#: The correlation method's lagged products ``Σ_k z[k] z[k + lag]ᵀ`` for all ``2 i`` lags
-#: come from FFT cross-correlations when ``2 i >= FFT_LAG_ROWS · min(d, 4) / 4`` (``d = m +
-#: l`` channels; the crossover measured at 6 000 and 10⁵ samples: about 50 lags for
-#: ``d = 2``, 120 for ``d >= 4``) and ``N · d² <= FFT_MAX`` (the FFTs' memory, ``~ 16 N d²``
-#: bytes), else from ``2 i`` dot products.
-FFT_LAG_ROWS = 110
+#: The correlation method's lagged products ``Σ_k z[k] z[k + lag]ᵀ`` for all ``h = 2 i``
+#: lags come from blocks of ``h`` samples (:func:`_lag_products`, two matrix products)
+#: unless ``h > BLOCK_LAG_ROWS`` and ``N < FFT_SAMPLES_PER_LAG · h · d`` (``d = m + l``
+#: channels; short records with long horizons, where the blocks' ``(h d)²`` products
+#: outweigh the record) and ``N · d² <= FFT_MAX`` (the FFTs' memory, ``~ 16 N d²`` bytes):
+#: then from FFT cross-correlations. Crossover measured in benchmarks/bench_lags.py.
+BLOCK_LAG_ROWS = 40
+FFT_SAMPLES_PER_LAG = 50
 FFT_MAX = 2**21
 
 #: Samples per block in the sequential QR and the lagged products (memory ~ block · p · 8 B).
@@ -548,12 +550,10 @@ def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
     nperseg = min(n_samples, max(64, 2 ** int(np.log2(n_samples / 8))))
     kw = {"fs": 1.0 / dt, "nperseg": nperseg}
     f, s_uu = scipy.signal.welch(u2, axis=0, **kw)  # (k, m)
-    gain = np.zeros(len(f))
-    for s in range(u2.shape[1]):
-        for o in range(y2.shape[1]):
-            _, s_uy = scipy.signal.csd(u2[:, s], y2[:, o], **kw)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                gain += np.where(s_uu[:, s] > 0, np.abs(s_uy / s_uu[:, s]) ** 2, 0.0)
+    _, s_uy = scipy.signal.csd(u2.T[:, None, :], y2.T[None, :, :], **kw)  # (m, l, k), one call
+    s_in = s_uu.T[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(s_in > 0, np.abs(s_uy / s_in) ** 2, 0.0).sum(axis=(0, 1))
     power = s_uu.sum(axis=1)
     band = power >= power.max() * 10 ** (-INPUT_BAND_DB / 10) if power.max() > 0 else power > 0
     band &= (f > 0) & (gain > 0)
@@ -787,10 +787,7 @@ def _output_error_regressors(
     cols = np.empty((N, l, nm + n))
     with np.errstate(over="ignore", invalid="ignore"):
         free = _free_responses(A, C, N) if free is None else free[:N]  # (N, l, n)
-        zero = np.zeros(n)
-        for o in range(l):
-            for s in range(m):
-                cols[:, o, s:nm:m] = _recursion(A.T, C[o][:, None], u2[:, [s]], zero)
+        cols[:, :, :nm] = _dual_forced_responses(A, C, u2)
         if carry is None:
             cols[:, :, nm:] = free
         else:  # the carried states' free responses (one 2-D product, not N small ones)
@@ -805,6 +802,76 @@ def _output_error_regressors(
             # the forced states at the block's end: Σ_q A^(N-1-q) u_s[q], column r of input s
             nxt[:, :nm] += _power_sum(A, u2).transpose(1, 2, 0).reshape(n, nm)
     return cols.reshape(N * l, nm + n), nxt
+
+
+DUAL_BLOCK = 8
+
+
+def _dual_forced_responses(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Forced responses of every ``(B[r, s] = 1, output o)`` pair, shape ``(N, l, n · m)``.
+
+    Entry ``[k, o, r · m + s]`` is ``Σ_{q<k} (C A^{k-1-q})[o, r] u_s[q]``, state ``r`` of
+    the dual recursion ``z_{k+1} = Aᵀ z_k + C[o]ᵀ u_s[k]`` (from rest). All ``l · m`` dual
+    trajectories advance together as the columns of one ``n × (l · m)`` state per block:
+    within blocks of :data:`DUAL_BLOCK` samples, one ``n × n`` matrix product per sample
+    for all blocks at once; the blocks' first states follow ``Z_{b+1} = (Aᵀ)^L Z_b +
+    W_b``, solved by :func:`_matrix_recursion`; each block then adds ``(Aᵀ)^t Z_b``
+    (one product). The same sums as the sample-by-sample recursion, grouped differently
+    (agreement to rounding).
+    """
+    (N, m), n, l = u2.shape, A.shape[0], C.shape[0]  # noqa: E741
+    L = DUAL_BLOCK
+    nb = -(-N // L)
+    padded = np.zeros((nb * L, m))
+    padded[:N] = u2
+    by_step = padded.reshape(nb, L, m).transpose(1, 0, 2)  # (L, nb, m)
+    P = A.T
+    Z = np.empty((L + 1, n, l, nb, m))  # the blocks' states from rest, columns (o, b, s)
+    Z[0] = 0.0
+    for t in range(L):
+        np.matmul(P, Z[t].reshape(n, -1), out=Z[t + 1].reshape(n, -1))
+        Z[t + 1] += np.multiply.outer(C.T, by_step[t])
+    F = _powers(P, L + 1)
+    ends = Z[L].transpose(2, 0, 1, 3).reshape(nb, n, l * m)
+    starts = _matrix_recursion(F[L], ends)  # (nb, n, l m): the blocks' first states
+    flat = Z[:L].reshape(L * n, -1)
+    flat += F[:L].reshape(L * n, n) @ starts.reshape(nb, n, l, m).transpose(1, 2, 0, 3).reshape(
+        n, -1
+    )
+    out = flat.reshape(L, n, l, nb, m).transpose(3, 0, 2, 1, 4).reshape(nb * L, l, n * m)
+    return out[:N]
+
+
+def _matrix_recursion(P: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``Z[0] = 0``, ``Z[k+1] = P Z[k] + W[k]``: ``Z[0 … N-1]``, shape ``(N, n, K)``.
+
+    Blocks of :data:`DUAL_BLOCK` steps advance together (one product per step), the
+    blocks' first states by the same recursion with ``P^L``: Python loops over ``L`` steps
+    per level and ``log_L N`` levels.
+    """
+    N, n, K = W.shape
+    L = DUAL_BLOCK
+    if N <= 2 * L:
+        Z = np.empty_like(W)
+        z = np.zeros((n, K))
+        for k in range(N):
+            Z[k] = z
+            z = P @ z + W[k]
+        return Z
+    nb = -(-N // L)
+    padded = np.zeros((nb * L, n, K))
+    padded[:N] = W
+    by_step = np.ascontiguousarray(padded.reshape(nb, L, n, K).transpose(1, 2, 0, 3))
+    Z = np.empty((L + 1, n, nb, K))
+    Z[0] = 0.0
+    for t in range(L):
+        np.matmul(P, Z[t].reshape(n, -1), out=Z[t + 1].reshape(n, -1))
+        Z[t + 1] += by_step[t]
+    F = _powers(P, L + 1)
+    starts = _matrix_recursion(F[L], Z[L].transpose(1, 0, 2))  # (nb, n, K)
+    flat = Z[:L].reshape(L * n, -1)
+    flat += F[:L].reshape(L * n, n) @ starts.transpose(1, 0, 2).reshape(n, -1)
+    return flat.reshape(L, n, nb, K).transpose(2, 0, 1, 3).reshape(nb * L, n, K)[:N]
 
 
 def _free_responses(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
@@ -1695,10 +1762,11 @@ def _score_factor(block: np.ndarray) -> np.ndarray | None:
     which moves a held-back fit far less than its sampling scatter); the Householder QR
     where the Gram matrix is not numerically positive definite. None where both fail.
     """
-    scale = np.linalg.norm(block, axis=0)
+    gram = block.T @ block
+    scale = np.sqrt(np.abs(np.diag(gram)))
     scale[scale == 0] = 1.0
     try:
-        R = np.linalg.cholesky(_sym((block.T @ block) / np.outer(scale, scale))).T * scale
+        R = np.linalg.cholesky(_sym(gram / np.outer(scale, scale))).T * scale
         if np.all(np.isfinite(R)):
             return R
     except np.linalg.LinAlgError:
@@ -1707,6 +1775,153 @@ def _score_factor(block: np.ndarray) -> np.ndarray | None:
         return np.linalg.qr(block, mode="r")
     except np.linalg.LinAlgError:
         return None
+
+
+MODAL_COND = 1e6
+#: the candidates' scores in modal coordinates from this many outputs on (measured in
+#: benchmarks/bench_scoring.py: below it the regressors themselves are cheaper)
+MODAL_MIN_OUTPUTS = 4
+
+
+def _modal_filtered(lam: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """``g[k, r, s] = Σ_{q<k} λ_r^{k-1-q} u_s[q]`` and ``g[k, r, m] = λ_r^k``, complex.
+
+    For a real ``u`` the responses of a conjugate pair are conjugate: each pair (adjacent
+    in LAPACK's order, exactly conjugate) is filtered once.
+    """
+    N, m = u2.shape
+    n = lam.size
+    g = np.empty((N, n, m + 1), dtype=complex)
+    r = 0
+    while r < n:
+        g[:, r, :m] = scipy.signal.lfilter([0.0, 1.0], [1.0, -lam[r]], u2, axis=0)
+        g[0, r, m] = 1.0
+        g[1:, r, m] = lam[r]
+        np.cumprod(g[:, r, m], out=g[:, r, m])
+        if r + 1 < n and lam[r].imag != 0 and lam[r + 1] == np.conj(lam[r]):
+            g[:, r + 1] = np.conj(g[:, r])
+            r += 2
+        else:
+            r += 1
+    return g
+
+
+def _score_output_error_modal(
+    A: np.ndarray,
+    C: np.ndarray,
+    u2: np.ndarray,
+    y2: np.ndarray,
+    head: slice,
+    tail: slice,
+    d_options: list[bool],
+) -> dict[bool, float] | None:
+    """:func:`_score_output_error` in modal coordinates, without the regressors themselves.
+
+    With ``A = V Λ V⁻¹`` and ``C̃ = C V``, the output-error regressor of ``B[j, s]`` at
+    output ``o`` is ``Σ_r C̃[o, r] g[k, r, s] V⁻¹[r, j]`` (and that of ``x₀[j]`` the same
+    with ``g[k, r, m] = λ_r^k``), where ``g`` are ``u`` filtered by the ``n`` first-order
+    modes (:func:`_modal_filtered`). Their Gram matrix is therefore ``V⁻ᴴ [(C̃ᴴ C̃) ⊙ (gᴴ
+    g)] V⁻¹`` (per input pair): a product over ``N`` samples of ``n (m + 1)`` columns
+    instead of ``N · l`` rows of ``n (m + 1) + l m``. The rest of the scoring is that of
+    :func:`_score_output_error`: the equilibrated Cholesky factor of the head's Gram
+    matrix, ``B, D`` for each option, the tail's prediction with the tail's free responses
+    projected out. None (the caller computes the regressors) where ``V`` is
+    ill-conditioned (condition number above :data:`MODAL_COND`: near-repeated poles) or
+    the Gram matrix is not numerically positive definite.
+    """
+    from .metrics import nrmse_fit
+
+    n, m, l = A.shape[0], u2.shape[1], y2.shape[1]  # noqa: E741
+    w = n * m + n
+    with np.errstate(all="ignore"):
+        lam, V = np.linalg.eig(A)
+        if not np.all(np.isfinite(V)) or np.linalg.cond(V) > MODAL_COND:
+            return None
+        Vinv = np.linalg.inv(V)
+        Ct = C @ V
+        n_head, n_tail = head.stop - head.start, tail.stop - tail.start
+        g = _modal_filtered(lam, u2[head.start : tail.stop])
+        gh, uh, yh = g[:n_head].reshape(n_head, -1), u2[head], y2[head]
+        # the column order of _output_error_regressors: B[j, s] at j·m + s, x0[j] at nm + j
+        order = np.r_[
+            [j * (m + 1) + s for j in range(n) for s in range(m)], np.arange(n) * (m + 1) + m
+        ]
+        Vh = Vinv.conj().T
+        P = (gh.conj().T @ gh).reshape(n, m + 1, n, m + 1)
+        Gt = ((Ct.conj().T @ Ct)[:, None, :, None] * P).transpose(1, 3, 0, 2)
+        G_phi = (Vh @ Gt @ Vinv).real.transpose(2, 0, 3, 1).reshape(w, w)[np.ix_(order, order)]
+        Gy = np.einsum("krs,kr->rs", g[:n_head].conj(), yh @ Ct.conj(), optimize=True)
+        with_d = max(d_options)
+        size = w + (l * m if with_d else 0) + 1
+        gram = np.empty((size, size))
+        gram[:w, :w] = G_phi
+        gram[:w, -1] = gram[-1, :w] = (Vh @ Gy).real.reshape(-1)[order]
+        gram[-1, -1] = np.sum(yh * yh)
+        if with_d:
+            Q = (gh.conj().T @ uh).reshape(n, m + 1, m)  # [r, t, s]
+            X = Ct.conj().T[:, None, :, None] * Q[:, :, None, :]  # [r, t, o, s]
+            G_d = (Vh @ X.reshape(n, -1)).real.reshape(w, l * m)[order]
+            gram[:w, w:-1], gram[w:-1, :w] = G_d, G_d.T
+            gram[w:-1, w:-1] = np.kron(np.eye(l), uh.T @ uh)
+            gram[w:-1, -1] = gram[-1, w:-1] = (yh.T @ uh).reshape(-1)
+        if not np.all(np.isfinite(gram)):
+            return None
+        scale = np.sqrt(np.abs(np.diag(gram)))
+        scale[scale == 0] = 1.0
+        try:
+            R = np.linalg.cholesky(_sym(gram / np.outer(scale, scale))).T * scale
+        except np.linalg.LinAlgError:
+            return None
+        y_t, u_t, g_t = y2[tail], u2[tail], g[n_head:, :, :m]
+        resids = {}
+        for with_d in d_options:
+            try:
+                B, D = _output_error_solve(R, n, m, l, with_d)
+            except ValueError:
+                continue
+            y_b = ((g_t * (Vinv @ B)).sum(axis=2) @ Ct.T).real
+            resids[with_d] = (y_t - y_b - u_t @ D.T).ravel()
+        if not resids:
+            return {}
+        # the tail's initial state: least squares on its free responses C̃ λ^k (k <
+        # n_tail, the first rows of g's last column), by their Gram matrix (C̃ᴴ C̃) ⊙ (Λᴴ Λ)
+        powers = g[:n_tail, :, m]
+        res = np.stack([r.reshape(n_tail, l) for r in resids.values()], axis=2)
+        G_f = (Ct.conj().T @ Ct) * (powers.conj().T @ powers)
+        rhs = np.einsum("kr,koc,or->rc", powers.conj(), res, Ct.conj(), optimize=True)
+        d = np.sqrt(np.abs(np.diag(G_f)))
+        d[d == 0] = 1.0
+        x0, *_ = np.linalg.lstsq(G_f / np.outer(d, d), rhs / d[:, None], rcond=None)
+        x0 = x0 / d[:, None]
+        res = res - np.einsum("or,kr,rc->koc", Ct, powers, x0, optimize=True).real
+        fits = {}
+        for k, with_d in enumerate(resids):
+            if np.all(np.isfinite(res[:, :, k])):
+                fits[with_d] = float(np.mean(nrmse_fit(y_t, y_t - res[:, :, k])))
+        return fits
+
+
+def _tail_fits(free_t, resids, y_t, n, nrmse_fit) -> dict[bool, float]:
+    """Fits (%) of the tail residuals with the tail's initial state fitted.
+
+    The initial state is the least squares of the residuals on the tail's free responses
+    ``C A^k`` (``free_t``, shape ``(n_tail · l, n)``), from their column-equilibrated
+    normal equations (``n × n``; the free responses of a stable model over the tail are
+    well conditioned, and a fit moves by far less than its sampling scatter).
+    """
+    n_tail = y_t.shape[0]
+    res = np.column_stack(list(resids.values()))
+    gram = free_t.T @ free_t
+    scale = np.sqrt(np.abs(np.diag(gram)))
+    scale[scale == 0] = 1.0
+    x0, *_ = np.linalg.lstsq(gram / np.outer(scale, scale), (free_t.T @ res) / scale[:, None])
+    res = res - free_t @ (x0 / scale[:, None])
+    fits = {}
+    for k, with_d in enumerate(resids):
+        if np.all(np.isfinite(res[:, k])):
+            y_hat = y_t - res[:, k].reshape(n_tail, -1)
+            fits[with_d] = float(np.mean(nrmse_fit(y_t, y_hat)))
+    return fits
 
 
 def _score_output_error(
@@ -1732,19 +1947,32 @@ def _score_output_error(
     """
     from .metrics import nrmse_fit
 
+    if y2.shape[1] >= MODAL_MIN_OUTPUTS:
+        fits = _score_output_error_modal(A, C, u2, y2, head, tail, d_options)
+        if fits is not None:
+            return fits
     n, m, l = A.shape[0], u2.shape[1], y2.shape[1]  # noqa: E741
-    nm = n * m
-    window = slice(head.start, tail.stop)
+    nm, w = n * m, n * m + n
     n_head, n_tail = head.stop - head.start, tail.stop - tail.start
+    with_d_any = max(d_options)
     with np.errstate(all="ignore"):
-        Phi, _ = _output_error_regressors(A, C, u2[window], need_carry=False)
-        if not np.all(np.isfinite(Phi)):
+        # the forced responses from rest at the start of `head` (over head and tail), the
+        # free responses C A^k (the same rows serve the head's x0 and the tail's)
+        forced = _dual_forced_responses(A, C, u2[head.start : tail.stop])
+        free = _free_responses(A, C, n_head)
+        if not (np.all(np.isfinite(forced)) and np.all(np.isfinite(free))):
             return {}
-        block = _with_d_and_y(Phi[: n_head * l], u2[head], y2[head], n, max(d_options))
-        R = _score_factor(block)
+        block = np.zeros((n_head, l, w + (l * m if with_d_any else 0) + 1))
+        block[:, :, :nm] = forced[:n_head]
+        block[:, :, nm:w] = free
+        if with_d_any:
+            for o in range(l):
+                block[:, o, w + o * m : w + (o + 1) * m] = u2[head]
+        block[:, :, -1] = y2[head]
+        R = _score_factor(block.reshape(n_head * l, -1))
         if R is None:
             return {}
-        Phi_t = Phi[n_head * l :, :nm]
+        forced_t = forced[n_head:].reshape(n_tail * l, nm)
         y_t, u_t = y2[tail], u2[tail]
         resids = {}
         for with_d in d_options:
@@ -1752,23 +1980,11 @@ def _score_output_error(
                 B, D = _output_error_solve(R, n, m, l, with_d)
             except ValueError:
                 continue
-            resids[with_d] = y_t.ravel() - Phi_t @ B.ravel() - (u_t @ D.T).ravel()
+            resids[with_d] = y_t.ravel() - forced_t @ B.ravel() - (u_t @ D.T).ravel()
         if not resids:
             return {}
-        # the tail's initial state by least squares on its free responses C A^k, k <
-        # n_tail (the first rows of the x0 columns), from one triangular factor of
-        # [C A^k, residuals]
-        free_t = Phi[: n_tail * l, nm:]
-        res = np.column_stack(list(resids.values()))
-        Rt = np.linalg.qr(np.hstack([free_t, res]), mode="r")
-        x0, *_ = np.linalg.lstsq(Rt[:n, :n], Rt[:n, n:], rcond=None)
-        res = res - free_t @ x0
-        fits = {}
-        for k, with_d in enumerate(resids):
-            if np.all(np.isfinite(res[:, k])):
-                y_hat = y_t - res[:, k].reshape(n_tail, l)
-                fits[with_d] = float(np.mean(nrmse_fit(y_t, y_hat)))
-    return fits
+        # the tail's free responses C A^k, k < n_tail <= n_head
+        return _tail_fits(free[:n_tail].reshape(n_tail * l, n), resids, y_t, n, nrmse_fit)
 
 
 def _rank_candidates(
@@ -2120,6 +2336,36 @@ def _r_factor_qr(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
     return R
 
 
+def _lag_products(z: np.ndarray, j: int, h: int) -> np.ndarray:
+    """``P[s, τ, s'] = Σ_{k<j} z[k, s] z[k + τ, s']`` for lags ``τ < h``, shape ``(d, h, d)``.
+
+    One pass over the record instead of ``h``: with ``x_b`` the ``b``-th block of ``h``
+    samples flattened, the products ``Σ_b x_b x_bᵀ`` and ``Σ_b x_b x_{b+1}ᵀ`` (two
+    matrix products of ``h · d`` columns) hold every lag: side by side as ``W = [same |
+    next]`` (``h × 2h`` per channel pair), lag ``τ`` is the sum of ``W[r, r + τ]`` over
+    ``r`` (one strided view). The samples after the last whole block are added from their
+    small Hankel matrix.
+    """
+    n_s, d = z.shape
+    nb = min(j, n_s - h) // h  # whole blocks with a successor inside the record
+    out = np.zeros((d, d, h))
+    if nb > 0:
+        X = z[: (nb + 1) * h].reshape(nb + 1, h * d)
+        W = np.empty((d, d, h, 2 * h))
+        W[..., :h] = (X[:nb].T @ X[:nb]).reshape(h, d, h, d).transpose(1, 3, 0, 2)
+        W[..., h:] = (X[:nb].T @ X[1:]).reshape(h, d, h, d).transpose(1, 3, 0, 2)
+        s0, s1, s2, s3 = W.strides
+        diagonals = np.lib.stride_tricks.as_strided(
+            W, shape=(d, d, h, h), strides=(s0, s1, s2 + s3, s3), writeable=False
+        )
+        out += diagonals.sum(axis=2)
+    start = nb * h
+    if start < j:  # the rest: z[k] z[k + τ]ᵀ for start <= k < j
+        windows = np.lib.stride_tricks.sliding_window_view(z[start : j + h - 1], h, axis=0)
+        out += np.einsum("ks,kuh->suh", z[start:j], windows)
+    return out.transpose(0, 2, 1)
+
+
 def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
     """A factor F with FᵀF = HᵀH, from lagged products (the Hankel matrix is never formed)."""
     z = np.hstack([u, y])  # (N, d)
@@ -2129,7 +2375,7 @@ def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
     # G4[r, s, r', s'] = Σ_{k<j} z[k+r, s] z[k+r', s'].  Row r = 0 by dot products:
     G4 = np.empty((h, d, h, d))
     head = z[:j]
-    if h * 4 >= FFT_LAG_ROWS * min(d, 4) and n_s * d * d <= FFT_MAX:
+    if h > BLOCK_LAG_ROWS and n_s < FFT_SAMPLES_PER_LAG * h * d and n_s * d * d <= FFT_MAX:
         # all lags at once as FFT cross-correlations (cheaper for long horizons)
         nf = scipy.fft.next_fast_len(n_s + h)
         Z = scipy.fft.rfft(z, nf, axis=0)
@@ -2137,19 +2383,25 @@ def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
         corr = scipy.fft.irfft(Zh[:, :, None] * Z[:, None, :], nf, axis=0)[:h]  # (h, d, d)
         G4[0] = corr.transpose(1, 0, 2)
     else:
-        for lag in range(h):
-            G4[0, :, lag, :] = head.T @ z[lag : lag + j]
-    for r in range(1, h):
-        G4[r, :, 0, :] = G4[0, :, r, :].T
-        # shift along the diagonal: add the sample entering, remove the one leaving
-        enter = z[j + r - 1]  # z[k + r] at k = j - 1 for the new window ...
-        leave = z[r - 1]
-        lags = np.arange(1, h)
-        G4[r, :, 1:, :] = (
-            G4[r - 1, :, :-1, :]
-            + enter[:, None, None] * z[j + lags - 1][None, :, :]
-            - leave[:, None, None] * z[lags - 1][None, :, :]
-        )
+        G4[0] = _lag_products(z, j, h)
+
+    # rows r > 0 for r' >= r: lag δ = r' - r of the window shifted by r, i.e. G4[0] plus
+    # the r samples entering minus the r leaving (a cumulative sum over the shift); the
+    # rows r' < r by symmetry
+    def windows(rows: np.ndarray) -> np.ndarray:  # [q, s', δ]: rows[q + δ], zero past the end
+        padded = np.vstack([rows, np.zeros((h, d))])
+        return np.lib.stride_tricks.sliding_window_view(padded, h, axis=0)[: h - 1]
+
+    enter = np.einsum("qs,qtu->qsut", z[j : j + h - 1], windows(z[j:]))
+    leave = np.einsum("qs,qtu->qsut", z[: h - 1], windows(z[: 2 * h]))
+    shifted = np.empty((h, d, h, d))  # [r, s, δ, s']
+    shifted[0] = G4[0]
+    shifted[1:] = G4[0] + np.cumsum(enter - leave, axis=0)
+    r, rp = np.meshgrid(np.arange(h), np.arange(h), indexing="ij")
+    upper = shifted[np.minimum(r, rp), :, np.abs(rp - r), :]  # [r, r', s, s'] of row min
+    lower = rp < r
+    upper[lower] = upper[lower].transpose(0, 2, 1)  # G4[r, s, r', s'] = G4[r', s', r, s]
+    G4 = upper.transpose(0, 2, 1, 3)
     # reorder (lag, signal) -> [U lags x m channels, Y lags x l channels]
     m = u.shape[1]
     order = [r * d + s for r in range(h) for s in range(m)] + [

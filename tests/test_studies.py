@@ -256,26 +256,29 @@ RTOL = 1e-9
 NULL = 1e-12
 MARGIN = 3.0
 # chain_study at 500 and 1000 Hz: largest relative spread over rows 405, 410, 450, 505, 510
-# and 550 on the three kernel sets
+# and 550, on the three kernel sets and with both groupings of the Hankel factor's sums
+# (before and after issue 19's second pass: lags from FFTs or dot products, then from
+# blocks): these identifications are determined only up to directions the chirp does not
+# excite, so every change of rounding moves them this much (measured, rounded up)
 ILL_SPREAD = {
-    "f1_hz": 6e-4,
-    "zeta1": 0.03,
+    "f1_hz": 1.5e-3,
+    "zeta1": 0.07,
     "lqg-hand:rho": 4e-3,
-    "lqg-hand:s35": 0.03,
+    "lqg-hand:s35": 0.07,
     "lqg-hand:edge_hz": 0.02,
-    "lqg-hand:s35_model": 0.02,
-    "lqg-fit:rho": 3e-3,
-    "lqg-fit:s35": 0.16,
+    "lqg-hand:s35_model": 0.05,
+    "lqg-fit:rho": 4e-3,
+    "lqg-fit:s35": 0.3,
     "lqg-fit:edge_hz": 0.18,
-    "lqg-fit:s35_model": 0.18,
-    "dm-hand:rho": 0.03,
+    "lqg-fit:s35_model": 0.3,
+    "dm-hand:rho": 0.13,
     "dm-hand:edge_hz": 0.01,
     "dm-fit:rho": 5e-3,
     "dm-fit:edge_hz": 0.05,
-    # dm-robust (added later): the same rows on two kernel sets only (the EPYC's Haswell
-    # and Prescott kernels), largest spread 5.0e-4 (rho) and 8.4e-3 (edge_hz)
-    "dm-robust:rho": 6e-4,
-    "dm-robust:edge_hz": 0.01,
+    # dm-robust (added later): the same rows on two kernel sets before the second pass
+    # (largest spread 5.0e-4 for rho, 8.4e-3 for edge_hz), three after
+    "dm-robust:rho": 2.5e-3,
+    "dm-robust:edge_hz": 0.025,
 }
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer

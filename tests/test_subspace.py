@@ -1035,3 +1035,116 @@ def test_a_fit_still_improving_at_the_order_cap_warns():
     plateau = [*fits[:21], 95.0, 95.0, 95.0]
     flat = score_table(plateau, plateau)
     assert not N4._still_improving(flat, 10_000)
+
+
+# --------------------------------------------------------------------------------------
+# the candidates' scores: batched dual recursion, modal Gram matrix (issue 19)
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("n_samples", [1, 20, 33, 517])
+@pytest.mark.parametrize(("order", "n_in", "n_out"), [(1, 1, 1), (4, 2, 3), (7, 3, 2)])
+def test_dual_forced_responses_equal_the_plain_recursion(n_samples, order, n_in, n_out):
+    """Every (B[r, s] = 1, output o) response, for lengths below, at and beyond the blocks."""
+    rng = np.random.default_rng(order + n_samples)
+    A, _, C, _ = random_stable(order, n_in, n_out, rng)
+    u = rng.standard_normal((n_samples, n_in))
+    got = N4._dual_forced_responses(A, C, u)
+    want = np.zeros((n_samples, n_out, order * n_in))
+    for r in range(order):
+        for s in range(n_in):
+            x = np.zeros(order)
+            for k in range(n_samples):
+                want[k, :, r * n_in + s] = C @ x
+                x = A @ x
+                x[r] += u[k, s]
+    scale = max(1.0, np.abs(want).max())
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale * n_samples)
+
+
+def _direct_score(A, C, u, y, head, tail):
+    """The held-back fit the candidates' scores stand for, by the public steps: output-error
+    B, D (initial state fitted) on `head`, then a simulation of `tail` with its initial state
+    fitted."""
+    fits = {}
+    for with_d in (False, True):
+        oe = output_error_bd(
+            control.ss(A, np.zeros((A.shape[0], u.shape[1])), C, 0, 1.0),
+            u[head],
+            y[head],
+            feedthrough=with_d,
+        )
+        fits[with_d] = N4._held_back_fit(A, oe.B, C, oe.D, u[tail], y[tail])
+    return fits
+
+
+@pytest.mark.parametrize(("n_in", "n_out"), [(1, 1), (2, 2), (1, 4), (2, 5)])
+def test_candidate_scores_equal_output_error_then_simulation(n_in, n_out):
+    """Both ways of scoring a candidate (the regressors for few outputs, the modal Gram
+    matrix from MODAL_MIN_OUTPUTS on) give the fit of output_error_bd + a simulation."""
+    rng = np.random.default_rng(10 * n_in + n_out)
+    A, B, C, D = random_stable(6, n_in, n_out, rng)
+    u = rng.standard_normal((900, n_in))
+    y = simulate(A, B, C, D, u)
+    y = y + 0.3 * y.std(axis=0) * rng.standard_normal(y.shape)
+    A_wrong = A + 0.02 * rng.standard_normal(A.shape)  # a candidate, not the truth
+    A_wrong *= 0.97 / max(0.97, np.max(np.abs(np.linalg.eigvals(A_wrong))))
+    head, tail = slice(100, 600), slice(600, 900)
+    for candidate in (A, A_wrong):
+        want = _direct_score(candidate, C, u, y, head, tail)
+        got = N4._score_output_error(candidate, C, u, y, head, tail, [False, True])
+        modal = N4._score_output_error_modal(candidate, C, u, y, head, tail, [False, True])
+        for with_d in (False, True):
+            # fits in percentage points; the least squares are well conditioned here
+            assert got[with_d] == pytest.approx(want[with_d], abs=1e-8)
+            assert modal[with_d] == pytest.approx(want[with_d], abs=1e-8)
+
+
+def test_modal_score_declines_a_defective_a():
+    """A Jordan block has no eigenvector basis: the modal score returns None and the
+    regressors' score is used."""
+    A = np.array([[0.9, 1.0, 0.0], [0.0, 0.9, 1.0], [0.0, 0.0, 0.9]])
+    rng = np.random.default_rng(3)
+    C = rng.standard_normal((4, 3))
+    u = rng.standard_normal((400, 1))
+    y = simulate(A, rng.standard_normal((3, 1)), C, np.zeros((4, 1)), u)
+    y = y + 0.1 * rng.standard_normal(y.shape)
+    head, tail = slice(0, 300), slice(300, 400)
+    assert N4._score_output_error_modal(A, C, u, y, head, tail, [False]) is None
+    got = N4._score_output_error(A, C, u, y, head, tail, [False, True])
+    want = _direct_score(A, C, u, y, head, tail)
+    for with_d in (False, True):
+        assert got[with_d] == pytest.approx(want[with_d], abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("n_samples", "d", "h"), [(5, 1, 4), (9, 2, 4), (40, 3, 6), (1001, 2, 40)]
+)
+def test_lag_products_equal_the_direct_sums(n_samples, d, h):
+    """One pass over blocks gives every lag's product, also with a remainder and with no
+    whole block."""
+    z = np.random.default_rng(n_samples).standard_normal((n_samples, d))
+    j = n_samples - h + 1
+    want = np.stack([z[:j].T @ z[lag : lag + j] for lag in range(h)], axis=1)
+    got = N4._lag_products(z, j, h)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * n_samples)
+
+
+@pytest.mark.parametrize(
+    ("n_samples", "m", "l", "i"),
+    [(300, 1, 1, 5), (2000, 2, 3, 30), (5000, 1, 2, 64), (20000, 1, 1, 20)],
+)
+def test_correlation_factor_on_both_lag_paths(n_samples, m, l, i):  # noqa: E741
+    """FᵀF = HᵀH whether the lags come from blocks or from the FFT (the rule picks the FFT
+    for the 2 000- and 5 000-sample shapes here, blocks for the others)."""
+    rng = np.random.default_rng(n_samples)
+    u, y = rng.standard_normal((n_samples, m)), rng.standard_normal((n_samples, l))
+    h, d = 2 * i, m + l
+    j = n_samples - h + 1
+    z = np.hstack([u, y])
+    H = np.hstack([z[r : r + j] for r in range(h)])  # columns (lag, channel)
+    order = [r * d + s for r in range(h) for s in range(m)] + [
+        r * d + s for r in range(h) for s in range(m, d)
+    ]
+    G = (H.T @ H)[np.ix_(order, order)]
+    F = N4._r_factor_correlation(u, y, i)
+    # the sums over j products carry rounding of order j · eps relative to the largest
+    np.testing.assert_allclose(F.T @ F, G, rtol=0, atol=1e-13 * j * np.abs(G).max())
