@@ -12,7 +12,10 @@ Cases (the targets of issue 19):
 - ``siso_1e5``: ``n4sid(u, y, dt=0.005)`` (all defaults) over ``n4sid(u, y, 4, dt=0.005,
   horizon=20, feedthrough=False)`` at N = 10⁵ (the data of ``bench_n4sid.py``; target
   ≤ 3×);
-- ``siso_1e6``: ``n4sid(u, y, 4, dt=0.005, horizon=20)`` at N = 10⁶ (target ≤ 0.5 s);
+- ``siso_1e6``: ``n4sid(u, y, 4, dt=0.005, horizon=20)`` at N = 10⁶ (target ≤ 0.5 s; and
+  its peak memory);
+
+the two SISO cases are ``bench_scale.py``'s, run by its child;
 - ``mimo``: the 12-mode, 2 × 8 case of ``bench_mimo.py``: the defaults over one explicit
   call at the order and horizon they chose with ``feedthrough=False`` (target ≤ 3×), and
   the order, horizon and validation fit (which must not move).
@@ -33,14 +36,16 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import bench_scale  # noqa: E402
 
-CHILD = r"""
+# the MIMO case; the SISO cases are bench_scale.py's, run by its own child
+MIMO_CHILD = r"""
 import json, sys, time, warnings
 import numpy as np
 sys.path.insert(0, {bench!r})
 import cvib
 warnings.simplefilter("ignore")
-case = {case!r}
 
 def best(f, k):
     t = []
@@ -48,32 +53,17 @@ def best(f, k):
         t0 = time.process_time(); r = f(); t.append(time.process_time() - t0)
     return min(t), r
 
-if case == "siso_1e5":
-    from bench_n4sid import make_data
-    u, y = make_data(100_000)
-    te, _ = best(lambda: cvib.n4sid(u, y, 4, dt=0.005, horizon=20, feedthrough=False), 3)
-    td, fit = best(lambda: cvib.n4sid(u, y, dt=0.005), 3)
-    out = dict(explicit_s=te, defaults_s=td, ratio=td / te, order=fit.order,
-               horizon=fit.horizon)
-elif case == "siso_1e6":
-    from bench_n4sid import make_data
-    u, y = make_data(1_000_000)
-    cvib.n4sid(u[:20000], y[:20000], 4, dt=0.005, horizon=20)  # warm up
-    t, _ = best(lambda: cvib.n4sid(u, y, 4, dt=0.005, horizon=20), 2)
-    out = dict(time_s=t)
-else:
-    from bench_mimo import FREQS, FS, N_IN, N_OUT, ZETAS, modal_system, record, val_fit
-    rng = np.random.default_rng(0)
-    A, B, C, D = modal_system(FREQS, ZETAS, N_IN, N_OUT, 1 / FS, rng)
-    u, y = record(A, B, C, D, rng)
-    uv, yv = record(A, B, C, D, rng)
-    td, fit = best(lambda: cvib.n4sid(u, y, dt=1 / FS), 2)
-    te, _ = best(
-        lambda: cvib.n4sid(u, y, fit.order, dt=1 / FS, horizon=fit.horizon, feedthrough=False), 3
-    )
-    out = dict(defaults_s=td, explicit_s=te, ratio=td / te, order=fit.order,
-               horizon=fit.horizon, validation_fit=val_fit(fit, uv, yv))
-out["cvib"] = cvib.__file__
+from bench_mimo import FREQS, FS, N_IN, N_OUT, ZETAS, modal_system, record, val_fit
+rng = np.random.default_rng(0)
+A, B, C, D = modal_system(FREQS, ZETAS, N_IN, N_OUT, 1 / FS, rng)
+u, y = record(A, B, C, D, rng)
+uv, yv = record(A, B, C, D, rng)
+td, fit = best(lambda: cvib.n4sid(u, y, dt=1 / FS), 2)
+te, _ = best(
+    lambda: cvib.n4sid(u, y, fit.order, dt=1 / FS, horizon=fit.horizon, feedthrough=False), 3
+)
+out = dict(defaults_s=td, explicit_s=te, ratio=td / te, order=fit.order,
+           horizon=fit.horizon, validation_fit=val_fit(fit, uv, yv), cvib=cvib.__file__)
 print(json.dumps(out))
 """
 
@@ -81,6 +71,8 @@ CASES = ("siso_1e5", "siso_1e6", "mimo")
 
 
 def run(case: str, code: Path) -> dict:
+    if case != "mimo":
+        return bench_scale.run(case, code)
     env = dict(
         os.environ,
         PYTHONPATH=str(code),
@@ -88,7 +80,7 @@ def run(case: str, code: Path) -> dict:
         OMP_NUM_THREADS="1",
         MKL_NUM_THREADS="1",
     )
-    src = CHILD.format(bench=str(HERE), case=case)
+    src = MIMO_CHILD.format(bench=str(HERE))
     # run in `code` (``python -c`` puts the working directory first on sys.path)
     res = subprocess.run(
         [sys.executable, "-c", src], env=env, capture_output=True, text=True, check=True, cwd=code
