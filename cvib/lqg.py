@@ -20,12 +20,11 @@ the noise model of an identification is used, ``design(..., noise=fit)``).
 
 Names
 -----
-``K``, ``Q``, ``R`` mean different things in identification and in control. In
-:class:`cvib.subspace.IdentifiedModel` ``K`` is the innovation-form **Kalman gain** and
-``Q``, ``R``, ``S`` are **noise covariances**; here (as in MATLAB's ``lqr``) ``K`` is the
-**regulator gain** and ``Q``, ``R`` are **weights**, while the Kalman gains are ``L`` and
-``M`` and the covariances ``W``, ``V``, ``S``. With ``noise=fit``: ``W = fit.Q``,
-``V = fit.R``, ``S = fit.S`` and then ``L = fit.K``.
+Here (as in MATLAB's ``lqr``) ``K`` is the **regulator gain** and ``Q``, ``R`` are
+**weights**, while the Kalman gains are ``L`` and ``M`` and the covariances ``W``, ``V``,
+``S``. :class:`cvib.subspace.IdentifiedModel` names its innovation-form Kalman gain ``L``
+and its noise covariances ``QN``, ``RN``, ``NN`` (python-control's names). With
+``noise=fit``: ``W = fit.QN``, ``V = fit.RN``, ``S = fit.NN`` and then ``L = fit.L``.
 
 Sign convention
 ---------------
@@ -144,7 +143,7 @@ class LQGDesign:
         ``E{(x - x̂[k|k-1])(x - x̂[k|k-1])^T}`` of the estimator model's state.
     L : numpy.ndarray
         Predictor Kalman gain ``(A P C^T + S)(C P C^T + V)^{-1}`` (``n_e × p``), the ``L``
-        of the paper's eq. (9) and of :func:`control.dlqe`; equals ``fit.K`` with
+        of the paper's eq. (9) and of :func:`control.dlqe`; equals ``fit.L`` with
         ``noise=fit``.
     M : numpy.ndarray
         Current (filter) Kalman gain ``P C^T (C P C^T + V)^{-1}``, used in
@@ -487,8 +486,8 @@ def design(
 
     **Identified noise model.** With ``noise=fit`` (an ``IdentifiedModel`` of
     :func:`cvib.n4sid`), the estimator uses the noise model of the identification:
-    ``W = fit.Q``, ``V = fit.R`` and the cross-covariance ``S = fit.S``, so that the
-    predictor gain ``L`` equals the identified Kalman gain ``fit.K``. With ``S ≠ 0`` the
+    ``W = fit.QN``, ``V = fit.RN`` and the cross-covariance ``S = fit.NN``, so that the
+    predictor gain ``L`` equals the identified Kalman gain ``fit.L``. With ``S ≠ 0`` the
     current-form estimator is
 
     .. math::
@@ -695,7 +694,7 @@ def _noise_covariances(model, W, V, noise):
         )
     if W is not None or V is not None:
         raise ValueError(
-            "give either noise= (the identified W = noise.Q, V = noise.R, S = noise.S) or "
+            "give either noise= (the identified W = noise.QN, V = noise.RN, S = noise.NN) or "
             "W and V, not both"
         )
     fit = check_system("noise.model", noise.model, discrete=True)
@@ -715,9 +714,9 @@ def _noise_covariances(model, W, V, noise):
                 "the covariances of noise are in its own state basis, so design on "
                 "noise.model (its B, D may be re-estimated)"
             )
-    W = check_symmetric_psd("noise.Q", (noise.Q + noise.Q.T) / 2, n)
-    V = check_symmetric_psd("noise.R", (noise.R + noise.R.T) / 2, p, definite=True)
-    S = _check_cross("noise.S", noise.S, n, p)
+    W = check_symmetric_psd("noise.QN", (noise.QN + noise.QN.T) / 2, n)
+    V = check_symmetric_psd("noise.RN", (noise.RN + noise.RN.T) / 2, p, definite=True)
+    S = _check_cross("noise.NN", noise.NN, n, p)
     return W, V, S
 
 

@@ -2,13 +2,14 @@ r"""Subspace identification (N4SID / MOESP / CVA) of discrete state-space models
 
 The model identified is the innovation form of the paper's eqs. (1)–(2)::
 
-    x[k+1] = A x[k] + B u[k] + K e[k]
+    x[k+1] = A x[k] + B u[k] + L e[k]
     y[k]   = C x[k] + D u[k] + e[k],        E[e eᵀ] = noise_covariance
 
-with ``K`` the *predictor* (innovation-form) Kalman gain, the gain of the one-step predictor
-``x̂[k+1|k] = A x̂[k|k-1] + B u[k] + K (y[k] − C x̂[k|k-1] − D u[k])``:
-``K = (A P Cᵀ + S)(C P Cᵀ + R)⁻¹`` with ``P`` the stabilising solution of the filter Riccati
-equation. With ``S = 0`` this is the ``L`` that ``control.dlqe`` returns; the current-form
+with ``L`` the *predictor* (innovation-form) Kalman gain, the gain of the one-step predictor
+``x̂[k+1|k] = A x̂[k|k-1] + B u[k] + L (y[k] − C x̂[k|k-1] − D u[k])``:
+``L = (A P Cᵀ + NN)(C P Cᵀ + RN)⁻¹`` with ``P`` the stabilising solution of the filter
+Riccati equation and ``QN``, ``RN``, ``NN`` the noise covariances (python-control's names).
+With ``NN = 0`` this is the ``L`` that ``control.dlqe`` returns; the current-form
 (filter) gain would be ``P Cᵀ (C P Cᵀ + R)⁻¹`` instead.
 
 Algorithm. References: [VODM] P. Van Overschee, B. De Moor, *Subspace Identification for
@@ -54,12 +55,12 @@ Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB c
    linear least-squares solve, and ``x₀`` is discarded. This is the step SLICOT IB01CD
    and MATLAB's ``n4sid`` offer; unlike the regressions above it needs only that the input
    excite every mode of ``A``, not that it be persistently exciting of order ``2 i``.
-5. :func:`_noise_model`. Residual covariances ``[Q S; Sᵀ R] = ρ ρᵀ / j`` of the regression
-   and ``K`` from the discrete Riccati equation of the innovation form
-   (``scipy.linalg.solve_discrete_are`` with the cross term ``S``). For ``"shift"`` and
+5. :func:`_noise_model`. Residual covariances ``[QN NN; NNᵀ RN] = ρ ρᵀ / j`` of the
+   regression and ``L`` from the discrete Riccati equation of the innovation form
+   (``scipy.linalg.solve_discrete_are`` with the cross term ``NN``). For ``"shift"`` and
    ``"output-error"`` ``ρ`` is the residual of the *unstructured* regression of the
    left-hand side of [VODM] Figure 4.6 on ``U_f``, which does not involve ``B, D``; so
-   ``"output-error"`` has the same ``Q, R, S, K`` as ``"shift"``, and only its
+   ``"output-error"`` has the same ``QN, RN, NN, L`` as ``"shift"``, and only its
    deterministic part differs.
 
 Defaults (chosen for measured records, see :func:`n4sid`): MOESP weighting, ``A, C`` by
@@ -230,13 +231,13 @@ class IdentifiedModel:
 
     The model is the innovation form ``x[k+1] = A x + B u + K e``, ``y = C x + D u + e``.
 
-    **Names.** Here, in identification, ``K`` is the (predictor) *Kalman gain* and ``Q``,
-    ``R``, ``S`` are the *noise covariances* of the identified model. In control
-    (:func:`cvib.lqg.design`, ``LQGDesign``) ``K`` is the *regulator* gain and ``Q``, ``R``
-    are the *weights* of the LQ cost; there the Kalman gains are ``L`` and ``M`` and the
-    covariances ``W``, ``V``, ``S``. ``cvib.lqg.design(fit.model, Q, R, noise=fit)`` uses
-    ``W = fit.Q``, ``V = fit.R``, ``S = fit.S``, so that its predictor gain ``L`` equals
-    this ``K``.
+    **Names** (python-control's, as in :func:`control.lqe`): ``L`` is the predictor *Kalman
+    gain* and ``QN``, ``RN``, ``NN`` the process, measurement and cross *noise covariances*
+    of the identified model. ``K``, ``Q`` and ``R`` are kept for the regulator gain and the
+    LQ weights of :func:`cvib.lqg.design`, where ``design(fit.model, Q, R, noise=fit)`` takes
+    ``QN``, ``RN`` and ``NN`` from here, so that its predictor gain ``L`` equals this ``L``.
+    The old names ``K``, ``Q``, ``R``, ``S`` of these four still read, with a
+    ``DeprecationWarning``.
 
     Parameters
     ----------
@@ -253,16 +254,16 @@ class IdentifiedModel:
         Number of block rows ``i`` of the past and of the future Hankel matrices.
     weighting : str
         ``"n4sid"``, ``"moesp"`` or ``"cva"``.
-    K : ndarray, shape (n, n_outputs)
+    L : ndarray, shape (n, n_outputs)
         Predictor (innovation-form) Kalman gain (not a regulator gain).
     noise_covariance : ndarray, shape (n_outputs, n_outputs)
         Covariance of the innovation ``e`` (output units squared, e.g. µm²).
-    Q : ndarray, shape (n, n)
+    QN : ndarray, shape (n, n)
         Covariance of the state residual ``ρ_w`` of the regression (process noise; not an
         LQ weight).
-    R : ndarray, shape (n_outputs, n_outputs)
+    RN : ndarray, shape (n_outputs, n_outputs)
         Covariance of the output residual ``ρ_v`` (measurement noise; not an LQ weight).
-    S : ndarray, shape (n, n_outputs)
+    NN : ndarray, shape (n, n_outputs)
         Cross-covariance of ``ρ_w`` and ``ρ_v``.
     estimator : str, default "output-error"
         ``"output-error"`` (``A, C`` by the shift invariance of ``Γ``, ``B, D`` by
@@ -286,11 +287,11 @@ class IdentifiedModel:
     singular_values: np.ndarray
     horizon: int
     weighting: str
-    K: np.ndarray
+    L: np.ndarray
     noise_covariance: np.ndarray
-    Q: np.ndarray = field(repr=False)
-    R: np.ndarray = field(repr=False)
-    S: np.ndarray = field(repr=False)
+    QN: np.ndarray = field(repr=False)
+    RN: np.ndarray = field(repr=False)
+    NN: np.ndarray = field(repr=False)
     estimator: str = "output-error"
     n_columns: int = 0
     order_selection: pd.DataFrame | None = field(default=None, repr=False, compare=False)
@@ -299,6 +300,20 @@ class IdentifiedModel:
     def dt(self) -> float:
         """Sample time in s."""
         return float(self.model.dt)
+
+    K = property(lambda self: self._renamed("K", "L"), doc="Deprecated name of :attr:`L`.")
+    Q = property(lambda self: self._renamed("Q", "QN"), doc="Deprecated name of :attr:`QN`.")
+    R = property(lambda self: self._renamed("R", "RN"), doc="Deprecated name of :attr:`RN`.")
+    S = property(lambda self: self._renamed("S", "NN"), doc="Deprecated name of :attr:`NN`.")
+
+    def _renamed(self, old: str, new: str) -> np.ndarray:
+        warnings.warn(
+            f"IdentifiedModel.{old} is now IdentifiedModel.{new} (python-control's name; "
+            f"{old} is kept for the regulator's gain and weights in cvib.lqg)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return getattr(self, new)
 
     @property
     def poles(self) -> np.ndarray:
@@ -325,7 +340,7 @@ class IdentifiedModel:
         (2, 1)
         """
         A, B, C, D = _matrices(self.model)
-        K = self.K
+        K = self.L
         n_y = C.shape[0]
         return control.ss(
             A - K @ C,
@@ -376,7 +391,7 @@ class IdentifiedModel:
     def predict(self, u: Any, y: Any, steps: int = 1) -> np.ndarray:
         """k-step-ahead prediction of the output with the Kalman predictor.
 
-        ``ŷ[t | t − steps]``: the one-step predictor (gain :attr:`K`) uses ``y`` up to
+        ``ŷ[t | t − steps]``: the one-step predictor (gain :attr:`L`) uses ``y`` up to
         ``t − steps``, then the model runs open loop (known input) for ``steps − 1`` samples.
         The predictor's initial state is estimated by least squares from the data. For the
         first ``steps − 1`` samples, which have no output that old, the prediction is the
@@ -405,7 +420,7 @@ class IdentifiedModel:
         >>> u, e = rng.standard_normal(4000), 0.5 * rng.standard_normal(4000)
         >>> y = control.forced_response(sys, U=[u, e]).outputs.reshape(-1)
         >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
-        >>> round(float(fit.model.C[0, 0] * fit.K[0, 0]), 1)  # C K: the 0.6 of the noise model
+        >>> round(float(fit.model.C[0, 0] * fit.L[0, 0]), 1)  # C L: the 0.6 of the noise model
         0.6
         >>> bool(fit.fit_percent(u, y, steps=1) > fit.fit_percent(u, y, steps=5))
         True
@@ -414,7 +429,7 @@ class IdentifiedModel:
         A, B, C, D = _matrices(self.model)
         u2 = _as_columns("u", u, B.shape[1])
         y2 = _as_columns("y", y, C.shape[0], length=len(u2))
-        K = self.K
+        K = self.L
         # one-step predictor with estimated initial state: states x̂[t|t-1], t = 0..N-1
         Ap, Bp = A - K @ C, np.hstack([B - K @ D, K])
         uy = np.hstack([u2, y2])
@@ -1487,11 +1502,11 @@ def _identify(
         singular_values=sub.sv,
         horizon=i,
         weighting=opts.weighting,
-        K=K,
+        L=K,
         noise_covariance=Re,
-        Q=Qc,
-        R=Rc,
-        S=Sc,
+        QN=Qc,
+        RN=Rc,
+        NN=Sc,
         estimator=opts.estimator,
         n_columns=sub.rows.n_columns,
     ), sub

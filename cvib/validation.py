@@ -282,7 +282,7 @@ def residual_test(
     ----------
     fit : IdentifiedModel or control.StateSpace
         The model: an :class:`~cvib.subspace.IdentifiedModel` (its innovation form, Kalman
-        gain ``fit.K``, gives the predictor) or a discrete ``control.StateSpace`` (no noise
+        gain ``fit.L``, gives the predictor) or a discrete ``control.StateSpace`` (no noise
         model: the errors are its simulation errors, ``K = 0``).
     u : array_like, shape (N,) or (N, m)
         Input record, at the model's sample time (same units as in identification).
@@ -338,7 +338,7 @@ def residual_test(
     """
     if isinstance(fit, IdentifiedModel):
         model = check_system("fit.model", fit.model, discrete=True)
-        K = np.asarray(fit.K, dtype=float)
+        K = np.asarray(fit.L, dtype=float)
     elif isinstance(fit, control.StateSpace | control.TransferFunction):
         model = check_system("fit", fit, discrete=True)
         K = np.zeros((model.nstates, model.noutputs))
@@ -666,7 +666,7 @@ def bootstrap_models(
     order = opts.pop("order")
     n_blocks = math.ceil(n / block_length)
     offsets = np.arange(block_length)
-    BK = np.hstack([B, np.asarray(fit.K, dtype=float)])
+    BK = np.hstack([B, np.asarray(fit.L, dtype=float)])
     models, failed, unstable = [], 0, 0
     for _ in range(n_models):
         starts = gen.integers(0, n - block_length + 1, size=n_blocks)

@@ -310,12 +310,12 @@ def identified_with_noise(seed=1, n_samples=5000):
 def test_noise_fit_gives_the_identified_kalman_gain(estimator):
     fit = identified_with_noise()
     m = fit.model
-    assert np.max(np.abs(fit.S)) > 0  # correlated noise: the cross term matters
+    assert np.max(np.abs(fit.NN)) > 0  # correlated noise: the cross term matters
     d = lqg.design(m, m.C.T @ m.C, 1.0, noise=fit, estimator=estimator)
-    np.testing.assert_allclose(d.L, fit.K, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(d.S, fit.S)
-    np.testing.assert_allclose(d.W, fit.Q)
-    np.testing.assert_allclose(d.V, fit.R)
+    np.testing.assert_allclose(d.L, fit.L, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(d.S, fit.NN)
+    np.testing.assert_allclose(d.W, fit.QN)
+    np.testing.assert_allclose(d.V, fit.RN)
     Re = m.C @ d.P @ m.C.T + d.V
     np.testing.assert_allclose(d.L, m.A @ d.M + d.S @ np.linalg.inv(Re), rtol=1e-10)
     union = np.concatenate([d.regulator_poles, d.estimator_poles])
@@ -466,7 +466,7 @@ def _transformed_fit(fit, T):
     import dataclasses
 
     return dataclasses.replace(
-        fit, model=_transformed(fit.model, T), K=T @ fit.K, Q=T @ fit.Q @ T.T, S=T @ fit.S
+        fit, model=_transformed(fit.model, T), L=T @ fit.L, QN=T @ fit.QN @ T.T, NN=T @ fit.NN
     )
 
 
@@ -511,7 +511,7 @@ def test_the_former_disturbance_variance_rule_was_not_basis_invariant():
     for seed in range(3):
         other = _transformed_fit(fit, _random_basis(2, seed))
         b = np.asarray(other.model.B, float)[:, 0]
-        old.append(float(b @ other.Q @ b) / float(b @ b) ** 2)
+        old.append(float(b @ other.QN @ b) / float(b @ b) ** 2)
         d = lqg.design(
             other.model, other.model.C.T @ other.model.C, 1.0, noise=other, disturbance_hz=20.0
         )

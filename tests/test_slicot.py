@@ -111,7 +111,7 @@ def test_eigenvalues_of_a_match_ib01bd(fit):
 
 def test_predictor_eigenvalues_match_ib01bd(fit):
     A, C = np.asarray(fit.model.A), np.asarray(fit.model.C)
-    ours = _sorted_eig(A - fit.K @ C)
+    ours = _sorted_eig(A - fit.L @ C)
     theirs = _sorted_eig(A_IB01BD - K_IB01BD @ C_IB01BD)
     np.testing.assert_allclose(ours, theirs, atol=2e-3)
 

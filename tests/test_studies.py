@@ -165,7 +165,7 @@ def test_oscillatory_part_keeps_the_complex_pairs_in_any_basis():
     y = y + 0.05 * rng.standard_normal(len(u))
     fit = cvib.n4sid(u, y, 3, dt=0.01, horizon=10, feedthrough=False)
     red = studies.oscillatory_part(fit)
-    assert red.order == 2 and red.K.shape == (2, 1) and red.Q.shape == (2, 2)
+    assert red.order == 2 and red.L.shape == (2, 1) and red.QN.shape == (2, 2)
     np.testing.assert_allclose(
         np.sort_complex(np.linalg.eigvals(red.model.A)),
         np.sort_complex(fit.poles[np.abs(fit.poles.imag) > 1e-9]),
@@ -177,9 +177,9 @@ def test_oscillatory_part_keeps_the_complex_pairs_in_any_basis():
     other = dataclasses.replace(
         fit,
         model=control.ss(T @ m.A @ Ti, T @ m.B, m.C @ Ti, m.D, m.dt),
-        K=T @ fit.K,
-        Q=T @ fit.Q @ T.T,
-        S=T @ fit.S,
+        L=T @ fit.L,
+        QN=T @ fit.QN @ T.T,
+        NN=T @ fit.NN,
     )
     red2 = studies.oscillatory_part(other)
     f = np.linspace(0.0, 49.0, 50)

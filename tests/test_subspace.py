@@ -120,7 +120,7 @@ def test_noise_free_recovers_truth(order, io, weighting, seed):
         assert rel(markov(*got), markov(A, B, C, D)) < 1e-6, estimator
         assert rel(freq(*got), freq(A, B, C, D)) < 1e-6, estimator
         assert fit.model.dt == 0.01
-        np.testing.assert_array_equal(fit.K, np.zeros((order, io)))
+        np.testing.assert_array_equal(fit.L, np.zeros((order, io)))
 
 
 def test_noise_free_order_chosen_from_gap():
@@ -213,15 +213,15 @@ def test_innovation_form_kalman_gain():
     fit = n4sid(u, y, 2, dt=1.0, horizon=10)
     A_, C_ = np.asarray(fit.model.A), np.asarray(fit.model.C)
     np.testing.assert_allclose(
-        np.sort_complex(np.linalg.eigvals(A_ - fit.K @ C_)),
+        np.sort_complex(np.linalg.eigvals(A_ - fit.L @ C_)),
         np.sort_complex(np.linalg.eigvals(A - K @ C)),
         atol=0.05,
     )
     np.testing.assert_allclose(fit.noise_covariance, [[0.25]], rtol=0.05)
     # K solves the innovation-form Riccati equation of the returned covariances
-    P = scipy.linalg.solve_discrete_are(A_.T, C_.T, fit.Q, fit.R, s=fit.S)
-    K_ref = (A_ @ P @ C_.T + fit.S) @ np.linalg.inv(C_ @ P @ C_.T + fit.R)
-    np.testing.assert_allclose(fit.K, K_ref, rtol=1e-8)
+    P = scipy.linalg.solve_discrete_are(A_.T, C_.T, fit.QN, fit.RN, s=fit.NN)
+    K_ref = (A_ @ P @ C_.T + fit.NN) @ np.linalg.inv(C_ @ P @ C_.T + fit.RN)
+    np.testing.assert_allclose(fit.L, K_ref, rtol=1e-8)
     # one-step prediction beats simulation on such data; its residual is the innovation
     y1 = fit.predict(u, y, steps=1)
     assert np.var(y - y1) == pytest.approx(0.25, rel=0.05)
@@ -391,11 +391,11 @@ def test_predict_matches_explicit_recursion(second_order):
         singular_values=fit.singular_values,
         horizon=fit.horizon,
         weighting=fit.weighting,
-        K=K,
+        L=K,
         noise_covariance=np.eye(1),
-        Q=np.eye(2),
-        R=np.eye(1),
-        S=np.zeros((2, 1)),
+        QN=np.eye(2),
+        RN=np.eye(1),
+        NN=np.zeros((2, 1)),
     )
     A, B, C, D = model_mats(model)
     for steps in (1, 3):
@@ -915,7 +915,7 @@ def difficult_records(draw):
 
 
 def finite_fit(fit):
-    parts = (*model_mats(fit), fit.K, fit.noise_covariance, fit.Q, fit.R, fit.S)
+    parts = (*model_mats(fit), fit.L, fit.noise_covariance, fit.QN, fit.RN, fit.NN)
     return all(np.all(np.isfinite(x)) for x in (*parts, fit.singular_values))
 
 
@@ -1148,3 +1148,15 @@ def test_correlation_factor_on_both_lag_paths(n_samples, m, l, i):  # noqa: E741
     F = N4._r_factor_correlation(u, y, i)
     # the sums over j products carry rounding of order j · eps relative to the largest
     np.testing.assert_allclose(F.T @ F, G, rtol=0, atol=1e-13 * j * np.abs(G).max())
+
+
+def test_old_noise_names_read_with_a_deprecation_warning():
+    """K, Q, R, S of an IdentifiedModel were renamed L, QN, RN, NN (python-control's)."""
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(400)
+    y = control.forced_response(control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0), U=u).y[0]
+    fit = cvib.n4sid(u, y + 0.01 * rng.standard_normal(400), 1, dt=1.0, horizon=5)
+    for old, new in (("K", "L"), ("Q", "QN"), ("R", "RN"), ("S", "NN")):
+        with pytest.warns(DeprecationWarning, match=f"IdentifiedModel.{old} is now"):
+            value = getattr(fit, old)
+        assert value is getattr(fit, new)

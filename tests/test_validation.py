@@ -69,7 +69,7 @@ def test_whiteness_also_tests_the_noise_model():
     # The dynamics pass (independence); with K = 0 (the simulation errors) whiteness too.
     u, y = record(6)
     fit = cvib.n4sid(u, y, 4, dt=DT)
-    assert abs((fit.model.C @ fit.K).item()) > 0.02
+    assert abs((fit.model.C @ fit.L).item()) > 0.02
     with_k = residual_test(fit, u, y)
     assert with_k.independent and not with_k.white
     assert with_k.autocorrelation[1, 0, 0] < -0.02

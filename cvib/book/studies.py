@@ -234,9 +234,9 @@ def oscillatory_part(fit):
         fit,
         model=model,
         order=len(k),
-        K=(Ti @ fit.K)[k],
-        Q=(Ti @ fit.Q @ Ti.T)[np.ix_(k, k)],
-        S=(Ti @ fit.S)[k],
+        L=(Ti @ fit.L)[k],
+        QN=(Ti @ fit.QN @ Ti.T)[np.ix_(k, k)],
+        NN=(Ti @ fit.NN)[k],
     )
 
 
