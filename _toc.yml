@@ -68,5 +68,6 @@ parts:
           - file: api/book/widgets
           - file: api/book/static_explorers
           - file: api/book/own_data
+          - file: api/book/ac_estimators
       - file: references
       - file: status

@@ -1,11 +1,12 @@
-"""The peers' damping error traced to one estimator: cvib.subspace.estimate_ac beside the peers.
+"""The peers' damping error traced to one estimator: cvib.book.ac_estimators.estimate_ac
+beside the peers.
 
 Case: :func:`cvib.book.studies.two_mode_record` (the two-mode beam at 1 kHz, 32.8 and 195 Hz,
 ζ = 1 %, white unit input, 20 dB), N = 10⁴ samples, seeds 0–4, order 4, 10, 20 and 40 block
 rows: the records of ``bench_peers.py``. On each record, the first mode's damping error (%)
 of
 
-- cvib's three estimators of ``A`` (:func:`cvib.subspace.estimate_ac`: ``"gamma-shift"``,
+- cvib's three estimators of ``A`` (:func:`cvib.book.ac_estimators.estimate_ac`: ``"gamma-shift"``,
   ``"two-windows"``, ``"shifted-states"``, and ``"shifted-states"`` with ``feedthrough=True``);
 - sippy-unipi 1.0.1 ``OLSims`` (N4SID weighting) and nfoursid 1.0.2 (PO-MOESP), run live;
 - ``nfoursid_windows`` below: the shifted-states estimator as nfoursid applies it, written
@@ -38,8 +39,8 @@ import numpy as np
 import pandas as pd
 
 from cvib.book import studies
+from cvib.book.ac_estimators import AC_ESTIMATORS, estimate_ac
 from cvib.book.protocol import nearest_mode
-from cvib.subspace import AC_ESTIMATORS, estimate_ac
 
 HERE = Path(__file__).resolve().parent
 FS = 1000.0

@@ -28,7 +28,7 @@ import bench_measured  # noqa: E402
 import bench_mimo  # noqa: E402
 
 import cvib  # noqa: E402
-from cvib import subspace  # noqa: E402
+from cvib.subspace import _order  # noqa: E402
 
 PERIODS = (1.0, 1.5, 2.5, 4.0, 6.0)
 
@@ -51,11 +51,11 @@ def main() -> None:
     out = {}
     for name, u, y, uv, yv, dt in cases():
         n_samples, m, l = len(u), u.shape[1], y.shape[1]  # noqa: E741
-        f = subspace.slowest_resonance(u, y, dt=dt)
+        f = _order.slowest_resonance(u, y, dt=dt)
         bound = min(
-            subspace.MAX_HORIZON,
-            n_samples // (subspace.HORIZON_SAMPLES_PER_ROW * (m + l)),
-            subspace._longest_horizon(n_samples, m, l),
+            _order.MAX_HORIZON,
+            n_samples // (_order.HORIZON_SAMPLES_PER_ROW * (m + l)),
+            _order._longest_horizon(n_samples, m, l),
         )
         default = cvib.n4sid(u, y, dt=dt)
         rows = {}
@@ -63,7 +63,7 @@ def main() -> None:
             (f"2.5/l = {2.5 / l:g} periods", 2.5 / l)
         ]
         for label, p in grid:
-            h = subspace.suggest_horizon(f, dt, periods=p) if f else subspace.MIN_HORIZON
+            h = _order.suggest_horizon(f, dt, periods=p) if f else _order.MIN_HORIZON
             h = max(2, min(h, bound))
             fit = cvib.n4sid(u, y, dt=dt, horizon=h)
             rows[label] = dict(

@@ -4,7 +4,7 @@ The correlation method's Hankel factor needs ``P[s, τ, s'] = Σ_{k<j} z[k, s] z
 for the ``h = 2 i`` lags (``z = [u, y]``, ``d`` channels). Two ways are measured here, one
 BLAS thread, white noise, best of 3 (wall time):
 
-- *blocks* (``cvib.subspace._lag_products``): blocks of ``h`` samples, two matrix products
+- *blocks* (``cvib.subspace._data._lag_products``): blocks of ``h`` samples, two matrix products
   of ``h · d`` columns, every lag read off their diagonals;
 - *FFT*: the cross-correlations of all channel pairs by real FFTs of length
   ``≥ N + h`` (what ``_r_factor_correlation`` used alone for long horizons before).
@@ -27,7 +27,7 @@ import numpy as np
 import scipy.fft
 from threadpoolctl import threadpool_limits
 
-from cvib import subspace
+from cvib.subspace import _data
 
 HERE = Path(__file__).resolve().parent
 
@@ -62,11 +62,11 @@ def main() -> None:
                     z = rng.standard_normal((n_samples, d))
                     j = n_samples - h + 1
                     t_fft, p_fft = best(lambda z=z, j=j, h=h: fft_lags(z, j, h))
-                    t_blk, p_blk = best(lambda z=z, j=j, h=h: subspace._lag_products(z, j, h))
+                    t_blk, p_blk = best(lambda z=z, j=j, h=h: _data._lag_products(z, j, h))
                     rule_fft = (
-                        h > subspace.BLOCK_LAG_ROWS
-                        and n_samples < subspace.FFT_SAMPLES_PER_LAG * h * d
-                        and n_samples * d * d <= subspace.FFT_MAX
+                        h > _data.BLOCK_LAG_ROWS
+                        and n_samples < _data.FFT_SAMPLES_PER_LAG * h * d
+                        and n_samples * d * d <= _data.FFT_MAX
                     )
                     rows.append(
                         dict(

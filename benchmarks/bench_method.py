@@ -1,6 +1,6 @@
 """Crossover of ``method="qr"`` and ``method="correlation"`` (issue 19, ``method="auto"``).
 
-Times the Hankel factor alone (``cvib.subspace._hankel_factor``, the only step the method
+Times the Hankel factor alone (``cvib.subspace._data._hankel_factor``, the only step the method
 changes) for white-noise records of ``N`` samples, ``d = m + l`` channels (``m = 1`` input
 up to ``d = 4``, else 2) and ``i`` block rows; CPU time of this process, one BLAS thread,
 best of 3. Prints each shape's times, the cost model's prediction and the ratio; results in
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from cvib import subspace
+from cvib.subspace import _data
 
 HERE = Path(__file__).resolve().parent
 SHAPES = [
@@ -45,9 +45,9 @@ def main() -> None:
             m = 1 if d <= 4 else 2
             u = rng.standard_normal((n, m))
             y = rng.standard_normal((n, d - m))
-            t_qr = cpu(lambda u=u, y=y, i=i: subspace._hankel_factor(u, y, i, "qr"))
-            t_corr = cpu(lambda u=u, y=y, i=i: subspace._hankel_factor(u, y, i, "correlation"))
-            auto = subspace._auto_method(n, m, d - m, i)
+            t_qr = cpu(lambda u=u, y=y, i=i: _data._hankel_factor(u, y, i, "qr"))
+            t_corr = cpu(lambda u=u, y=y, i=i: _data._hankel_factor(u, y, i, "correlation"))
+            auto = _data._auto_method(n, m, d - m, i)
             rows.append(dict(n=n, d=d, i=i, qr_s=t_qr, correlation_s=t_corr, auto=auto))
             print(
                 f"N={n:>7} d={d:>2} i={i:>3}  qr {t_qr:8.4f} s  corr {t_corr:8.4f} s  "

@@ -1,13 +1,13 @@
 """The candidates' score in modal coordinates against the regressors (issue 19).
 
 The automatic order scores every candidate by the held-back fit of its output-error
-``B, D`` (``cvib.subspace._score_output_error``). Two ways compute the same fit:
+``B, D`` (``cvib.subspace._order._score_output_error``). Two ways compute the same fit:
 
 - *regressors*: the output-error regressors themselves, ``N · l`` rows of ``n (m + 1)``
   columns, then their Gram matrix;
 - *modal*: ``u`` filtered by the model's ``n`` first-order modes (``N`` rows of
   ``n (m + 1)`` complex columns) and the Gram matrix assembled from the products ``(C̃ᴴC̃) ⊙
-  (gᴴg)`` (``cvib.subspace._score_output_error_modal``).
+  (gᴴg)`` (``cvib.subspace._order._score_output_error_modal``).
 
 The modal way saves a factor of about the number of outputs ``l`` on the Gram matrix and
 does no ``n × n`` recursion, but works in complex arithmetic. This script measures both on
@@ -36,7 +36,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _modal import modal_system, simulate  # noqa: E402
 
-from cvib import subspace  # noqa: E402
+from cvib.subspace import _order  # noqa: E402
 
 SHAPES = [(1, 1), (1, 2), (2, 2), (1, 3), (1, 4), (2, 4), (2, 8)]
 ORDERS = [4, 12, 24]
@@ -53,12 +53,12 @@ def best(f, k=5):
 
 
 def regressors_score(A, C, u, y, head, tail):
-    modal = subspace.MODAL_MIN_OUTPUTS
-    subspace.MODAL_MIN_OUTPUTS = 10**9  # the regressors' path
+    modal = _order.MODAL_MIN_OUTPUTS
+    _order.MODAL_MIN_OUTPUTS = 10**9  # the regressors' path
     try:
-        return subspace._score_output_error(A, C, u, y, head, tail, [False, True])
+        return _order._score_output_error(A, C, u, y, head, tail, [False, True])
     finally:
-        subspace.MODAL_MIN_OUTPUTS = modal
+        _order.MODAL_MIN_OUTPUTS = modal
 
 
 def main() -> None:
@@ -79,7 +79,7 @@ def main() -> None:
                     args = (An, Cn, u, y, head, tail)
                     t_reg, f_reg = best(lambda args=args: regressors_score(*args))
                     t_mod, f_mod = best(
-                        lambda args=args: subspace._score_output_error_modal(*args, [False, True])
+                        lambda args=args: _order._score_output_error_modal(*args, [False, True])
                     )
                     diff = max(abs(f_reg[k] - f_mod[k]) for k in f_reg)
                     rows.append(
@@ -107,7 +107,7 @@ def main() -> None:
         "rows": rows,
         "median_speedup_by_outputs": median,
         "modal_faster_in_the_median_from_outputs": crossover,
-        "MODAL_MIN_OUTPUTS": subspace.MODAL_MIN_OUTPUTS,
+        "MODAL_MIN_OUTPUTS": _order.MODAL_MIN_OUTPUTS,
         "largest_fit_difference_pp": max(r["fit_difference_pp"] for r in rows),
     }
     print(json.dumps({k: v for k, v in out.items() if k != "rows"}, indent=1))

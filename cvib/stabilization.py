@@ -38,18 +38,12 @@ import pandas as pd
 
 from ._validate import check_positive
 from .analysis import _modes
-from .subspace import (
-    SELECTION_SAMPLES,
-    WEIGHTINGS,
-    _as_columns,
-    _check_not_constant,
-    _default_horizon,
-    _longest_horizon,
-    _lstsq_cols,
-    _output_error_factor,
-    _output_error_solve,
-    _subspace,
-)
+from .subspace import WEIGHTINGS
+from .subspace._data import _as_columns, _lstsq_cols
+from .subspace._diagnostics import _check_not_constant
+from .subspace._estimate import _output_error_factor, _output_error_solve
+from .subspace._order import SELECTION_SAMPLES, _default_horizon, _longest_horizon
+from .subspace._projections import _subspace
 
 __all__ = ["DEFAULT_MAX_ORDER", "STATUSES", "plot_stabilization", "stabilization"]
 

@@ -7,11 +7,21 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "cvib"
+
+
+def _split_module(init: Path) -> bool:
+    """A package whose modules are all private is one module read as its steps
+    (``cvib/subspace/``): its ``__init__`` is the public module."""
+    return init.parent != PACKAGE and all(p.name.startswith("_") for p in init.parent.glob("*.py"))
+
+
 #: Every public module, subpackages included, as its path below cvib/ (``sim/rig``).
 PUBLIC = sorted(
-    p.relative_to(PACKAGE).with_suffix("").as_posix()
-    for p in PACKAGE.rglob("*.py")
-    if not any(part.startswith("_") for part in p.relative_to(PACKAGE).parts)
+    {p.relative_to(PACKAGE).with_suffix("").as_posix()
+     for p in PACKAGE.rglob("*.py")
+     if not any(part.startswith("_") for part in p.relative_to(PACKAGE).parts)}
+    | {p.parent.relative_to(PACKAGE).as_posix()
+       for p in PACKAGE.rglob("__init__.py") if _split_module(p)}
 )
 
 

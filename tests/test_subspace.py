@@ -20,6 +20,11 @@ import cvib
 from cvib import n4sid
 from cvib.subspace import (
     IdentifiedModel,
+    _data,
+    _diagnostics,
+    _estimate,
+    _order,
+    _projections,
     default_horizon,
     output_error_bd,
     select_order,
@@ -167,9 +172,9 @@ def test_hankel_blocks_match_explicit_hankel():
             for k in range(j)
         ]
     )
-    np.testing.assert_array_equal(N4._hankel_block(u, y, i, 0, j), H)
+    np.testing.assert_array_equal(_data._hankel_block(u, y, i, 0, j), H)
     G = H.T @ H
-    for factor in (N4._r_factor_qr(u, y, i), N4._r_factor_correlation(u, y, i)):
+    for factor in (_data._r_factor_qr(u, y, i), _data._r_factor_correlation(u, y, i)):
         np.testing.assert_allclose(factor.T @ factor, G, rtol=1e-10, atol=1e-10)
 
 
@@ -328,7 +333,7 @@ def test_output_error_estimator_equals_two_step_refit():
     assert oe.estimator == "output-error"
     assert not np.allclose(oe.model.B, shift.model.B, rtol=1e-6)  # B did change
     # the noise model does not depend on B, D: the same as the "shift" one
-    for name in ("K", "noise_covariance", "Q", "R", "S", "singular_values"):
+    for name in ("L", "noise_covariance", "QN", "RN", "NN", "singular_values"):
         np.testing.assert_allclose(getattr(oe, name), getattr(shift, name), rtol=1e-12)
     # without feedthrough D stays zero
     no_d = n4sid(u, y, 4, dt=0.01, horizon=10, estimator="output-error", feedthrough=False)
@@ -694,8 +699,8 @@ def test_diagnosis_names_each_likely_cause_and_its_fix():
     # horizon too short: 5 block rows at 1 kHz against a 10 Hz mode (2.5 periods: 250 rows)
     u, y, _ = beam_record(n_samples=20000, f_hz=10.0, zeta=0.01)
     u2, y2 = u[:, None], y[:, None]
-    sub = N4._subspace(u2, y2, 5, "moesp", "auto", warn=False)
-    text = N4._likely_causes(sub, u2, y2, 0.001, 2, "output-error")
+    sub = _projections._subspace(u2, y2, 5, "moesp", "auto", warn=False)
+    text = _diagnostics._likely_causes(sub, u2, y2, 0.001, 2, "output-error")
     assert "horizon too short" in text
     # the suggested horizon is 2.5 periods of the resonance found (9.77 Hz: one 0.49 Hz bin)
     assert 250 <= int(text.split("pass horizon=")[1].split()[0]) <= 260
@@ -704,14 +709,14 @@ def test_diagnosis_names_each_likely_cause_and_its_fix():
     A, B, C, D = random_stable(2, 1, 1, rng)
     u2 = rng.standard_normal((2000, 1))
     y2 = simulate(A, B, C, D, u2) + 0.5 * rng.standard_normal((2000, 1))
-    sub = N4._subspace(u2, y2, 10, "moesp", "auto", warn=False)
-    text = N4._likely_causes(sub, u2, y2, 1.0, 7, "output-error")
+    sub = _projections._subspace(u2, y2, 10, "moesp", "auto", warn=False)
+    text = _diagnostics._likely_causes(sub, u2, y2, 1.0, 7, "output-error")
     assert "order too high" in text and "order=None" in text
     # band-limited input with the state regression: the fix is the default estimator
     u2 = low_pass_noise(4000, rng)[:, None]
     y2 = control.forced_response(lightly_damped_4th_order(), U=u2[:, 0]).outputs[:, None]
-    sub = N4._subspace(u2, y2, 20, "n4sid", "auto", warn=False)
-    text = N4._likely_causes(sub, u2, y2, 1.0, 4, "states")
+    sub = _projections._subspace(u2, y2, 20, "n4sid", "auto", warn=False)
+    text = _diagnostics._likely_causes(sub, u2, y2, 1.0, 4, "states")
     assert "band-limited input" in text and 'estimator="output-error"' in text
 
 
@@ -724,15 +729,16 @@ def test_kernels_run_with_one_blas_thread(monkeypatch):
 
     seen = {}
 
-    def spy(name, inner):
+    def spy(module, name, inner):
         def wrapped(*args, **kwargs):
             seen[name] = blas_threads()
             return inner(*args, **kwargs)
 
-        monkeypatch.setattr(N4, name, wrapped)
+        monkeypatch.setattr(module, name, wrapped)
 
-    spy("_n4sid", N4._n4sid)  # what n4sid runs after its checks
-    spy("_output_error_solve", N4._output_error_solve)  # what output_error_bd runs
+    spy(N4, "_n4sid", N4._n4sid)  # what n4sid runs after its checks
+    # what output_error_bd runs
+    spy(_estimate, "_output_error_solve", _estimate._output_error_solve)
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
         assert blas_threads() == {2}  # the caller's setting ...
         fit = n4sid(GOOD_U, GOOD_Y, 2, dt=1.0, horizon=5, feedthrough=False)
@@ -783,12 +789,13 @@ def test_an_explicit_order_on_a_non_causal_record_gives_a_stable_model():
 def test_a_causal_record_is_not_called_non_causal():
     u, y = non_causal_record()
     y_late = np.convolve(u, [0.0, 0.5, 0.3, 0.1])[: len(u)]  # the same filter, causal
-    assert N4._leads_input(u[:, None], y[:, None]).startswith("the output leads the input")
-    assert N4._leads_input(u[:, None], y_late[:, None]) == ""
+    leads = _diagnostics._leads_input(u[:, None], y[:, None])
+    assert leads.startswith("the output leads the input")
+    assert _diagnostics._leads_input(u[:, None], y_late[:, None]) == ""
     # a lightly damped causal system with a coloured input is not flagged either
     u_low = low_pass_noise(4000, np.random.default_rng(3))
     y_low = control.forced_response(lightly_damped_4th_order(), U=u_low).outputs
-    assert N4._leads_input(u_low[:, None], y_low[:, None]) == ""
+    assert _diagnostics._leads_input(u_low[:, None], y_low[:, None]) == ""
 
 
 def test_automatic_order_never_returns_an_unstable_model():
@@ -841,27 +848,27 @@ def score_table(fits_d0, fits_d, gap_order=1):
 def test_ranking_prefers_the_smallest_order_within_the_scatter_of_the_best():
     # best misfit 100 - 95 = 5; with 100 values the scatter allows 1.1 · 5 + 0.05 = 5.55
     table = score_table([60.0, 94.5, 95.0, np.nan], [61.0, 94.6, 94.9, 80.0])
-    ranked = N4._rank_candidates(table, 100, given=None, feedthrough="auto")
+    ranked = _order._rank_candidates(table, 100, given=None, feedthrough="auto")
     assert ranked[:4] == [(2, False), (2, True), (3, False), (3, True)]  # within 5.55
     assert ranked[4:] == [(4, True), (1, True), (1, False)]  # then by increasing misfit
     # 10⁶ values: the limit shrinks to 1.001 · 5 + 0.05, and only the best is accepted
-    ranked = N4._rank_candidates(table, 10**6, given=None, feedthrough="auto")
+    ranked = _order._rank_candidates(table, 10**6, given=None, feedthrough="auto")
     assert ranked[:4] == [(3, False), (3, True), (2, True), (2, False)]
 
 
 def test_ranking_without_a_stable_candidate_takes_the_gap_or_the_given_order():
     table = score_table([np.nan] * 3, [np.nan] * 3, gap_order=2)
     with pytest.warns(UserWarning, match=r"order 2 \(largest singular-value gap, D = 0\)"):
-        assert N4._rank_candidates(table, 100, given=None, feedthrough="auto") == [(2, False)]
+        assert _order._rank_candidates(table, 100, given=None, feedthrough="auto") == [(2, False)]
     with pytest.warns(UserWarning, match=r"order 3 \(as given, D free\)"):
-        assert N4._rank_candidates(table, 100, given=3, feedthrough=True) == [(3, True)]
+        assert _order._rank_candidates(table, 100, given=3, feedthrough=True) == [(3, True)]
 
 
 def test_ranking_warns_when_the_fit_still_improves_at_the_largest_order():
     fits = list(np.linspace(50.0, 99.0, N4.MAX_AUTO_ORDER))
     table = score_table(fits, fits)
     with pytest.warns(UserWarning, match=f"still improves at order {N4.MAX_AUTO_ORDER}"):
-        ranked = N4._rank_candidates(table, 1000, given=None, feedthrough="auto")
+        ranked = _order._rank_candidates(table, 1000, given=None, feedthrough="auto")
     assert ranked[0] == (N4.MAX_AUTO_ORDER, False)
 
 
@@ -1010,10 +1017,10 @@ def test_default_horizon_grows_when_the_order_needs_it():
 
 
 def test_order_cap_follows_the_horizon_and_the_record():
-    assert N4._order_cap(10, 10_000, 1, 1) == 9  # horizon · l − 1
-    assert N4._order_cap(10, 10_000, 2, 8) == 79
+    assert _order._order_cap(10, 10_000, 1, 1) == 9  # horizon · l − 1
+    assert _order._order_cap(10, 10_000, 2, 8) == 79
     # 200 values: 10 per 20 values, minus D's 1, over m + 1 = 2 unknowns per state
-    assert N4._order_cap(100, 200, 1, 1) == 4
+    assert _order._order_cap(100, 200, 1, 1) == 4
     # the first grid stays 1 … min(12, horizon · l − 1) whatever the data rule says
     u, y = many_mode_record(600)
     with warnings.catch_warnings():
@@ -1029,12 +1036,12 @@ def test_a_fit_still_improving_at_the_order_cap_warns():
     table = score_table(fits, fits)
     table.attrs["order_cap"] = 24
     with pytest.warns(UserWarning, match=r"still improves at order 24.*horizon="):
-        N4._rank_candidates(table, 10_000, given=None, feedthrough="auto")
-    assert N4._still_improving(table, 10_000)
+        _order._rank_candidates(table, 10_000, given=None, feedthrough="auto")
+    assert _order._still_improving(table, 10_000)
     # a plateau does not count: 95 at 22 and at 24
     plateau = [*fits[:21], 95.0, 95.0, 95.0]
     flat = score_table(plateau, plateau)
-    assert not N4._still_improving(flat, 10_000)
+    assert not _order._still_improving(flat, 10_000)
 
 
 # --------------------------------------------------------------------------------------
@@ -1047,7 +1054,7 @@ def test_dual_forced_responses_equal_the_plain_recursion(n_samples, order, n_in,
     rng = np.random.default_rng(order + n_samples)
     A, _, C, _ = random_stable(order, n_in, n_out, rng)
     u = rng.standard_normal((n_samples, n_in))
-    got = N4._dual_forced_responses(A, C, u)
+    got = _estimate._dual_forced_responses(A, C, u)
     want = np.zeros((n_samples, n_out, order * n_in))
     for r in range(order):
         for s in range(n_in):
@@ -1072,7 +1079,7 @@ def _direct_score(A, C, u, y, head, tail):
             y[head],
             feedthrough=with_d,
         )
-        fits[with_d] = N4._held_back_fit(A, oe.B, C, oe.D, u[tail], y[tail])
+        fits[with_d] = _order._held_back_fit(A, oe.B, C, oe.D, u[tail], y[tail])
     return fits
 
 
@@ -1090,8 +1097,8 @@ def test_candidate_scores_equal_output_error_then_simulation(n_in, n_out):
     head, tail = slice(100, 600), slice(600, 900)
     for candidate in (A, A_wrong):
         want = _direct_score(candidate, C, u, y, head, tail)
-        got = N4._score_output_error(candidate, C, u, y, head, tail, [False, True])
-        modal = N4._score_output_error_modal(candidate, C, u, y, head, tail, [False, True])
+        got = _order._score_output_error(candidate, C, u, y, head, tail, [False, True])
+        modal = _order._score_output_error_modal(candidate, C, u, y, head, tail, [False, True])
         for with_d in (False, True):
             # fits in percentage points; the least squares are well conditioned here
             assert got[with_d] == pytest.approx(want[with_d], abs=1e-8)
@@ -1108,8 +1115,8 @@ def test_modal_score_declines_a_defective_a():
     y = simulate(A, rng.standard_normal((3, 1)), C, np.zeros((4, 1)), u)
     y = y + 0.1 * rng.standard_normal(y.shape)
     head, tail = slice(0, 300), slice(300, 400)
-    assert N4._score_output_error_modal(A, C, u, y, head, tail, [False]) is None
-    got = N4._score_output_error(A, C, u, y, head, tail, [False, True])
+    assert _order._score_output_error_modal(A, C, u, y, head, tail, [False]) is None
+    got = _order._score_output_error(A, C, u, y, head, tail, [False, True])
     want = _direct_score(A, C, u, y, head, tail)
     for with_d in (False, True):
         assert got[with_d] == pytest.approx(want[with_d], abs=1e-6)
@@ -1124,7 +1131,7 @@ def test_lag_products_equal_the_direct_sums(n_samples, d, h):
     z = np.random.default_rng(n_samples).standard_normal((n_samples, d))
     j = n_samples - h + 1
     want = np.stack([z[:j].T @ z[lag : lag + j] for lag in range(h)], axis=1)
-    got = N4._lag_products(z, j, h)
+    got = _data._lag_products(z, j, h)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * n_samples)
 
 
@@ -1145,7 +1152,7 @@ def test_correlation_factor_on_both_lag_paths(n_samples, m, l, i):  # noqa: E741
         r * d + s for r in range(h) for s in range(m, d)
     ]
     G = (H.T @ H)[np.ix_(order, order)]
-    F = N4._r_factor_correlation(u, y, i)
+    F = _data._r_factor_correlation(u, y, i)
     # the sums over j products carry rounding of order j · eps relative to the largest
     np.testing.assert_allclose(F.T @ F, G, rtol=0, atol=1e-13 * j * np.abs(G).max())
 

@@ -1,4 +1,4 @@
-"""cvib.subspace.estimate_ac: the three estimators of A, C, exact and biased.
+"""cvib.book.ac_estimators.estimate_ac: the three estimators of A, C, exact and biased.
 
 In a file of its own (not test_subspace.py) so that it stays apart from n4sid's tests.
 """
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from cvib.book import studies
+from cvib.book.ac_estimators import AC_ESTIMATORS, ACEstimate, estimate_ac
 from cvib.book.protocol import nearest_mode
-from cvib.subspace import AC_ESTIMATORS, ACEstimate, estimate_ac
 
 
 def _system(n_in: int, n_out: int) -> control.StateSpace:

@@ -1,0 +1,276 @@
+"""The result of :func:`cvib.subspace.n4sid`: :class:`IdentifiedModel`."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import pandas as pd
+
+from .._lti import state_trajectory
+from .._validate import check_array, check_integer
+from ._data import _as_columns, _matrices
+from ._estimate import _simulate
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """A discrete state-space model identified by :func:`n4sid`, with its diagnostics.
+
+    The model is the innovation form ``x[k+1] = A x + B u + K e``, ``y = C x + D u + e``.
+
+    **Names** (python-control's, as in :func:`control.lqe`): ``L`` is the predictor *Kalman
+    gain* and ``QN``, ``RN``, ``NN`` the process, measurement and cross *noise covariances*
+    of the identified model. ``K``, ``Q`` and ``R`` are kept for the regulator gain and the
+    LQ weights of :func:`cvib.lqg.design`, where ``design(fit.model, Q, R, noise=fit)`` takes
+    ``QN``, ``RN`` and ``NN`` from here, so that its predictor gain ``L`` equals this ``L``.
+    The old names ``K``, ``Q``, ``R``, ``S`` of these four still read, with a
+    ``DeprecationWarning``.
+
+    Parameters
+    ----------
+    model : control.StateSpace
+        The deterministic part ``(A, B, C, D)`` with sample time ``dt`` (s).
+    order : int
+        State dimension ``n``.
+    singular_values : ndarray, shape (horizon · n_outputs,)
+        Singular values of the weighted oblique projection ``W₁ O_i W₂`` (unscaled: they grow
+        as the square root of the number of Hankel columns; divide by ``sqrt(n_columns)``
+        for a record-length-free scale). With ``weighting="moesp"`` they are the ones
+        SLICOT IB01AD prints.
+    horizon : int
+        Number of block rows ``i`` of the past and of the future Hankel matrices.
+    weighting : str
+        ``"n4sid"``, ``"moesp"`` or ``"cva"``.
+    L : ndarray, shape (n, n_outputs)
+        Predictor (innovation-form) Kalman gain (not a regulator gain).
+    noise_covariance : ndarray, shape (n_outputs, n_outputs)
+        Covariance of the innovation ``e`` (output units squared, e.g. µm²).
+    QN : ndarray, shape (n, n)
+        Covariance of the state residual ``ρ_w`` of the regression (process noise; not an
+        LQ weight).
+    RN : ndarray, shape (n_outputs, n_outputs)
+        Covariance of the output residual ``ρ_v`` (measurement noise; not an LQ weight).
+    NN : ndarray, shape (n, n_outputs)
+        Cross-covariance of ``ρ_w`` and ``ρ_v``.
+    estimator : str, default "output-error"
+        ``"output-error"`` (``A, C`` by the shift invariance of ``Γ``, ``B, D`` by
+        output-error least squares; :func:`n4sid`'s default), ``"shift"`` (all four from
+        ``Γ`` and the projections) or ``"states"`` (the paper's eq. (8)).
+    n_columns : int
+        Number of Hankel columns ``j = n_samples − 2 i + 1`` used.
+    order_selection : pandas.DataFrame or None
+        With ``order=None`` or ``feedthrough="auto"``: the table of the candidates, one row
+        per order (``A, C`` from the whole record or the first 75 %, ``B, D`` from the
+        rest before the held-back part; see :func:`n4sid`): ``order``, ``singular value``,
+        ``log10 gap`` (to the next one), ``largest gap`` (the order :func:`select_order`
+        picks), ``max |pole|``, ``stable``, ``fit, D = 0 (%)`` and ``fit, D free (%)`` (the
+        simulation fit on the held-back last 25 %; NaN when unstable or not tried),
+        ``chosen`` and ``chosen, D free``. None when order and feedthrough were both given
+        or the record was too short to hold data back.
+    """
+
+    model: control.StateSpace
+    order: int
+    singular_values: np.ndarray
+    horizon: int
+    weighting: str
+    L: np.ndarray
+    noise_covariance: np.ndarray
+    QN: np.ndarray = field(repr=False)
+    RN: np.ndarray = field(repr=False)
+    NN: np.ndarray = field(repr=False)
+    estimator: str = "output-error"
+    n_columns: int = 0
+    order_selection: pd.DataFrame | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def dt(self) -> float:
+        """Sample time in s."""
+        return float(self.model.dt)
+
+    K = property(lambda self: self._renamed("K", "L"), doc="Deprecated name of :attr:`L`.")
+    Q = property(lambda self: self._renamed("Q", "QN"), doc="Deprecated name of :attr:`QN`.")
+    R = property(lambda self: self._renamed("R", "RN"), doc="Deprecated name of :attr:`RN`.")
+    S = property(lambda self: self._renamed("S", "NN"), doc="Deprecated name of :attr:`NN`.")
+
+    def _renamed(self, old: str, new: str) -> np.ndarray:
+        warnings.warn(
+            f"IdentifiedModel.{old} is now IdentifiedModel.{new} (python-control's name; "
+            f"{old} is kept for the regulator's gain and weights in cvib.lqg)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return getattr(self, new)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``A`` (discrete poles, dimensionless)."""
+        return np.linalg.eigvals(self.model.A)
+
+    def predictor(self) -> control.StateSpace:
+        """The one-step predictor as a state-space system.
+
+        Returns
+        -------
+        control.StateSpace
+            ``x̂[k+1] = (A − K C) x̂ + [B − K D, K] [u; y]``, ``ŷ = C x̂ + [D, 0] [u; y]``:
+            inputs ``[u, y]``, output the one-step prediction of ``y``.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+        >>> u = np.random.default_rng(1).standard_normal(300)
+        >>> y = control.forced_response(sys, U=u).outputs
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
+        >>> fit.predictor().ninputs, fit.predictor().noutputs
+        (2, 1)
+        """
+        A, B, C, D = _matrices(self.model)
+        K = self.L
+        n_y = C.shape[0]
+        return control.ss(
+            A - K @ C,
+            np.hstack([B - K @ D, K]),
+            C,
+            np.hstack([D, np.zeros((n_y, n_y))]),
+            self.dt,
+        )
+
+    def simulate(self, u: Any, y: Any = None, *, x0: Any = None) -> np.ndarray:
+        """Simulate the deterministic model (no output feedback) from an input record.
+
+        Parameters
+        ----------
+        u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+            Input, sampled at :attr:`dt` (same units as in identification).
+        y : array_like, optional
+            Measured output of the same length. When given, the initial state is estimated
+            by least squares so that the simulation matches `y` best (what MATLAB's
+            ``compare`` does); when omitted, the initial state is `x0` (default zero).
+        x0 : array_like, shape (n,), optional
+            Initial state, used only when `y` is None.
+
+        Returns
+        -------
+        ndarray
+            Simulated output, shape ``(n_samples,)`` for a single output, else
+            ``(n_samples, n_outputs)``.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.8]], [[1.0]], [[2.0]], [[0.0]], 0.01)
+        >>> u = np.random.default_rng(2).standard_normal(400)
+        >>> y = control.forced_response(sys, U=u, X0=[3.0]).outputs  # off a zero state
+        >>> fit = cvib.n4sid(u, y, 1, dt=0.01, horizon=5, feedthrough=False)
+        >>> bool(np.allclose(fit.simulate(u, y), y, atol=1e-8))  # x0 estimated from y
+        True
+        """
+        A, B, C, D = _matrices(self.model)
+        u2 = _as_columns("u", u, B.shape[1])
+        target = None if y is None else _as_columns("y", y, C.shape[0], length=len(u2))
+        if target is None and x0 is not None:
+            x0 = check_array("x0", x0, shape=(A.shape[0],))
+        out, _ = _simulate(A, B, C, D, u2, target, x0)
+        return out[:, 0] if out.shape[1] == 1 else out
+
+    def predict(self, u: Any, y: Any, steps: int = 1) -> np.ndarray:
+        """k-step-ahead prediction of the output with the Kalman predictor.
+
+        ``ŷ[t | t − steps]``: the one-step predictor (gain :attr:`L`) uses ``y`` up to
+        ``t − steps``, then the model runs open loop (known input) for ``steps − 1`` samples.
+        The predictor's initial state is estimated by least squares from the data. For the
+        first ``steps − 1`` samples, which have no output that old, the prediction is the
+        open-loop response from that initial state.
+
+        Parameters
+        ----------
+        u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+            Input record.
+        y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+            Measured output record.
+        steps : int, default 1
+            Prediction horizon in samples, ``>= 1``.
+
+        Returns
+        -------
+        ndarray
+            Predicted output, same shape convention as :meth:`simulate`.
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> # innovation form: x+ = 0.9 x + u + 0.6 e, y = x + e (inputs u and e)
+        >>> sys = control.ss([[0.9]], [[1.0, 0.6]], [[1.0]], [[0.0, 1.0]], 1.0)
+        >>> rng = np.random.default_rng(3)
+        >>> u, e = rng.standard_normal(4000), 0.5 * rng.standard_normal(4000)
+        >>> y = control.forced_response(sys, U=[u, e]).outputs.reshape(-1)
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
+        >>> round(float(fit.model.C[0, 0] * fit.L[0, 0]), 1)  # C L: the 0.6 of the noise model
+        0.6
+        >>> bool(fit.fit_percent(u, y, steps=1) > fit.fit_percent(u, y, steps=5))
+        True
+        """
+        steps = check_integer("steps", steps, minimum=1)
+        A, B, C, D = _matrices(self.model)
+        u2 = _as_columns("u", u, B.shape[1])
+        y2 = _as_columns("y", y, C.shape[0], length=len(u2))
+        K = self.L
+        # one-step predictor with estimated initial state: states x̂[t|t-1], t = 0..N-1
+        Ap, Bp = A - K @ C, np.hstack([B - K @ D, K])
+        uy = np.hstack([u2, y2])
+        _, x0 = _simulate(
+            Ap, Bp, C, np.hstack([D, np.zeros((C.shape[0], C.shape[0]))]), uy, y2, None
+        )
+        X = state_trajectory(Ap, Bp, uy, x0)  # (N, n), X[t] = x̂[t|t-1]
+        bu = u2 @ B.T
+        for _ in range(steps - 1):  # X[t] <- A X[t-1] + B u[t-1]: one more open-loop step
+            new = np.empty_like(X)
+            new[0] = x0
+            new[1:] = X[:-1] @ A.T + bu[:-1]
+            X = new
+        out = X @ C.T + u2 @ D.T
+        return out[:, 0] if out.shape[1] == 1 else out
+
+    def fit_percent(self, u: Any, y: Any, steps: int | None = None) -> float | np.ndarray:
+        """Percentage fit (:func:`cvib.metrics.nrmse_fit`) of simulation or prediction.
+
+        ``100 · (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` per output, with ``ŷ`` the simulation
+        (:meth:`simulate`, initial state fitted to `y`) or, with `steps`, the
+        ``steps``-ahead prediction (:meth:`predict`): say which one you report.
+
+        Parameters
+        ----------
+        u : array_like
+            Input record.
+        y : array_like
+            Measured output record.
+        steps : int, optional
+            None (default) for the simulation fit (initial state estimated), else the fit of
+            the ``steps``-ahead prediction.
+
+        Returns
+        -------
+        float or ndarray
+            Fit in percent (one value per output channel for several outputs).
+
+        Examples
+        --------
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+        >>> u = np.random.default_rng(4).standard_normal(300)
+        >>> y = control.forced_response(sys, U=u).outputs
+        >>> fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=5, feedthrough=False)
+        >>> round(float(fit.fit_percent(u, y)), 6)
+        100.0
+        """
+        from ..metrics import nrmse_fit
+
+        y_hat = self.simulate(u, y) if steps is None else self.predict(u, y, steps)
+        y_arr = np.asarray(y, dtype=float)
+        return nrmse_fit(y_arr.reshape(y_hat.shape), y_hat)
