@@ -5,7 +5,7 @@ The package has three layers, and imports point down the list, never up:
 - ``cvib`` (this package), the core a user with measured data calls: measured records
   (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
   :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`), the
-  stabilization diagram (:func:`stabilization`),
+  stabilization diagram (:func:`stabilization_diagram`, :mod:`~cvib.stabilization`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
   :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
   (:func:`residual_test`, :mod:`~cvib.validation`), LQG design (:func:`design`,
@@ -45,6 +45,7 @@ from . import (
     metrics,
     records,
     signals,
+    stabilization,
     subspace,
     sweeps,
     validation,
@@ -55,7 +56,7 @@ from .export import export_controller
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
 from .records import Record, load_record
-from .stabilization import stabilization
+from .stabilization import stabilization_diagram
 from .subspace import IdentifiedModel, n4sid
 from .validation import ResidualTest, residual_test
 
@@ -86,6 +87,7 @@ __all__ = [
     "sensitivity",
     "signals",
     "stabilization",
+    "stabilization_diagram",
     "subspace",
     "sweeps",
     "validation",

@@ -21,14 +21,16 @@ Examples
 >>> plant = control.ss(modes[0] + modes[1]).sample(0.01)
 >>> u = np.random.default_rng(0).standard_normal(3000)
 >>> y = control.forced_response(plant, U=u).outputs
->>> table = cvib.stabilization(u, y, dt=0.01, orders=range(2, 13))
+>>> table = cvib.stabilization_diagram(u, y, dt=0.01, orders=range(2, 13))
 >>> stable = table[table["stable"]]
->>> sorted(set(np.round(stable["f_hz"], 1)))
+>>> sorted(set(np.round(stable["frequency_hz"], 1)))
 [5.0, 12.0]
 """
 
 from __future__ import annotations
 
+import sys
+import types
 import warnings
 from collections.abc import Iterable
 from typing import Any
@@ -36,16 +38,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._validate import check_positive
+from ._validate import check_choice, check_in_range, check_integer, check_positive
 from .analysis import _modes
-from .subspace import WEIGHTINGS
+from .subspace import METHODS, WEIGHTINGS
 from .subspace._data import _as_columns, _lstsq_cols
 from .subspace._diagnostics import _check_not_constant
 from .subspace._estimate import _output_error_factor, _output_error_solve
 from .subspace._order import SELECTION_SAMPLES, _default_horizon, _longest_horizon
 from .subspace._projections import _subspace
 
-__all__ = ["DEFAULT_MAX_ORDER", "STATUSES", "plot_stabilization", "stabilization"]
+__all__ = ["DEFAULT_MAX_ORDER", "STATUSES", "plot_stabilization", "stabilization_diagram"]
 
 #: Largest order of the default grid (``orders=None``), also capped by ``horizon · l − 1``.
 DEFAULT_MAX_ORDER = 40
@@ -54,7 +56,7 @@ DEFAULT_MAX_ORDER = 40
 STATUSES = ("new", "frequency", "frequency and damping", "stable")
 
 
-def stabilization(
+def stabilization_diagram(
     u: Any,
     y: Any,
     *,
@@ -108,18 +110,23 @@ def stabilization(
     -------
     pandas.DataFrame
         One row per pole per order (one per complex pair, upper half plane): ``order``,
-        ``f_hz`` (Hz), ``zeta`` (damping ratio), ``magnitude`` (``|z|``),
+        ``frequency_hz`` (Hz), ``damping`` (damping ratio), ``magnitude`` (``|z|``),
         ``contribution`` (modal contribution, 0–1; NaN where the model is unstable),
         ``freq_stable``, ``damping_stable``, ``shape_stable`` (True with one output),
         ``significant``, ``stable`` and ``status`` (one of :data:`STATUSES`). The table's
-        ``attrs`` hold ``horizon``, ``singular_values`` and the criteria.
+        ``attrs`` hold ``horizon``, ``singular_values`` (a tuple of floats) and the
+        criteria, so that tables of two records concatenate (``pandas.concat``).
 
     Raises
     ------
+    TypeError
+        `horizon` not an integer, `orders` not an iterable of integers (as
+        :func:`cvib.n4sid`).
     ValueError
-        `orders` not positive integers, empty, or with the largest ``>= horizon ·
-        n_outputs``; a record too short for any order of the grid; NaN/inf or constant
-        channels in the data (as :func:`cvib.n4sid`); a tolerance out of range.
+        `orders` not positive, empty, or with the largest ``>= horizon · n_outputs``; a
+        record too short for any order of the grid; NaN/inf or constant channels in the
+        data (as :func:`cvib.n4sid`); a tolerance out of range; an unknown `weighting` or
+        `method`.
 
     Warns
     -----
@@ -132,27 +139,46 @@ def stabilization(
     >>> plant = control.ss(control.tf([1.0], [1, 0.4, 100.0])).sample(0.01)
     >>> u = np.random.default_rng(1).standard_normal(2000)
     >>> y = control.forced_response(plant, U=u).outputs
-    >>> table = cvib.stabilization(u, y, dt=0.01, orders=[2, 3, 4, 5, 6])
+    >>> table = cvib.stabilization_diagram(u, y, dt=0.01, orders=[2, 3, 4, 5, 6])
     >>> row = table[table["stable"]].iloc[0]
-    >>> int(row["order"]), round(float(row["f_hz"]), 3), round(float(row["zeta"]), 3)
+    >>> int(row["order"]), round(float(row["frequency_hz"]), 3), round(float(row["damping"]), 3)
     (3, 1.592, 0.02)
     """
     dt = check_positive("dt", dt)
-    for name, value in (("freq_tol", freq_tol), ("damping_tol", damping_tol)):
-        check_positive(name, value)
-    if not 0.0 <= mac_min <= 1.0:
-        raise ValueError(f"mac_min must be in [0, 1], got {mac_min}")
-    if not 0.0 <= min_contribution < 1.0:
-        raise ValueError(f"min_contribution must be in [0, 1), got {min_contribution}")
-    if weighting not in WEIGHTINGS:
-        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    check_positive("freq_tol", freq_tol)
+    check_positive("damping_tol", damping_tol)
+    mac_min = check_in_range("mac_min", mac_min, 0.0, 1.0)
+    min_contribution = check_in_range(
+        "min_contribution", min_contribution, 0.0, 1.0, high_open=True
+    )
+    weighting = check_choice("weighting", weighting, WEIGHTINGS)
+    method = check_choice("method", method, METHODS)
     u2 = _as_columns("u", u)
     y2 = _as_columns("y", y, length=len(u2))
     _check_not_constant("u", u2)
     _check_not_constant("y", y2)
+    grid = None if orders is None else _check_orders(orders)
+    i = _diagram_horizon(u2, y2, dt, grid, horizon)
+    grid = _order_grid(grid, i, *u2.shape, y2.shape[1])
+    sub = _subspace(u2, y2, i, weighting, method, warn=False)
+    table = _poles_of_every_order(sub, grid, u2, y2, dt, freq_tol, damping_tol, mac_min)
+    _mark(table, min_contribution)
+    table.attrs.update(
+        horizon=i,
+        singular_values=tuple(float(v) for v in sub.sv),
+        freq_tol=freq_tol,
+        damping_tol=damping_tol,
+        mac_min=mac_min,
+        min_contribution=min_contribution,
+        dt=dt,
+    )
+    return table
+
+
+def _diagram_horizon(u2, y2, dt, grid, horizon) -> int:
+    """The block rows: given and checked, or n4sid's default raised to what `grid` needs."""
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
-    grid = None if orders is None else _check_orders(orders)
     i_max = _longest_horizon(n_samples, m, l)
     if i_max < 1 or i_max * l < 2:
         raise ValueError(
@@ -163,43 +189,47 @@ def stabilization(
         i = _default_horizon(u2, y2, dt, None)
         if grid is not None:
             i = max(i, grid[-1] // l + 1)
-        if i > i_max:
-            i = i_max
-    else:
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
-            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
-        i = int(horizon)
-        if i < 1:
-            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
-        if grid is not None and grid[-1] >= i * l:
-            raise ValueError(
-                f"orders: the largest order must be < horizon·n_outputs = {i * l}, got "
-                f"{grid[-1]}; pass a larger horizon or smaller orders"
-            )
-        if i > i_max:
-            raise ValueError(
-                f"horizon={i} is too long for {n_samples} samples: at most {i_max} block "
-                f"rows fit (n_samples − 2·horizon + 1 >= 2·horizon·(n_inputs + n_outputs))"
-            )
-    if grid is None:
-        grid = list(range(1, min(DEFAULT_MAX_ORDER, i * l - 1) + 1))
-    elif grid[-1] >= i * l:
-        kept = [n for n in grid if n < i * l]
-        if not kept:
-            raise ValueError(
-                f"orders: {n_samples} samples allow at most {i} block rows, so orders "
-                f"< {i * l}; got orders from {grid[0]}: pass a longer record or smaller orders"
-            )
-        warnings.warn(
-            f"orders: {n_samples} samples allow at most {i} block rows, so orders < "
-            f"{i * l}; the orders {[n for n in grid if n >= i * l]} are dropped",
-            UserWarning,
-            stacklevel=2,
+        return min(i, i_max)
+    i = check_integer("horizon", horizon, minimum=1)
+    if grid is not None and grid[-1] >= i * l:
+        raise ValueError(
+            f"orders: the largest order must be < horizon·n_outputs = {i * l}, got "
+            f"{grid[-1]}; pass a larger horizon or smaller orders"
         )
-        grid = kept
-    sub = _subspace(u2, y2, i, weighting, method, warn=False)
+    if i > i_max:
+        raise ValueError(
+            f"horizon={i} is too long for {n_samples} samples: at most {i_max} block "
+            f"rows fit (n_samples − 2·horizon + 1 >= 2·horizon·(n_inputs + n_outputs))"
+        )
+    return i
+
+
+def _order_grid(grid, i, n_samples, m, l) -> list[int]:  # noqa: E741
+    """The orders to identify: the default grid, or `grid` less what ``i`` cannot hold."""
+    if grid is None:
+        return list(range(1, min(DEFAULT_MAX_ORDER, i * l - 1) + 1))
+    if grid[-1] < i * l:
+        return grid
+    kept = [n for n in grid if n < i * l]
+    if not kept:
+        raise ValueError(
+            f"orders: {n_samples} samples allow at most {i} block rows, so orders "
+            f"< {i * l}; got orders from {grid[0]}: pass a longer record or smaller orders"
+        )
+    warnings.warn(
+        f"orders: {n_samples} samples allow at most {i} block rows, so orders < "
+        f"{i * l}; the orders {[n for n in grid if n >= i * l]} are dropped",
+        UserWarning,
+        stacklevel=3,
+    )
+    return kept
+
+
+def _poles_of_every_order(sub, grid, u2, y2, dt, freq_tol, damping_tol, mac_min):
+    """One row per pole of every order, with its persistence marks against the order before."""
     # B by output error on (at most) the last SELECTION_SAMPLES samples: enough to weigh
     # the modes, at a cost independent of the record's length
+    n_samples, l = len(u2), y2.shape[1]  # noqa: E741
     tail = slice(max(0, n_samples - SELECTION_SAMPLES), n_samples)
     frames = []
     previous = None
@@ -211,7 +241,11 @@ def stabilization(
         frame.insert(0, "order", n)
         frames.append(frame)
         previous = modes
-    table = pd.concat(frames, ignore_index=True)
+    return pd.concat(frames, ignore_index=True).drop(columns=["shape"])
+
+
+def _mark(table: pd.DataFrame, min_contribution: float) -> None:
+    """Add ``significant``, ``stable`` and ``status`` to the table, in place."""
     table["significant"] = table["contribution"] >= min_contribution
     table["stable"] = (
         table["freq_stable"]
@@ -223,34 +257,18 @@ def stabilization(
     status = np.where(table["freq_stable"], "frequency", "new")
     status = np.where(table["freq_stable"] & table["damping_stable"], STATUSES[2], status)
     table["status"] = np.where(table["stable"], "stable", status)
-    table = table.drop(columns=["shape"])
-    table.attrs.update(
-        horizon=i,
-        singular_values=sub.sv,
-        freq_tol=freq_tol,
-        damping_tol=damping_tol,
-        mac_min=mac_min,
-        min_contribution=min_contribution,
-        dt=dt,
-    )
-    return table
 
 
 def _check_orders(orders: Any) -> list[int]:
     try:
         values = list(orders)
     except TypeError:
-        raise ValueError(
+        raise TypeError(
             f"orders must be an iterable of positive integers, got {orders!r}"
         ) from None
     if not values:
         raise ValueError("orders must not be empty")
-    for value in values:
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise ValueError(f"orders must be positive integers, got {value!r}")
-        if value < 1:
-            raise ValueError(f"orders must be positive integers, got {value!r}")
-    return sorted({int(v) for v in values})
+    return sorted({check_integer("orders", v, minimum=1) for v in values})
 
 
 def _shift_ac(sub, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -287,8 +305,8 @@ def _persistence(modes, previous, freq_tol, damping_tol, mac_min, l):  # noqa: E
     """The order's poles with the marks against the previous order's poles."""
     frame = pd.DataFrame(
         {
-            "f_hz": modes["f_hz"],
-            "zeta": modes["zeta"],
+            "frequency_hz": modes["f_hz"],
+            "damping": modes["zeta"],
             "magnitude": modes["magnitude"],
             "contribution": modes["contribution"],
             "shape": list(modes["shape"].T),
@@ -334,7 +352,7 @@ def plot_stabilization(
     Parameters
     ----------
     table : pandas.DataFrame
-        The table of :func:`stabilization`.
+        The table of :func:`stabilization_diagram`.
     y : array_like, shape (n_samples,) or (n_samples, n_outputs), optional
         The output record the table was computed from.
     ax : matplotlib.axes.Axes, optional
@@ -355,7 +373,7 @@ def plot_stabilization(
     >>> plant = control.ss(control.tf([1.0], [1, 0.4, 100.0])).sample(0.01)
     >>> u = np.random.default_rng(1).standard_normal(2000)
     >>> y = control.forced_response(plant, U=u).outputs
-    >>> table = cvib.stabilization(u, y, dt=0.01, orders=range(2, 9))
+    >>> table = cvib.stabilization_diagram(u, y, dt=0.01, orders=range(2, 9))
     >>> from cvib.stabilization import plot_stabilization
     >>> ax = plot_stabilization(table, y)
     >>> ax.get_xlabel()
@@ -388,13 +406,39 @@ def plot_stabilization(
         "frequency and damping": dict(marker="d", mfc="none", color="tab:orange", ls="none", ms=5),
         "stable": dict(marker="+", color="tab:red", ls="none", ms=8, mew=1.6),
     }
-    finite = table[np.isfinite(table["f_hz"])]
+    finite = table[np.isfinite(table["frequency_hz"])]
     for status, style in styles.items():
         rows = finite[finite["status"] == status]
-        ax.plot(rows["f_hz"], rows["order"], label=status, **style)
+        ax.plot(rows["frequency_hz"], rows["order"], label=status, **style)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order")
     if np.isfinite(dt):
         ax.set_xlim(0, 0.5 / dt)
     ax.legend(loc="lower right", fontsize="x-small", ncol=2, framealpha=0.9)
     return ax
+
+
+# The function was called ``stabilization``, the module's own name, which hid the module
+# (``cvib.stabilization`` was the function). Until the next release the old calls still
+# work, with a DeprecationWarning: ``cvib.stabilization(u, y, ...)`` and
+# ``from cvib.stabilization import stabilization``.
+_RENAMED = (
+    "cvib.stabilization(...) is now cvib.stabilization_diagram(...); "
+    "cvib.stabilization is the module"
+)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "stabilization":
+        warnings.warn(_RENAMED, DeprecationWarning, stacklevel=2)
+        return stabilization_diagram
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _CallableModule(types.ModuleType):
+    def __call__(self, *args: Any, **kwargs: Any) -> pd.DataFrame:
+        warnings.warn(_RENAMED, DeprecationWarning, stacklevel=2)
+        return stabilization_diagram(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

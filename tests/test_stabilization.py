@@ -4,6 +4,7 @@ import warnings
 
 import control
 import numpy as np
+import pandas as pd
 import pytest
 
 import cvib
@@ -44,13 +45,13 @@ def _near_true(f_hz, tol=0.02):
 @pytest.mark.parametrize("outputs", [1, 3])
 def test_three_modes_at_20_db_meet_the_target(seed, outputs):
     u, y = three_modes(seed, outputs=outputs)
-    table = cvib.stabilization(u, y, dt=DT, orders=ORDERS)
+    table = cvib.stabilization_diagram(u, y, dt=DT, orders=ORDERS)
     stable = table[table["stable"]]
-    spurious = ~_near_true(stable["f_hz"])
+    spurious = ~_near_true(stable["frequency_hz"])
     assert spurious.mean() <= 0.2, stable[spurious]
     above = [n for n in ORDERS if n > TRUE_ORDER]
     for f in F_TRUE:
-        hit = stable.loc[np.abs(stable["f_hz"] - f) / f <= 0.02, "order"].unique()
+        hit = stable.loc[np.abs(stable["frequency_hz"] - f) / f <= 0.02, "order"].unique()
         share = np.isin(above, hit).mean()
         assert share >= 0.8, (f, share)
 
@@ -58,54 +59,105 @@ def test_three_modes_at_20_db_meet_the_target(seed, outputs):
 def test_significance_is_what_removes_the_spurious_poles():
     # without the contribution criterion, persistent noise poles are marked stable
     u, y = three_modes(0)
-    plain = cvib.stabilization(u, y, dt=DT, orders=ORDERS, min_contribution=0.0)
-    marked = cvib.stabilization(u, y, dt=DT, orders=ORDERS)
-    plain_spurious = (~_near_true(plain.loc[plain["stable"], "f_hz"])).sum()
-    assert (~_near_true(marked.loc[marked["stable"], "f_hz"])).sum() < plain_spurious
+    plain = cvib.stabilization_diagram(u, y, dt=DT, orders=ORDERS, min_contribution=0.0)
+    marked = cvib.stabilization_diagram(u, y, dt=DT, orders=ORDERS)
+    plain_spurious = (~_near_true(plain.loc[plain["stable"], "frequency_hz"])).sum()
+    assert (~_near_true(marked.loc[marked["stable"], "frequency_hz"])).sum() < plain_spurious
 
 
 def test_table_columns_and_true_damping():
     u, y = three_modes(1)
-    table = cvib.stabilization(u, y, dt=DT, orders=range(6, 13))
-    for column in ("order", "f_hz", "zeta", "stable", "contribution", "status"):
+    table = cvib.stabilization_diagram(u, y, dt=DT, orders=range(6, 13))
+    for column in ("order", "frequency_hz", "damping", "stable", "contribution", "status"):
         assert column in table
     assert set(table["status"]) <= set(STATUSES)
     assert table.attrs["horizon"] * 1 > 12
     stable = table[table["stable"]]
     for f, zeta in zip(F_TRUE, ZETA_TRUE, strict=True):
-        rows = stable[np.abs(stable["f_hz"] - f) / f <= 0.01]
+        rows = stable[np.abs(stable["frequency_hz"] - f) / f <= 0.01]
         assert len(rows) > 0
-        assert np.all(np.abs(rows["zeta"] - zeta) <= 0.3 * zeta)
+        assert np.all(np.abs(rows["damping"] - zeta) <= 0.3 * zeta)
 
 
-@pytest.mark.parametrize(
-    "orders", [[0, 2], [-1], [2.0, 3], [True], [], "abc", 5, [2, np.nan]]
-)
+@pytest.mark.parametrize("orders", [[0, 2], [-1], []])
 def test_bad_orders_are_a_value_error_naming_orders(orders):
     u, y = three_modes(0, n_samples=1000)
     with pytest.raises(ValueError, match="orders"):
-        cvib.stabilization(u, y, dt=DT, orders=orders)
+        cvib.stabilization_diagram(u, y, dt=DT, orders=orders)
+
+
+@pytest.mark.parametrize("orders", [[2.0, 3], [True], "abc", 5, [2, np.nan]])
+def test_orders_that_are_not_integers_are_a_type_error_naming_orders(orders):
+    # as n4sid's order: a float or a bool is a TypeError, not silently rounded
+    u, y = three_modes(0, n_samples=1000)
+    with pytest.raises(TypeError, match="orders"):
+        cvib.stabilization_diagram(u, y, dt=DT, orders=orders)
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"horizon": 2.0}, TypeError, "horizon must be an integer"),
+        ({"horizon": 0}, ValueError, "horizon must be >= 1"),
+        ({"method": "bogus"}, ValueError, "method must be one of"),
+        ({"weighting": "bogus"}, ValueError, "weighting must be one of"),
+        ({"mac_min": 1.5}, ValueError, "mac_min"),
+        ({"min_contribution": 1.0}, ValueError, "min_contribution"),
+        ({"freq_tol": 0.0}, ValueError, "freq_tol"),
+    ],
+)
+def test_arguments_are_checked_as_n4sid_checks_them(kwargs, error, match):
+    u, y = three_modes(0, n_samples=1000)
+    with pytest.raises(error, match=match):
+        cvib.stabilization_diagram(u, y, dt=DT, orders=[2, 4], **kwargs)
+    if "horizon" in kwargs or "method" in kwargs or "weighting" in kwargs:
+        with pytest.raises(error, match=match):  # the same error as n4sid's
+            cvib.n4sid(u, y, 2, dt=DT, **kwargs)
+
+
+def test_the_module_is_the_module_and_the_old_call_is_deprecated():
+    import cvib.stabilization as module
+
+    assert module.plot_stabilization is plot_stabilization
+    assert module.stabilization_diagram is cvib.stabilization_diagram
+    u, y = three_modes(0, n_samples=1000)
+    new = cvib.stabilization_diagram(u, y, dt=DT, orders=[2, 4])
+    with pytest.warns(DeprecationWarning, match="stabilization_diagram"):
+        old = cvib.stabilization(u, y, dt=DT, orders=[2, 4])
+    pd.testing.assert_frame_equal(old, new)
+    with pytest.warns(DeprecationWarning, match="stabilization_diagram"):
+        from cvib.stabilization import stabilization  # noqa: F401
+
+
+def test_tables_of_two_records_concatenate():
+    tables = [
+        cvib.stabilization_diagram(*three_modes(seed, n_samples=1000), dt=DT, orders=[2, 4])
+        for seed in (0, 1)
+    ]
+    both = pd.concat(tables, ignore_index=True)
+    assert len(both) == sum(len(t) for t in tables)
+    assert isinstance(tables[0].attrs["singular_values"], tuple)
 
 
 def test_orders_at_or_above_horizon_times_outputs_are_rejected():
     u, y = three_modes(0, n_samples=1000)
     with pytest.raises(ValueError, match="orders"):
-        cvib.stabilization(u, y, dt=DT, orders=[2, 10], horizon=10)
+        cvib.stabilization_diagram(u, y, dt=DT, orders=[2, 10], horizon=10)
 
 
 def test_orders_too_high_for_the_record_are_dropped_with_a_warning():
     u, y = three_modes(0, n_samples=200)  # at most 33 block rows of one output
     with pytest.warns(UserWarning, match="orders"):
-        table = cvib.stabilization(u, y, dt=DT, orders=[4, 6, 40, 80])
+        table = cvib.stabilization_diagram(u, y, dt=DT, orders=[4, 6, 40, 80])
     assert set(table["order"]) == {4, 6}
 
 
 def test_a_record_too_short_for_any_order_is_a_clear_error():
     u, y = three_modes(0, n_samples=200)
     with pytest.raises(ValueError, match="orders"):
-        cvib.stabilization(u, y, dt=DT, orders=[60, 80])
+        cvib.stabilization_diagram(u, y, dt=DT, orders=[60, 80])
     with pytest.raises(ValueError, match="too short"):
-        cvib.stabilization(u[:5], y[:5], dt=DT)
+        cvib.stabilization_diagram(u[:5], y[:5], dt=DT)
 
 
 def test_no_linalg_error_from_inside_on_nasty_data():
@@ -114,7 +166,7 @@ def test_no_linalg_error_from_inside_on_nasty_data():
     y = np.cumsum(rng.standard_normal(600))  # a random walk: unstable-looking poles
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        table = cvib.stabilization(u, y, dt=DT, orders=range(1, 21))
+        table = cvib.stabilization_diagram(u, y, dt=DT, orders=range(1, 21))
     assert len(table) > 0
 
 
@@ -123,7 +175,7 @@ def test_plot_draws_every_status():
 
     matplotlib.use("Agg")
     u, y = three_modes(0, n_samples=2000)
-    table = cvib.stabilization(u, y, dt=DT, orders=range(1, 16))
+    table = cvib.stabilization_diagram(u, y, dt=DT, orders=range(1, 16))
     ax = plot_stabilization(table, y)
     labels = [line.get_label() for line in ax.get_lines()]
     assert labels == ["new", "frequency", "frequency and damping", "stable"]

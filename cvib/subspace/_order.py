@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -350,65 +351,89 @@ def _score_candidates(
     # B, D of the candidates from the last SELECTION_SAMPLES of the head (`head`), fit on
     # the first SELECTION_SAMPLES of the tail (`tail`)
     d_options = [False, True] if opts.feedthrough == "auto" else [bool(opts.feedthrough)]
-    estimator, stable = opts.estimator, opts.stable is True
     n_values = (tail.stop - tail.start) * l
 
     def score(n: int) -> dict[str, Any]:
-        # output error replaces B, D: A, C alone (no projections' B, D per candidate)
-        only_ac = estimator == "output-error"
-        A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable, need_bd=not only_ac)
-        radius = float(np.max(np.abs(np.linalg.eigvals(A))))
-        fits = {}
-        if radius < 1.0 and only_ac:
-            fits = _score_output_error(A, C, u2, y2, head, tail, d_options)
-        elif radius < 1.0:
-            for with_d in d_options:
-                if with_d:
-                    A, B, C, D, _ = _system_matrices(sub, n, estimator, True, stable)
-                fits[with_d] = _held_back_fit(A, B, C, D, u2[tail], y2[tail])
-        return {
-            "order": n,
-            "singular value": float(sub.sv[n - 1]),
-            "log10 gap": float(np.log10(max(sub.sv[n - 1], 1e-300) / max(sub.sv[n], 1e-300))),
-            "largest gap": False,
-            "max |pole|": radius,
-            "stable": radius < 1.0,
-            "fit, D = 0 (%)": fits.get(False, np.nan),
-            "fit, D free (%)": fits.get(True, np.nan),
-        }
+        return _candidate_row(sub, n, u2, y2, head, tail, d_options, opts)
 
     horizon_short = False
     if order is not None:
         rows = [score(order)]
         top = max(top, order)
     else:
-        rows = [score(n) for n in range(1, top + 1)]
-        # the grid doubles while the held-back fit still improves at its top; with the
-        # default horizon, beyond MAX_AUTO_ORDER only up to horizon · l / 2 (the caller
-        # then lengthens the horizon: see _longer_horizon)
+        # with the default horizon, beyond MAX_AUTO_ORDER only up to horizon · l / 2 (the
+        # caller then lengthens the horizon: see _longer_horizon)
         limit = min(cap, max(top, i_head * l // 2)) if grow else cap
-        while True:
-            table = pd.DataFrame(rows)
-            table["largest gap"] = table["order"] == select_order(sub.sv, max_order=top)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                first = _rank_candidates(
-                    table, n_values, given=None, feedthrough=opts.feedthrough
-                )[0][0]
-            if top < MAX_AUTO_ORDER or (first < top and not _still_improving(table, n_values)):
-                break
-            if top >= limit:
-                horizon_short = top < cap
-                break
-            new_top = min(limit, 2 * top)
-            rows += [score(n) for n in range(top + 1, new_top + 1)]
-            top = new_top
+        rows, top, at_limit = _grow_grid(score, sub.sv, top, limit, n_values, opts.feedthrough)
+        horizon_short = at_limit and top < cap
     table = pd.DataFrame(rows)
     table.attrs["horizon_short"] = horizon_short
     table["largest gap"] = table["order"] == select_order(sub.sv, max_order=top)
     table.attrs["order_cap"] = cap
     return table, n_values
 
+
+def _candidate_row(
+    sub: _Subspace,
+    n: int,
+    u2: np.ndarray,
+    y2: np.ndarray,
+    head: slice,
+    tail: slice,
+    d_options: list[bool],
+    opts: _Options,
+) -> dict[str, Any]:
+    """One row of the candidates' table: the order-``n`` model's radius and held-back fits."""
+    estimator, stable = opts.estimator, opts.stable is True
+    # output error replaces B, D: A, C alone (no projections' B, D per candidate)
+    only_ac = estimator == "output-error"
+    A, B, C, D, _ = _system_matrices(sub, n, estimator, False, stable, need_bd=not only_ac)
+    radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+    fits = {}
+    if radius < 1.0 and only_ac:
+        fits = _score_output_error(A, C, u2, y2, head, tail, d_options)
+    elif radius < 1.0:
+        for with_d in d_options:
+            if with_d:
+                A, B, C, D, _ = _system_matrices(sub, n, estimator, True, stable)
+            fits[with_d] = _held_back_fit(A, B, C, D, u2[tail], y2[tail])
+    return {
+        "order": n,
+        "singular value": float(sub.sv[n - 1]),
+        "log10 gap": float(np.log10(max(sub.sv[n - 1], 1e-300) / max(sub.sv[n], 1e-300))),
+        "largest gap": False,
+        "max |pole|": radius,
+        "stable": radius < 1.0,
+        "fit, D = 0 (%)": fits.get(False, np.nan),
+        "fit, D free (%)": fits.get(True, np.nan),
+    }
+
+
+def _grow_grid(
+    score: Callable[[int], dict[str, Any]],
+    sv: np.ndarray,
+    top: int,
+    limit: int,
+    n_values: int,
+    feedthrough: bool | str,
+) -> tuple[list[dict[str, Any]], int, bool]:
+    """Rows of orders ``1 … top``, the grid doubled while the held-back fit still improves
+    at its top (up to `limit`); returns the rows, the grid's last order and whether the
+    fit still improved when the grid reached `limit`."""
+    rows = [score(n) for n in range(1, top + 1)]
+    while True:
+        table = pd.DataFrame(rows)
+        table["largest gap"] = table["order"] == select_order(sv, max_order=top)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            first = _rank_candidates(table, n_values, given=None, feedthrough=feedthrough)[0][0]
+        if top < MAX_AUTO_ORDER or (first < top and not _still_improving(table, n_values)):
+            return rows, top, False
+        if top >= limit:
+            return rows, top, True
+        new_top = min(limit, 2 * top)
+        rows += [score(n) for n in range(top + 1, new_top + 1)]
+        top = new_top
 
 
 def _still_improving(table: pd.DataFrame, n_values: int) -> bool:
@@ -520,7 +545,6 @@ def _score_output_error_modal(
     ill-conditioned (condition number above :data:`MODAL_COND`: near-repeated poles) or
     the Gram matrix is not numerically positive definite.
     """
-    from ..metrics import nrmse_fit
 
     n, m, l = A.shape[0], u2.shape[1], y2.shape[1]  # noqa: E741
     w = n * m + n
@@ -580,16 +604,9 @@ def _score_output_error_modal(
         res = np.stack([r.reshape(n_tail, l) for r in resids.values()], axis=2)
         G_f = (Ct.conj().T @ Ct) * (powers.conj().T @ powers)
         rhs = np.einsum("kr,koc,or->rc", powers.conj(), res, Ct.conj(), optimize=True)
-        d = np.sqrt(np.abs(np.diag(G_f)))
-        d[d == 0] = 1.0
-        x0, *_ = np.linalg.lstsq(G_f / np.outer(d, d), rhs / d[:, None], rcond=None)
-        x0 = x0 / d[:, None]
+        x0 = _equilibrated_lstsq(G_f, rhs)
         res = res - np.einsum("or,kr,rc->koc", Ct, powers, x0, optimize=True).real
-        fits = {}
-        for k, with_d in enumerate(resids):
-            if np.all(np.isfinite(res[:, :, k])):
-                fits[with_d] = float(np.mean(nrmse_fit(y_t, y_t - res[:, :, k])))
-        return fits
+        return _fits_per_option(y_t, {d: res[:, :, k] for k, d in enumerate(resids)})
 
 
 
@@ -603,21 +620,29 @@ def _tail_fits(
     normal equations (``n × n``; the free responses of a stable model over the tail are
     well conditioned, and a fit moves by far less than its sampling scatter).
     """
-    from ..metrics import nrmse_fit
-
     n_tail = y_t.shape[0]
     res = np.column_stack(list(resids.values()))
-    gram = free_t.T @ free_t
+    res = res - free_t @ _equilibrated_lstsq(free_t.T @ free_t, free_t.T @ res)
+    return _fits_per_option(y_t, {d: res[:, k].reshape(n_tail, -1) for k, d in enumerate(resids)})
+
+
+def _equilibrated_lstsq(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Least squares ``x`` of the normal equations ``gram x = rhs``, columns equilibrated."""
     scale = np.sqrt(np.abs(np.diag(gram)))
     scale[scale == 0] = 1.0
-    x0, *_ = np.linalg.lstsq(gram / np.outer(scale, scale), (free_t.T @ res) / scale[:, None])
-    res = res - free_t @ (x0 / scale[:, None])
-    fits = {}
-    for k, with_d in enumerate(resids):
-        if np.all(np.isfinite(res[:, k])):
-            y_hat = y_t - res[:, k].reshape(n_tail, -1)
-            fits[with_d] = float(np.mean(nrmse_fit(y_t, y_hat)))
-    return fits
+    x, *_ = np.linalg.lstsq(gram / np.outer(scale, scale), rhs / scale[:, None], rcond=None)
+    return x / scale[:, None]
+
+
+def _fits_per_option(y_t: np.ndarray, residuals: dict[bool, np.ndarray]) -> dict[bool, float]:
+    """Mean fit (%) over the outputs of ``y_t − residual``, per ``D`` option (finite only)."""
+    from ..metrics import nrmse_fit
+
+    return {
+        with_d: float(np.mean(nrmse_fit(y_t, y_t - res)))
+        for with_d, res in residuals.items()
+        if np.all(np.isfinite(res))
+    }
 
 
 
