@@ -194,6 +194,10 @@ class _Plot:
         t = np.nan_to_num(self._t(y, self.ylim, True), nan=0.0, neginf=0.0, posinf=1.0)
         return np.rint(self.y1 - np.clip(t, 0, 1) * (self.y1 - self.y0)).astype(int)
 
+    def ys(self, y) -> list[int]:
+        """:meth:`py` as a list of Python ints (a curve of a frame, for the JSON)."""
+        return [int(v) for v in self.py(y)]
+
     def axes(self, xticks, xlabel: str, ylabel: str) -> list[str]:
         """Frame, grid lines and tick labels (static SVG elements)."""
         out = [
@@ -208,10 +212,7 @@ class _Plot:
             out.append(f'<text x="{self.x0 - 6}" y="{y + 5}" text-anchor="end">{_power(k)}</text>')
         for v in xticks:
             x = int(self.px(v))
-            out.append(
-                f'<line x1="{x}" x2="{x}" y1="{self.y0}" y2="{self.y1}" '
-                'stroke="currentColor" stroke-opacity="0.15"/>'
-            )
+            out.append(_line(x, x, self.y0, self.y1))
             out.append(f'<text x="{x}" y="{self.y1 + 24}" text-anchor="middle">{v:g}</text>')
         xm, ym = (self.x0 + self.x1) // 2, (self.y0 + self.y1) // 2
         out.append(
@@ -224,12 +225,17 @@ class _Plot:
         return out
 
 
-def _hline(x0, x1, y, opacity=0.15, dash=""):
+def _line(x1, x2, y1, y2, opacity=0.15, dash=""):
+    """A static line in the text colour (grid lines, axes)."""
     extra = f' stroke-dasharray="{dash}"' if dash else ""
     return (
-        f'<line x1="{x0}" x2="{x1}" y1="{y}" y2="{y}" stroke="currentColor" '
+        f'<line x1="{x1}" x2="{x2}" y1="{y1}" y2="{y2}" stroke="currentColor" '
         f'stroke-opacity="{opacity}"{extra}/>'
     )
+
+
+def _hline(x0, x1, y, opacity=0.15, dash=""):
+    return _line(x0, x1, y, y, opacity, dash)
 
 
 def _power(k: int) -> str:
@@ -239,6 +245,29 @@ def _power(k: int) -> str:
 def _path(xs, ys) -> str:
     return "".join(
         f"{'L' if i else 'M'}{x},{y}" for i, (x, y) in enumerate(zip(xs, ys, strict=True))
+    )
+
+
+def _plus(x, y, h: int) -> str:
+    """Path data of a ``+`` of half-size ``h`` px at each point."""
+    return "".join(
+        f"M{a - h},{b}L{a + h},{b}M{a},{b - h}L{a},{b + h}" for a, b in zip(x, y, strict=True)
+    )
+
+
+def _crosses(x, y, h: int = 7) -> str:
+    """Path data of a ``×`` of half-size ``h`` px at each point."""
+    return "".join(
+        f"M{a - h},{b - h}L{a + h},{b + h}M{a - h},{b + h}L{a + h},{b - h}"
+        for a, b in zip(x, y, strict=True)
+    )
+
+
+def _circles(x, y, r: int = 7) -> str:
+    """Path data of a circle of radius ``r`` px at each point (two arcs)."""
+    return "".join(
+        f"M{a - r},{b}a{r},{r} 0 1,0 {2 * r},0a{r},{r} 0 1,0 {-2 * r},0"
+        for a, b in zip(x, y, strict=True)
     )
 
 
@@ -266,6 +295,32 @@ def _live(tag: str, key: str, static: Mapping[str, str] | None = None):
 def _curve(key: str, color: str, width: str):
     """A stroked, unfilled path that the script updates."""
     return _live("path", key, {"fill": "none", "stroke": color, "stroke-width": width})
+
+
+def _shade(key: str, plot: _Plot, fill: str, opacity: str, **extra: str):
+    """A filled rectangle over the plot's height whose ``x`` and ``width`` the script updates."""
+    return _live(
+        "rect",
+        key,
+        {
+            "y": str(plot.y0),
+            "height": str(plot.y1 - plot.y0),
+            "fill": fill,
+            "fill-opacity": opacity,
+            **extra,
+        },
+    )
+
+
+def _marker_line(key: str, plot: _Plot, stroke: str, **extra: str):
+    """A dashed vertical line over the plot's height whose ``x1``, ``x2`` the script updates."""
+    attrs = {"y1": str(plot.y0), "y2": str(plot.y1), "stroke": stroke, "stroke-dasharray": "6 4"}
+    return _live("line", key, {**attrs, **extra})
+
+
+def _figure(title: str, plot: _Plot, xticks, xlabel: str, ylabel: str) -> list[str]:
+    """The static start of an explorer's SVG: its ``<title>``, then the plot's axes."""
+    return [f"<title>{title}</title>", *plot.axes(xticks, xlabel, ylabel)]
 
 
 def _title(plot: _Plot):
@@ -433,50 +488,25 @@ def lqg_static_explorer(
         for n, (fd, sd) in enumerate(zip(v.disturbances_hz, v.s_disturbances, strict=True)):
             a[f"d{n}"] = {"cx": int(plot.px(fd)), "cy": int(plot.py(sd))}
         frames[f"{i}|{j}|{k}"] = {
-            "c": {"s": ["f", [int(y) for y in plot.py(v.s_abs[::every])]]},
+            "c": {"s": ["f", plot.ys(v.s_abs[::every])]},
             "a": a,
             "t": v.summary.split(" · "),
         }
 
-    svg = [f"<title>|S| of an LQG design on the plant; {len(frames)} frames</title>"]
-    svg += plot.axes(
+    svg = _figure(
+        f"|S| of an LQG design on the plant; {len(frames)} frames",
+        plot,
         np.arange(0.0, nyq + 1e-9, 10.0 if nyq <= 120 else 50.0),
         "frequency (Hz)",
         "|S| = closed / open amplitude",
     )
-    svg.append(
-        _live(
-            "rect",
-            "band",
-            {
-                "y": str(plot.y0),
-                "height": str(plot.y1 - plot.y0),
-                "fill": "#2ca02c",
-                "fill-opacity": "0.15",
-                "x": "0",
-                "width": "0",
-            },
-        )
-    )
+    svg.append(_shade("band", plot, "#2ca02c", "0.15", x="0", width="0"))
     svg.append(_hline(plot.x0, plot.x1, one, opacity=0.7))
-    svg.append(
-        _live(
-            "line",
-            "edge",
-            {
-                "y1": str(plot.y0),
-                "y2": str(plot.y1),
-                "stroke": "#d62728",
-                "stroke-dasharray": "6 4",
-                "stroke-width": "1.5",
-            },
-        )
-    )
+    svg.append(_marker_line("edge", plot, "#d62728", **{"stroke-width": "1.5"}))
     svg.append(_curve("s", "#1f77b4", "2"))
     for fd, sd in targets.items():
-        x, y = int(plot.px(fd)), int(plot.py(sd))
         svg.append(
-            f'<path d="M{x - 8},{y}L{x + 8},{y}M{x},{y - 8}L{x},{y + 8}" '
+            f'<path d="{_plus(plot.px([fd]), plot.py([sd]), 8)}" '
             'stroke="currentColor" stroke-width="2"><title>paper</title></path>'
         )
     for n in range(len(dist)):
@@ -576,20 +606,6 @@ def identification_static_explorer(
         z = np.asarray(z)
         return np.rint(zc[0] + zr * z.real).astype(int), np.rint(zc[1] - zr * z.imag).astype(int)
 
-    def crosses(z, h=7):
-        x, y = zpx(z)
-        return "".join(
-            f"M{a - h},{b - h}L{a + h},{b + h}M{a - h},{b + h}L{a + h},{b - h}"
-            for a, b in zip(x, y, strict=True)
-        )
-
-    def circles(z, r=7):
-        x, y = zpx(z)
-        return "".join(
-            f"M{a - r},{b}a{r},{r} 0 1,0 {2 * r},0a{r},{r} 0 1,0 {-2 * r},0"
-            for a, b in zip(x, y, strict=True)
-        )
-
     x_grids, frames = {}, {}
     for (i, j, k), v in grid.items():
         g = f"fs{rates[j]}"
@@ -598,14 +614,14 @@ def identification_static_explorer(
         m = v.metrics
         frames[f"{i}|{j}|{k}"] = {
             "c": {
-                "rig": [g, [int(y) for y in bode.py(v.rig_magnitude)]],
-                "id": [g, [int(y) for y in bode.py(v.model_magnitude)]],
+                "rig": [g, bode.ys(v.rig_magnitude)],
+                "id": [g, bode.ys(v.model_magnitude)],
             },
             "a": {
                 "nyq": {"x1": xn, "x2": xn},
                 "above": {"x": xn, "width": max(bode.x1 - xn, 0)},
-                "pid": {"d": crosses(v.poles)},
-                "prig": {"d": circles(v.rig_poles)},
+                "pid": {"d": _crosses(*zpx(v.poles))},
+                "prig": {"d": _circles(*zpx(v.rig_poles))},
                 "title": {
                     "text": f"{v.excitation} at {v.fs:.0f} Hz, order {v.order}: fit "
                     f"{m['fit_percent']:.1f} %"
@@ -614,36 +630,15 @@ def identification_static_explorer(
             "t": [v.summary, *(f"warning: {views.advise(w, live=False)}" for w in v.warnings)],
         }
 
-    svg = ["<title>Identified magnitude against the rig, and poles</title>"]
-    svg += bode.axes(
+    svg = _figure(
+        "Identified magnitude against the rig, and poles",
+        bode,
         [1, 10, 100, 1000 if f_max >= 1000 else f_max],
         "frequency (Hz)",
         f"|G| (µm/V before the ×{rig.AMPLIFIER_GAIN:g} amplifier)",
     )
-    svg.append(
-        _live(
-            "rect",
-            "above",
-            {
-                "y": str(bode.y0),
-                "height": str(bode.y1 - bode.y0),
-                "fill": "currentColor",
-                "fill-opacity": "0.08",
-            },
-        )
-    )
-    svg.append(
-        _live(
-            "line",
-            "nyq",
-            {
-                "y1": str(bode.y0),
-                "y2": str(bode.y1),
-                "stroke": "currentColor",
-                "stroke-dasharray": "6 4",
-            },
-        )
-    )
+    svg.append(_shade("above", bode, "currentColor", "0.08"))
+    svg.append(_marker_line("nyq", bode, "currentColor"))
     svg.append(_curve("rig", "#888888", "4"))
     svg.append(_curve("id", "#1f77b4", "2"))
     svg.append(
@@ -654,11 +649,9 @@ def identification_static_explorer(
     svg.append(
         f'<circle cx="{zc[0]}" cy="{zc[1]}" r="{zr}" fill="none" stroke="currentColor" '
         'stroke-opacity="0.5"/>'
-        f'<line x1="{zc[0] - zr - 10}" x2="{zc[0] + zr + 10}" y1="{zc[1]}" y2="{zc[1]}" '
-        'stroke="currentColor" stroke-opacity="0.15"/>'
-        f'<line x1="{zc[0]}" x2="{zc[0]}" y1="{zc[1] - zr - 10}" y2="{zc[1] + zr + 10}" '
-        'stroke="currentColor" stroke-opacity="0.15"/>'
-        f'<text x="{zc[0]}" y="{zc[1] + zr + 40}" text-anchor="middle">poles: × identified, '
+        + _hline(zc[0] - zr - 10, zc[0] + zr + 10, zc[1])
+        + _line(zc[0], zc[0], zc[1] - zr - 10, zc[1] + zr + 10)
+        + f'<text x="{zc[0]}" y="{zc[1] + zr + 40}" text-anchor="middle">poles: × identified, '
         "○ rig</text>"
     )
     svg.append(_curve("prig", "#888888", "2"))
