@@ -41,17 +41,14 @@ import bench_scale  # noqa: E402
 
 # the MIMO case; the SISO cases are bench_scale.py's, run by its own child
 MIMO_CHILD = r"""
-import json, sys, time, warnings
+import json, sys, warnings
 import numpy as np
 sys.path.insert(0, {bench!r})
+from functools import partial
+from _timing import best
 import cvib
 warnings.simplefilter("ignore")
-
-def best(f, k):
-    t = []
-    for _ in range(k):
-        t0 = time.process_time(); r = f(); t.append(time.process_time() - t0)
-    return min(t), r
+best = partial(best, clock="cpu")  # CPU time of this process, as bench_scale.py's child
 
 from bench_mimo import FREQS, FS, N_IN, N_OUT, ZETAS, modal_system, record, val_fit
 rng = np.random.default_rng(0)

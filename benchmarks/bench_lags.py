@@ -20,11 +20,11 @@ than 1.5×.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import scipy.fft
+from _timing import best
 from threadpoolctl import threadpool_limits
 
 from cvib import subspace
@@ -39,15 +39,6 @@ def fft_lags(z: np.ndarray, j: int, h: int) -> np.ndarray:
     Zh = np.conj(scipy.fft.rfft(z[:j], nf, axis=0))
     corr = scipy.fft.irfft(Zh[:, :, None] * Z[:, None, :], nf, axis=0)[:h]
     return corr.transpose(1, 0, 2)
-
-
-def best(f, k=3):
-    times = []
-    for _ in range(k):
-        t = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t)
-    return min(times), out
 
 
 def main() -> None:

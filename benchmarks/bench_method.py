@@ -10,10 +10,11 @@ best of 3. Prints each shape's times, the cost model's prediction and the ratio;
 from __future__ import annotations
 
 import json
-import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+from _timing import best
 from threadpoolctl import threadpool_limits
 
 from cvib import subspace
@@ -28,15 +29,6 @@ SHAPES = [
 ]
 
 
-def cpu(f, k=3):
-    best = np.inf
-    for _ in range(k):
-        t = time.process_time()
-        f()
-        best = min(best, time.process_time() - t)
-    return best
-
-
 def main() -> None:
     rng = np.random.default_rng(0)
     rows = []
@@ -45,8 +37,8 @@ def main() -> None:
             m = 1 if d <= 4 else 2
             u = rng.standard_normal((n, m))
             y = rng.standard_normal((n, d - m))
-            t_qr = cpu(lambda u=u, y=y, i=i: subspace._hankel_factor(u, y, i, "qr"))
-            t_corr = cpu(lambda u=u, y=y, i=i: subspace._hankel_factor(u, y, i, "correlation"))
+            t_qr, _ = best(partial(subspace._hankel_factor, u, y, i, "qr"), clock="cpu")
+            t_corr, _ = best(partial(subspace._hankel_factor, u, y, i, "correlation"), clock="cpu")
             auto = subspace._auto_method(n, m, d - m, i)
             rows.append(dict(n=n, d=d, i=i, qr_s=t_qr, correlation_s=t_corr, auto=auto))
             print(

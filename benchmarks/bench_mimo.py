@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from threadpoolctl import threadpool_limits
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _modal import modal_system, simulate  # noqa: E402
+from _timing import best  # noqa: E402
 
 import cvib  # noqa: E402
 
@@ -47,12 +47,8 @@ def record(A, B, C, D, rng):
 
 
 def cpu(f, k=2):
-    best, out = np.inf, None
-    for _ in range(k):
-        t = time.process_time()
-        out = f()
-        best = min(best, time.process_time() - t)
-    return best, out
+    """CPU time of this process, best of ``k`` (``main`` uses ``best`` for an order)."""
+    return best(f, k, clock="cpu")
 
 
 def val_fit(fit, uv, yv):

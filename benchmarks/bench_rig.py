@@ -20,26 +20,17 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 import warnings
 
 import control
 import numpy as np
 import scipy
 import scipy.signal
+from _timing import best
 
 from cvib import signals
 from cvib.sim import rig
 from cvib.sim.beam import CantileverBeam
-
-
-def best_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:
@@ -56,12 +47,12 @@ def main() -> None:
     bench = rig.Rig(fs, beam=beam)
 
     rows = [
-        ("Rig.simulate, no average", best_of(lambda: raw.simulate(u, quiet), args.repeat)),
+        ("Rig.simulate, no average", best(lambda: raw.simulate(u, quiet), args.repeat)[0]),
         (
             "Rig.simulate, average of 265 at 50 kHz",
-            best_of(lambda: bench.simulate(u, quiet), args.repeat),
+            best(lambda: bench.simulate(u, quiet), args.repeat)[0],
         ),
-        ("Rig.run (whole chain)", best_of(lambda: bench.run(u, rng=0), args.repeat)),
+        ("Rig.run (whole chain)", best(lambda: bench.run(u, rng=0), args.repeat)[0]),
     ]
     m = n // 10
     with warnings.catch_warnings():
@@ -71,13 +62,13 @@ def main() -> None:
     rows.append(
         (
             "scipy.signal.dlsim (×10 from n/10)",
-            10 * best_of(lambda: scipy.signal.dlsim(dl, v[:m]), 1),
+            10 * best(lambda: scipy.signal.dlsim(dl, v[:m]), 1)[0],
         )
     )
     rows.append(
         (
             "control.forced_response (×10 from n/10)",
-            10 * best_of(lambda: control.forced_response(sysd, U=v[:m].T), 1),
+            10 * best(lambda: control.forced_response(sysd, U=v[:m].T), 1)[0],
         )
     )
 

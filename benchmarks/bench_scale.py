@@ -27,20 +27,18 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 CHILD = r"""
-import json, sys, time
+import json, sys
 import numpy as np
 sys.path.insert(0, {bench!r})
+from functools import partial
+from _timing import best
 from bench_n4sid import make_data
 import cvib
 case = {case!r}
 out = {{}}
-def best(f, k):
-    # CPU time of this process (one BLAS thread): far less sensitive than the wall clock
-    # to the other jobs of a shared machine
-    t = []
-    for _ in range(k):
-        t0 = time.process_time(); r = f(); t.append(time.process_time() - t0)
-    return min(t), r
+# CPU time of this process (one BLAS thread): far less sensitive than the wall clock to the
+# other jobs of a shared machine
+best = partial(best, clock="cpu")
 import warnings
 warnings.simplefilter("ignore")
 if case == "siso_1e5":
@@ -64,11 +62,22 @@ print(json.dumps(out))
 
 
 def run(case: str, code: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(code), OPENBLAS_NUM_THREADS="1",
-               OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(code),
+        OPENBLAS_NUM_THREADS="1",
+        OMP_NUM_THREADS="1",
+        MKL_NUM_THREADS="1",
+    )
     src = CHILD.format(bench=str(HERE), case=case)
-    res = subprocess.run([sys.executable, "-c", src], env=env, capture_output=True, text=True,
-                         check=True, cwd=str(code))
+    res = subprocess.run(
+        [sys.executable, "-c", src],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=str(code),
+    )
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 

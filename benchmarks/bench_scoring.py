@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -35,21 +34,13 @@ from threadpoolctl import threadpool_limits
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _modal import modal_system, simulate  # noqa: E402
+from _timing import best  # noqa: E402
 
 from cvib import subspace  # noqa: E402
 
 SHAPES = [(1, 1), (1, 2), (2, 2), (1, 3), (1, 4), (2, 4), (2, 8)]
 ORDERS = [4, 12, 24]
 WINDOWS = [2500, 20000]
-
-
-def best(f, k=5):
-    times = []
-    for _ in range(k):
-        t = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t)
-    return min(times), out
 
 
 def regressors_score(A, C, u, y, head, tail):
@@ -77,9 +68,10 @@ def main() -> None:
                 for n in ORDERS:
                     An, Cn = A[:n, :n], C[:, :n]
                     args = (An, Cn, u, y, head, tail)
-                    t_reg, f_reg = best(lambda args=args: regressors_score(*args))
+                    t_reg, f_reg = best(lambda args=args: regressors_score(*args), 5)
                     t_mod, f_mod = best(
-                        lambda args=args: subspace._score_output_error_modal(*args, [False, True])
+                        lambda args=args: subspace._score_output_error_modal(*args, [False, True]),
+                        5,
                     )
                     diff = max(abs(f_reg[k] - f_mod[k]) for k in f_reg)
                     rows.append(
