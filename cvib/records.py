@@ -51,7 +51,7 @@ import scipy.signal
 
 from ._validate import check_choice, check_integer, check_positive, check_real, counted, noun
 
-__all__ = ["Record", "load_record"]
+__all__ = ["Record", "as_record", "load_record"]
 
 #: File types :func:`load_record` reads, by suffix (case-insensitive).
 SUFFIXES = (".csv", ".npz", ".mat")
@@ -283,6 +283,16 @@ class Record:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def __repr__(self) -> str:
+        def channels(names: tuple[str, ...]) -> str:
+            return ", ".join(f"{n} ({self.units[n]})" if self.units[n] else n for n in names)
+
+        return (
+            f"Record({len(self)} samples at dt = {self.dt:g} s (fs = {self.fs:g} Hz), "
+            f"{len(self) * self.dt:g} s; u: {channels(self.input_names)}; "
+            f"y: {channels(self.output_names)})"
+        )
+
     def to_frame(self) -> pd.DataFrame:
         """The samples as a DataFrame: ``t`` then the inputs and outputs by name.
 
@@ -490,6 +500,65 @@ class Record:
         [30]
         """
         return _resonances(self.u, self.y, self.dt)
+
+
+def as_record(record: Any, *, name: str = "record") -> Record:
+    """`record` as a :class:`Record`: itself, or what its ``to_record()`` method returns.
+
+    The measured-data path takes a :class:`Record`; this lets it take any object that can
+    say what it measured, such as the virtual rig's :class:`cvib.sim.rig.RigRecord`,
+    without the core knowing the rig.
+
+    Parameters
+    ----------
+    record : Record or object with a ``to_record()`` method
+        The record, or an object whose ``to_record()`` (no arguments) returns one.
+    name : str, default "record"
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    Record
+        `record` itself if it is one, else ``record.to_record()``.
+
+    Raises
+    ------
+    TypeError
+        `record` neither a Record nor an object with a ``to_record()`` method, or a
+        ``to_record()`` that does not return a Record.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cvib.records import Record, as_record
+    >>> rec = Record.from_arrays(np.ones(4), np.zeros(4), dt=0.5)
+    >>> as_record(rec) is rec
+    True
+    >>> class Run:
+    ...     def to_record(self):
+    ...         return rec
+    >>> as_record(Run()) is rec
+    True
+    >>> as_record(np.ones(4), name="data")
+    Traceback (most recent call last):
+    ...
+    TypeError: data must be a cvib.Record or have a to_record() method
+    (as cvib.sim.rig.RigRecord has), got ndarray
+    """
+    if isinstance(record, Record):
+        return record
+    convert = getattr(record, "to_record", None)
+    if not callable(convert):
+        raise TypeError(
+            f"{name} must be a cvib.Record or have a to_record() method (as "
+            f"cvib.sim.rig.RigRecord has), got {type(record).__name__}"
+        )
+    converted = convert()
+    if not isinstance(converted, Record):
+        raise TypeError(
+            f"{name}.to_record() must return a cvib.Record, got {type(converted).__name__}"
+        )
+    return converted
 
 
 # --------------------------------------------------------------------------------------

@@ -92,6 +92,29 @@ def test_the_message_names_the_upload_not_a_temporary_file():
     assert "mine.csv" in str(err.value) and "tmp" not in str(err.value)
 
 
+def test_a_record_of_the_virtual_rig_is_analysed_as_its_core_record():
+    from cvib.sim import Rig  # the book's layer may import the rig; the core does not
+
+    u = 0.1 * np.random.default_rng(3).standard_normal(4000)  # V before the ×30 amplifier
+    run = Rig(1000.0).run(u, rng=5)
+    a = own_data.analyse(run)  # (its caveats are collected in a.notes, not raised)
+    b = own_data.analyse(run.to_record())
+    assert isinstance(a.record, cvib.Record) and a.record.dt == 1.0 / run.fs
+    assert a.fit.order == b.fit.order and a.validation_fit == b.validation_fit  # same data
+    # and the data are the beam's: the dominant identified mode is its first, 32.8 Hz
+    # (white input, 4 s: the frequency of a lightly damped mode is well conditioned)
+    f1 = run.settings["natural_frequencies_hz"][0]
+    top = a.modes.loc[a.modes.contribution.idxmax(), "frequency_hz"]
+    assert top == pytest.approx(f1, rel=0.01)
+
+
+def test_a_wrong_type_is_refused_naming_the_argument():
+    with pytest.raises(TypeError, match=r"^record must be a cvib\.Record or have a to_record"):
+        own_data.analyse(np.ones((100, 2)))
+    with pytest.raises(TypeError, match=r"^record must be a cvib\.Record .*, got str$"):
+        own_data.default_disturbance_hz("run.csv")
+
+
 def test_a_mimo_record_is_refused():
     rec = cvib.Record.from_arrays(np.ones((10, 2)), np.ones(10), dt=1.0)
     with pytest.raises(ValueError, match="one input and one output"):

@@ -132,7 +132,7 @@ def test_identify_records_validates_its_records():
         warnings.simplefilter("ignore")
         ident, valid = identification_records(rng=0, **KW)
         other, _ = identification_records(rng=0, **{**KW, "fs": 250.0})
-    with pytest.raises(TypeError, match=r"^validation must be a cvib.sim.rig.Record, got ndarray"):
+    with pytest.raises(TypeError, match=r"^validation must be a cvib.sim.rig.RigRecord, got nd"):
         identify_records(ident, valid.y)
     with pytest.raises(ValueError, match=r"^identification and validation must share a sample"):
         identify_records(other, valid)

@@ -16,7 +16,7 @@ import scipy.io
 import scipy.signal
 
 import cvib
-from cvib.records import Record, load_record
+from cvib.records import Record, as_record, load_record
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "external"
 ROBOT = DATA / "daisy-robot-arm" / "robot_arm_dat.mat"
@@ -300,6 +300,40 @@ def test_record_checks_its_arguments():
         Record.from_arrays([1.0, np.inf, 2.0], np.ones(3), dt=1.0)
     with pytest.raises(ValueError, match="dt must be > 0"):
         Record.from_arrays(np.ones(3), np.ones(3), dt=0.0)
+
+
+def test_record_repr_is_one_line_with_shape_dt_and_duration():
+    rec = Record.from_arrays(
+        np.ones((1000, 2)), np.zeros(1000), dt=0.001, units={"u0": "V", "y0": "µm"}
+    )
+    assert repr(rec) == (
+        "Record(1000 samples at dt = 0.001 s (fs = 1000 Hz), 1 s; u: u0 (V), u1; y: y0 (µm))"
+    )
+
+
+def test_as_record_passes_a_record_and_converts_what_can_convert_itself():
+    rec = Record.from_arrays(np.ones(4), np.zeros(4), dt=0.5)
+
+    class Converts:
+        def to_record(self):
+            return rec
+
+    class ConvertsBadly:
+        def to_record(self):
+            return np.ones(4)
+
+    assert as_record(rec) is rec and as_record(Converts()) is rec
+    with pytest.raises(
+        TypeError,
+        match=r"^data must be a cvib\.Record or have a to_record\(\) method .*, got ndarray$",
+    ):
+        as_record(np.ones(4), name="data")
+    with pytest.raises(TypeError, match=r"^record must be a cvib\.Record .*, got dict$"):
+        as_record({"u": [1.0], "y": [2.0]})
+    with pytest.raises(
+        TypeError, match=r"^record\.to_record\(\) must return a cvib\.Record, got ndarray$"
+    ):
+        as_record(ConvertsBadly())
 
 
 def test_record_is_frozen_and_its_arrays_read_only():

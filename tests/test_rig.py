@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+import cvib
+import cvib.sim
 from cvib import signals
 from cvib.sim import rig
 from cvib.sim.beam import CantileverBeam
@@ -191,7 +193,7 @@ def test_record_save_load_and_frame(tmp_path):
         rec = rig.Rig(200.0).run(u, rng=2)
     path = rec.save(tmp_path / "rec")
     assert path.suffix == ".npz" and path.with_suffix(".json").exists()
-    back = rig.Record.load(path)
+    back = rig.RigRecord.load(path)
     np.testing.assert_array_equal(back.y, rec.y)
     np.testing.assert_array_equal(back.y_true, rec.y_true)
     assert back.fs == rec.fs and back.settings == rec.settings
@@ -278,11 +280,82 @@ def test_settings_are_checked_once_and_cleaned():
     assert dataclasses.replace(bench, fs=1000.0).internal_rate_hz == 7000.0
 
 
+# ---------------------------------------------------------------------------------------
+# RigRecord: its short repr, its core Record, the deprecated name
+# ---------------------------------------------------------------------------------------
+
+
+def test_to_record_is_the_same_run_as_columns_at_dt_one_over_fs():
+    fs = 1234.5  # a rate whose sample time is no short decimal: dt must still be 1 / fs
+    u = 0.1 * np.random.default_rng(0).standard_normal(617)
+    run = rig.Rig(fs).run(u, rng=3)
+    rec = run.to_record()
+    assert isinstance(rec, cvib.Record)
+    assert rec.u.shape == (617, 1) and rec.y.shape == (617, 1) and rec.t.shape == (617,)
+    assert rec.dt == 1.0 / fs and rec.fs == fs  # exactly: the same float, not a rounded one
+    # the samples are copied, not recomputed: equal to the bit
+    np.testing.assert_array_equal(rec.t, run.t)
+    np.testing.assert_array_equal(rec.u[:, 0], run.u)
+    np.testing.assert_array_equal(rec.y[:, 0], run.y)
+    assert (rec.input_names, rec.output_names) == (("u",), ("y",))
+    assert rec.units == {"t": "s", "u": "V", "y": "µm"}
+    assert rec.source is None and "RigRecord.to_record" in rec.history[0]
+    assert rec.metadata["settings"] == run.settings
+    rec.metadata["settings"]["seed"] = -1  # a copy: the rig record keeps its own
+    assert run.settings["seed"] == 3
+    # the core's helpers take it as they take a loaded record
+    ident, valid = rec.detrend().split(0.5)
+    assert len(ident) + len(valid) == 617 and ident.dt == rec.dt
+
+
+def test_to_record_keeps_the_control_command_as_a_second_input():
+    n = 400
+    u, c = np.sin(0.05 * np.arange(n)), np.cos(0.03 * np.arange(n))
+    run = rig.Rig(1000.0).run(u, u_control=c, rng=1)
+    rec = run.to_record()
+    assert rec.u.shape == (n, 2) and rec.input_names == ("u", "u_control")
+    np.testing.assert_array_equal(rec.u, np.column_stack([u, c]))
+    assert rec.units["u_control"] == "V"
+
+
+def test_to_record_refuses_what_the_core_refuses():
+    odd = rig.RigRecord(t=[0.0, 1.0, 3.0], u=np.zeros(3), y=np.zeros(3), fs=1.0)
+    with pytest.raises(ValueError, match=r"^t must be spaced by dt = 1 s"):
+        odd.to_record()
+
+
+def test_reprs_are_one_line_without_the_arrays():
+    run = rig.RigRecord(t=np.arange(4) / 2.0, u=np.zeros(4), y=np.ones(4), fs=2.0)
+    assert repr(run) == "RigRecord(4 samples at fs = 2 Hz, 2 s; u (V), y (µm))"
+    assert repr(run.to_record()) == (
+        "Record(4 samples at dt = 0.5 s (fs = 2 Hz), 2 s; u: u (V); y: y (µm))"
+    )
+    full = rig.Rig(1000.0).run(np.zeros(3000), u_control=np.zeros(3000), rng=0)
+    text = repr(full)
+    assert text == (
+        "RigRecord(3000 samples at fs = 1000 Hz, 3 s; u (V), y (µm), u_control, y_true, y_raw)"
+    )
+
+
+def test_the_old_name_still_imports_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match=r"^cvib\.sim\.rig\.Record is now cvib\.sim"):
+        old = rig.Record
+    assert old is rig.RigRecord
+    with pytest.warns(DeprecationWarning, match=r"^cvib\.sim\.Record is now cvib\.sim\.RigRecord"):
+        from cvib.sim import Record
+    assert Record is rig.RigRecord
+    assert "Record" not in rig.__all__ and "Record" not in cvib.sim.__all__
+    with pytest.raises(AttributeError, match=r"has no attribute 'Recorder'"):
+        _ = rig.Recorder
+    with pytest.raises(AttributeError, match=r"has no attribute 'Recorder'"):
+        _ = cvib.sim.Recorder
+
+
 def test_record_validation():
     with pytest.raises(ValueError, match=r"^y must have 3 samples like t, got 4"):
-        rig.Record(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(4), fs=1.0)
+        rig.RigRecord(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(4), fs=1.0)
     with pytest.raises(ValueError, match=r"^fs must be > 0, got -1"):
-        rig.Record(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(3), fs=-1.0)
+        rig.RigRecord(t=np.arange(3.0), u=np.zeros(3), y=np.zeros(3), fs=-1.0)
 
 
 @pytest.mark.parametrize(
@@ -314,12 +387,12 @@ def test_sensor_noise_takes_an_int_seed_like_a_generator():
 
 
 def test_record_save_writes_where_the_caller_says(tmp_path, monkeypatch):
-    rec = rig.Record(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
+    rec = rig.RigRecord(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
     monkeypatch.chdir(tmp_path)
     path = rec.save("bare")  # a bare name: the current directory, as numpy.save
     assert path == Path("bare.npz") and (tmp_path / "bare.npz").exists()
     assert (tmp_path / "bare.json").exists()
-    back = rig.Record.load("bare")
+    back = rig.RigRecord.load("bare")
     np.testing.assert_array_equal(back.y, rec.y)
     nested = rec.save(tmp_path / "sub" / "dir" / "rec.npz")
     assert nested == tmp_path / "sub" / "dir" / "rec.npz" and nested.exists()

@@ -127,7 +127,7 @@ def identification_procedure():
     ax.text(0.1, 4.15, "experiment (on the rig, once)", fontsize=9, style="italic")
     box(0.2, 2.6, 1.9, 1.1, "excitation u\nnoise, PRBS, chirp\nsignals / protocol", "#eeeeee")
     box(2.9, 2.6, 2.0, 1.1, amplifier, "#dbe9f6")
-    box(5.7, 2.6, 1.9, 1.1, "record\n(t, u, y) at fs\nrig.Record", "#e3f1df")
+    box(5.7, 2.6, 1.9, 1.1, "record\n(t, u, y) at fs\nrig.RigRecord", "#e3f1df")
     ax.text(0.1, 1.75, "off-line (on the record)", fontsize=9, style="italic")
     box(7.9, 0.35, 1.9, 1.1, "model A, B, C, D\nto the LQG design\n(chapter 4)", "#f3e0f0")
     box(5.7, 0.35, 1.9, 1.1, "validation:\nfresh record,\nRMSE and fit", "#fbe3d6")

@@ -257,7 +257,7 @@ class OwnDataAnalysis:
     notes: tuple[str, ...] = ()
 
 
-def default_disturbance_hz(record: Record) -> float:
+def default_disturbance_hz(record: Record | Any) -> float:
     """The frequency to design against when none is given: the record's strongest resonance.
 
     The first of :meth:`cvib.records.Record.resonances_hz` (sorted by prominence), or else
@@ -266,8 +266,9 @@ def default_disturbance_hz(record: Record) -> float:
 
     Parameters
     ----------
-    record : Record
-        Single input, single output.
+    record : Record or cvib.sim.rig.RigRecord
+        Single input, single output (a record of the virtual rig, or any object with a
+        ``to_record()`` method, is converted first).
 
     Returns
     -------
@@ -286,6 +287,7 @@ def default_disturbance_hz(record: Record) -> float:
     >>> round(default_disturbance_hz(Record.from_arrays(u, y, dt=0.01)))
     12
     """
+    record = records.as_record(record, name="record")
     peaks = record.resonances_hz()
     if peaks:
         return float(peaks[0])
@@ -299,7 +301,7 @@ def default_disturbance_hz(record: Record) -> float:
 
 
 def analyse(
-    record: Record,
+    record: Record | Any,
     *,
     fraction: float = FRACTION,
     order: int | None = None,
@@ -319,8 +321,9 @@ def analyse(
 
     Parameters
     ----------
-    record : Record
-        Single input, single output.
+    record : Record or cvib.sim.rig.RigRecord
+        Single input, single output; a record of the virtual rig (or any object with a
+        ``to_record()`` method) is converted first (:func:`cvib.records.as_record`).
     fraction : float, default 0.6
         Share of the samples for identification; clamped to ``[0.3, 0.9]``.
     order : int, optional
@@ -345,7 +348,7 @@ def analyse(
     Raises
     ------
     TypeError
-        `record` not a Record.
+        `record` neither a Record nor an object with a ``to_record()`` method.
     ValueError
         A record that is not SISO; whatever n4sid or residual_test refuse.
 
@@ -363,8 +366,7 @@ def analyse(
     >>> a.fit.order, a.residuals.passed, a.validation_fit > 95, a.budget is not None
     (2, True, True, True)
     """
-    if not isinstance(record, Record):
-        raise TypeError(f"record must be a cvib.Record, got {type(record).__name__}")
+    record = records.as_record(record, name="record")
     if record.n_inputs != 1 or record.n_outputs != 1:
         raise ValueError(
             f"record must have one input and one output, got {record.n_inputs} and "

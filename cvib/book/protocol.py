@@ -195,9 +195,9 @@ class TrialResult:
     ----------
     identified : cvib.subspace.IdentifiedModel
         The subspace model identified on the first record.
-    identification : cvib.sim.rig.Record
+    identification : cvib.sim.rig.RigRecord
         The identification record (u in V before the amplifier, y in µm).
-    validation : cvib.sim.rig.Record
+    validation : cvib.sim.rig.RigRecord
         The fresh validation record (the same excitation kind, new noise and a new random
         excitation signal).
     y_sim : numpy.ndarray
@@ -368,7 +368,7 @@ def identification_records(
     validation_duration: float = 10.0,
     rms: float = 1.0,
     rig_options: Mapping[str, Any] | None = None,
-) -> tuple[rig.Record, rig.Record]:
+) -> tuple[rig.RigRecord, rig.RigRecord]:
     """Steps 1 and 3 of :func:`identification_trial`: the identification and validation records.
 
     The random streams are those of :func:`identification_trial`, so that
@@ -390,7 +390,7 @@ def identification_records(
 
     Returns
     -------
-    identification, validation : cvib.sim.rig.Record
+    identification, validation : cvib.sim.rig.RigRecord
         u in V before the amplifier, y in µm.
 
     Raises
@@ -430,8 +430,8 @@ def identification_records(
 
 
 def identify_records(
-    identification: rig.Record,
-    validation: rig.Record,
+    identification: rig.RigRecord,
+    validation: rig.RigRecord,
     *,
     order: int = 4,
     horizon: int | None = None,
@@ -442,7 +442,7 @@ def identify_records(
 
     Parameters
     ----------
-    identification, validation : cvib.sim.rig.Record
+    identification, validation : cvib.sim.rig.RigRecord
         Records at the same sample rate (e.g. from :func:`identification_records`).
     order : int, default 4
         Model order (the paper's 4).
@@ -461,7 +461,7 @@ def identify_records(
     Raises
     ------
     TypeError
-        For records that are not :class:`cvib.sim.rig.Record`, a non-integer `order`.
+        For records that are not :class:`cvib.sim.rig.RigRecord`, a non-integer `order`.
     ValueError
         For records at different sample rates, `order` < 1, an unknown `estimator`.
 
@@ -480,8 +480,8 @@ def identify_records(
     {2: True, 4: True}
     """
     for name, rec in (("identification", identification), ("validation", validation)):
-        if not isinstance(rec, rig.Record):
-            raise TypeError(f"{name} must be a cvib.sim.rig.Record, got {type(rec).__name__}")
+        if not isinstance(rec, rig.RigRecord):
+            raise TypeError(f"{name} must be a cvib.sim.rig.RigRecord, got {type(rec).__name__}")
     if identification.fs != validation.fs:
         raise ValueError(
             f"identification and validation must share a sample rate, got "

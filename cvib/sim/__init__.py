@@ -4,8 +4,9 @@
   :class:`~cvib.sim.beam.PiezoPatch`, a modal Euler–Bernoulli model with piezo actuation;
 - :mod:`cvib.sim.rig`: one :class:`~cvib.sim.rig.Rig` (DAQ rate, amplifier, beam, laser
   sensor, noise), whose :meth:`~cvib.sim.rig.Rig.run` is the experiment (a
-  :class:`~cvib.sim.rig.Record`) and :meth:`~cvib.sim.rig.Rig.plant` the exact sampled model
-  of that chain.
+  :class:`~cvib.sim.rig.RigRecord`, whose :meth:`~cvib.sim.rig.RigRecord.to_record` is the
+  :class:`cvib.Record` of the measured-data path) and :meth:`~cvib.sim.rig.Rig.plant` the
+  exact sampled model of that chain.
 
 The simulator takes the paper's values as its defaults (named constants, each saying where
 it comes from or that it is an assumption); it reads no file and imports nothing from
@@ -18,8 +19,24 @@ Examples
 32.8
 """
 
+import warnings
+from typing import Any
+
 from . import beam, rig
 from .beam import CantileverBeam, PiezoPatch
-from .rig import Record, Rig
+from .rig import Rig, RigRecord
 
-__all__ = ["CantileverBeam", "PiezoPatch", "Record", "Rig", "beam", "rig"]
+__all__ = ["CantileverBeam", "PiezoPatch", "Rig", "RigRecord", "beam", "rig"]
+
+
+def __getattr__(name: str) -> Any:
+    """``Record``, the deprecated name of :class:`~cvib.sim.rig.RigRecord` (warns)."""
+    if name == "Record":
+        warnings.warn(
+            "cvib.sim.Record is now cvib.sim.RigRecord (cvib.Record is the measured record "
+            "of the core; RigRecord.to_record() gives one)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return RigRecord
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

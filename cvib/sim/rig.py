@@ -11,7 +11,9 @@ One frozen :class:`Rig` holds every setting of that chain (the DAQ rate, the bea
 amplifier, the sensor, the noise, the offset and drift, the detrending) and checks them
 once, when it is made. It does three things:
 
-* :meth:`Rig.run` runs one experiment and returns the :class:`Record` the DAQ writes;
+* :meth:`Rig.run` runs one experiment and returns the :class:`RigRecord` the DAQ writes
+  (its :meth:`RigRecord.to_record` is the :class:`cvib.records.Record` of the measured-data
+  path);
 * :meth:`Rig.simulate` is the same chain without noise, offset, drift or detrending: the
   averaged sensor reading (µm) of the commands;
 * :meth:`Rig.plant` is that noise-free chain, commands → averaged reading, as an exact
@@ -53,6 +55,7 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import warnings
@@ -66,6 +69,7 @@ import pandas as pd
 import scipy.linalg
 import scipy.signal
 
+from .. import records
 from .._validate import (
     check_choice,
     check_integer,
@@ -86,8 +90,8 @@ __all__ = [
     "SENSOR_RATE_HZ",
     "VOLTAGE_LIMIT_V",
     "ClosedLoopRecord",
-    "Record",
     "Rig",
+    "RigRecord",
     "moving_average_response",
     "sensor_noise",
 ]
@@ -299,13 +303,20 @@ def sensor_noise(
 
 
 # ---------------------------------------------------------------------------------------
-# Record
+# The record of one run
 # ---------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class Record:
-    """One experiment: command, measured response, rate and every setting used.
+class RigRecord:
+    """One experiment on the virtual rig: command, measured response, rate, every setting.
+
+    What :meth:`Rig.run` returns. Its signals are 1-D (one exciter command, one sensor) and
+    it keeps what a real experiment cannot give: the noise-free response ``y_true`` and the
+    absolute reading ``y_raw``. :meth:`to_record` turns it into the
+    :class:`cvib.records.Record` (2-D ``u`` and ``y``, sample time ``dt``) that the
+    measured-data path takes, as if the run had been measured and loaded with
+    :func:`cvib.load_record`.
 
     Attributes
     ----------
@@ -327,6 +338,16 @@ class Record:
         The absolute sensor reading before detrending (offset, drift, noise included), µm.
     u_control : numpy.ndarray or None
         Command of the control patch in V before the amplifier, if one was applied.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from cvib.sim.rig import Rig
+    >>> rec = Rig(1000.0).run(np.sin(2 * np.pi * 10.0 * np.arange(500) / 1000.0), rng=0)
+    >>> rec
+    RigRecord(500 samples at fs = 1000 Hz, 0.5 s; u (V), y (µm), y_true, y_raw)
+    >>> rec.to_record().u.shape
+    (500, 1)
     """
 
     t: np.ndarray
@@ -360,6 +381,68 @@ class Record:
 
     def __len__(self) -> int:
         return int(self.t.size)
+
+    def __repr__(self) -> str:
+        names = ("u_control", "y_true", "y_raw")
+        extra = [name for name in names if getattr(self, name) is not None]
+        signals = ", ".join(["u (V)", "y (µm)", *extra])
+        return (
+            f"{type(self).__name__}({len(self)} samples at fs = {self.fs:g} Hz, "
+            f"{len(self) / self.fs:g} s; {signals})"
+        )
+
+    def to_record(self) -> records.Record:
+        """The run as a measured record: the :class:`cvib.records.Record` of the core.
+
+        The measured-data path (:func:`cvib.book.own_data.analyse`, :func:`cvib.n4sid` on
+        ``record.u`` and ``record.y``, :meth:`cvib.records.Record.split`, …) takes its
+        inputs and outputs as columns and its time base as the sample time ``dt``; this
+        gives them, and keeps only what a real experiment would have measured.
+
+        Returns
+        -------
+        cvib.records.Record
+            ``t`` the same sample times (s); ``dt = 1 / fs`` (s); ``u`` of shape ``(N, 1)``,
+            the exciter command in V *before* the ×30 amplifier (channel ``"u"``), or of
+            shape ``(N, 2)`` with the control-patch command (channel ``"u_control"``, V
+            before the amplifier) as the second column when the run drove that patch (the
+            response depends on both); ``y`` of shape ``(N, 1)``, the detrended sensor
+            reading in µm (channel ``"y"``); :attr:`~cvib.records.Record.units` saying so;
+            :attr:`~cvib.records.Record.metadata` ``{"settings": …}``, a copy of
+            :attr:`settings`; one line of :attr:`~cvib.records.Record.history`. The rig's
+            truths ``y_true`` and ``y_raw`` are not carried over (no measurement has them):
+            score against them on this record.
+
+        Raises
+        ------
+        ValueError
+            A record the core refuses: fewer than 2 samples, or times not spaced by
+            ``1 / fs`` (a hand-made record; :meth:`Rig.run` gives ``t_k = k / fs``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from cvib.sim.rig import Rig
+        >>> rig_rec = Rig(1000.0).run(np.ones(200), rng=0)
+        >>> rec = rig_rec.to_record()
+        >>> rec.u.shape, rec.y.shape, rec.dt == 1 / rig_rec.fs, rec.units["y"]
+        ((200, 1), (200, 1), True, 'µm')
+        >>> bool(np.array_equal(rec.y[:, 0], rig_rec.y)), rec.metadata["settings"]["seed"]
+        (True, 0)
+        """
+        columns = [self.u] if self.u_control is None else [self.u, self.u_control]
+        inputs = ("u", "u_control")[: len(columns)]
+        return records.Record(
+            t=self.t,
+            u=np.column_stack(columns),
+            y=self.y[:, None],
+            dt=self.dt,
+            input_names=inputs,
+            output_names=("y",),
+            units={name: "V" for name in inputs} | {"y": "µm"},
+            history=(f"from the virtual rig at fs = {self.fs:g} Hz (RigRecord.to_record)",),
+            metadata={"settings": copy.deepcopy(self.settings)},
+        )
 
     def to_frame(self) -> pd.DataFrame:
         """The samples as a DataFrame: ``t_s, u_V, y_um`` (+ ``y_true_um, y_raw_um, …``)."""
@@ -402,7 +485,7 @@ class Record:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> Record:
+    def load(cls, path: str | Path) -> RigRecord:
         """Read a record written by :meth:`save` (``.npz`` plus its ``.json`` sidecar).
 
         Parameters
@@ -413,17 +496,17 @@ class Record:
 
         Returns
         -------
-        Record
+        RigRecord
             The record as saved.
 
         Examples
         --------
         >>> import tempfile
         >>> from pathlib import Path
-        >>> rec = Record(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
+        >>> rec = RigRecord(t=[0.0, 0.5], u=[1.0, -1.0], y=[0.1, 0.2], fs=2.0, settings={"k": 1})
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     path = rec.save(Path(tmp) / "demo")
-        ...     back = Record.load(path)
+        ...     back = RigRecord.load(path)
         >>> path.name, back.y.tolist(), back.settings
         ('demo.npz', [0.1, 0.2], {'k': 1})
         """
@@ -450,7 +533,7 @@ def _resolve(path: str | Path) -> Path:
 class Rig:
     """The virtual test rig: DAQ, amplifier, beam and laser sensor, with all their settings.
 
-    Made once, checked once; then :meth:`run` is one experiment (a :class:`Record`),
+    Made once, checked once; then :meth:`run` is one experiment (a :class:`RigRecord`),
     :meth:`simulate` the noise-free averaged reading of the same chain and :meth:`plant` its
     exact sampled model. Every default is the paper's value or a named assumption of this
     module.
@@ -824,7 +907,7 @@ class Rig:
         u_control: np.ndarray | None = None,
         excitation: dict[str, Any] | None = None,
         rng: np.random.Generator | int | None = None,
-    ) -> Record:
+    ) -> RigRecord:
         """Run one experiment on the rig and return what the DAQ records.
 
         Parameters
@@ -842,7 +925,7 @@ class Rig:
 
         Returns
         -------
-        Record
+        RigRecord
             ``t, u, y, fs, settings`` plus ``y_true`` (noise- and disturbance-free),
             ``y_raw`` (absolute reading) and ``u_control``.
 
@@ -921,7 +1004,7 @@ class Rig:
             "natural_frequencies_hz": [round(float(f), 6) for f in f_modes],
             **rng_note,
         }
-        return Record(
+        return RigRecord(
             t=t,
             u=u,
             y=_detrend(y_raw),
@@ -1171,3 +1254,16 @@ def _beam_settings(beam: CantileverBeam) -> dict[str, Any]:
     out = dataclasses.asdict(beam)
     out["damping_ratios"] = list(out["damping_ratios"])
     return json.loads(json.dumps(out))
+
+
+def __getattr__(name: str) -> Any:
+    """``Record``, the deprecated name of :class:`RigRecord` (a :class:`DeprecationWarning`)."""
+    if name == "Record":
+        warnings.warn(
+            "cvib.sim.rig.Record is now cvib.sim.rig.RigRecord (cvib.Record is the measured "
+            "record of the core; RigRecord.to_record() gives one)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return RigRecord
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
