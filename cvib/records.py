@@ -21,6 +21,12 @@ and a validation part) and :meth:`Record.decimate` (anti-alias filter, then ever
 
     file ──load_record──► Record ──detrend, split──► u, y ──n4sid──► IdentifiedModel
 
+A function that takes a whole record (such as :func:`cvib.book.own_data.analyse`) passes
+it through :func:`as_record` first, which also accepts anything that converts itself with a
+``to_record()`` method: the virtual rig's :class:`cvib.sim.rig.RigRecord` does
+(``dt = 1 / fs``, ``u`` and ``y`` as columns), so the same path runs on a simulated
+experiment (the core itself never imports the rig).
+
 Examples
 --------
 >>> import numpy as np, cvib
