@@ -411,7 +411,7 @@ class RigRecord:
             :attr:`~cvib.records.Record.metadata` ``{"settings": …}``, a copy of
             :attr:`settings`; one line of :attr:`~cvib.records.Record.history`. The rig's
             truths ``y_true`` and ``y_raw`` are not carried over (no measurement has them):
-            score against them on this record.
+            score an identification against them on the rig's record itself.
 
         Raises
         ------
