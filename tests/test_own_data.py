@@ -100,7 +100,10 @@ def test_a_record_of_the_virtual_rig_is_analysed_as_its_core_record():
     a = own_data.analyse(run)  # (its caveats are collected in a.notes, not raised)
     b = own_data.analyse(run.to_record())
     assert isinstance(a.record, cvib.Record) and a.record.dt == 1.0 / run.fs
-    assert a.fit.order == b.fit.order and a.validation_fit == b.validation_fit  # same data
+    # the same samples through the same steps (rtol for arrays that may sit differently
+    # in memory, which some BLAS kernels round differently)
+    assert a.fit.order == b.fit.order
+    assert a.validation_fit == pytest.approx(b.validation_fit, rel=1e-9)
     # and the data are the beam's: the dominant identified mode is its first, 32.8 Hz
     # (white input, 4 s: the frequency of a lightly damped mode is well conditioned)
     f1 = run.settings["natural_frequencies_hz"][0]
