@@ -15,16 +15,22 @@ The plant (discrete, sample time ``dt`` in s) and the noise model are
 
     x[k+1] = A x[k] + B u[k] + w[k], \qquad y[k] = C x[k] + D u[k] + v[k],
 
-with :math:`E\{w w^T\} = W`, :math:`E\{v v^T\} = V` and :math:`E\{w v^T\} = S` (zero unless
-the noise model of an identification is used, ``design(..., noise=fit)``).
+with :math:`E\{w w^T\} = Q_N`, :math:`E\{v v^T\} = R_N` and :math:`E\{w v^T\} = N_N` (zero
+unless the noise model of an identification is used, ``design(..., noise=fit)``).
 
 Names
 -----
-Here (as in MATLAB's ``lqr``) ``K`` is the **regulator gain** and ``Q``, ``R`` are
-**weights**, while the Kalman gains are ``L`` and ``M`` and the covariances ``W``, ``V``,
-``S``. :class:`cvib.subspace.IdentifiedModel` names its innovation-form Kalman gain ``L``
-and its noise covariances ``QN``, ``RN``, ``NN`` (python-control's names). With
-``noise=fit``: ``W = fit.QN``, ``V = fit.RN``, ``S = fit.NN`` and then ``L = fit.L``.
+python-control's names, as in :func:`control.dlqr` and :func:`control.dlqe`: ``K`` is the
+**regulator gain** and ``Q``, ``R`` are the LQ **weights**; ``L`` (predictor) and ``M``
+(current, filter) are the **Kalman gains** and ``QN``, ``RN``, ``NN`` the process,
+measurement and cross **noise covariances** (``dlqe(sys, QN, RN, NN)``).
+:class:`cvib.subspace.IdentifiedModel` uses the same names, so with ``noise=fit`` the
+design takes ``QN = fit.QN``, ``RN = fit.RN``, ``NN = fit.NN`` and then ``L = fit.L``.
+The older names ``W``, ``V``, ``S`` of the noise covariances (``design(..., W=, V=)``,
+``kalman_gains(..., W=, V=, S=)``, ``LQGDesign.W``, ``.V``, ``.S``) still work for one
+release, with a ``DeprecationWarning``.
+``estimator`` (``"current"`` or ``"predictor"``) is the form of the Kalman *filter* in the
+controller, not an identification estimator (the ``estimator`` of :func:`cvib.n4sid`).
 
 Sign convention
 ---------------
@@ -44,8 +50,13 @@ stable with.
 
 Examples
 --------
->>> import numpy as np, cvib
->>> plant = cvib.book.paper.published_model(0.005)
+A four-state beam model identified at 200 Hz (input: exciter voltage, output: sensor):
+
+>>> import numpy as np, control, cvib
+>>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+>>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+>>> plant = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
 >>> C, B = plant.C, plant.B
 >>> d = cvib.lqg.design(plant, 1e-3 * C.T @ C, 1.0, 1e3 * B @ B.T, 1.0)
 >>> bool(np.all(np.abs(d.closed_loop_poles) < 1))
@@ -56,6 +67,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -108,10 +120,10 @@ def _fmt_poles(poles) -> str:
 class LQGDesign:
     """An LQG (optionally LQI, optionally with a disturbance model) design, from :func:`design`.
 
-    ``K``, ``Q``, ``R`` here are the regulator's gain and weights; in an identified model
-    (:class:`cvib.subspace.IdentifiedModel`) the same letters are the Kalman gain and the
-    noise covariances. The Kalman gains here are ``L`` and ``M``, the covariances ``W``,
-    ``V``, ``S``.
+    Names as in python-control (module docstring): ``K``, ``Q``, ``R`` are the regulator's
+    gain and weights, ``L`` and ``M`` the Kalman gains, ``QN``, ``RN``, ``NN`` the noise
+    covariances, the names :class:`cvib.subspace.IdentifiedModel` uses too. The old names
+    ``W``, ``V``, ``S`` of the covariances still read, with a ``DeprecationWarning``.
 
     The controller estimates the state of the *estimator model*: the plant, followed (with
     ``disturbance_hz``) by two states per frequency and input, an oscillator whose first
@@ -126,7 +138,7 @@ class LQGDesign:
         Regulator weights: state weight (``n × n``, or ``(n + p) × (n + p)`` with integral
         action, the integrator states last) and input weight (``m × m``), in the model's
         units. The disturbance states are not weighted (the regulator cannot move them).
-    W, V, S : numpy.ndarray
+    QN, RN, NN : numpy.ndarray
         Noise covariances of the estimator model: process noise (``n_e × n_e`` with
         ``n_e = n + 2 m k`` states for ``k`` disturbance frequencies; the disturbance block
         is ``disturbance_variance × I``), measurement noise (``p × p``) and their
@@ -142,16 +154,17 @@ class LQGDesign:
         Solution of the estimator's Riccati equation: the steady *a priori* error covariance
         ``E{(x - x̂[k|k-1])(x - x̂[k|k-1])^T}`` of the estimator model's state.
     L : numpy.ndarray
-        Predictor Kalman gain ``(A P C^T + S)(C P C^T + V)^{-1}`` (``n_e × p``), the ``L``
+        Predictor Kalman gain ``(A P C^T + N_N)(C P C^T + R_N)^{-1}`` (``n_e × p``), the ``L``
         of the paper's eq. (9) and of :func:`control.dlqe`; equals ``fit.L`` with
         ``noise=fit``.
     M : numpy.ndarray
-        Current (filter) Kalman gain ``P C^T (C P C^T + V)^{-1}``, used in
+        Current (filter) Kalman gain ``P C^T (C P C^T + R_N)^{-1}``, used in
         ``x̂[k|k] = x̂[k|k-1] + M (y[k] - C x̂[k|k-1] - D u[k])``.
-        ``L = A M + S (C P C^T + V)^{-1}``.
+        ``L = A M + N_N (C P C^T + R_N)^{-1}``.
     estimator : str
-        ``"current"`` (``u[k]`` uses ``x̂[k|k]``, i.e. ``y[k]``) or ``"predictor"``
-        (``u[k]`` uses ``x̂[k|k-1]``, one sample of extra delay).
+        The Kalman filter's form in the controller: ``"current"`` (``u[k]`` uses
+        ``x̂[k|k]``, i.e. ``y[k]``) or ``"predictor"`` (``u[k]`` uses ``x̂[k|k-1]``, one
+        sample of extra delay). Not an identification estimator.
     integral : bool
         Whether integral action is included: ``x_i[k+1] = x_i[k] + dt (r[k] - y[k])``.
     disturbance_hz : tuple of float
@@ -188,9 +201,9 @@ class LQGDesign:
     model: control.StateSpace
     Q: np.ndarray
     R: np.ndarray
-    W: np.ndarray
-    V: np.ndarray
-    S: np.ndarray
+    QN: np.ndarray
+    RN: np.ndarray
+    NN: np.ndarray
     K: np.ndarray
     X: np.ndarray
     P: np.ndarray
@@ -221,6 +234,19 @@ class LQGDesign:
         """Sample time in s."""
         return float(self.model.dt)
 
+    W = property(lambda self: self._renamed("W", "QN"), doc="Deprecated name of :attr:`QN`.")
+    V = property(lambda self: self._renamed("V", "RN"), doc="Deprecated name of :attr:`RN`.")
+    S = property(lambda self: self._renamed("S", "NN"), doc="Deprecated name of :attr:`NN`.")
+
+    def _renamed(self, old: str, new: str) -> np.ndarray:
+        warnings.warn(
+            f"LQGDesign.{old} is now LQGDesign.{new} (python-control's name of the noise "
+            "covariance, as in IdentifiedModel)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return getattr(self, new)
+
     @property
     def closed_loop_poles(self) -> np.ndarray:
         """Eigenvalues of the closed-loop state matrix."""
@@ -229,7 +255,7 @@ class LQGDesign:
     @property
     def disturbance_states(self) -> slice:
         """Where the disturbance model's states sit in the controller state (and in ``K``,
-        ``L``, ``M``, ``W``, ``P``): ``slice(n, n + 2 m k)``, empty for plain LQG."""
+        ``L``, ``M``, ``QN``, ``P``): ``slice(n, n + 2 m k)``, empty for plain LQG."""
         n = self.model.nstates
         return slice(n, self.L.shape[0])
 
@@ -256,8 +282,9 @@ class LQGDesign:
 
         Examples
         --------
-        >>> import cvib
-        >>> m = cvib.book.paper.published_model(0.005)
+        >>> import numpy as np, control, cvib
+        >>> wn = 2 * np.pi * 30.0  # one mode at 30 Hz, 2 % damping, sampled at 500 Hz
+        >>> m = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
         >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
         >>> d.with_estimator("predictor").controller.D.item()
         0.0
@@ -268,35 +295,41 @@ class LQGDesign:
         return dataclasses.replace(self, estimator=estimator)
 
 
-def kalman_gains(model, W, V, S=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def kalman_gains(
+    model, QN=None, RN=None, NN=None, **renamed
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady Kalman gains of a discrete plant, in predictor and current form.
 
-    With correlated noise (``S ≠ 0``) the predictor is
-    ``x̂[k+1|k] = A x̂[k|k] + B u[k] + S (C P C^T + V)^{-1} e[k]`` with the innovation
+    With correlated noise (``NN ≠ 0``) the predictor is
+    ``x̂[k+1|k] = A x̂[k|k] + B u[k] + N_N (C P C^T + R_N)^{-1} e[k]`` with the innovation
     ``e[k] = y[k] - C x̂[k|k-1] - D u[k]``: the measurement update ``M`` is unchanged, and
-    ``L = A M + S (C P C^T + V)^{-1}``.
+    ``L = A M + N_N (C P C^T + R_N)^{-1}``.
 
     Parameters
     ----------
     model : control.StateSpace
         Discrete plant ``(A, B, C, D)``.
-    W : array_like
+    QN : array_like
         Process-noise covariance, ``n × n``, symmetric positive semi-definite (the noise
         enters the state equation directly, ``x[k+1] = A x + B u + w``).
-    V : array_like
+    RN : array_like
         Measurement-noise covariance, ``p × p``, symmetric positive definite.
-    S : array_like, optional
+    NN : array_like, optional
         Cross-covariance ``E{w v^T}``, ``n × p`` (default zero).
+    **renamed
+        ``W=``, ``V=``, ``S=``: the old names of `QN`, `RN`, `NN`, accepted for one release
+        with a ``DeprecationWarning``.
 
     Returns
     -------
     L : numpy.ndarray
-        Predictor gain ``(A P C^T + S)(C P C^T + V)^{-1}`` (eq. (9) of the paper for S = 0).
+        Predictor gain ``(A P C^T + N_N)(C P C^T + R_N)^{-1}`` (eq. (9) of the paper for
+        ``NN = 0``).
     M : numpy.ndarray
-        Current (filter) gain ``P C^T (C P C^T + V)^{-1}``.
+        Current (filter) gain ``P C^T (C P C^T + R_N)^{-1}``.
     P : numpy.ndarray
         A priori error covariance, the stabilising solution of
-        ``P = A P A^T - (A P C^T + S)(C P C^T + V)^{-1}(A P C^T + S)^T + W``.
+        ``P = A P A^T - (A P C^T + N_N)(C P C^T + R_N)^{-1}(A P C^T + N_N)^T + Q_N``.
 
     Examples
     --------
@@ -307,12 +340,45 @@ def kalman_gains(model, W, V, S=None) -> tuple[np.ndarray, np.ndarray, np.ndarra
     >>> bool(np.isclose(P.item(), 1 + 0.81 * P.item() / (P.item() + 1)))  # scalar Riccati
     True
     """
+    QN, RN, NN = _renamed_arguments(
+        "kalman_gains", {"QN": QN, "RN": RN, "NN": NN}, renamed
+    ).values()
     model = _check_discrete("model", model)
     n, p = model.nstates, model.noutputs
-    W = check_symmetric_psd("W", W, n)
-    V = check_symmetric_psd("V", V, p, definite=True)
-    S = _check_cross("S", S, n, p)
-    return _kalman(np.asarray(model.A, float), np.asarray(model.C, float), W, V, S)
+    for name, value in (("QN", QN), ("RN", RN)):
+        if value is None:
+            raise TypeError(f"kalman_gains() needs {name}")
+    QN = check_symmetric_psd("QN", QN, n)
+    RN = check_symmetric_psd("RN", RN, p, definite=True)
+    NN = _check_cross("NN", NN, n, p)
+    return _kalman(np.asarray(model.A, float), np.asarray(model.C, float), QN, RN, NN)
+
+
+#: The noise covariances' old names (``W``, ``V``, ``S``) and python-control's.
+_OLD_NAMES = {"W": "QN", "V": "RN", "S": "NN"}
+
+
+def _renamed_arguments(func: str, values: dict, renamed: dict) -> dict:
+    """``values`` (new name -> value) with the deprecated keywords of ``renamed`` moved in.
+
+    Accepts ``W=``, ``V=``, ``S=`` for the parameters of ``values`` they are the old names
+    of, with a ``DeprecationWarning``; any other keyword is a ``TypeError``, as Python's.
+    """
+    values = dict(values)
+    for old, value in renamed.items():
+        new = _OLD_NAMES.get(old)
+        if new not in values:
+            raise TypeError(f"{func}() got an unexpected keyword argument {old!r}")
+        if values[new] is not None:
+            raise TypeError(f"{func}() got both {old}= and {new}= ({old} is the old {new})")
+        warnings.warn(
+            f"{func}({old}=) is now {func}({new}=) (python-control's name of the noise "
+            "covariance)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        values[new] = value
+    return values
 
 
 def _check_cross(name, S, n, p) -> np.ndarray:
@@ -324,21 +390,21 @@ def _check_cross(name, S, n, p) -> np.ndarray:
     return S
 
 
-def _kalman(A, C, W, V, S):
+def _kalman(A, C, QN, RN, NN):
     try:
-        P = scipy.linalg.solve_discrete_are(A.T, C.T, W, V, s=S)
+        P = scipy.linalg.solve_discrete_are(A.T, C.T, QN, RN, s=NN)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise ValueError(
             "the estimator Riccati equation has no stabilising solution: check that (A, C) is "
-            f"detectable and that W excites every mode on the unit circle ({exc})"
+            f"detectable and that QN excites every mode on the unit circle ({exc})"
         ) from None
-    Re_inv = np.linalg.inv(C @ P @ C.T + V)
+    Re_inv = np.linalg.inv(C @ P @ C.T + RN)
     M = P @ C.T @ Re_inv
-    return A @ M + S @ Re_inv, M, P
+    return A @ M + NN @ Re_inv, M, P
 
 
 def output_weighting(model, q: float, w: float) -> tuple[np.ndarray, ...]:
-    """The one-knob-each weights ``Q = q CᵀC, R = I, W = w BBᵀ, V = I`` for :func:`design`.
+    """The one-knob-each weights ``Q = q CᵀC, R = I, QN = w BBᵀ, RN = I`` for :func:`design`.
 
     ``q`` weights the output against the input (large ``q``: cheap control); ``w`` is the
     variance of a noise entering with the input against unit measurement noise (large ``w``:
@@ -356,12 +422,14 @@ def output_weighting(model, q: float, w: float) -> tuple[np.ndarray, ...]:
 
     Returns
     -------
-    (Q, R, W, V) : tuple of numpy.ndarray
+    (Q, R, QN, RN) : tuple of numpy.ndarray
+        LQ weights and noise covariances, in :func:`design`'s order.
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> wn = 2 * np.pi * 30.0  # one mode at 30 Hz, 2 % damping, sampled at 500 Hz
+    >>> m = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> d.estimator
     'current'
@@ -445,13 +513,13 @@ def _estimator_model(model, disturbance_hz, damping) -> _EstimatorModel:
     return _EstimatorModel(Ae, Be, Ce, D, Cd)
 
 
-def _default_disturbance_variance(A, B, C, W, freqs, dt) -> float:
-    """The input-noise variance that ``W`` represents at the disturbance frequencies.
+def _default_disturbance_variance(A, B, C, QN, freqs, dt) -> float:
+    """The input-noise variance that ``QN`` represents at the disturbance frequencies.
 
-    At each frequency ``f``, the output spectrum of the process noise ``W`` over that of
-    unit-variance noise at the inputs, ``tr(G W Gᴴ) / tr(G B Bᵀ Gᴴ)`` with
+    At each frequency ``f``, the output spectrum of the process noise ``QN`` over that of
+    unit-variance noise at the inputs, ``tr(G QN Gᴴ) / tr(G B Bᵀ Gᴴ)`` with
     ``G = C (e^{j2πf dt} I - A)⁻¹``, averaged over ``freqs``. Both spectra are output
-    quantities, so the ratio does not depend on the state basis; ``W = w BBᵀ`` gives ``w``.
+    quantities, so the ratio does not depend on the state basis; ``QN = w BBᵀ`` gives ``w``.
     """
     n = A.shape[0]
     values = []
@@ -460,7 +528,7 @@ def _default_disturbance_variance(A, B, C, W, freqs, dt) -> float:
         G = C @ np.linalg.solve(z * np.eye(n) - A, np.eye(n))
         den = float(np.real(np.trace(G @ B @ B.T @ G.conj().T)))
         if den > 0 and np.isfinite(den):
-            values.append(float(np.real(np.trace(G @ W @ G.conj().T))) / den)
+            values.append(float(np.real(np.trace(G @ QN @ G.conj().T))) / den)
     return float(np.mean(values)) if values else 0.0
 
 
@@ -468,8 +536,8 @@ def design(
     model,
     Q,
     R,
-    W=None,
-    V=None,
+    QN=None,
+    RN=None,
     *,
     noise=None,
     integral: bool = False,
@@ -477,30 +545,31 @@ def design(
     disturbance_hz: float | Sequence[float] = (),
     disturbance_damping: float = 0.0,
     disturbance_variance: float | None = None,
+    **renamed,
 ) -> LQGDesign:
     """Design a discrete LQG (or, with ``integral=True``, LQI) controller.
 
     The regulator minimises :math:`J = \\sum_k z^T Q z + u^T R u` with :math:`z = x` (or
     :math:`z = [x; x_i]` with integral action) by :func:`control.dlqr`; the state is estimated
-    by the steady Kalman filter for the noise covariances ``W``, ``V`` (and ``S``).
+    by the steady Kalman filter for the noise covariances ``QN``, ``RN`` (and ``NN``).
 
     **Identified noise model.** With ``noise=fit`` (an ``IdentifiedModel`` of
     :func:`cvib.n4sid`), the estimator uses the noise model of the identification:
-    ``W = fit.QN``, ``V = fit.RN`` and the cross-covariance ``S = fit.NN``, so that the
-    predictor gain ``L`` equals the identified Kalman gain ``fit.L``. With ``S ≠ 0`` the
+    ``QN = fit.QN``, ``RN = fit.RN`` and the cross-covariance ``NN = fit.NN``, so that the
+    predictor gain ``L`` equals the identified Kalman gain ``fit.L``. With ``NN ≠ 0`` the
     current-form estimator is
 
     .. math::
 
         \\begin{aligned}
         \\hat x[k|k] &= \\hat x[k|k-1] + M e[k], \\\\
-        \\hat x[k+1|k] &= A \\hat x[k|k] + B u[k] + S (C P C^T + V)^{-1} e[k],
+        \\hat x[k+1|k] &= A \\hat x[k|k] + B u[k] + N_N (C P C^T + R_N)^{-1} e[k],
         \\end{aligned}
 
     with the innovation :math:`e[k] = y[k] - C \\hat x[k|k-1] - D u[k]`, because ``w[k]``
     is correlated with ``v[k]`` but not with ``x[k]``: the measurement update
-    ``M = P C^T (C P C^T + V)^{-1}`` is unchanged and the time update adds the part of
-    ``w[k]`` that ``e[k]`` predicts. Hence ``L = A M + S (C P C^T + V)^{-1}``.
+    ``M = P C^T (C P C^T + R_N)^{-1}`` is unchanged and the time update adds the part of
+    ``w[k]`` that ``e[k]`` predicts. Hence ``L = A M + N_N (C P C^T + R_N)^{-1}``.
 
     **Disturbance model** (``disturbance_hz``). For each frequency ``f`` and each input the
     estimator model gets an oscillator ``ξ[k+1] = A_f ξ[k] + w_ξ[k]`` (``A_f`` a rotation by
@@ -526,21 +595,22 @@ def design(
         ``q * C.T @ C`` (output weighting).
     R : array_like or float
         Input weight, ``m × m``, symmetric positive definite.
-    W : array_like, optional
+    QN : array_like, optional
         Process-noise covariance, ``n × n``, symmetric positive semi-definite. For noise that
         enters with the input, ``w * B @ B.T``. Required unless ``noise`` is given.
-    V : array_like or float, optional
+    RN : array_like or float, optional
         Measurement-noise covariance, ``p × p``, symmetric positive definite. Required unless
         ``noise`` is given.
     noise : IdentifiedModel, optional
         An identification of ``model`` (``noise.model`` must have its ``A``, ``C``, shapes
-        and ``dt``): its ``Q``, ``R``, ``S`` become ``W``, ``V``, ``S``. Not together with
-        ``W`` or ``V``.
+        and ``dt``): its ``QN``, ``RN``, ``NN`` are the noise covariances. Not together with
+        ``QN`` or ``RN``.
     integral : bool, optional
         Add integral action as MATLAB's ``lqi`` does for discrete systems:
         ``x_i[k+1] = x_i[k] + dt (r[k] - y[k])``, with ``dt`` the model's sample time.
     estimator : {"current", "predictor"}, optional
-        ``"current"`` feeds back ``x̂[k|k]`` (uses ``y[k]``; the controller is biproper);
+        The Kalman filter's form (not an identification estimator): ``"current"`` feeds
+        back ``x̂[k|k]`` (uses ``y[k]``; the controller is biproper);
         ``"predictor"`` feeds back ``x̂[k|k-1]`` of eq. (9) (strictly proper controller).
     disturbance_hz : float or sequence of float, optional
         Frequencies in Hz of a disturbance model at the plant input (default none: plain
@@ -550,12 +620,15 @@ def design(
         ``|S|`` at ``disturbance_hz`` exactly, a positive value widens and flattens the notch.
     disturbance_variance : float, optional
         Variance per sample of the noise driving each disturbance state, in (input unit)²,
-        > 0. Default: the input-noise variance that ``W`` represents at the disturbance
-        frequencies, the output spectrum of ``W`` over that of unit input noise,
-        ``tr(G W Gᴴ) / tr(G B Bᵀ Gᴴ)`` with ``G = C (zI - A)⁻¹`` at ``z = e^{j2πf dt}``,
-        averaged over ``disturbance_hz`` (that is ``w`` for ``W = w BBᵀ``). Being a ratio
+        > 0. Default: the input-noise variance that ``QN`` represents at the disturbance
+        frequencies, the output spectrum of ``QN`` over that of unit input noise,
+        ``tr(G QN Gᴴ) / tr(G B Bᵀ Gᴴ)`` with ``G = C (zI - A)⁻¹`` at ``z = e^{j2πf dt}``,
+        averaged over ``disturbance_hz`` (that is ``w`` for ``QN = w BBᵀ``). Being a ratio
         of output quantities it does not change with the state basis, as no default of
-        this function does (``bᵀWb / (bᵀb)²``, an earlier rule, did).
+        this function does (``bᵀ QN b / (bᵀb)²``, an earlier rule, did).
+    **renamed
+        ``W=``, ``V=``: the old names of `QN`, `RN`, accepted for one release with a
+        ``DeprecationWarning``.
 
     Returns
     -------
@@ -567,36 +640,67 @@ def design(
     ------
     TypeError
         If ``model`` is not a ``control.StateSpace``, ``noise`` is not an
-        ``IdentifiedModel``, or ``W``, ``V`` are missing without ``noise``.
+        ``IdentifiedModel``, or ``QN``, ``RN`` are missing without ``noise``.
     ValueError
         If ``model`` is continuous, a weight has the wrong shape, is not symmetric, or is
         indefinite; the plant is not stabilisable / not detectable; ``noise`` is given with
-        ``W`` or ``V``, or its model does not match ``model``; a disturbance frequency is
+        ``QN`` or ``RN``, or its model does not match ``model``; a disturbance frequency is
         not in ``(0, Nyquist)`` or is a transmission zero of the plant.
 
     Examples
     --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
-    >>> Q, R, W, V = cvib.lqg.output_weighting(m, 1e-3, 1e3)
-    >>> d = cvib.lqg.design(m, Q, R, W, V, disturbance_hz=35.0)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
+    >>> Q, R, QN, RN = cvib.lqg.output_weighting(m, 1e-3, 1e3)
+    >>> d = cvib.lqg.design(m, Q, R, QN, RN, disturbance_hz=35.0)
     >>> d.disturbance_states, round(float(abs(cvib.loop.sensitivity(d, [35.0])[0])), 9)
     (slice(4, 6, None), 0.0)
     """
+    QN, RN = _renamed_arguments("design", {"QN": QN, "RN": RN}, renamed).values()
     model = _check_discrete("model", model)
     if not isinstance(integral, bool):
         raise TypeError(f"integral must be a bool, got {type(integral).__name__}")
     estimator = check_choice("estimator", estimator, ESTIMATORS)
-    A, B = np.asarray(model.A, float), np.asarray(model.B, float)
-    C, D = np.asarray(model.C, float), np.asarray(model.D, float)
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    dt = float(model.dt)
-    nz = n + p if integral else n
-    Q = _check_q(Q, nz, integral, n, p)
+    n, m, p = model.nstates, model.ninputs, model.noutputs
+    Q = _check_q(Q, n + p if integral else n, integral, n, p)
     R = check_symmetric_psd("R", R, m, definite=True)
-    W, V, S = _noise_covariances(model, W, V, noise)
-    freqs, damping = _check_disturbance(disturbance_hz, disturbance_damping, dt)
+    QN, RN, NN = _noise_covariances(model, QN, RN, noise)
+    freqs, damping = _check_disturbance(disturbance_hz, disturbance_damping, float(model.dt))
+    _check_stabilisable_and_detectable(model)
+    Aa, Ba = _regulator_model(model, integral)
+    Kz, X = _regulator_gain(Aa, Ba, Q, R)
+    em = _estimator_model(model, freqs, damping)
+    QN, NN, disturbance_variance = _estimator_noise(model, em, QN, NN, freqs, disturbance_variance)
+    L, M, P = _kalman(em.A, em.C, QN, RN, NN)
+    return LQGDesign(
+        model=model,
+        Q=Q,
+        R=R,
+        QN=QN,
+        RN=RN,
+        NN=NN,
+        # Regulator: plant (and integrator) gain, plus the cancellation u = -C_d ξ̂.
+        K=np.hstack([Kz[:, :n], em.Cd, Kz[:, n:]]),
+        X=X,
+        P=P,
+        L=L,
+        M=M,
+        estimator=estimator,
+        integral=integral,
+        disturbance_hz=freqs,
+        disturbance_damping=damping,
+        disturbance_variance=disturbance_variance,
+        regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
+        estimator_poles=np.linalg.eigvals(em.A - L @ em.C),
+    )
 
+
+def _check_stabilisable_and_detectable(model) -> None:
+    """Raise if a mode on or outside the unit circle is not moved by ``u`` or not seen in ``y``."""
+    A, B, C = (np.asarray(x, dtype=float) for x in (model.A, model.B, model.C))
     bad = _uncontrollable_modes(A, B)
     if bad:
         raise ValueError(
@@ -609,18 +713,29 @@ def design(
             f"model is not detectable: the {noun(len(bad), 'mode')} {_fmt_poles(bad)} on or "
             f"outside the unit circle {'is' if len(bad) == 1 else 'are'} not seen by the output"
         )
-    if integral:  # the plant and the integrator x_i[k+1] = x_i[k] + dt (r[k] - y[k])
-        Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
-        Ba = np.vstack([B, -dt * D])
-        if _uncontrollable_modes(Aa, Ba):
-            raise ValueError(
-                "model is not stabilisable with integral action: the plant has a transmission "
-                "zero at z = 1 (zero DC gain), so the integrator cannot be controlled; use "
-                "integral=False"
-            )
-    else:
-        Aa, Ba = A, B
 
+
+def _regulator_model(model, integral: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` the regulator acts on: the plant, with the integrator states last if
+    ``integral`` (``x_i[k+1] = x_i[k] + dt (r[k] - y[k])``)."""
+    A, B = np.asarray(model.A, float), np.asarray(model.B, float)
+    if not integral:
+        return A, B
+    C, D = np.asarray(model.C, float), np.asarray(model.D, float)
+    n, p, dt = A.shape[0], C.shape[0], float(model.dt)
+    Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
+    Ba = np.vstack([B, -dt * D])
+    if _uncontrollable_modes(Aa, Ba):
+        raise ValueError(
+            "model is not stabilisable with integral action: the plant has a transmission "
+            "zero at z = 1 (zero DC gain), so the integrator cannot be controlled; use "
+            "integral=False"
+        )
+    return Aa, Ba
+
+
+def _regulator_gain(Aa, Ba, Q, R) -> tuple[np.ndarray, np.ndarray]:
+    """The LQ gain and Riccati solution ``(K, X)`` of :func:`control.dlqr`."""
     try:
         Kz, X, _ = control.dlqr(Aa, Ba, Q, R)
     except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
@@ -628,74 +743,59 @@ def design(
             "the regulator Riccati equation has no stabilising solution: check that Q "
             f"penalises every mode on the unit circle ({exc})"
         ) from None
-    Kz = np.asarray(Kz, dtype=float)
+    return np.asarray(Kz, dtype=float), np.asarray(X, dtype=float)
 
-    # Estimator model: the plant, with the disturbance oscillators at its input.
-    em = _estimator_model(model, freqs, damping)
-    n_d = em.A.shape[0] - n
-    if freqs:
-        if disturbance_variance is None:
-            disturbance_variance = _default_disturbance_variance(A, B, C, W, freqs, dt)
-            if disturbance_variance <= 0:
-                raise ValueError(
-                    "W puts no noise on the output at disturbance_hz, so disturbance_variance "
-                    "has no default: give "
-                    "disturbance_variance > 0"
-                )
-        disturbance_variance = check_positive("disturbance_variance", disturbance_variance)
-        bad = _uncontrollable_modes(em.A.T, em.C.T)
-        if bad:
-            f_bad = sorted({round(float(abs(np.angle(z))) / (2 * np.pi * dt), 6) for z in bad})
+
+def _estimator_noise(model, em: _EstimatorModel, QN, NN, freqs, disturbance_variance):
+    """``(QN, NN, disturbance_variance)`` of the estimator model ``em``.
+
+    Without ``freqs`` the plant's own (and a variance of 0); with them, ``QN`` grows by the
+    block ``disturbance_variance × I`` (its default from :func:`_default_disturbance_variance`)
+    and ``NN`` by zero rows, after checking that the disturbance states are observable.
+    """
+    if not freqs:
+        return QN, NN, 0.0
+    dt = float(model.dt)
+    if disturbance_variance is None:
+        A, B, C = (np.asarray(x, dtype=float) for x in (model.A, model.B, model.C))
+        disturbance_variance = _default_disturbance_variance(A, B, C, QN, freqs, dt)
+        if disturbance_variance <= 0:
             raise ValueError(
-                f"disturbance_hz: the disturbance model at {f_bad} Hz is not observable from "
-                "the output (the plant has a transmission zero there): it cannot be estimated"
+                "QN puts no noise on the output at disturbance_hz, so disturbance_variance "
+                "has no default: give disturbance_variance > 0"
             )
-        W = scipy.linalg.block_diag(W, disturbance_variance * np.eye(n_d))
-        S = np.vstack([S, np.zeros((n_d, p))])
-    else:
-        disturbance_variance = 0.0
-    L, M, P = _kalman(em.A, em.C, W, V, S)
-    return LQGDesign(
-        model=model,
-        Q=Q,
-        R=R,
-        W=W,
-        V=V,
-        S=S,
-        # Regulator: plant (and integrator) gain, plus the cancellation u = -C_d ξ̂.
-        K=np.hstack([Kz[:, :n], em.Cd, Kz[:, n:]]),
-        X=np.asarray(X, dtype=float),
-        P=P,
-        L=L,
-        M=M,
-        estimator=estimator,
-        integral=integral,
-        disturbance_hz=freqs,
-        disturbance_damping=damping,
-        disturbance_variance=float(disturbance_variance),
-        regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
-        estimator_poles=np.linalg.eigvals(em.A - L @ em.C),
-    )
+    disturbance_variance = check_positive("disturbance_variance", disturbance_variance)
+    bad = _uncontrollable_modes(em.A.T, em.C.T)
+    if bad:
+        f_bad = sorted({round(float(abs(np.angle(z))) / (2 * np.pi * dt), 6) for z in bad})
+        raise ValueError(
+            f"disturbance_hz: the disturbance model at {f_bad} Hz is not observable from "
+            "the output (the plant has a transmission zero there): it cannot be estimated"
+        )
+    n_d, p = em.A.shape[0] - model.nstates, model.noutputs
+    QN = scipy.linalg.block_diag(QN, disturbance_variance * np.eye(n_d))
+    NN = np.vstack([NN, np.zeros((n_d, p))])
+    return QN, NN, float(disturbance_variance)
 
 
-def _noise_covariances(model, W, V, noise):
-    """``(W, V, S)`` from the arguments or from an identified noise model."""
+def _noise_covariances(model, QN, RN, noise):
+    """``(QN, RN, NN)`` from the arguments or from an identified noise model."""
     n, p = model.nstates, model.noutputs
     if noise is None:
-        if W is None or V is None:
-            missing = " and ".join(name for name, x in (("W", W), ("V", V)) if x is None)
+        if QN is None or RN is None:
+            missing = " and ".join(name for name, x in (("QN", QN), ("RN", RN)) if x is None)
             raise TypeError(f"design() needs {missing}, or noise= (an IdentifiedModel)")
-        W = check_symmetric_psd("W", W, n)
-        V = check_symmetric_psd("V", V, p, definite=True)
-        return W, V, np.zeros((n, p))
+        QN = check_symmetric_psd("QN", QN, n)
+        RN = check_symmetric_psd("RN", RN, p, definite=True)
+        return QN, RN, np.zeros((n, p))
     if not isinstance(noise, IdentifiedModel):
         raise TypeError(
             f"noise must be an IdentifiedModel (from cvib.n4sid), got {type(noise).__name__}"
         )
-    if W is not None or V is not None:
+    if QN is not None or RN is not None:
         raise ValueError(
-            "give either noise= (the identified W = noise.QN, V = noise.RN, S = noise.NN) or "
-            "W and V, not both"
+            "give either noise= (the identified QN = noise.QN, RN = noise.RN, NN = noise.NN) "
+            "or QN and RN, not both"
         )
     fit = check_system("noise.model", noise.model, discrete=True)
     dims = (fit.nstates, fit.ninputs, fit.noutputs, float(fit.dt))
@@ -714,10 +814,10 @@ def _noise_covariances(model, W, V, noise):
                 "the covariances of noise are in its own state basis, so design on "
                 "noise.model (its B, D may be re-estimated)"
             )
-    W = check_symmetric_psd("noise.QN", (noise.QN + noise.QN.T) / 2, n)
-    V = check_symmetric_psd("noise.RN", (noise.RN + noise.RN.T) / 2, p, definite=True)
-    S = _check_cross("noise.NN", noise.NN, n, p)
-    return W, V, S
+    QN = check_symmetric_psd("noise.QN", (noise.QN + noise.QN.T) / 2, n)
+    RN = check_symmetric_psd("noise.RN", (noise.RN + noise.RN.T) / 2, p, definite=True)
+    NN = _check_cross("noise.NN", noise.NN, n, p)
+    return QN, RN, NN
 
 
 def _controllers(em: _EstimatorModel, K, L, M, integral, estimator, dt):

@@ -211,13 +211,13 @@ def test_errors_name_the_argument():
         lqg.design(m, Q + np.triu(np.ones((4, 4)), 1), R, W, V)
     with pytest.raises(ValueError, match="R must be positive definite"):
         lqg.design(m, Q, -1.0, W, V)
-    with pytest.raises(ValueError, match="V must be positive definite"):
+    with pytest.raises(ValueError, match="RN must be positive definite"):
         lqg.design(m, Q, R, W, 0.0)
-    with pytest.raises(ValueError, match="W must be positive semi-definite"):
+    with pytest.raises(ValueError, match="QN must be positive semi-definite"):
         lqg.design(m, Q, R, -np.eye(4), V)
     with pytest.raises(ValueError, match="Q must be positive semi-definite"):
         lqg.design(m, -np.eye(4), R, W, V)
-    with pytest.raises(ValueError, match=r"W must have shape \(4, 4\)"):
+    with pytest.raises(ValueError, match=r"QN must have shape \(4, 4\)"):
         lqg.design(m, Q, R, np.eye(3), V)
     with pytest.raises(ValueError, match=r"R must have shape \(1, 1\)"):
         lqg.design(m, Q, np.eye(2), W, V)
@@ -313,11 +313,11 @@ def test_noise_fit_gives_the_identified_kalman_gain(estimator):
     assert np.max(np.abs(fit.NN)) > 0  # correlated noise: the cross term matters
     d = lqg.design(m, m.C.T @ m.C, 1.0, noise=fit, estimator=estimator)
     np.testing.assert_allclose(d.L, fit.L, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(d.S, fit.NN)
-    np.testing.assert_allclose(d.W, fit.QN)
-    np.testing.assert_allclose(d.V, fit.RN)
-    Re = m.C @ d.P @ m.C.T + d.V
-    np.testing.assert_allclose(d.L, m.A @ d.M + d.S @ np.linalg.inv(Re), rtol=1e-10)
+    np.testing.assert_allclose(d.NN, fit.NN)
+    np.testing.assert_allclose(d.QN, fit.QN)
+    np.testing.assert_allclose(d.RN, fit.RN)
+    Re = m.C @ d.P @ m.C.T + d.RN
+    np.testing.assert_allclose(d.L, m.A @ d.M + d.NN @ np.linalg.inv(Re), rtol=1e-10)
     union = np.concatenate([d.regulator_poles, d.estimator_poles])
     np.testing.assert_allclose(sorted_poles(d.closed_loop_poles), sorted_poles(union), atol=1e-8)
 
@@ -334,15 +334,40 @@ def test_correlated_noise_closed_form_of_the_innovation_model():
     np.testing.assert_allclose(L, K, atol=1e-12)
 
 
+def test_the_old_names_of_the_noise_covariances_warn_and_still_work():
+    m = published()
+    Q, R, QN, RN = weights(m)
+    d = lqg.design(m, Q, R, QN, RN)
+    with pytest.warns(DeprecationWarning, match=r"design\(W=\) is now design\(QN=\)"):
+        old = lqg.design(m, Q, R, W=QN, RN=RN)
+    np.testing.assert_array_equal(old.K, d.K)
+    np.testing.assert_array_equal(old.L, d.L)
+    with pytest.warns(DeprecationWarning, match=r"design\(V=\) is now design\(RN=\)"):
+        lqg.design(m, Q, R, QN, V=RN)
+    for old_name, new_name in (("W", "QN"), ("V", "RN"), ("S", "NN")):
+        with pytest.warns(DeprecationWarning, match=f"LQGDesign.{old_name} is now"):
+            np.testing.assert_array_equal(getattr(d, old_name), getattr(d, new_name))
+    with pytest.warns(DeprecationWarning, match=r"kalman_gains\([WVS]=\) is now"):
+        gains = lqg.kalman_gains(m, W=QN, V=RN, S=np.zeros((4, 1)))
+    for a, b in zip(gains, lqg.kalman_gains(m, QN, RN), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(TypeError, match=r"got both W= and QN="):
+        lqg.design(m, Q, R, QN, RN, W=QN)
+    with pytest.raises(TypeError, match=r"design\(\) got an unexpected keyword argument 'S'"):
+        lqg.design(m, Q, R, QN, RN, S=np.zeros((4, 1)))
+    with pytest.raises(TypeError, match=r"kalman_gains\(\) needs RN"):
+        lqg.kalman_gains(m, QN)
+
+
 def test_noise_errors_name_the_arguments():
     fit = identified_with_noise(n_samples=2000)
     m = fit.model
     Q = m.C.T @ m.C
-    with pytest.raises(ValueError, match=r"give either noise= .* or W and V, not both"):
+    with pytest.raises(ValueError, match=r"give either noise= .* or QN and RN, not both"):
         lqg.design(m, Q, 1.0, np.eye(2), noise=fit)
     with pytest.raises(TypeError, match="noise must be an IdentifiedModel"):
         lqg.design(m, Q, 1.0, noise=(np.eye(2), 1.0))
-    with pytest.raises(TypeError, match=r"design\(\) needs V, or noise="):
+    with pytest.raises(TypeError, match=r"design\(\) needs RN, or noise="):
         lqg.design(m, Q, 1.0, np.eye(2))
     other = control.ss(m.A, m.B, m.C, m.D, 0.02)
     with pytest.raises(ValueError, match=r"noise does not match model: noise.model has .*0\.01 s"):
@@ -403,10 +428,10 @@ def test_default_disturbance_variance_is_the_input_noise_variance_of_w():
     Q, R, W, V = lqg.output_weighting(m, 1e-3, 250.0)
     d = lqg.design(m, Q, R, W, V, disturbance_hz=35.0)
     assert d.disturbance_variance == pytest.approx(250.0, rel=1e-12)
-    np.testing.assert_allclose(d.W[d.disturbance_states, d.disturbance_states], 250.0 * np.eye(2))
+    np.testing.assert_allclose(d.QN[d.disturbance_states, d.disturbance_states], 250.0 * np.eye(2))
     assert lqg.design(m, Q, R, W, V).disturbance_variance == 0.0
     with pytest.raises(
-        ValueError, match="W puts no noise on the output at disturbance_hz, so disturbance_var"
+        ValueError, match="QN puts no noise on the output at disturbance_hz, so disturbance_var"
     ):
         lqg.design(m, Q, R, np.zeros((4, 4)), V, disturbance_hz=35.0)
 
