@@ -8,10 +8,10 @@ those into weights by a stated rule:
 1. **Scales (Bryson's rule).** The output is scaled by the expected disturbance's open-loop
    amplitude ``a`` at the sensor, the input by the budget ``u_b``:
    ``Q = Cᵀ C / a²`` and ``R = ρ / u_b²``, with one free number ``ρ``.
-2. **Noise.** The measurement-noise covariance ``V`` is the measured noise (the variance
-   of the one-step prediction errors on held-back data,
+2. **Noise.** The measurement-noise covariance ``RN = V`` is the measured noise variance
+   ``V`` (of the one-step prediction errors on held-back data,
    :attr:`cvib.validation.ResidualTest.residual_covariance`); the process noise is an input
-   disturbance ``W = w B Bᵀ`` with the variance ``w = a² / (2 |P(f_d)|²)`` of the input
+   disturbance ``QN = w B Bᵀ`` with the variance ``w = a² / (2 |P(f_d)|²)`` of the input
    sinusoid that gives the expected amplitude ``a`` at the sensor at ``f_d``.
 3. **Budget.** ``ρ`` is found by bisection on ``log ρ`` so that the closed loop's command
    just meets the budget: the steady-state command is the sinusoid of amplitude
@@ -94,8 +94,10 @@ class BudgetDesign:
         The controller (:attr:`cvib.lqg.LQGDesign.controller`, ``u = -F(z) y``).
     rho : float
         The free number of the rule, ``R = ρ / u_b²`` (dimensionless).
-    Q, R, W, V : numpy.ndarray
-        The weights and covariances the design used (also in :attr:`design`).
+    Q, R, QN, RN : numpy.ndarray
+        The LQ weights and the noise covariances the design used (also in :attr:`design`;
+        python-control's names, as in :mod:`cvib.lqg`). The old names ``W``, ``V`` of the
+        covariances still read, with a ``DeprecationWarning``.
     budget : float
         The command budget ``u_b`` (input unit).
     budget_kind : str
@@ -125,8 +127,8 @@ class BudgetDesign:
     rho: float
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
-    W: np.ndarray = field(repr=False)
-    V: np.ndarray = field(repr=False)
+    QN: np.ndarray = field(repr=False)
+    RN: np.ndarray = field(repr=False)
     budget: float
     budget_kind: str
     limited_by: str
@@ -140,6 +142,18 @@ class BudgetDesign:
     s_at_disturbance: float
     s_peak: float
     s_peak_hz: float
+
+    W = property(lambda self: self._renamed("W", "QN"), doc="Deprecated name of :attr:`QN`.")
+    V = property(lambda self: self._renamed("V", "RN"), doc="Deprecated name of :attr:`RN`.")
+
+    def _renamed(self, old: str, new: str) -> np.ndarray:
+        warnings.warn(
+            f"BudgetDesign.{old} is now BudgetDesign.{new} (python-control's name of the noise "
+            "covariance, as in cvib.lqg)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return getattr(self, new)
 
     def summary(self) -> pd.DataFrame:
         """The report as a table: quantity, value, unit.
@@ -192,8 +206,8 @@ def design_for_budget(
     """LQG weights from a command budget and the measured noise (the module's rule).
 
     Give exactly one of `u_rms` and `u_peak`. The rule (module docstring): Bryson scales
-    ``Q = CᵀC / a²``, ``R = ρ / u_b²``; ``V`` the measured noise variance,
-    ``W = a² / (2 |P(f_d)|²) · B Bᵀ``; ``ρ`` the smallest in `rho_range` (found by
+    ``Q = CᵀC / a²``, ``R = ρ / u_b²``; ``RN = V`` the measured noise variance,
+    ``QN = a² / (2 |P(f_d)|²) · B Bᵀ``; ``ρ`` the smallest in `rho_range` (found by
     bisection on ``log10 ρ``) for which the steady-state command (disturbance sinusoid
     plus sensor noise, computed exactly from ``|C S|`` and ``‖C S‖₂``) meets the budget
     and the peak of ``|S|`` stays at most `max_sensitivity`. The bisection assumes that
@@ -259,6 +273,81 @@ def design_for_budget(
     >>> round(b.u_peak, 4), b.limited_by, bool(1 < b.s_peak <= 2)
     (1.0, 'budget', True)
     """
+    args = _check_budget_arguments(
+        model,
+        disturbance_hz=disturbance_hz,
+        disturbance_amplitude=disturbance_amplitude,
+        noise_variance=noise_variance,
+        u_rms=u_rms,
+        u_peak=u_peak,
+        max_sensitivity=max_sensitivity,
+        estimator=estimator,
+        rho_range=rho_range,
+        n_points=n_points,
+    )
+    plant, f_d, a = args.plant, args.disturbance_hz, args.disturbance_amplitude
+    B, C = np.asarray(plant.B, float), np.asarray(plant.C, float)
+    Q = C.T @ C / a**2
+    QN = a**2 / (2 * args.gain**2) * (B @ B.T)
+    RN = np.array([[args.noise_variance]])
+    f = np.unique(np.append(np.linspace(0.0, 0.5 / float(plant.dt), args.n_points), f_d))
+    best, limited_by = _bisect_rho(args, Q, QN, RN, f)
+    amp, noise_rms, s = best.amp, best.noise_rms, best.s
+    k = int(np.argmax(s))
+    return BudgetDesign(
+        design=best.design,
+        rho=float(best.rho),
+        Q=Q,
+        R=best.R,
+        QN=QN,
+        RN=RN,
+        budget=args.budget,
+        budget_kind=args.kind,
+        limited_by=limited_by,
+        max_sensitivity=args.max_sensitivity,
+        u_rms=float(math.hypot(amp / math.sqrt(2), noise_rms)),
+        u_peak=float(amp + PEAK_SIGMAS * noise_rms),
+        u_disturbance_amplitude=float(amp),
+        u_noise_rms=float(noise_rms),
+        disturbance_hz=f_d,
+        disturbance_amplitude=a,
+        s_at_disturbance=float(s[np.searchsorted(f, f_d)]),
+        s_peak=float(s[k]),
+        s_peak_hz=float(f[k]),
+    )
+
+
+@dataclass(frozen=True)
+class _BudgetArguments:
+    """The checked arguments of :func:`design_for_budget`, and the plant's gain at ``f_d``."""
+
+    plant: control.StateSpace
+    kind: str  # "rms" or "peak"
+    budget: float
+    disturbance_hz: float
+    disturbance_amplitude: float
+    noise_variance: float
+    estimator: str
+    n_points: int
+    rho_range: tuple[float, float]
+    max_sensitivity: float | None
+    gain: float  # |P(f_d)|
+
+
+def _check_budget_arguments(
+    model,
+    *,
+    disturbance_hz,
+    disturbance_amplitude,
+    noise_variance,
+    u_rms,
+    u_peak,
+    max_sensitivity,
+    estimator,
+    rho_range,
+    n_points,
+) -> _BudgetArguments:
+    """Validate :func:`design_for_budget`'s arguments (its Raises section), in its order."""
     if isinstance(model, IdentifiedModel):
         model = model.model
     plant = check_system("model", model, discrete=True, siso=True)
@@ -285,21 +374,29 @@ def design_for_budget(
             f"max_sensitivity must exceed 1 (the Bode integral forbids |S| < 1 everywhere), "
             f"got {s_max:g}"
         )
-
     gain = abs(complex(frequency_response(plant, f_d)))
     if not gain > 0:
         raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
-    B, C = np.asarray(plant.B, float), np.asarray(plant.C, float)
-    Q = C.T @ C / a**2
-    W = a**2 / (2 * gain**2) * (B @ B.T)
-    Vm = np.array([[V]])
+    return _BudgetArguments(
+        plant, kind, budget, f_d, a, V, estimator, n_points, (lo, hi), s_max, gain
+    )
 
-    f = np.unique(np.append(np.linspace(0.0, 0.5 / dt, n_points), f_d))
+
+def _bisect_rho(args: _BudgetArguments, Q, QN, RN, f) -> tuple[_Trial, str]:
+    """The most aggressive feasible design in ``rho_range`` and what limits it.
+
+    Bisection on ``log10 ρ`` down to :data:`LOG_RHO_TOLERANCE`, keeping the feasible end
+    (command within the budget, peak ``|S|`` within the bound). Raises if even the most
+    expensive control is infeasible; warns, and returns the cheapest, if even that is
+    feasible (``limited_by = "rho_range"``).
+    """
+    plant, budget, kind, s_max = args.plant, args.budget, args.kind, args.max_sensitivity
+    f_d, a, V = args.disturbance_hz, args.disturbance_amplitude, args.noise_variance
     p_f = frequency_response(plant, f)
 
     def evaluate(rho: float) -> _Trial:
         R = np.array([[rho / budget**2]])
-        d = design(plant, Q, R, W, Vm, estimator=estimator)
+        d = design(plant, Q, R, QN, RN, estimator=args.estimator)
         amp, noise_rms = _command(plant, d, f_d, a, V)
         value = (
             math.hypot(amp / math.sqrt(2), noise_rms)
@@ -312,6 +409,7 @@ def design_for_budget(
     def feasible(trial: _Trial) -> bool:
         return trial.value <= budget and (s_max is None or trial.s_peak <= s_max)
 
+    lo, hi = args.rho_range
     top = evaluate(hi)
     if not feasible(top):
         what = (
@@ -330,42 +428,18 @@ def design_for_budget(
             f"control tried) needs only a command {kind} of {bottom.value:.4g} <= "
             f"{budget:.4g}; the design is that of rho_range[0]",
             UserWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
-        best, limited_by = bottom, "rho_range"
-    else:
-        log_lo, log_hi, best, last_fail = math.log10(lo), math.log10(hi), top, bottom
-        while log_hi - log_lo > LOG_RHO_TOLERANCE:
-            mid = 0.5 * (log_lo + log_hi)
-            trial = evaluate(10.0**mid)
-            if feasible(trial):
-                log_hi, best = mid, trial
-            else:
-                log_lo, last_fail = mid, trial
-        limited_by = "budget" if last_fail.value > budget else "sensitivity"
-    d, amp, noise_rms, s = best.design, best.amp, best.noise_rms, best.s
-    k = int(np.argmax(s))
-    return BudgetDesign(
-        design=d,
-        rho=float(best.rho),
-        Q=Q,
-        R=best.R,
-        W=W,
-        V=Vm,
-        budget=budget,
-        budget_kind=kind,
-        limited_by=limited_by,
-        max_sensitivity=s_max,
-        u_rms=float(math.hypot(amp / math.sqrt(2), noise_rms)),
-        u_peak=float(amp + PEAK_SIGMAS * noise_rms),
-        u_disturbance_amplitude=float(amp),
-        u_noise_rms=float(noise_rms),
-        disturbance_hz=f_d,
-        disturbance_amplitude=a,
-        s_at_disturbance=float(s[np.searchsorted(f, f_d)]),
-        s_peak=float(s[k]),
-        s_peak_hz=float(f[k]),
-    )
+        return bottom, "rho_range"
+    log_lo, log_hi, best, last_fail = math.log10(lo), math.log10(hi), top, bottom
+    while log_hi - log_lo > LOG_RHO_TOLERANCE:
+        mid = 0.5 * (log_lo + log_hi)
+        trial = evaluate(10.0**mid)
+        if feasible(trial):
+            log_hi, best = mid, trial
+        else:
+            log_lo, last_fail = mid, trial
+    return best, "budget" if last_fail.value > budget else "sensitivity"
 
 
 @dataclass(frozen=True, eq=False)

@@ -130,9 +130,15 @@ def test_the_rule_the_docstring_states(rms_design):
     gain = abs(complex(plant(np.exp(2j * np.pi * F_D * DT))))
     np.testing.assert_allclose(b.Q, plant.C.T @ plant.C / AMPLITUDE**2)
     np.testing.assert_allclose(b.R, [[b.rho / 0.03**2]])
-    np.testing.assert_allclose(b.W, AMPLITUDE**2 / (2 * gain**2) * plant.B @ plant.B.T)
-    np.testing.assert_allclose(b.V, [[NOISE_VAR]])
-    np.testing.assert_allclose(b.design.V, b.V)
+    np.testing.assert_allclose(b.QN, AMPLITUDE**2 / (2 * gain**2) * plant.B @ plant.B.T)
+    np.testing.assert_allclose(b.RN, [[NOISE_VAR]])
+    np.testing.assert_allclose(b.design.RN, b.RN)
+
+
+def test_the_old_names_of_the_covariances_warn(rms_design):
+    for old, new in (("W", "QN"), ("V", "RN")):
+        with pytest.warns(DeprecationWarning, match=f"BudgetDesign.{old} is now .*{new}"):
+            np.testing.assert_array_equal(getattr(rms_design, old), getattr(rms_design, new))
 
 
 def test_a_larger_budget_suppresses_more():
