@@ -336,17 +336,7 @@ def residual_test(
     4 True True
     2 False False
     """
-    if isinstance(fit, IdentifiedModel):
-        model = check_system("fit.model", fit.model, discrete=True)
-        K = np.asarray(fit.L, dtype=float)
-    elif isinstance(fit, control.StateSpace | control.TransferFunction):
-        model = check_system("fit", fit, discrete=True)
-        K = np.zeros((model.nstates, model.noutputs))
-    else:
-        raise TypeError(
-            "fit must be an IdentifiedModel (from cvib.n4sid) or a discrete "
-            f"control.StateSpace, got {type(fit).__name__}"
-        )
+    model, K = _predictor_gain(fit)
     initial = check_choice("initial", initial, INITIAL)
     confidence = check_in_range("confidence", confidence, 0.5, 1.0, low_open=True, high_open=True)
     max_lag = check_integer("max_lag", max_lag, minimum=1)
@@ -354,59 +344,22 @@ def residual_test(
     y2 = _columns("y", y, model.noutputs)
     if len(u2) != len(y2):
         raise ValueError(f"u and y must have the same length, got {len(u2)} and {len(y2)}")
-
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(model))
     Ap = A - K @ C
-    radius = float(np.max(np.abs(np.linalg.eigvals(Ap)))) if Ap.size else 0.0
-    if radius >= 1.0:
-        warnings.warn(
-            f"the predictor A − K C is unstable (spectral radius {radius:.4g}): its errors "
-            "grow over the record, and the residual test says little; identify a stable "
-            "model (n4sid(..., stable=True)) or check K",
-            UserWarning,
-            stacklevel=2,
-        )
+    radius = _predictor_radius(Ap)
     e, x0, n_discarded = _prediction_errors(Ap, B, C, D, K, u2, y2, initial, radius)
     u_used = u2[n_discarded:]
     n = len(e)
-    if n < 4 * max_lag or n - max_lag < u2.shape[1] * (max_lag + 1) + 1:
-        raise ValueError(
-            f"max_lag={max_lag} is too large for {n} samples"
-            + (f" (after discarding {n_discarded})" if n_discarded else "")
-            + f": use max_lag <= {max(1, n // 4 - 1)} or a longer record"
-        )
+    _check_max_lag(max_lag, n, u2.shape[1], n_discarded)
     C0 = e.T @ e / n
     if np.any(np.diag(C0) <= 0):
         raise ValueError("the prediction errors are identically zero: nothing to test")
-
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
-    auto = _correlations(e, e, max_lag, n)  # (M+1, l, l), unnormalised
-    sd_e = np.sqrt(np.diag(C0))
-    auto_n = auto / np.outer(sd_e, sd_e)
-    C0_inv = np.linalg.inv(C0)
-    terms = [
-        np.trace(auto[tau].T @ C0_inv @ auto[tau] @ C0_inv) / (n - tau)
-        for tau in range(1, max_lag + 1)
-    ]
-    l, m = e.shape[1], u_used.shape[1]  # noqa: E741
-    q_stat = float(n * (n + 2) * np.sum(terms))
-    q_dof = l * l * max_lag
+    auto_n, q_stat, q_dof = _whiteness(e, C0, max_lag)
     q_limit = float(scipy.stats.chi2.ppf(confidence, q_dof))
-
-    cross = _correlations(e, u_used, max_lag, n)  # (M+1, l, m): e[k] u[k-τ]
-    sd_u = np.sqrt(np.mean(u_used**2, axis=0))
-    sd_u = np.where(sd_u > 0, sd_u, 1.0)
-    cross_n = cross / np.outer(sd_e, sd_u)
-    uu = _correlations(u_used, u_used, max_lag, n)
-    rho_uu = np.array([uu[:, j, j] / max(uu[0, j, j], np.finfo(float).tiny) for j in range(m)])
-    rho_ee = np.array([auto_n[:, i, i] for i in range(l)])
-    # Σ_{|k|<=M} ρ_ee(k) ρ_uu(k) = 1 + 2 Σ_{k>=1}
-    bartlett = 1 + 2 * np.einsum("ik,jk->ij", rho_ee[:, 1:], rho_uu[:, 1:])
-    cross_bound = z * np.sqrt(np.maximum(bartlett, 0.0) / n)
-    cross_bound = np.broadcast_to(cross_bound, (max_lag + 1, l, m)).copy()
+    cross_n, cross_bound = _cross_correlation(e, u_used, C0, auto_n, max_lag, z)
     zeta, zeta_dof = _independence(e, u_used, max_lag)
     zeta_limit = float(scipy.stats.chi2.ppf(confidence, zeta_dof))
-
     return ResidualTest(
         white=bool(q_stat <= q_limit),
         independent=bool(zeta <= zeta_limit),
@@ -429,6 +382,76 @@ def residual_test(
         residual_covariance=C0,
         x0=x0,
     )
+
+
+def _predictor_gain(fit) -> tuple[control.StateSpace, np.ndarray]:
+    """The model and its predictor gain: ``fit.L`` of an identification, else 0."""
+    if isinstance(fit, IdentifiedModel):
+        model = check_system("fit.model", fit.model, discrete=True)
+        return model, np.asarray(fit.L, dtype=float)
+    if isinstance(fit, control.StateSpace | control.TransferFunction):
+        model = check_system("fit", fit, discrete=True)
+        return model, np.zeros((model.nstates, model.noutputs))
+    raise TypeError(
+        "fit must be an IdentifiedModel (from cvib.n4sid) or a discrete "
+        f"control.StateSpace, got {type(fit).__name__}"
+    )
+
+
+def _predictor_radius(Ap: np.ndarray) -> float:
+    """Spectral radius of the predictor ``A − K C``; warns (for the caller's caller) if >= 1."""
+    radius = float(np.max(np.abs(np.linalg.eigvals(Ap)))) if Ap.size else 0.0
+    if radius >= 1.0:
+        warnings.warn(
+            f"the predictor A − K C is unstable (spectral radius {radius:.4g}): its errors "
+            "grow over the record, and the residual test says little; identify a stable "
+            "model (n4sid(..., stable=True)) or check K",
+            UserWarning,
+            stacklevel=3,
+        )
+    return radius
+
+
+def _check_max_lag(max_lag: int, n: int, m: int, n_discarded: int) -> None:
+    """Raise if ``n`` errors (``m`` inputs) are too few for lags up to ``max_lag``."""
+    if n < 4 * max_lag or n - max_lag < m * (max_lag + 1) + 1:
+        raise ValueError(
+            f"max_lag={max_lag} is too large for {n} samples"
+            + (f" (after discarding {n_discarded})" if n_discarded else "")
+            + f": use max_lag <= {max(1, n // 4 - 1)} or a longer record"
+        )
+
+
+def _whiteness(e: np.ndarray, C0: np.ndarray, max_lag: int) -> tuple[np.ndarray, float, int]:
+    """Normalised autocorrelation of ``e``, the (multivariate) Ljung–Box ``Q`` and its dof."""
+    n = len(e)
+    auto = _correlations(e, e, max_lag, n)  # (M+1, l, l), unnormalised
+    sd_e = np.sqrt(np.diag(C0))
+    auto_n = auto / np.outer(sd_e, sd_e)
+    C0_inv = np.linalg.inv(C0)
+    terms = [
+        np.trace(auto[tau].T @ C0_inv @ auto[tau] @ C0_inv) / (n - tau)
+        for tau in range(1, max_lag + 1)
+    ]
+    l = e.shape[1]  # noqa: E741
+    return auto_n, float(n * (n + 2) * np.sum(terms)), l * l * max_lag
+
+
+def _cross_correlation(e, u, C0, auto_n, max_lag, z) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised cross-correlation ``e[k] u[k-τ]`` and its Bartlett bands, ``(M+1, l, m)``."""
+    n, l, m = len(e), e.shape[1], u.shape[1]  # noqa: E741
+    sd_e = np.sqrt(np.diag(C0))
+    cross = _correlations(e, u, max_lag, n)  # (M+1, l, m): e[k] u[k-τ]
+    sd_u = np.sqrt(np.mean(u**2, axis=0))
+    sd_u = np.where(sd_u > 0, sd_u, 1.0)
+    cross_n = cross / np.outer(sd_e, sd_u)
+    uu = _correlations(u, u, max_lag, n)
+    rho_uu = np.array([uu[:, j, j] / max(uu[0, j, j], np.finfo(float).tiny) for j in range(m)])
+    rho_ee = np.array([auto_n[:, i, i] for i in range(l)])
+    # Σ_{|k|<=M} ρ_ee(k) ρ_uu(k) = 1 + 2 Σ_{k>=1}
+    bartlett = 1 + 2 * np.einsum("ik,jk->ij", rho_ee[:, 1:], rho_uu[:, 1:])
+    cross_bound = z * np.sqrt(np.maximum(bartlett, 0.0) / n)
+    return cross_n, np.broadcast_to(cross_bound, (max_lag + 1, l, m)).copy()
 
 
 def _columns(name: str, value: Any, width: int) -> np.ndarray:
@@ -551,10 +574,23 @@ def _bootstrap_options(fit: IdentifiedModel, options: dict) -> dict:
     return {**base, **options}
 
 
+def _fit_first(fit, u, y) -> tuple[Any, Any, Any]:
+    """``(fit, u, y)``, also from :func:`bootstrap_models`' old order ``(u, y, fit)``."""
+    if isinstance(y, IdentifiedModel) and not isinstance(fit, IdentifiedModel):
+        warnings.warn(
+            "bootstrap_models(u, y, fit) is now bootstrap_models(fit, u, y), the order of "
+            "residual_test(fit, u, y); the old order is accepted for one release",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return y, fit, u
+    return fit, u, y
+
+
 def bootstrap_models(
+    fit: IdentifiedModel,
     u: Any,
     y: Any,
-    fit: IdentifiedModel,
     *,
     n_models: int = 50,
     rng: np.random.Generator | int | None,
@@ -584,15 +620,18 @@ def bootstrap_models(
     A user who knows the structure is stable (a passive beam) keeps only stable members
     (``stable_only``).
 
+    The arguments come in :func:`residual_test`'s order, ``(fit, u, y)``; the old order
+    ``(u, y, fit)`` is accepted for one release, with a ``DeprecationWarning``.
+
     Parameters
     ----------
+    fit : IdentifiedModel
+        The identification of ``(u, y)`` (:func:`cvib.n4sid`); its ``A`` must be stable,
+        for its innovation form is simulated.
     u : array_like, shape (n_samples,) or (n_samples, n_inputs)
         The identification record's input (e.g. V before the ×30 amplifier).
     y : array_like, shape (n_samples,) or (n_samples, n_outputs)
         Its output (e.g. µm).
-    fit : IdentifiedModel
-        The identification of ``(u, y)`` (:func:`cvib.n4sid`); its ``A`` must be stable,
-        for its innovation form is simulated.
     n_models : int, default 50
         Bootstrap records (``>= 1``).
     rng : numpy.random.Generator or int
@@ -632,13 +671,14 @@ def bootstrap_models(
     >>> u = gen.standard_normal(2000)
     >>> y = control.forced_response(true, U=u).outputs + 0.3 * gen.standard_normal(2000)
     >>> fit = cvib.n4sid(u, y, 2, dt=0.01, horizon=10, feedthrough=False)
-    >>> models = cvib.validation.bootstrap_models(u, y, fit, n_models=10, rng=1)
+    >>> models = cvib.validation.bootstrap_models(fit, u, y, n_models=10, rng=1)
     >>> len(models), models.n_failed, models.n_unstable
     (10, 0, 0)
     >>> poles = np.array([np.sort_complex(m.poles) for m in models.models])
     >>> bool(np.all(np.abs(poles - np.sort_complex(fit.poles)) < 0.05))  # near the fit's
     True
     """
+    fit, u, y = _fit_first(fit, u, y)
     if not isinstance(fit, IdentifiedModel):
         raise TypeError(f"fit must be an IdentifiedModel, got {type(fit).__name__}")
     n_models = check_integer("n_models", n_models, minimum=1)
@@ -811,7 +851,7 @@ def robustness_over(
     >>> d = cvib.design(fit.model, *cvib.lqg.output_weighting(fit.model, 1.0, 1.0)[:2],
     ...                 noise=fit)
     >>> rob = cvib.validation.robustness_over(
-    ...     d, cvib.validation.bootstrap_models(u, y, fit, n_models=10, rng=1))
+    ...     d, cvib.validation.bootstrap_models(fit, u, y, n_models=10, rng=1))
     >>> rob.n_models, rob.unstable_fraction
     (10, 0.0)
     >>> a0, worst = rob.nominal_disk_margin, rob.worst_disk_margin

@@ -242,7 +242,7 @@ def test_the_bootstrap_spread_is_the_identifications_spread():
     mc = np.std([_pole_angle(_fit(*_record(s))) for s in range(100, 160)], ddof=1)
     u, y = _record(0)
     fit = _fit(u, y)
-    models = cvib.validation.bootstrap_models(u, y, fit, n_models=60, rng=1)
+    models = cvib.validation.bootstrap_models(fit, u, y, n_models=60, rng=1)
     assert len(models) == 60 and models.n_failed == 0 and models.n_unstable == 0
     boot = np.std([_pole_angle(m) for m in models.models], ddof=1)
     assert 1 / 1.6 < boot / mc < 1.6, (boot, mc)
@@ -251,8 +251,8 @@ def test_the_bootstrap_spread_is_the_identifications_spread():
 def test_the_bootstrap_is_seeded_and_keeps_the_fits_structure():
     u, y = _record(0)
     fit = _fit(u, y)
-    a = cvib.validation.bootstrap_models(u, y, fit, n_models=3, rng=5)
-    b = cvib.validation.bootstrap_models(u, y, fit, n_models=3, rng=np.random.default_rng(5))
+    a = cvib.validation.bootstrap_models(fit, u, y, n_models=3, rng=5)
+    b = cvib.validation.bootstrap_models(fit, u, y, n_models=3, rng=np.random.default_rng(5))
     for ma, mb in zip(a.models, b.models, strict=True):
         np.testing.assert_array_equal(ma.model.A, mb.model.A)  # same seed: same members
     assert a.options == {
@@ -265,25 +265,35 @@ def test_the_bootstrap_is_seeded_and_keeps_the_fits_structure():
     }
     assert all(np.all(m.model.D == 0) for m in a.models)
     assert a.block_length == 13  # ceil(2000 ** (1/3))
-    c = cvib.validation.bootstrap_models(u, y, fit, n_models=2, rng=5, order=3, horizon=8)
+    c = cvib.validation.bootstrap_models(fit, u, y, n_models=2, rng=5, order=3, horizon=8)
     assert {m.order for m in c.models} == {3} and c.options["horizon"] == 8
+
+
+def test_the_old_argument_order_of_the_bootstrap_warns_and_gives_the_same_set():
+    u, y = _record(0)
+    fit = _fit(u, y)
+    new = cvib.validation.bootstrap_models(fit, u, y, n_models=2, rng=5)
+    with pytest.warns(DeprecationWarning, match=r"bootstrap_models\(u, y, fit\) is now"):
+        old = cvib.validation.bootstrap_models(u, y, fit, n_models=2, rng=5)
+    for a, b in zip(new.models, old.models, strict=True):
+        np.testing.assert_array_equal(a.model.A, b.model.A)
 
 
 def test_the_bootstrap_refuses_what_it_cannot_simulate():
     u, y = _record(0)
     fit = _fit(u, y)
     with pytest.raises(ValueError, match="n_models"):
-        cvib.validation.bootstrap_models(u, y, fit, n_models=0, rng=0)
+        cvib.validation.bootstrap_models(fit, u, y, n_models=0, rng=0)
     with pytest.raises(ValueError, match="block_length"):
-        cvib.validation.bootstrap_models(u, y, fit, n_models=1, rng=0, block_length=0)
+        cvib.validation.bootstrap_models(fit, u, y, n_models=1, rng=0, block_length=0)
     with pytest.raises(TypeError, match="fit"):
-        cvib.validation.bootstrap_models(u, y, fit.model, n_models=1, rng=0)
+        cvib.validation.bootstrap_models(fit.model, u, y, n_models=1, rng=0)
     with pytest.raises(ValueError, match="same length"):
-        cvib.validation.bootstrap_models(u, y[:-1], fit, n_models=1, rng=0)
+        cvib.validation.bootstrap_models(fit, u, y[:-1], n_models=1, rng=0)
     A = np.asarray(fit.model.A) * 1.2  # |poles| about 1.14
     bad = dataclasses.replace(fit, model=control.ss(A, fit.model.B, fit.model.C, 0, 0.01))
     with pytest.raises(ValueError, match="fit must have a stable A"):
-        cvib.validation.bootstrap_models(u, y, bad, n_models=1, rng=0)
+        cvib.validation.bootstrap_models(bad, u, y, n_models=1, rng=0)
 
 
 def _design_on(fit, q=1.0):

@@ -554,7 +554,7 @@ def robustness_prediction_run(
                 sets[id(base)] = (
                     base,
                     validation.bootstrap_models(
-                        rec.u, rec.y, base, n_models=n_models, rng=gen, **extra
+                        base, rec.u, rec.y, n_models=n_models, rng=gen, **extra
                     ),
                 )
         return sets[id(base)][1]
