@@ -28,8 +28,14 @@ to the Nyquist frequency ``1 / (2 dt)``.
 
 Examples
 --------
->>> import numpy as np, cvib
->>> m = cvib.book.paper.published_model(0.005)
+A four-state beam model identified at 200 Hz (exciter voltage to sensor), and the ``|S|``
+of a fast loop on it at 35 Hz:
+
+>>> import numpy as np, control, cvib
+>>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+>>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+>>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
 >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
 >>> round(float(abs(cvib.loop.sensitivity(d, [35.0])[0])), 3)
 0.265
@@ -132,8 +138,9 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
 
     Examples
     --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> wn = 2 * np.pi * 30.0  # one mode at 30 Hz, 2 % damping, sampled at 500 Hz
+    >>> m = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> L = cvib.loop.loop_gain(d, [10.0, 35.0])
     >>> bool(np.allclose(1 / (1 + L), cvib.loop.sensitivity(d, [10.0, 35.0])))
@@ -166,8 +173,11 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
 
     Examples
     --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> np.round(np.abs(cvib.loop.sensitivity(d, [35.0, 50.0])), 3)
     array([0.265, 1.639])
@@ -195,8 +205,9 @@ def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndar
 
     Examples
     --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> wn = 2 * np.pi * 30.0  # one mode at 30 Hz, 2 % damping, sampled at 500 Hz
+    >>> m = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 1.0, 1e4))
     >>> f = [5.0, 35.0, 80.0]
     >>> S, T = cvib.loop.sensitivity(d, f), cvib.loop.complementary_sensitivity(d, f)
@@ -246,8 +257,11 @@ def suppression_band(
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> [round(f, 1) for f in cvib.loop.suppression_band(d, f_ref_hz=32.8)]
     [22.3, 39.9]
@@ -299,8 +313,11 @@ def band_edge(
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> round(cvib.loop.band_edge(d, f_ref_hz=32.8), 1)
     39.9
@@ -482,8 +499,11 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> mg = cvib.loop.margins(d)
     >>> round(mg.gain_margin, 2), round(mg.phase_margin), round(mg.peak_sensitivity, 2)
@@ -612,8 +632,11 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> b = cvib.loop.bode_integral(d)
     >>> f"{b.integral:.1e} {b.prediction:.1e}"
@@ -739,8 +762,11 @@ def suppression(
 
     Examples
     --------
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> r = cvib.loop.suppression(d, 35.0, 20.0, disturbance="input")
     >>> round(r.open_amplitude, 6), round(r.percent)
@@ -927,8 +953,11 @@ def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> cont
 
     Examples
     --------
-    >>> import numpy as np, cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> aaf = cvib.loop.anti_alias_filter(80.0, 0.005)
     >>> p = cvib.loop.implemented_plant(m, delay_samples=1, anti_alias=aaf)
     >>> p.nstates - m.nstates
@@ -1040,11 +1069,14 @@ def implementation_effect(
 
     Examples
     --------
-    A one-sample computation delay (5 ms) destabilises the chapter-4 loop on the
-    published model; a 2nd-order anti-alias filter at 80 Hz costs disk margin:
+    A one-sample computation delay (5 ms) destabilises a fast loop on a four-state beam
+    model identified at 200 Hz; a 2nd-order anti-alias filter at 80 Hz costs disk margin:
 
-    >>> import cvib
-    >>> m = cvib.book.paper.published_model(0.005)
+    >>> import numpy as np, control, cvib
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> ideal = cvib.loop.implementation_effect(d, [35.0, 50.0])
     >>> [round(s, 3) for s in ideal.sensitivity], round(ideal.disk_margin, 2), ideal.stable
