@@ -2,9 +2,15 @@
 
 Every generator returns a 1-D float array of ``n = round(duration * fs)`` samples taken at
 ``t = k / fs`` (``k = 0 … n − 1``), in the unit of its ``amplitude`` (the book uses V, the
-command *before* the ×30 amplifier). Randomness enters only through an explicit ``rng``: a
-:class:`numpy.random.Generator` or an integer seed (``None`` draws fresh entropy, as NumPy
-does, and is therefore not reproducible).
+command *before* the ×30 amplifier).
+
+One vocabulary: ``amplitude`` is always the **peak** value (the chirp's and the sine's
+crest, the PRBS's two levels ``±amplitude``); the white noise has a ``std`` instead.
+Randomness enters only through ``rng``, with one meaning everywhere: a
+:class:`numpy.random.Generator` or an integer seed is reproducible, and ``None`` (the
+default) draws fresh entropy, as NumPy does, so it is not (for the PRBS too, whose ``rng``
+chooses the phase of the sequence; it used the all-ones register state for ``None``
+before, which the seed of the PRBS example below reproduces for ``order=3``).
 
 Examples
 --------
@@ -109,8 +115,8 @@ def white_noise(
         Sample rate in Hz (> 0). The noise is white up to the Nyquist frequency ``fs / 2``.
     std : float, default 1.0
         Standard deviation, in the unit of the output (V in the book), >= 0.
-    rng : numpy.random.Generator or int or None
-        Generator or seed; ``None`` is not reproducible.
+    rng : numpy.random.Generator or int or None, default None
+        Generator or seed; ``None`` draws fresh entropy (not reproducible).
 
     Returns
     -------
@@ -143,7 +149,7 @@ def prbs(
     order: int | None = None,
     rng: np.random.Generator | int | None = None,
 ) -> np.ndarray:
-    """Pseudo-random binary sequence: a ±``amplitude`` maximum-length sequence (MLS).
+    """Pseudo-random binary sequence: a maximum-length sequence (MLS) of peak ``amplitude``.
 
     The sequence comes from a linear feedback shift register of ``order`` bits
     (:func:`scipy.signal.max_len_seq`); it has period ``2**order − 1`` chips, and each chip is
@@ -159,16 +165,17 @@ def prbs(
     fs : float
         Sample rate in Hz (> 0).
     amplitude : float, default 1.0
-        The two levels are ``+amplitude`` and ``−amplitude`` (unit of the output; > 0).
+        Peak value (unit of the output; > 0): the two levels are ``+amplitude`` and
+        ``−amplitude``, so it is also the RMS.
     clock_period : float, optional
         Chip duration in s, at least ``1 / fs`` (the default). Chip ``i`` covers the samples
         with ``i · clock_period <= t < (i + 1) · clock_period``.
     order : int, optional
         Register length in bits (2 … 32). By default the smallest order whose period covers
         the record, so that the sequence does not repeat within it.
-    rng : numpy.random.Generator or int or None
+    rng : numpy.random.Generator or int or None, default None
         Chooses the register's non-zero initial state, i.e. the phase of the sequence.
-        ``None`` uses the all-ones state: the sequence is then deterministic.
+        ``None`` draws fresh entropy (not reproducible), as everywhere in cvib.
 
     Returns
     -------
@@ -177,7 +184,7 @@ def prbs(
 
     Examples
     --------
-    >>> p = prbs(0.007, 1000.0, order=3)
+    >>> p = prbs(0.007, 1000.0, order=3, rng=3)  # seed 3: the all-ones initial state
     >>> p.tolist()
     [1.0, 1.0, 1.0, -1.0, 1.0, -1.0, -1.0]
     """
@@ -201,13 +208,10 @@ def prbs(
     if order > _MAX_PRBS_ORDER:
         raise ValueError(f"order must be <= {_MAX_PRBS_ORDER}, got {order}")
     period = 2**order - 1
-    if rng is None:
-        state = np.ones(order, dtype=np.int8)
-    else:
-        gen = check_rng("rng", rng)
-        state = gen.integers(0, 2, size=order, dtype=np.int8)
-        if not state.any():
-            state[gen.integers(order)] = 1
+    gen = check_rng("rng", rng, allow_none=True)
+    state = gen.integers(0, 2, size=order, dtype=np.int8)
+    if not state.any():
+        state[gen.integers(order)] = 1
     length = min(n_chips, period)
     bits, _ = scipy.signal.max_len_seq(order, state=state, length=length)
     if n_chips > period:

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from cvib import signals
 
@@ -85,10 +86,20 @@ def test_prbs_clock_period_holds_chips_and_shapes_the_band_by_a_sinc():
     np.testing.assert_allclose(mag2[k] / hold_gain, period + 1, rtol=1e-8)
 
 
-def test_prbs_rng_none_is_deterministic_and_seeds_change_the_phase():
-    a = signals.prbs(0.5, 1000.0)
-    np.testing.assert_array_equal(a, signals.prbs(0.5, 1000.0))
+@pytest.mark.parametrize("func", ["white_noise", "prbs"])
+def test_rng_none_means_fresh_entropy_everywhere(func):
+    # order 32 for the PRBS: two fresh phases of a 2**32 - 1 chip sequence coincide with
+    # probability 2**-32, so this cannot fail by chance in practice
+    make = getattr(signals, func)
+    kw = {"order": 32} if func == "prbs" else {}
+    assert not np.array_equal(make(0.5, 1000.0, **kw), make(0.5, 1000.0, rng=None, **kw))
+
+
+def test_prbs_seeds_change_the_phase_and_seed_3_is_the_old_all_ones_state():
     assert not np.array_equal(signals.prbs(0.5, 1000.0, rng=1), signals.prbs(0.5, 1000.0, rng=2))
+    # what rng=None gave before it meant fresh entropy: scipy's default all-ones register
+    bits, _ = scipy.signal.max_len_seq(3, length=7)
+    np.testing.assert_array_equal(signals.prbs(0.007, 1000.0, order=3, rng=3), 2.0 * bits - 1)
 
 
 def test_prbs_warns_when_it_repeats():
