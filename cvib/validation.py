@@ -28,13 +28,13 @@ the model was not identified on — and tests both:
   input, which the per-lag bounds alone do not.
 
 **Reading the verdicts** (Ljung, §16.6). ``independent`` tests the dynamics from ``u`` to
-``y`` (poles, ``B``, ``D``); ``white`` tests them *and* the noise model (``K``). A model
-whose dynamics are right but whose ``K`` is off fails ``white`` only. On long records
-the test sees even the estimation error of ``K``: for the two-mode structure of the tests
-(white output noise, so the true ``K`` is 0), n4sid's ``C K`` is about 0.03, which leaves
-a lag-1 autocorrelation of about −0.03, twice the band at 5,000 samples; tested on the
-1,250 held-back samples of such a record the right order passes. Test on held-back data,
-as for the simulation fit.
+``y`` (poles, ``B``, ``D``); ``white`` tests them *and* the noise model (the Kalman gain
+``L``). A model whose dynamics are right but whose ``L`` is off fails ``white`` only. On
+long records the test sees even the estimation error of ``L``: for the two-mode structure
+of the tests (white output noise, so the true ``L`` is 0), n4sid's ``C L`` is about 0.03,
+which leaves a lag-1 autocorrelation of about −0.03, twice the band at 5,000 samples;
+tested on the 1,250 held-back samples of such a record the right order passes. Test on
+held-back data, as for the simulation fit.
 
 One joint test each, rather than "every lag inside its band", because with 25 lags at
 99 % one lag in five records would stray outside by chance. The per-lag correlations and
@@ -45,7 +45,7 @@ which widens the band for a coloured input), with :math:`z` the two-sided normal
 of ``confidence``.
 
 The errors come from the model's innovation form, the Kalman predictor
-``x̂[k+1] = A x̂[k] + B u[k] + K (y[k] − C x̂[k] − D u[k])`` (``K`` of the
+``x̂[k+1] = A x̂[k] + B u[k] + L (y[k] − C x̂[k] − D u[k])`` (the Kalman gain ``L`` of the
 :class:`~cvib.subspace.IdentifiedModel`; a plain state-space model has no noise model and
 gives its simulation errors). Its initial state is unknown; by default it is fitted by
 least squares (what MATLAB's ``resid`` does with ``InitialCondition='estimate'``), or the
@@ -283,7 +283,7 @@ def residual_test(
     fit : IdentifiedModel or control.StateSpace
         The model: an :class:`~cvib.subspace.IdentifiedModel` (its innovation form, Kalman
         gain ``fit.L``, gives the predictor) or a discrete ``control.StateSpace`` (no noise
-        model: the errors are its simulation errors, ``K = 0``).
+        model: the errors are its simulation errors, ``L = 0``).
     u : array_like, shape (N,) or (N, m)
         Input record, at the model's sample time (same units as in identification).
     y : array_like, shape (N,) or (N, l)
@@ -315,7 +315,7 @@ def residual_test(
     Warns
     -----
     UserWarning
-        An unstable predictor (``A − K C`` with a pole on or outside the unit circle): its
+        An unstable predictor (``A − L C`` with a pole on or outside the unit circle): its
         errors grow and the test says little.
 
     Examples
@@ -603,14 +603,14 @@ def bootstrap_models(
     The record is not resampled as it is (a chirp's blocks would carry different frequency
     bands); its *prediction errors* are. With the one-step prediction errors ``e`` of
     ``fit`` on ``(u, y)`` (its Kalman predictor, initial state fitted: the innovations of
-    eq. ``x[k+1] = A x[k] + B u[k] + K e[k]``, ``y[k] = C x[k] + D u[k] + e[k]``), each
+    eq. ``x[k+1] = A x[k] + B u[k] + L e[k]``, ``y[k] = C x[k] + D u[k] + e[k]``), each
     bootstrap record keeps the input ``u`` and replaces the output by the innovation form
     of ``fit`` driven by ``u`` and a resampled error sequence ``e*`` (moving blocks of
     ``block_length`` samples drawn with replacement, centred; zero initial state):
 
     .. math::
 
-        x^*[k+1] = A x^*[k] + B u[k] + K e^*[k], \qquad y^*[k] = C x^*[k] + D u[k] + e^*[k].
+        x^*[k+1] = A x^*[k] + B u[k] + L e^*[k], \qquad y^*[k] = C x^*[k] + D u[k] + e^*[k].
 
     :func:`cvib.n4sid` then identifies each bootstrap record with the options of ``fit``
     (order, horizon, weighting, estimator, feedthrough; ``options`` override them). The
