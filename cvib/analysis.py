@@ -12,7 +12,7 @@ It also infers the sample time of a published discrete ``A`` matrix: a discrete 
 
 Examples
 --------
->>> import cvib
+>>> import cvib.book
 >>> from cvib.analysis import infer_sample_time
 >>> A = cvib.book.paper.published_matrices()["A"]
 >>> infer_sample_time(A, 32.8, [0.001, 0.002, 0.005]).dt
@@ -32,10 +32,9 @@ import scipy.optimize
 import scipy.signal
 
 from ._lti import _is_discrete, check_system, frequency_response
+from ._spectra import cross_spectra
 from ._validate import (
     check_array,
-    check_choice,
-    check_integer,
     check_positive,
     check_signal,
 )
@@ -128,7 +127,7 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
 
     Examples
     --------
-    >>> import cvib
+    >>> import cvib.book
     >>> from cvib.analysis import modal_table
     >>> table = modal_table(cvib.book.paper.published_model(0.005))
     >>> i = table["damping"].idxmin()  # the lightly damped first mode
@@ -345,7 +344,7 @@ def infer_sample_time(
 
     Examples
     --------
-    >>> import cvib
+    >>> import cvib.book
     >>> A = cvib.book.paper.published_matrices()["A"]
     >>> inference = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
     >>> inference.dt, round(float(inference.table["frequency_hz"].iloc[-1]), 1)
@@ -514,7 +513,7 @@ class ModelComparison:
 
         Examples
         --------
-        >>> import cvib
+        >>> import cvib.book
         >>> from cvib.analysis import compare_models
         >>> m = cvib.book.paper.published_model(0.005)
         >>> compare_models(m, m).summary().loc["DC gain"].round(4).tolist()
@@ -554,7 +553,7 @@ def compare_models(
 
     Examples
     --------
-    >>> import numpy as np, control, cvib
+    >>> import numpy as np, control, cvib.book
     >>> from cvib.analysis import compare_models
     >>> a = cvib.book.paper.published_model(0.005)
     >>> T = np.array([[1.0, 2.0, 0, 0], [0, 1.0, 0, 0], [0, 0, 3.0, 0], [0, 0, 1.0, 1.0]])
@@ -650,8 +649,9 @@ def h1_estimate(
         \hat G_1(f) = \frac{\hat S_{uy}(f)}{\hat S_{uu}(f)}, \qquad
         \gamma^2(f) = \frac{|\hat S_{uy}(f)|^2}{\hat S_{uu}(f)\,\hat S_{yy}(f)}
 
-    with the cross- and auto-spectra averaged over windowed, overlapping segments
-    (:func:`scipy.signal.csd`, :func:`scipy.signal.welch`, :func:`scipy.signal.coherence`).
+    with the cross- and auto-spectra averaged over windowed, overlapping segments (the same
+    numbers as :func:`scipy.signal.csd`, :func:`scipy.signal.welch` and
+    :func:`scipy.signal.coherence`, to rounding).
     H1 is unbiased when the noise is on the output only; a coherence well below 1 flags
     frequencies where noise, nonlinearity or leakage dominate.
 
@@ -664,8 +664,11 @@ def h1_estimate(
     dt : float
         Sample time in s (``> 0``), as in :func:`cvib.n4sid`.
     nperseg : int, optional
-        Samples per segment; default ``min(N, 2 ** round(log2(N / 8)))`` (about 15
-        averaged segments with 50 % overlap).
+        Samples per segment (8 to ``N``); default ``min(N, max(8, 2 ** floor(log2(N / 8))))``,
+        the largest power of two at most ``N / 8``: with 50 % overlap, 15 to 30 averaged
+        segments once ``N >= 64``, fewer below. (The exponent used to be rounded rather than
+        floored: where ``log2(N / 8)`` has a fractional part of 0.5 or more that gave
+        segments twice as long, half as many, and twice the frequency resolution.)
     window : str, default "hann"
         Window name understood by :func:`scipy.signal.get_window`.
     overlap : float, default 0.5
@@ -690,30 +693,21 @@ def h1_estimate(
     y = check_signal("y", y, min_length=8)
     if u.shape != y.shape:
         raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
-    fs = 1.0 / check_positive("dt", dt)  # Hz, for scipy.signal
-    n = u.size
-    if nperseg is None:
-        nperseg = int(min(n, 2 ** max(3, round(np.log2(n / 8)))))
-    nperseg = check_integer("nperseg", nperseg, minimum=8)
-    if nperseg > n:
-        raise ValueError(f"nperseg must be <= the record length {n}, got {nperseg}")
-    if not 0 <= overlap < 1:
-        raise ValueError(f"overlap must lie in [0, 1), got {overlap}")
-    detrend = check_choice("detrend", detrend, ("constant", "linear", "none"))
-    det = False if detrend == "none" else detrend
-    noverlap = round(overlap * nperseg)
-    kw = {"fs": fs, "window": window, "nperseg": nperseg, "noverlap": noverlap, "detrend": det}
-    f, s_uy = scipy.signal.csd(u, y, **kw)
-    _, s_uu = scipy.signal.welch(u, **kw)
-    _, coh = scipy.signal.coherence(u, y, **kw)
-    if det:
+    spec = cross_spectra(
+        u, y, dt=dt, nperseg=nperseg, window=window, overlap=overlap, detrend=detrend
+    )
+    f, s_uy, s_uu, s_yy = spec.f_hz, spec.s_yu[:, 0, 0], spec.s_uu[:, 0, 0].real, spec.s_yy[:, 0]
+    if detrend.lower() != "none":
         # Detrending empties the DC bin: drop it rather than divide noise by noise.
-        f, s_uy, s_uu, coh = f[1:], s_uy[1:], s_uu[1:], coh[1:]
+        f, s_uy, s_uu, s_yy = f[1:], s_uy[1:], s_uu[1:], s_yy[1:]
     if np.any(s_uu <= 0):
         raise ValueError("u has no power at some frequencies: the H1 estimate is undefined")
-    h = s_uy / s_uu
-    step = nperseg - noverlap
-    n_segments = 1 + (n - nperseg) // step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coh = np.where(s_yy > 0, np.abs(s_uy) ** 2 / (s_uu * s_yy), 0.0)
     return FRFEstimate(
-        f_hz=f, response=h, coherence=coh, nperseg=nperseg, n_segments=int(n_segments)
+        f_hz=f,
+        response=s_uy / s_uu,
+        coherence=coh,
+        nperseg=spec.nperseg,
+        n_segments=spec.n_segments,
     )

@@ -49,6 +49,12 @@ import pandas as pd
 import scipy.io
 import scipy.signal
 
+from ._spectra import (
+    INPUT_BAND_DB,
+    RESONANCE_COHERENCE,
+    RESONANCE_PROMINENCE_DB,
+    resonance_peaks_hz,
+)
 from ._validate import check_choice, check_integer, check_positive, check_real, counted, noun
 
 __all__ = ["Record", "load_record"]
@@ -78,15 +84,8 @@ DESIGNED_LEVELS = 8
 #: where the anti-alias filter distorts it and modes above Nyquist fold onto the record.
 MIN_SAMPLES_PER_PERIOD = 4.0
 
-#: A spectral peak of the H1 estimate ``|S_uy / S_uu|`` counts as a resonance when it stands
-#: this many dB above its surroundings (:func:`scipy.signal.find_peaks` prominence), at a
-#: frequency where the input has power within :data:`INPUT_BAND_DB` of its maximum.
-RESONANCE_PROMINENCE_DB = 6.0
-INPUT_BAND_DB = 30.0
-#: ... and where the output is explained by the input: magnitude-squared coherence at least
-#: this much for some input–output pair, in the peak's bin or next to it (a noise peak in an
-#: unrelated output is no mode; a sharp peak's own bin loses coherence to leakage).
-RESONANCE_COHERENCE = 0.5
+# The resonance search's thresholds, RESONANCE_PROMINENCE_DB (6 dB), INPUT_BAND_DB (30 dB)
+# and RESONANCE_COHERENCE (0.5), are defined once in cvib._spectra and imported above.
 
 #: Largest factor :func:`scipy.signal.decimate` is applied with in one stage (its
 #: recommendation for the IIR filter); :meth:`Record.decimate` splits larger factors.
@@ -463,12 +462,13 @@ class Record:
     def resonances_hz(self) -> list[float]:
         """Frequencies (Hz) of the resonances the record shows, lowest first.
 
-        Peaks of the H1 estimate ``|S_uy / S_uu|`` (Welch, about 8 segments, summed over
-        all input–output pairs) that stand :data:`RESONANCE_PROMINENCE_DB` (6 dB) above
-        their surroundings, at frequencies where the input has power within
-        :data:`INPUT_BAND_DB` (30 dB) of its maximum and where the coherence of some
-        input–output pair is at least :data:`RESONANCE_COHERENCE` (0.5) in the peak's bin
-        or next to it.
+        Peaks of the H1 estimate ``|S_uy / S_uu|`` (Welch, segments of the largest power
+        of two at most ``N / 8`` and at least 64 samples, 50 % overlap: 15 to 30 of them
+        for ``N >= 512``; squared and summed over all input–output pairs) that stand
+        :data:`RESONANCE_PROMINENCE_DB` (6 dB) above their surroundings, at frequencies
+        where the input has power within :data:`INPUT_BAND_DB` (30 dB) of its maximum and
+        where the coherence of some input–output pair is at least
+        :data:`RESONANCE_COHERENCE` (0.5) in the peak's bin or next to it.
         :func:`load_record` warns when one has fewer than :data:`MIN_SAMPLES_PER_PERIOD`
         samples per period.
 
@@ -875,35 +875,15 @@ def _quality_warnings(record: Record) -> list[str]:
 
 
 def _resonances(u: np.ndarray, y: np.ndarray, dt: float) -> list[float]:
-    """In-band peaks of the summed H1 magnitude (see :meth:`Record.resonances_hz`)."""
-    n = u.shape[0]
-    if n < 64:
-        return []
-    nperseg = min(n, max(64, 2 ** int(np.log2(n / 8))))
-    kw = {"fs": 1.0 / dt, "nperseg": nperseg}
-    f, s_uu = scipy.signal.welch(u, axis=0, **kw)
-    _, s_yy = scipy.signal.welch(y, axis=0, **kw)
-    gain = np.zeros(len(f))
-    coherence = np.zeros(len(f))
-    for s in range(u.shape[1]):
-        if np.ptp(u[:, s]) == 0:
-            continue
-        for o in range(y.shape[1]):
-            _, s_uy = scipy.signal.csd(u[:, s], y[:, o], **kw)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                gain += np.where(s_uu[:, s] > 0, np.abs(s_uy / s_uu[:, s]) ** 2, 0.0)
-                pair = np.abs(s_uy) ** 2 / (s_uu[:, s] * s_yy[:, o])
-            coherence = np.maximum(coherence, np.nan_to_num(pair))
-    power = s_uu.sum(axis=1)
-    if not power.max() > 0 or not gain.max() > 0:
-        return []
-    band = (power >= power.max() * 10 ** (-INPUT_BAND_DB / 10)) & (f > 0) & (gain > 0)
-    db = 10 * np.log10(np.maximum(gain, gain.max() * 1e-30))
-    db[0] = db[1]  # the DC bin is no neighbour
-    peaks, _ = scipy.signal.find_peaks(db, prominence=RESONANCE_PROMINENCE_DB)
-    # the coherence of a sharp peak dips in its own bin (leakage): look one bin either side
-    near = np.maximum(coherence, np.maximum(np.roll(coherence, 1), np.roll(coherence, -1)))
-    return [float(f[p]) for p in peaks if band[p] and near[p] >= RESONANCE_COHERENCE]
+    """In-band, coherent peaks of the summed H1 gain (see :meth:`Record.resonances_hz`)."""
+    return resonance_peaks_hz(
+        u,
+        y,
+        dt=dt,
+        prominence_db=RESONANCE_PROMINENCE_DB,
+        input_band_db=INPUT_BAND_DB,
+        min_coherence=RESONANCE_COHERENCE,
+    )
 
 
 # --------------------------------------------------------------------------------------

@@ -211,6 +211,59 @@ def test_h1_estimate_is_unbiased_under_output_noise_and_coherence_drops():
     assert np.mean(est.coherence) == pytest.approx(0.5, abs=0.03)
 
 
+def _old_h1(u, y, *, dt, nperseg, window="hann", overlap=0.5, detrend="constant"):
+    """h1_estimate before cvib._spectra (a copy): SciPy's csd, welch and coherence."""
+    det = False if detrend == "none" else detrend
+    kw = {
+        "fs": 1 / dt,
+        "window": window,
+        "nperseg": nperseg,
+        "noverlap": round(overlap * nperseg),
+        "detrend": det,
+    }
+    f, s_uy = scipy.signal.csd(u, y, **kw)
+    _, s_uu = scipy.signal.welch(u, **kw)
+    _, coh = scipy.signal.coherence(u, y, **kw)
+    if det:
+        f, s_uy, s_uu, coh = f[1:], s_uy[1:], s_uu[1:], coh[1:]
+    return f, s_uy / s_uu, coh
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"nperseg": 512},
+        {"nperseg": 300, "overlap": 0.25, "detrend": "linear"},
+        {"nperseg": 1001, "window": ("tukey", 0.3), "detrend": "none"},
+    ],
+)
+def test_h1_estimate_with_a_given_nperseg_is_what_it_was(options):
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal(12000) + 0.3
+    y = scipy.signal.lfilter([0.1, 0.4], [1.0, -1.6, 0.9], u) + 0.5 * rng.standard_normal(u.size)
+    est = h1_estimate(u, y, dt=0.002, **options)
+    f, h, coh = _old_h1(u, y, dt=0.002, **options)
+    # the same FFTs and sums, in another order: rounding, far below 1e-12 relative
+    np.testing.assert_allclose(est.f_hz, f, rtol=1e-15)
+    np.testing.assert_allclose(est.response, h, rtol=1e-12)
+    np.testing.assert_allclose(est.coherence, coh, rtol=1e-12)
+
+
+def test_h1_estimate_default_segments_are_the_floor_rule():
+    # 3000 samples: log2(3000 / 8) = 8.55; the rule floors it, 256 samples (it used to round
+    # it, 512), and averages 2 · 3000 // 256 - 1 = 22 segments, within the documented 15 to 30
+    rng = np.random.default_rng(5)
+    u, noise = rng.standard_normal(3000), rng.standard_normal(3000)
+    est = h1_estimate(u, 2.0 * u + noise, dt=0.01)
+    assert (est.nperseg, est.n_segments) == (256, 22)
+    _, h, _ = _old_h1(u, 2.0 * u + noise, dt=0.01, nperseg=256)
+    np.testing.assert_allclose(est.response, h, rtol=1e-12)
+    for n in (64, 100, 511, 4095, 70000):
+        est = h1_estimate(rng.standard_normal(n), rng.standard_normal(n), dt=1.0)
+        assert est.nperseg == 2 ** int(np.log2(n / 8))
+        assert 15 <= est.n_segments <= 30
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error", "match"),
     [
