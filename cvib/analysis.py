@@ -12,9 +12,10 @@ It also infers the sample time of a published discrete ``A`` matrix: a discrete 
 
 Examples
 --------
->>> import cvib.book
 >>> from cvib.analysis import infer_sample_time
->>> A = cvib.book.paper.published_matrices()["A"]
+>>> # the published A of the paper (Appendix), sampled at 200 Hz
+>>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
 >>> infer_sample_time(A, 32.8, [0.001, 0.002, 0.005]).dt
 0.005
 """
@@ -127,9 +128,14 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
 
     Examples
     --------
-    >>> import cvib.book
+    >>> import control
     >>> from cvib.analysis import modal_table
-    >>> table = modal_table(cvib.book.paper.published_model(0.005))
+    >>> # the published A of the paper (Appendix), sampled at 200 Hz
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
+    >>> table = modal_table(m)
     >>> i = table["damping"].idxmin()  # the lightly damped first mode
     >>> round(float(table.loc[i, "frequency_hz"]), 1), round(float(table.loc[i, "damping"]), 4)
     (33.3, 0.0128)
@@ -344,8 +350,9 @@ def infer_sample_time(
 
     Examples
     --------
-    >>> import cvib.book
-    >>> A = cvib.book.paper.published_matrices()["A"]
+    >>> # the published A of the paper (Appendix), sampled at 200 Hz
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
     >>> inference = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
     >>> inference.dt, round(float(inference.table["frequency_hz"].iloc[-1]), 1)
     (0.005, 33.3)
@@ -513,9 +520,13 @@ class ModelComparison:
 
         Examples
         --------
-        >>> import cvib.book
+        >>> import control
         >>> from cvib.analysis import compare_models
-        >>> m = cvib.book.paper.published_model(0.005)
+        >>> # the published A of the paper (Appendix), sampled at 200 Hz
+        >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+        ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+        >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+        >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
         >>> compare_models(m, m).summary().loc["DC gain"].round(4).tolist()
         [-0.0299, -0.0299]
         """
@@ -553,9 +564,14 @@ def compare_models(
 
     Examples
     --------
-    >>> import numpy as np, control, cvib.book
+    >>> import numpy as np, control
     >>> from cvib.analysis import compare_models
-    >>> a = cvib.book.paper.published_model(0.005)
+    >>> # the published A of the paper (Appendix), sampled at 200 Hz
+    >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+    ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
+    >>> B = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+    >>> m = control.ss(A, B, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)  # 200 Hz
+    >>> a = m
     >>> T = np.array([[1.0, 2.0, 0, 0], [0, 1.0, 0, 0], [0, 0, 3.0, 0], [0, 0, 1.0, 1.0]])
     >>> b = control.similarity_transform(a, T)  # another basis, the same system
     >>> cmp = compare_models(a, b)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._spectra import cross_spectra
 from ._validate import check_choice, check_in_range, check_integer, check_positive
 from .analysis import _modes
 from .subspace import METHODS, WEIGHTINGS
@@ -380,7 +381,6 @@ def plot_stabilization(
     'frequency (Hz)'
     """
     import matplotlib.pyplot as plt
-    import scipy.signal
 
     if ax is None:
         _, ax = plt.subplots(figsize=(8, 4.5))
@@ -388,13 +388,8 @@ def plot_stabilization(
     if y is not None and np.isfinite(dt):
         y2 = _as_columns("y", y)
         seg = min(len(y2), 1024) if nperseg is None else nperseg
-        l = y2.shape[1]  # noqa: E741
-        f = scipy.signal.csd(y2[:, 0], y2[:, 0], fs=1 / dt, nperseg=seg)[0]
-        S = np.empty((len(f), l, l), dtype=complex)
-        for a in range(l):
-            for b in range(l):
-                S[:, a, b] = scipy.signal.csd(y2[:, a], y2[:, b], fs=1 / dt, nperseg=seg)[1]
-        sv1 = np.linalg.svd(S, compute_uv=False)[:, 0]
+        spectra = cross_spectra(y2, y2, dt=dt, nperseg=seg)  # s_uu: the outputs' matrix
+        f, sv1 = spectra.f_hz, np.linalg.svd(spectra.s_uu, compute_uv=False)[:, 0]
         back = ax.twinx()
         back.plot(f, 10 * np.log10(np.maximum(sv1, 1e-300)), color="0.6", lw=1.0)
         back.set_ylabel("output spectrum (dB)", color="0.4")

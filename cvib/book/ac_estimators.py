@@ -12,9 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.fft
 import scipy.linalg
-import scipy.signal
 
 from .._validate import check_array, check_choice, check_integer
 

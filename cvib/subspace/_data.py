@@ -17,7 +17,6 @@ import control
 import numpy as np
 import scipy.fft
 import scipy.linalg
-import scipy.signal
 from threadpoolctl import threadpool_limits
 
 from .._validate import check_array, counted

@@ -8,10 +8,9 @@ import warnings
 
 import numpy as np
 import pandas as pd
-import scipy.fft
-import scipy.linalg
 import scipy.signal
 
+from .._spectra import default_nperseg
 from ._model import IdentifiedModel
 from ._order import (
     HORIZON_PERIODS,
@@ -162,7 +161,7 @@ def _input_coverage(u2: np.ndarray) -> float:
     :data:`INPUT_BAND_DB` of its peak (Welch estimate, summed over the inputs); 1 for
     white noise, small for a sweep or a low-pass input."""
     n_samples = len(u2)
-    nperseg = min(n_samples, max(16, 2 ** int(np.log2(max(n_samples, 2) / 8))))
+    nperseg = default_nperseg(n_samples, minimum=16)
     _, s_uu = scipy.signal.welch(u2, axis=0, nperseg=nperseg)
     power = s_uu.sum(axis=1)[1:]
     if power.size == 0 or power.max() <= 0:

@@ -13,9 +13,7 @@ from typing import Any
 
 import control
 import numpy as np
-import scipy.fft
 import scipy.linalg
-import scipy.signal
 
 from .._lti import _powers, check_system, observability_rows, state_trajectory
 from ._data import (

@@ -15,10 +15,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import scipy.fft
-import scipy.linalg
 import scipy.signal
 
+from .._spectra import INPUT_BAND_DB, RESONANCE_PROMINENCE_DB, resonance_peaks_hz
 from .._validate import check_array, check_integer, check_positive
 from ._data import _as_columns, _Options, _sym
 from ._estimate import (
@@ -45,12 +44,6 @@ MAX_HORIZON = 100
 HORIZON_SAMPLES_PER_ROW = 20
 
 
-#: A spectral peak counts as a resonance when it stands this many dB above its surroundings
-#: (``scipy.signal.find_peaks`` prominence of the H1 magnitude in dB) at a frequency where
-#: the input has power within :data:`INPUT_BAND_DB` of its maximum.
-RESONANCE_PROMINENCE_DB = 6.0
-
-INPUT_BAND_DB = 30.0
 
 
 #: Automatic order and feedthrough (``order=None`` or ``feedthrough="auto"``): the last
@@ -129,8 +122,10 @@ def suggest_horizon(slowest_frequency_hz: float, dt: float, *, periods: float = 
 def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
     """Frequency of the slowest resonance the data show, in Hz, or None.
 
-    The H1 estimate ``|S_uy / S_uu|`` (Welch, about 8 segments, summed over all
-    input-output pairs) is searched for peaks standing at least
+    The H1 estimate ``|S_uy / S_uu|`` (Welch, segments of the largest power of two at most
+    ``n_samples / 8`` and at least 64 samples, 50 % overlap: 15 to 30 of them for
+    ``n_samples >= 512``; squared and summed over all input-output pairs, constant inputs
+    left out) is searched for peaks standing at least
     :data:`RESONANCE_PROMINENCE_DB` (6 dB) above their surroundings, at frequencies where the
     input has power within :data:`INPUT_BAND_DB` (30 dB) of its maximum; the lowest such peak
     above 0 Hz is returned.
@@ -164,26 +159,10 @@ def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
     dt = check_positive("dt", dt)
     u2 = _as_columns("u", u)
     y2 = _as_columns("y", y, length=len(u2))
-    n_samples = len(u2)
-    if n_samples < 64:
-        return None
-    nperseg = min(n_samples, max(64, 2 ** int(np.log2(n_samples / 8))))
-    kw = {"fs": 1.0 / dt, "nperseg": nperseg}
-    f, s_uu = scipy.signal.welch(u2, axis=0, **kw)  # (k, m)
-    _, s_uy = scipy.signal.csd(u2.T[:, None, :], y2.T[None, :, :], **kw)  # (m, l, k), one call
-    s_in = s_uu.T[:, None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.where(s_in > 0, np.abs(s_uy / s_in) ** 2, 0.0).sum(axis=(0, 1))
-    power = s_uu.sum(axis=1)
-    band = power >= power.max() * 10 ** (-INPUT_BAND_DB / 10) if power.max() > 0 else power > 0
-    band &= (f > 0) & (gain > 0)
-    if not np.any(band):
-        return None
-    db = 10 * np.log10(np.maximum(gain, np.max(gain) * 1e-30))
-    db[0] = db[1]  # the DC bin is no neighbour: a low-pass response has no peak at f[1]
-    peaks, _ = scipy.signal.find_peaks(db, prominence=RESONANCE_PROMINENCE_DB)
-    peaks = peaks[band[peaks]]
-    return float(f[peaks[0]]) if peaks.size else None
+    peaks = resonance_peaks_hz(  # [] for fewer than 64 samples
+        u2, y2, dt=dt, prominence_db=RESONANCE_PROMINENCE_DB, input_band_db=INPUT_BAND_DB
+    )
+    return peaks[0] if peaks else None
 
 
 

@@ -12,9 +12,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft
 import scipy.linalg
-import scipy.signal
 
 from ._data import _check_excitation, _hankel_factor, _HankelRows, _lstsq_rows, _sym
 
