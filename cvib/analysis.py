@@ -13,7 +13,7 @@ It also infers the sample time of a published discrete ``A`` matrix: a discrete 
 Examples
 --------
 >>> from cvib.analysis import infer_sample_time
->>> # the published A of the paper (Appendix), sampled at 200 Hz
+>>> # the paper's published A (its sample time is not stated)
 >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
 ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
 >>> infer_sample_time(A, 32.8, [0.001, 0.002, 0.005]).dt
@@ -350,7 +350,7 @@ def infer_sample_time(
 
     Examples
     --------
-    >>> # the published A of the paper (Appendix), sampled at 200 Hz
+    >>> # the paper's published A (its sample time is not stated)
     >>> A = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
     ...      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]
     >>> inference = infer_sample_time(A, 32.8, [0.001, 0.002, 0.005])
