@@ -26,6 +26,8 @@ __all__ = [
     "check_signal",
     "check_square",
     "check_symmetric_psd",
+    "counted",
+    "noun",
 ]
 
 

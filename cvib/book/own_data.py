@@ -47,9 +47,11 @@ __all__ = [
     "OwnDataAnalysis",
     "analyse",
     "csv_columns",
+    "default_disturbance_hz",
     "figure",
     "own_data_explorer",
     "record_from_csv",
+    "report_html",
     "summary_table",
 ]
 

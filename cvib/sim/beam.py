@@ -671,7 +671,7 @@ class CantileverBeam:
         """
         fs = check_positive("fs", fs)
         sys = self.state_space(n_modes, force_at=force_at)
-        check_aliasing(fs, self.natural_frequencies(n_modes), stacklevel=3)
+        _check_aliasing(fs, self.natural_frequencies(n_modes), stacklevel=3)
         return sys.sample(1.0 / fs, method="zoh")
 
     def static_deflection(self, x: float | np.ndarray, force: float, at: float, n_modes: int):
@@ -811,7 +811,7 @@ class _PatchedModes:
         return self._ritz[1][:, k - 1] @ psi
 
 
-def check_aliasing(fs: float, frequencies_hz: np.ndarray, *, stacklevel: int = 2) -> None:
+def _check_aliasing(fs: float, frequencies_hz: np.ndarray, *, stacklevel: int = 2) -> None:
     """Warn when ``fs`` (Hz) is below twice the highest of ``frequencies_hz`` (Hz).
 
     The warning names the mode and the frequency it aliases to in the samples.
