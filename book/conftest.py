@@ -17,7 +17,8 @@ The book is built from the outputs that nbval has just checked (``execute_notebo
 in ``_config.yml``), so the execution times the status page shows are nbval's: each
 notebook's cells (kernel start included), summed. Written to ``book/_generated/``
 (not committed) at the end of a pytest run that ran at least one notebook (a run of some notebooks
-updates their rows and keeps the other rows).
+updates their rows and keeps the other rows); under pytest-xdist by the controller, which
+receives every worker's reports, each cell's time measured on its worker.
 """
 
 import json
@@ -70,7 +71,8 @@ def pytest_runtest_logreport(report):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    if not _times:
+    # under pytest-xdist the controller sees every worker's reports: it alone writes
+    if not _times or hasattr(session.config, "workerinput"):
         return
     _RECORD.parent.mkdir(exist_ok=True)
     # a run of some notebooks updates their rows and keeps the others' last times

@@ -1,16 +1,25 @@
-"""Markers of cvib's tests, and a guard against testing a stale build of the book.
+"""Markers of cvib's tests, their distribution over pytest-xdist's workers, and a guard
+against testing a stale build of the book.
 
-Markers (registered in ``pyproject.toml``), given here by file and by test so that the test
-modules stay free of bookkeeping:
+Markers (registered in ``pyproject.toml``):
 
-- ``browser``: drives headless Chromium (the built book, JupyterLab, the static explorers);
-- ``cluster``: starts a Dask cluster of local worker processes (also ``slow``);
-- ``slow``: takes several seconds (:data:`SLOW`; every notebook in ``book/`` is ``slow``
-  too, see ``book/conftest.py``).
+- ``slow``: on the test itself (``@pytest.mark.slow``) when it takes over 5 s; every
+  notebook in ``book/`` is ``slow`` too (``book/conftest.py``);
+- ``browser``: drives headless Chromium (the built book, JupyterLab, the static explorers),
+  given here to every test of :data:`BROWSER_FILES`;
+- ``cluster``: starts a Dask cluster of local worker processes (:data:`CLUSTER_FILES`).
 
 The quick loop while working on cvib is ``pytest -m "not browser and not slow"``; plain
-``pytest`` runs everything. Every test also has a time limit (``timeout`` in
-``pyproject.toml``, pytest-timeout).
+``pytest`` runs everything, on every core (``-n auto`` in ``pyproject.toml``; ``-n0`` runs in
+this one process). A test over 5 s that is not marked ``slow`` is named at the end of the
+run. Every test also has a time limit (``timeout`` in ``pyproject.toml``, pytest-timeout).
+
+Under pytest-xdist (:func:`pytest_xdist_make_scheduler`) a test file, or a notebook, is one
+work unit that runs on one worker, in order: nbval runs a notebook's cells in one kernel,
+and a file's module-scoped fixtures (a browser, a JupyterLab server, a Dask cluster) start
+once. The exception is ``tests/test_exercises.py``, whose chapters are independent: each is a
+unit of its own. The long units (a kernel, a browser or a server each) are handed out first,
+so that the run does not end with one worker busy and the others idle.
 
 ``tests/test_browser.py`` reads the HTML that ``jupyter-book build book/`` left in
 ``book/_build/html``. Where any source of the book (a chapter, a page, the configuration,
@@ -21,7 +30,6 @@ tests are skipped with the reason, or fail with ``CVIB_REQUIRE_BUILD=1`` (``.ci/
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 
 import pytest
@@ -33,21 +41,16 @@ _STALE = pytest.StashKey[str | None]()
 
 BROWSER_FILES = {"test_browser.py", "test_jupyterlab.py", "test_static_explorers.py"}
 CLUSTER_FILES = {"test_dask.py"}
-#: Tests that take several seconds even on an idle machine (file, test name).
-SLOW = {
-    ("test_layers.py", "test_importing_the_core_imports_neither_sim_nor_book"),
-    ("test_lqg.py", "test_lqg_figures_build"),
-    ("test_studies.py", "test_accuracy_run_error_shrinks_with_snr"),
-    ("test_studies.py", "test_stored_rows_are_reproduced"),
-    ("test_studies.py", "test_two_mode_record_has_the_requested_snr"),
-    ("test_subspace.py", "test_defaults_give_a_stable_model_that_validates"),
-    ("test_subspace.py", "test_error_falls_like_one_over_sqrt_n"),
-    ("test_subspace.py", "test_automatic_order_goes_beyond_12_states_when_the_fit_still_improves"),
-    ("test_subspace.py", "test_default_horizon_grows_when_the_order_needs_it"),
-    ("test_sweeps.py", "test_sweep_in_processes_equals_sequential"),
-    ("test_validation.py", "test_the_bootstrap_spread_is_the_identifications_spread"),
-    ("test_widgets.py", "test_identification_static_explorer_has_every_excitation_and_rate"),
-}
+#: A test that takes longer than this (s) is marked ``slow``.
+SLOW_S = 5.0
+#: Work units of tens of seconds each, handed out to the workers first (see the module's doc).
+LONG_FIRST = (
+    "tests/test_exercises.py::",
+    "tests/test_jupyterlab.py",
+    "tests/test_static_explorers.py",
+    "tests/test_browser.py",
+    "book/",
+)
 
 BOOK = ROOT / "book"
 BUILD = Path(os.environ.get("CVIB_BOOK_HTML", BOOK / "_build" / "html"))  # as test_browser
@@ -80,32 +83,18 @@ def _stale_build() -> str | None:
 
 @pytest.hookimpl(tryfirst=True)  # before -m and -k deselect anything
 def pytest_collection_modifyitems(config, items):
-    modules = {}
     stale = None
     for item in items:
         path = Path(str(item.fspath))
         if path.parent != ROOT / "tests":
             continue
-        modules.setdefault(path.name, getattr(item, "module", None))
-        name = getattr(item, "originalname", item.name)
         if path.name in BROWSER_FILES:
             item.add_marker(pytest.mark.browser)
         if path.name in CLUSTER_FILES:
             item.add_marker(pytest.mark.cluster)
-            item.add_marker(pytest.mark.slow)
-        if (path.name, name) in SLOW:
-            item.add_marker(pytest.mark.slow)
         if path.name == "test_browser.py":
             stale = _stale_build() if stale is None else stale
             item.stash[_STALE] = stale
-    # a renamed test would silently lose its mark
-    missing = sorted(f"{f}::{t}" for f, t in SLOW if modules.get(f) and not hasattr(modules[f], t))
-    if missing:
-        warnings.warn(
-            f"tests/conftest.py marks as slow tests that do not exist: {missing}",
-            pytest.PytestWarning,
-            stacklevel=1,
-        )
 
 
 def pytest_runtest_setup(item):
@@ -114,3 +103,41 @@ def pytest_runtest_setup(item):
         if os.environ.get("CVIB_REQUIRE_BUILD") == "1":
             pytest.fail(f"{stale} (CVIB_REQUIRE_BUILD=1)")
         pytest.skip(stale)
+
+
+_unmarked_slow: list[tuple[float, str]] = []
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call" and report.duration > SLOW_S and "slow" not in report.keywords:
+        _unmarked_slow.append((report.duration, report.nodeid))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _unmarked_slow:
+        terminalreporter.section(f"tests over {SLOW_S:g} s not marked slow")
+        for duration, nodeid in sorted(_unmarked_slow, reverse=True):
+            terminalreporter.write_line(f"{duration:6.1f} s  {nodeid}  (@pytest.mark.slow?)")
+
+
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist: absent with -p no:xdist
+def pytest_xdist_make_scheduler(config, log):
+    """One work unit per test file and per notebook, one per chapter of
+    ``tests/test_exercises.py``, the long ones first (see the module's doc)."""
+    if config.getvalue("dist") != "loadfile":
+        return None  # another --dist: xdist's own scheduler
+    from xdist.scheduler import LoadFileScheduling
+
+    class Scheduling(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            if nodeid.startswith("tests/test_exercises.py::"):
+                return nodeid
+            return super()._split_scope(nodeid)
+
+        def _assign_work_unit(self, node) -> None:
+            long = [unit for unit in self.workqueue if unit.startswith(LONG_FIRST)]
+            for unit in reversed(long):
+                self.workqueue.move_to_end(unit, last=False)
+            super()._assign_work_unit(node)
+
+    return Scheduling(config, log)

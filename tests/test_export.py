@@ -11,16 +11,28 @@ import subprocess
 import control
 import numpy as np
 import pytest
+from _chromium import in_ci
 
 import cvib
 from cvib import _lti
 from cvib.export import _modal, controller_realization, export_controller, rounding_effect
 
 GCC = shutil.which("gcc")
-needs_gcc = pytest.mark.skipif(
-    GCC is None,
-    reason="gcc not found on PATH: the C export is compiled and checked in CI, which has gcc",
-)
+
+
+@pytest.fixture
+def gcc():
+    """gcc on PATH; without it the C tests are skipped on a developer's machine and fail in
+    CI (``CI`` set, as for the browser tests), where ``.ci/run`` installs it."""
+    if GCC is None:
+        reason = "gcc not found on PATH (apt-get install gcc)"
+        if in_ci():
+            pytest.fail(f"{reason}: in CI the exported C controller must be compiled")
+        pytest.skip(f"{reason}: the C export is compiled and checked in CI")
+    return GCC
+
+
+needs_gcc = pytest.mark.usefixtures("gcc")
 
 HARNESS = r"""
 #include <stdio.h>

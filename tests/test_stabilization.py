@@ -125,6 +125,21 @@ def test_plot_draws_every_status():
     u, y = three_modes(0, n_samples=2000)
     table = cvib.stabilization(u, y, dt=DT, orders=range(1, 16))
     ax = plot_stabilization(table, y)
-    labels = [line.get_label() for line in ax.get_lines()]
-    assert labels == ["new", "frequency", "frequency and damping", "stable"]
+    lines = ax.get_lines()
+    assert [line.get_label() for line in lines] == list(STATUSES)
+    # each status's poles, every one of them and no other, in a marker of its own
+    finite = table[np.isfinite(table["f_hz"])]
+    for status, line in zip(STATUSES, lines, strict=True):
+        rows = finite[finite["status"] == status]
+        assert len(rows) > 0, f"the record gives no {status!r} pole: the test shows nothing"
+        np.testing.assert_array_equal(line.get_xdata(), rows["f_hz"], err_msg=status)
+        np.testing.assert_array_equal(line.get_ydata(), rows["order"], err_msg=status)
+        assert line.get_linestyle() == "None" and line.get_marker() not in ("", "None")
+    looks = {(line.get_marker(), line.get_color()) for line in lines}
+    assert len(looks) == len(STATUSES)
+    assert sum(len(line.get_xdata()) for line in lines) == len(finite)
+    # the legend names the four statuses; the output spectrum is drawn behind
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == list(STATUSES)
+    (back,) = [other for other in ax.figure.axes if other is not ax]
+    assert len(back.get_lines()) == 1 and len(back.get_lines()[0].get_xdata()) > 10
     assert ax.get_xlim() == (0.0, 100.0)

@@ -229,8 +229,7 @@ def test_innovation_form_kalman_gain():
 
 
 def test_nfoursid_cross_check():
-    nfoursid = pytest.importorskip("nfoursid.nfoursid")
-    pd = pytest.importorskip("pandas")
+    from nfoursid import nfoursid
     A = np.array([[1.2, -0.5], [1.0, 0.0]])
     B = np.array([[1.0], [0.0]])
     C = np.array([[0.5, 0.3]])
@@ -716,7 +715,7 @@ def test_diagnosis_names_each_likely_cause_and_its_fix():
 
 
 def test_kernels_run_with_one_blas_thread(monkeypatch):
-    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import threadpoolctl
 
     def blas_threads():
         info = threadpoolctl.threadpool_info()
