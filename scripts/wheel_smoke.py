@@ -1,7 +1,8 @@
 """Smoke test of an installed cvib wheel, run from outside the checkout by ``.ci/run``.
 
 Usage: ``python wheel_smoke.py CHECKOUT`` in a virtual environment that has the wheel and
-the pinned requirements (not ``-e .``), from a directory outside ``CHECKOUT``. It checks
+its dependencies only, at the versions pinned in requirements.txt (installed with it as
+constraints), from a directory outside ``CHECKOUT``. It checks
 that ``cvib`` is imported from the installed wheel and not from the checkout, reads the
 paper's published model from the wheel's package data (``cvib.book.paper``), identifies a
 short record of the virtual rig and designs an LQG controller on the identified model.

@@ -12,14 +12,17 @@ Markers (registered in ``pyproject.toml``):
 The quick loop while working on cvib is ``pytest -m "not browser and not slow"``; plain
 ``pytest`` runs everything, on every core (``-n auto`` in ``pyproject.toml``; ``-n0`` runs in
 this one process). A test over 5 s that is not marked ``slow`` is named at the end of the
-run. Every test also has a time limit (``timeout`` in ``pyproject.toml``, pytest-timeout).
+run (measure it again with ``-n0`` on a quiet machine before marking it). Every test also
+has a time limit (``timeout`` in ``pyproject.toml``, pytest-timeout).
 
 Under pytest-xdist (:func:`pytest_xdist_make_scheduler`) a test file, or a notebook, is one
 work unit that runs on one worker, in order: nbval runs a notebook's cells in one kernel,
 and a file's module-scoped fixtures (a browser, a JupyterLab server, a Dask cluster) start
-once. The exception is ``tests/test_exercises.py``, whose chapters are independent: each is a
-unit of its own. The long units (a kernel, a browser or a server each) are handed out first,
-so that the run does not end with one worker busy and the others idle.
+once. The exceptions are ``tests/test_exercises.py`` (each chapter without its solutions)
+and ``tests/test_browser.py`` (each page of the built book, one browser per worker), whose
+tests are independent: each is a unit of its own. The long units (a kernel, a browser or a
+server each) are handed out first, so that the run does not end with one worker busy and
+the others idle.
 
 ``tests/test_browser.py`` reads the HTML that ``jupyter-book build book/`` left in
 ``book/_build/html``. Where any source of the book (a chapter, a page, the configuration,
@@ -43,6 +46,8 @@ BROWSER_FILES = {"test_browser.py", "test_jupyterlab.py", "test_static_explorers
 CLUSTER_FILES = {"test_dask.py"}
 #: A test that takes longer than this (s) is marked ``slow``.
 SLOW_S = 5.0
+#: Files whose tests are independent of each other, under pytest-xdist one work unit each.
+SPLIT = ("tests/test_exercises.py::", "tests/test_browser.py::")
 #: Work units of tens of seconds each, handed out to the workers first (see the module's doc).
 LONG_FIRST = (
     "tests/test_exercises.py::",
@@ -115,22 +120,23 @@ def pytest_runtest_logreport(report):
 
 def pytest_terminal_summary(terminalreporter):
     if _unmarked_slow:
-        terminalreporter.section(f"tests over {SLOW_S:g} s not marked slow")
+        title = f"tests over {SLOW_S:g} s not marked slow (on this machine, in this run)"
+        terminalreporter.section(title)
         for duration, nodeid in sorted(_unmarked_slow, reverse=True):
             terminalreporter.write_line(f"{duration:6.1f} s  {nodeid}  (@pytest.mark.slow?)")
 
 
 @pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist: absent with -p no:xdist
 def pytest_xdist_make_scheduler(config, log):
-    """One work unit per test file and per notebook, one per chapter of
-    ``tests/test_exercises.py``, the long ones first (see the module's doc)."""
+    """One work unit per test file and per notebook, one per test of :data:`SPLIT`, the
+    long ones first (see the module's doc)."""
     if config.getvalue("dist") != "loadfile":
         return None  # another --dist: xdist's own scheduler
     from xdist.scheduler import LoadFileScheduling
 
     class Scheduling(LoadFileScheduling):
         def _split_scope(self, nodeid: str) -> str:
-            if nodeid.startswith("tests/test_exercises.py::"):
+            if nodeid.startswith(SPLIT):
                 return nodeid
             return super()._split_scope(nodeid)
 

@@ -264,6 +264,7 @@ def _type_into_readout(driver, slider, value):
     return act
 
 
+@pytest.mark.slow
 def test_lqg_explorer_in_jupyterlab(driver, lab):
     from selenium.webdriver.common.keys import Keys
 
@@ -291,6 +292,7 @@ def test_lqg_explorer_in_jupyterlab(driver, lab):
     assert "amplified ×" in _text(driver)
 
 
+@pytest.mark.slow
 def test_identification_explorer_in_jupyterlab(driver, lab):
     from selenium.webdriver.common.keys import Keys
     from selenium.webdriver.support.ui import Select
