@@ -114,7 +114,9 @@ _unmarked_slow: list[tuple[float, str]] = []
 
 
 def pytest_runtest_logreport(report):
-    if report.when == "call" and report.duration > SLOW_S and "slow" not in report.keywords:
+    # (the quick loop leaves the browser tests out anyway)
+    marked = "slow" in report.keywords or "browser" in report.keywords
+    if report.when == "call" and report.duration > SLOW_S and not marked:
         _unmarked_slow.append((report.duration, report.nodeid))
 
 
