@@ -7,8 +7,6 @@ import re
 import warnings
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -24,7 +22,6 @@ def test_the_block_is_at_most_ten_statements_long():
     assert len(statements) <= 10, statements
 
 
-@pytest.mark.slow
 def test_the_ten_lines_run_and_write_a_controller(tmp_path, monkeypatch, capsys):
     code = _block().replace('"data/external/', f'"{ROOT}/data/external/')
     monkeypatch.chdir(tmp_path)  # the C file is written here, not into the checkout
