@@ -128,7 +128,31 @@ def pytest_terminal_summary(terminalreporter):
             terminalreporter.write_line(f"{duration:6.1f} s  {nodeid}  (@pytest.mark.slow?)")
 
 
-@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist: absent with -p no:xdist
+def _cpus() -> int:
+    """The CPUs this process may run on (its affinity: taskset, a container's cpuset), at
+    most a cgroup v2 CPU quota (``docker --cpus``)."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()
+        if quota != "max":
+            n = min(n or 1, -(-int(quota) // int(period)))
+    except (OSError, ValueError):
+        pass
+    return max(n or 1, 1)
+
+
+@pytest.hookimpl(optionalhook=True)  # hooks of pytest-xdist: absent with -p no:xdist
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: one worker per CPU this process may use (:func:`_cpus`), not
+    pytest-xdist's count of the machine's physical cores (1 on a 2-vCPU machine with two
+    threads per core, the host's on a container with a CPU quota);
+    ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides where it is set."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
+    return _cpus()
+
+
+@pytest.hookimpl(optionalhook=True)
 def pytest_xdist_make_scheduler(config, log):
     """One work unit per test file and per notebook, one per test of :data:`SPLIT`, the
     long ones first (see the module's doc)."""
