@@ -46,6 +46,15 @@ from ._validate import (
     counted,
 )
 
+__all__ = [
+    "CrossSpectra",
+    "MultiH1",
+    "cross_spectra",
+    "default_nperseg",
+    "h1_matrix",
+    "resonance_peaks_hz",
+]
+
 #: A spectral peak of the H1 estimate ``|S_uy / S_uu|`` counts as a resonance when it stands
 #: this many dB above its surroundings (:func:`scipy.signal.find_peaks` prominence) ...
 RESONANCE_PROMINENCE_DB = 6.0

@@ -17,11 +17,16 @@ def _split_module(init: Path) -> bool:
 
 #: Every public module, subpackages included, as its path below cvib/ (``sim/rig``).
 PUBLIC = sorted(
-    {p.relative_to(PACKAGE).with_suffix("").as_posix()
-     for p in PACKAGE.rglob("*.py")
-     if not any(part.startswith("_") for part in p.relative_to(PACKAGE).parts)}
-    | {p.parent.relative_to(PACKAGE).as_posix()
-       for p in PACKAGE.rglob("__init__.py") if _split_module(p)}
+    {
+        p.relative_to(PACKAGE).with_suffix("").as_posix()
+        for p in PACKAGE.rglob("*.py")
+        if not any(part.startswith("_") for part in p.relative_to(PACKAGE).parts)
+    }
+    | {
+        p.parent.relative_to(PACKAGE).as_posix()
+        for p in PACKAGE.rglob("__init__.py")
+        if _split_module(p)
+    }
 )
 
 
@@ -46,15 +51,21 @@ def test_every_public_module_has_an_api_page(path):
 
 
 def test_no_page_is_left_without_a_module():
-    pages = {p.relative_to(ROOT / "book" / "api").with_suffix("").as_posix()
-             for p in (ROOT / "book" / "api").rglob("*.md")}
+    pages = {
+        p.relative_to(ROOT / "book" / "api").with_suffix("").as_posix()
+        for p in (ROOT / "book" / "api").rglob("*.md")
+    }
     assert pages == set(PUBLIC)
 
 
 @pytest.mark.parametrize(
     "module, constant",
-    [("cvib.book.paper", "CITATION"), ("cvib.book.paper", "DOI"),
-     ("cvib.book.studies", "HAND_W"), ("cvib.book.studies", "TWO_MODE_ZETA")],
+    [
+        ("cvib.book.paper", "CITATION"),
+        ("cvib.book.paper", "DOI"),
+        ("cvib.book.studies", "HAND_W"),
+        ("cvib.book.studies", "TWO_MODE_ZETA"),
+    ],
 )
 def test_public_constants_carry_a_doc_comment(module, constant):
     # autodoc shows a module constant's ``#:`` comment; a constant without one is listed bare

@@ -101,6 +101,7 @@ def test_public_object_is_documented(qualname):
 # examples run (pyproject.toml: ``--doctest-modules`` over cvib/).
 # ---------------------------------------------------------------------------------------
 
+
 def _public_functions():
     for module in _public_modules():
         for name in getattr(module, "__all__", []):

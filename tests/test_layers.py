@@ -102,6 +102,14 @@ def test_importing_the_core_imports_neither_sim_nor_book():
 def test_the_front_door():
     import cvib
 
-    for name in ("n4sid", "IdentifiedModel", "design", "LQGDesign", "sensitivity", "margins",
-                 "h1_estimate", "modal_table"):
+    for name in (
+        "n4sid",
+        "IdentifiedModel",
+        "design",
+        "LQGDesign",
+        "sensitivity",
+        "margins",
+        "h1_estimate",
+        "modal_table",
+    ):
         assert name in cvib.__all__ and callable(getattr(cvib, name))

@@ -26,7 +26,7 @@ def three_modes(seed, n_samples=4000, snr_db=20.0, outputs=1):
     C = np.zeros((outputs, 6))
     shapes = np.array([[1.0, 0.8, 0.5, 0.2], [0.6, -0.9, 1.0, -0.4], [0.3, -0.5, -0.9, 1.0]])
     for k in range(3):
-        block = [[0, 1], [-wn[k] ** 2, -2 * ZETA_TRUE[k] * wn[k]]]
+        block = [[0, 1], [-(wn[k] ** 2), -2 * ZETA_TRUE[k] * wn[k]]]
         A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = block
         B[2 * k + 1, 0] = wn[k] ** 2 * [1.0, 0.7, 0.5][k]
         C[:, 2 * k] = shapes[k, :outputs] if outputs > 1 else 1.0
@@ -180,11 +180,11 @@ def test_plot_draws_every_status():
     lines = ax.get_lines()
     assert [line.get_label() for line in lines] == list(STATUSES)
     # each status's poles, every one of them and no other, in a marker of its own
-    finite = table[np.isfinite(table["f_hz"])]
+    finite = table[np.isfinite(table["frequency_hz"])]
     for status, line in zip(STATUSES, lines, strict=True):
         rows = finite[finite["status"] == status]
         assert len(rows) > 0, f"the record gives no {status!r} pole: the test shows nothing"
-        np.testing.assert_array_equal(line.get_xdata(), rows["f_hz"], err_msg=status)
+        np.testing.assert_array_equal(line.get_xdata(), rows["frequency_hz"], err_msg=status)
         np.testing.assert_array_equal(line.get_ydata(), rows["order"], err_msg=status)
         assert line.get_linestyle() == "None" and line.get_marker() not in ("", "None")
     looks = {(line.get_marker(), line.get_color()) for line in lines}

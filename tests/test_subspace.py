@@ -235,6 +235,7 @@ def test_innovation_form_kalman_gain():
 
 def test_nfoursid_cross_check():
     from nfoursid import nfoursid
+
     A = np.array([[1.2, -0.5], [1.0, 0.0]])
     B = np.array([[1.0], [0.0]])
     C = np.array([[0.5, 0.3]])

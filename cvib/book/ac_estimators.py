@@ -22,7 +22,6 @@ __all__ = ["AC_ESTIMATORS", "ACEstimate", "estimate_ac"]
 AC_ESTIMATORS = ("gamma-shift", "two-windows", "shifted-states")
 
 
-
 @dataclass(frozen=True)
 class ACEstimate:
     """The ``A`` and ``C`` of a discrete model estimated by :func:`estimate_ac`.
@@ -50,7 +49,6 @@ class ACEstimate:
     singular_values: np.ndarray
     estimator: str
     horizon: int
-
 
 
 def estimate_ac(
@@ -202,11 +200,9 @@ def estimate_ac(
     )
 
 
-
 def _ac_columns(name: str, value: Any) -> np.ndarray:
     arr = check_array(name, value, ndim=(1, 2), min_length=1)
     return np.ascontiguousarray(arr[:, None] if arr.ndim == 1 else arr)
-
 
 
 def _ac_hankel_rows(u2: np.ndarray, y2: np.ndarray, i: int) -> np.ndarray:
@@ -227,13 +223,11 @@ def _ac_hankel_rows(u2: np.ndarray, y2: np.ndarray, i: int) -> np.ndarray:
     return R.T
 
 
-
 def _ac_lstsq(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """Θ minimising ‖Y − Θ Z‖_F, by a rank-revealing SVD of ``Z``."""
     Uz, s, Vt = np.linalg.svd(Z, full_matrices=False)
     keep = s > max(Z.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
     return ((Y @ Vt[keep].T) / s[keep]) @ Uz[:, keep].T
-
 
 
 def _ac_regress(

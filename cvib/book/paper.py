@@ -47,6 +47,7 @@ CITATION = (
     "Robots. Applied Sciences 10(23):8537, 2020. doi:" + DOI
 )
 
+
 def _data(name: str):
     """The package-data file ``cvib/book/data/<name>``, read only when a function asks."""
     return resources.files("cvib.book").joinpath("data", name)

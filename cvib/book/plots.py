@@ -813,9 +813,7 @@ def weight_search_maps(
         bar = fig.colorbar(im, ax=ax, pad=0.02)
         # ticks: round values of the quantity inside the bar, none crowding the target's
         rounded = {float(f"{target * 10**v:.2g}") for v in np.linspace(-span, span, 7)}
-        ticks = [target] + [
-            v for v in rounded if 0.15 * span < abs(np.log10(v / target)) <= span
-        ]
+        ticks = [target] + [v for v in rounded if 0.15 * span < abs(np.log10(v / target)) <= span]
         ticks.sort()
         bar.set_ticks([np.log10(v / target) for v in ticks])
         bar.set_ticklabels([f"{v:g}" for v in ticks])
@@ -849,9 +847,7 @@ def weight_search_maps(
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("output weight q (V/µm)²")
     axes[0].set_ylabel("noise ratio w (V/µm)²")
-    keys = [
-        Line2D([], [], color="k", lw=1.5, label="the paper's value (blue: below, red: above)")
-    ]
+    keys = [Line2D([], [], color="k", lw=1.5, label="the paper's value (blue: below, red: above)")]
     if peak_max is not None:
         dashed = {"color": "0.15", "lw": 1.0, "ls": "--"}
         keys.append(Line2D([], [], label=f"peak |S| = {peak_max:g}", **dashed))

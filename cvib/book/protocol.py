@@ -422,9 +422,7 @@ def identification_records(
     note = {"kind": excitation, "f0": f0, "f1": f1, "rms": rms}
     bench = rig.Rig(fs, **options)
     rec_id = bench.run(u_id, rng=r_rig, excitation=note)
-    u_val = excitation_signal(
-        excitation, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv
-    )
+    u_val = excitation_signal(excitation, validation_duration, fs, rms=rms, f0=f0, f1=f1, rng=r_uv)
     rec_val = bench.run(u_val, rng=r_rigv, excitation=note)
     return rec_id, rec_val
 

@@ -152,7 +152,6 @@ METHODS = ("auto", "qr", "correlation")
 MAX_ORDER_ATTEMPTS = 3
 
 
-
 @_one_blas_thread
 def n4sid(
     u: Any,
@@ -340,7 +339,6 @@ def n4sid(
     return fit
 
 
-
 def _n4sid(
     u2: np.ndarray, y2: np.ndarray, order: int | None, horizon: int | None, opts: _Options
 ) -> IdentifiedModel:
@@ -401,7 +399,6 @@ def _n4sid(
     return fit
 
 
-
 def _longer_horizon(u2: np.ndarray, y2: np.ndarray, i: int, table: pd.DataFrame | None) -> int:
     """A longer default horizon when the automatic order is capped by the horizon.
 
@@ -419,7 +416,6 @@ def _longer_horizon(u2: np.ndarray, y2: np.ndarray, i: int, table: pd.DataFrame 
     bound = min(MAX_HORIZON, n_samples // (HORIZON_SAMPLES_PER_ROW * (m + l)))
     bound = min(bound, _longest_horizon(n_samples, m, l))
     return max(i, min(2 * i, bound))
-
 
 
 def _stabilised(
@@ -454,10 +450,8 @@ def _stabilised(
     return fit, sub, list(caught)
 
 
-
 def _replace(fit: IdentifiedModel, **changes: Any) -> IdentifiedModel:
     return dataclasses.replace(fit, **changes)
-
 
 
 def _horizon(
@@ -507,14 +501,12 @@ def _horizon(
     return i
 
 
-
 class _OutputErrorOverflow(Exception):
     """The output-error step cannot run: the ``A`` of the candidate is too unstable."""
 
     def __init__(self, radius: float) -> None:
         super().__init__(f"spectral radius {radius:.4g}")
         self.radius = radius
-
 
 
 def _identify(
@@ -570,7 +562,6 @@ def _identify(
     ), sub
 
 
-
 def _output_error_or_none(
     A: np.ndarray, C: np.ndarray, u2: np.ndarray, y2: np.ndarray, feedthrough: bool
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -587,7 +578,6 @@ def _output_error_or_none(
     if not (np.all(np.isfinite(B)) and np.all(np.isfinite(D))):
         return None, None
     return B, D
-
 
 
 def _identify_or_stabilise(

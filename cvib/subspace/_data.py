@@ -52,7 +52,6 @@ PE_RCOND = 1e-8
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
-
 def _one_blas_thread(func: _F) -> _F:
     """Run ``func`` with one BLAS thread (threadpoolctl).
 
@@ -67,7 +66,6 @@ def _one_blas_thread(func: _F) -> _F:
             return func(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
-
 
 
 @dataclass(frozen=True)
@@ -85,7 +83,6 @@ class _Options:
     feedthrough: bool | str
     stable: bool | str
     method: str
-
 
 
 @dataclass(frozen=True)
@@ -108,7 +105,6 @@ class _HankelRows:
         return self.L[off + a * self.l : off + b * self.l]
 
 
-
 def _hankel_factor(u2: np.ndarray, y2: np.ndarray, i: int, method: str) -> _HankelRows:
     """Step 1: the triangular factor of the Hankel data, as rows ``L = Rᵀ``."""
     n_samples, m = u2.shape
@@ -119,13 +115,11 @@ def _hankel_factor(u2: np.ndarray, y2: np.ndarray, i: int, method: str) -> _Hank
     return _HankelRows(R.T, m, l, i, n_samples - 2 * i + 1)
 
 
-
 def _auto_method(n_samples: int, m: int, l: int, i: int) -> str:  # noqa: E741
     """``method="auto"``: ``"qr"`` while ``n_samples · p² <= AUTO_QR_LIMIT``, else
     ``"correlation"`` (``p = 2 i (m + l)``)."""
     p = 2 * i * (m + l)
     return "qr" if n_samples * p * p <= AUTO_QR_LIMIT else "correlation"
-
 
 
 def _as_columns(
@@ -141,10 +135,8 @@ def _as_columns(
     return np.ascontiguousarray(arr)
 
 
-
 def _matrices(sys: control.StateSpace) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(x, dtype=float) for x in (sys.A, sys.B, sys.C, sys.D))
-
 
 
 def _hankel_block(u: np.ndarray, y: np.ndarray, i: int, start: int, stop: int) -> np.ndarray:
@@ -155,7 +147,6 @@ def _hankel_block(u: np.ndarray, y: np.ndarray, i: int, start: int, stop: int) -
     k = stop - start
     # window views have shape (k, channels, h): make (k, h, channels) then flatten
     return np.hstack([us.transpose(0, 2, 1).reshape(k, -1), ys.transpose(0, 2, 1).reshape(k, -1)])
-
 
 
 def _r_factor_qr(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
@@ -169,7 +160,6 @@ def _r_factor_qr(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
         stacked = np.vstack([R, _hankel_block(u, y, i, start, stop)])
         R = scipy.linalg.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0][:p]
     return R
-
 
 
 def _lag_products(z: np.ndarray, j: int, h: int) -> np.ndarray:
@@ -200,7 +190,6 @@ def _lag_products(z: np.ndarray, j: int, h: int) -> np.ndarray:
         windows = np.lib.stride_tricks.sliding_window_view(z[start : j + h - 1], h, axis=0)
         out += np.einsum("ks,kuh->suh", z[start:j], windows)
     return out.transpose(0, 2, 1)
-
 
 
 def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
@@ -253,10 +242,8 @@ def _r_factor_correlation(u: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
         return np.sqrt(np.maximum(w, 0.0))[:, None] * V.T
 
 
-
 def _tol(s: np.ndarray, shape: tuple[int, int]) -> float:
     return max(shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
-
 
 
 def _lstsq_rows(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
@@ -268,16 +255,13 @@ def _lstsq_rows(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
     return ((Y @ Vt[keep].T) / s[keep]) @ U[:, keep].T
 
 
-
 def _lstsq_cols(G: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """X minimising ‖rhs − G X‖_F, rank-revealing (G has full column rank in practice)."""
     return _lstsq_rows(rhs.T, G.T).T
 
 
-
 def _sym(M: np.ndarray) -> np.ndarray:
     return (M + M.T) / 2
-
 
 
 def _check_excitation(Urows: np.ndarray, i: int, *, warn: bool = True) -> bool:

@@ -35,7 +35,6 @@ BAND_LIMITED_COVERAGE = 0.5
 POOR_FIT_PERCENT = 50.0
 
 
-
 def _check_not_constant(name: str, arr: np.ndarray) -> None:
     """Raise if a channel of ``arr`` (columns) is constant: a dead sensor or exciter."""
     what = "input" if name == "u" else "output"
@@ -61,13 +60,11 @@ def _check_not_constant(name: str, arr: np.ndarray) -> None:
     raise ValueError(f"{name}: {head}: {why}")
 
 
-
 #: :func:`_leads_input`: lags of the two-sided FIR regression, and the share of the output's
 #: energy that the future input must explain to call a record non-causal.
 LEAD_LAGS = 8
 
 LEAD_SHARE = 0.1
-
 
 
 def _leads_input(u2: np.ndarray, y2: np.ndarray) -> str:
@@ -102,7 +99,6 @@ def _leads_input(u2: np.ndarray, y2: np.ndarray) -> str:
         "its energy: a non-causal record, e.g. a centred filter or a time shift between the "
         "channels) — shift y later against u, or filter causally"
     )
-
 
 
 def _likely_causes(
@@ -155,7 +151,6 @@ def _likely_causes(
     return "; ".join(causes) if causes else "none recognised — check the order and the data"
 
 
-
 def _input_coverage(u2: np.ndarray) -> float:
     """Fraction of the frequencies (0 … Nyquist) where the input has power within
     :data:`INPUT_BAND_DB` of its peak (Welch estimate, summed over the inputs); 1 for
@@ -167,7 +162,6 @@ def _input_coverage(u2: np.ndarray) -> float:
     if power.size == 0 or power.max() <= 0:
         return 0.0
     return float(np.mean(power >= power.max() * 10 ** (-INPUT_BAND_DB / 10)))
-
 
 
 def _warn_if_poor(
@@ -184,7 +178,6 @@ def _warn_if_poor(
             f"record poorly ({held_back:.1f} % simulation fit); likely cause: {causes}",
             stacklevel=2,
         )
-
 
 
 def _check_noise_floor(sv: np.ndarray, n: int) -> None:

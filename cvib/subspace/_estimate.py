@@ -27,10 +27,11 @@ from ._data import (
 )
 from ._projections import _Subspace
 
+__all__ = ["output_error_bd"]
+
 #: What the output-error step's error for an unstable ``A`` (whose responses grow as
 #: ``|λ|^N`` over the record) advises.
 _OE_FIX = 'pass stable=True, a lower order, or estimator="shift"'
-
 
 
 @_one_blas_thread
@@ -119,12 +120,10 @@ def output_error_bd(
     return control.ss(A, B, C, D, sys.dt)
 
 
-
 #: Samples per block of the output-error least squares (divided by the number of outputs):
 #: its regressors are formed and folded into a triangular factor one block at a time, so
 #: its memory does not grow with the record.
 OE_BLOCK_ROWS = 32768
-
 
 
 def _output_error_regressors(
@@ -175,9 +174,7 @@ def _output_error_regressors(
     return cols.reshape(N * l, nm + n), nxt
 
 
-
 DUAL_BLOCK = 8
-
 
 
 def _dual_forced_responses(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -217,7 +214,6 @@ def _dual_forced_responses(A: np.ndarray, C: np.ndarray, u2: np.ndarray) -> np.n
     return out[:N]
 
 
-
 def _matrix_recursion(P: np.ndarray, W: np.ndarray) -> np.ndarray:
     """``Z[0] = 0``, ``Z[k+1] = P Z[k] + W[k]``: ``Z[0 … N-1]``, shape ``(N, n, K)``.
 
@@ -250,7 +246,6 @@ def _matrix_recursion(P: np.ndarray, W: np.ndarray) -> np.ndarray:
     return flat.reshape(L, n, nb, K).transpose(2, 0, 1, 3).reshape(nb * L, n, K)[:N]
 
 
-
 def _free_responses(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
     """``C A^k``, ``k = 0 … N-1``, shape ``(N, l, n)``: :func:`cvib._lti.observability_rows`
     with longer blocks (``C A^r``, ``r < 256``, times ``A^(256 b)`` in one batched product),
@@ -262,7 +257,6 @@ def _free_responses(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
     step = np.linalg.matrix_power(A, L)
     ALb = _powers(step, nb)  # (nb, n, n): A^(bL)
     return np.matmul(CF[None], ALb).reshape(nb * L, l, n)[:N]
-
 
 
 def _power_sum(A: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -284,7 +278,6 @@ def _power_sum(A: np.ndarray, u2: np.ndarray) -> np.ndarray:
     for t in range(T - 2, -1, -1):
         X = P[c] @ X + S[t]
     return X
-
 
 
 def _output_error_factor(
@@ -323,7 +316,6 @@ def _output_error_factor(
     return R
 
 
-
 def _with_d_and_y(u2: np.ndarray, y2: np.ndarray, with_d: bool, *parts: np.ndarray) -> np.ndarray:
     """``[Φ, (Φ_D), y]``: the regressors with the columns of ``D`` (if `with_d`) and ``y``.
 
@@ -343,7 +335,6 @@ def _with_d_and_y(u2: np.ndarray, y2: np.ndarray, with_d: bool, *parts: np.ndarr
             block[:, o, width + o * m : width + (o + 1) * m] = u2
     block[:, :, -1] = y2
     return block.reshape(N * l, -1)
-
 
 
 def _output_error_solve(
@@ -375,7 +366,6 @@ def _output_error_solve(
     B = theta[: n * m].reshape(n, m)
     D = theta[width:].reshape(l, m) if feedthrough else np.zeros((l, m))
     return B, D
-
 
 
 def _system_matrices(
@@ -424,7 +414,6 @@ def _system_matrices(
     return A, B, C, D, residual
 
 
-
 def _noise_model(
     A: np.ndarray, C: np.ndarray, residual: np.ndarray, rows: _HankelRows
 ) -> tuple[np.ndarray, ...]:
@@ -437,7 +426,6 @@ def _noise_model(
     Yii = rows.y(i, i + 1)
     K, Re = _kalman_gain(A, C, Qc, Rc, Sc, scale=float(np.sum(Yii * Yii)) / j)
     return K, Re, Qc, Rc, Sc
-
 
 
 def _regress_states(Xi, Xip1, Uii, Yii, feedthrough):
@@ -453,14 +441,12 @@ def _regress_states(Xi, Xip1, Uii, Yii, feedthrough):
     return A, B, C, D
 
 
-
 def _block_toeplitz(markov: np.ndarray, r: int) -> np.ndarray:
     """Lower block-Toeplitz H_r from Markov parameters markov[k] (D, CB, CAB, ...)."""
     _, l, m = markov.shape  # noqa: E741
     lag = np.arange(r)[:, None] - np.arange(r)[None, :]
     H4 = np.where((lag >= 0)[:, :, None, None], markov[np.maximum(lag, 0)], 0.0)
     return H4.transpose(0, 2, 1, 3).reshape(r * l, r * m)
-
 
 
 def _bd_from_projections(A, C, Gam, Zi, Zip1, Uf, Yii, m, feedthrough):
@@ -502,7 +488,6 @@ def _bd_from_projections(A, C, Gam, Zi, Zip1, Uf, Yii, m, feedthrough):
     return B, D, residual
 
 
-
 def _kalman_gain(A, C, Q, R, S, *, scale):
     """Innovation-form gain K and innovation covariance from the Riccati equation."""
     n, l = A.shape[0], C.shape[0]  # noqa: E741
@@ -521,7 +506,6 @@ def _kalman_gain(A, C, Q, R, S, *, scale):
             stacklevel=2,
         )
         return np.zeros((n, l)), R
-
 
 
 def _simulate(A, B, C, D, u, target, x0):

@@ -15,6 +15,8 @@ from .._validate import check_array, check_integer
 from ._data import _as_columns, _matrices
 from ._estimate import _simulate
 
+__all__ = ["IdentifiedModel"]
+
 
 @dataclass(frozen=True)
 class IdentifiedModel:

@@ -30,6 +30,8 @@ from ._estimate import (
 )
 from ._projections import _Subspace, _subspace
 
+__all__ = ["default_horizon", "select_order", "slowest_resonance", "suggest_horizon"]
+
 #: Default horizon: bounds and fallback. The horizon spans :data:`HORIZON_PERIODS` periods
 #: of the slowest resonance found in the data (:func:`default_horizon`), at least
 #: :data:`MIN_HORIZON` block rows, at most :data:`MAX_HORIZON` (cost grows as its square)
@@ -42,8 +44,6 @@ MIN_HORIZON = 10
 MAX_HORIZON = 100
 
 HORIZON_SAMPLES_PER_ROW = 20
-
-
 
 
 #: Automatic order and feedthrough (``order=None`` or ``feedthrough="auto"``): the last
@@ -84,7 +84,6 @@ SHARED_SVD_VALUES = 4 * SELECTION_SAMPLES
 MIN_VALIDATION_SAMPLES = 50
 
 
-
 def suggest_horizon(slowest_frequency_hz: float, dt: float, *, periods: float = 2.5) -> int:
     """Number of block rows whose time span covers a few periods of the slowest mode.
 
@@ -116,7 +115,6 @@ def suggest_horizon(slowest_frequency_hz: float, dt: float, *, periods: float = 
     dt = check_positive("dt", dt)
     periods = check_positive("periods", periods)
     return max(2, math.ceil(periods / (f * dt) - 1e-9))
-
 
 
 def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
@@ -165,7 +163,6 @@ def slowest_resonance(u: Any, y: Any, *, dt: float) -> float | None:
     return peaks[0] if peaks else None
 
 
-
 def default_horizon(u: Any, y: Any, *, dt: float, order: int | None = None) -> int:
     """The horizon :func:`n4sid` uses when none is given, from the data.
 
@@ -210,7 +207,6 @@ def default_horizon(u: Any, y: Any, *, dt: float, order: int | None = None) -> i
     return _default_horizon(u2, y2, dt, order)
 
 
-
 def _default_horizon(u2: np.ndarray, y2: np.ndarray, dt: float, order: int | None) -> int:
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
@@ -224,11 +220,9 @@ def _default_horizon(u2: np.ndarray, y2: np.ndarray, dt: float, order: int | Non
     return i
 
 
-
 def _longest_horizon(n_samples: int, m: int, l: int) -> int:  # noqa: E741
     """Largest i with at least as many Hankel columns as rows: N − 2i + 1 >= 2i(m + l)."""
     return (n_samples + 1) // (2 * (m + l) + 2)
-
 
 
 def select_order(singular_values: Any, *, max_order: int | None = None) -> int:
@@ -264,7 +258,6 @@ def select_order(singular_values: Any, *, max_order: int | None = None) -> int:
     return int(np.argmax(gaps)) + 1
 
 
-
 def _select_order(
     u2: np.ndarray,
     y2: np.ndarray,
@@ -287,7 +280,6 @@ def _select_order(
         return None, [(order, opts.feedthrough is True)]
     table, n_values = scored
     return table, _rank_candidates(table, n_values, given=order, feedthrough=opts.feedthrough)
-
 
 
 def _score_candidates(
@@ -431,7 +423,6 @@ def _still_improving(table: pd.DataFrame, n_values: int) -> bool:
     return bool(100.0 - below > ratio * (100.0 - best[-1]) + ORDER_FIT_TOLERANCE)
 
 
-
 def _order_cap(i: int, n_fit: int, m: int, l: int) -> int:  # noqa: E741
     """Largest candidate order of the automatic order at horizon ``i``.
 
@@ -442,7 +433,6 @@ def _order_cap(i: int, n_fit: int, m: int, l: int) -> int:  # noqa: E741
     """
     by_data = (n_fit * l // VALUES_PER_PARAMETER - l * m) // (m + 1)
     return max(1, min(i * l - 1, by_data))
-
 
 
 def _score_factor(block: np.ndarray) -> np.ndarray | None:
@@ -468,13 +458,11 @@ def _score_factor(block: np.ndarray) -> np.ndarray | None:
         return None
 
 
-
 MODAL_COND = 1e6
 
 #: the candidates' scores in modal coordinates from this many outputs on (measured in
 #: benchmarks/bench_scoring.py: below it the regressors themselves are cheaper)
 MODAL_MIN_OUTPUTS = 4
-
 
 
 def _modal_filtered(lam: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -498,7 +486,6 @@ def _modal_filtered(lam: np.ndarray, u2: np.ndarray) -> np.ndarray:
         else:
             r += 1
     return g
-
 
 
 def _score_output_error_modal(
@@ -588,7 +575,6 @@ def _score_output_error_modal(
         return _fits_per_option(y_t, {d: res[:, :, k] for k, d in enumerate(resids)})
 
 
-
 def _tail_fits(
     free_t: np.ndarray, resids: dict[bool, np.ndarray], y_t: np.ndarray
 ) -> dict[bool, float]:
@@ -622,7 +608,6 @@ def _fits_per_option(y_t: np.ndarray, residuals: dict[bool, np.ndarray]) -> dict
         for with_d, res in residuals.items()
         if np.all(np.isfinite(res))
     }
-
 
 
 def _score_output_error(
@@ -678,7 +663,6 @@ def _score_output_error(
         return _tail_fits(free[:n_tail].reshape(n_tail * l, n), resids, y_t)
 
 
-
 def _rank_candidates(
     table: pd.DataFrame, n_values: int, *, given: int | None, feedthrough: bool | str
 ) -> list[tuple[int, bool]]:
@@ -726,7 +710,6 @@ def _rank_candidates(
             stacklevel=2,
         )
     return ranked
-
 
 
 def _held_back_fit(A, B, C, D, u_tail, y_tail) -> float:

@@ -51,7 +51,6 @@ class _Subspace:
         )
 
 
-
 def _subspace(
     u2: np.ndarray, y2: np.ndarray, i: int, weighting: str, method: str, *, warn: bool
 ) -> _Subspace:
@@ -62,11 +61,9 @@ def _subspace(
     return _Subspace(rows, Oi, Oim1, Us, sv, W1inv, excited)
 
 
-
 #: The triangular shortcut of the projections (:func:`_leading_triangular`) is taken while
 #: the leading diagonal of ``L`` stays above this multiple of its largest entry.
 TRIANGULAR_RCOND = 1e-10
-
 
 
 def _leading_triangular(rows: _HankelRows, k: int) -> bool:
@@ -85,7 +82,6 @@ def _leading_triangular(rows: _HankelRows, k: int) -> bool:
     return k > 0 and d.min() > TRIANGULAR_RCOND * d.max() and not np.any(np.triu(Lk, 1))
 
 
-
 def _triangular_oblique(rows: _HankelRows, target: np.ndarray, past: list[range], k: int):
     """``target /_{U_f} W_p`` where ``[W_p; U_f]`` are the leading ``k`` rows of ``L``."""
     M = scipy.linalg.solve_triangular(
@@ -93,7 +89,6 @@ def _triangular_oblique(rows: _HankelRows, target: np.ndarray, past: list[range]
     ).T  # target[:, :k] = M L[:k, :k]
     idx = np.concatenate([np.arange(r.start, r.stop) for r in past])
     return M[:, idx] @ rows.L[idx]
-
 
 
 def _oblique_projections(rows: _HankelRows) -> tuple[np.ndarray, np.ndarray]:
@@ -112,7 +107,6 @@ def _oblique_projections(rows: _HankelRows) -> tuple[np.ndarray, np.ndarray]:
     Wp_plus = np.vstack([rows.u(0, i + 1), rows.y(0, i + 1)])
     Oim1 = _oblique(rows.y(i + 1, 2 * i), rows.u(i + 1, 2 * i), Wp_plus)
     return Oi, Oim1
-
 
 
 def _weighted_svd(
@@ -134,12 +128,10 @@ def _weighted_svd(
     return Us, sv, W1inv
 
 
-
 def _oblique(Yf: np.ndarray, Uf: np.ndarray, Wp: np.ndarray) -> np.ndarray:
     """Oblique projection Yf /_{Uf} Wp: the Wp part of the regression of Yf on [Wp; Uf]."""
     theta = _lstsq_rows(Yf, np.vstack([Wp, Uf]))
     return theta[:, : Wp.shape[0]] @ Wp
-
 
 
 def _inv_sqrt(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +140,6 @@ def _inv_sqrt(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     keep = w > max(G.shape) * np.finfo(float).eps * max(w.max(), 0.0)
     r = np.sqrt(w[keep])
     return (V[:, keep] / r) @ V[:, keep].T, (V[:, keep] * r) @ V[:, keep].T
-
 
 
 def _project(Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
