@@ -15,9 +15,9 @@ With ``NN = 0`` this is the ``L`` that ``control.dlqe`` returns; the current-for
 Algorithm. References: [VODM] P. Van Overschee, B. De Moor, *Subspace Identification for
 Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB code);
 [VV] M. Verhaegen, V. Verdult, *Filtering and System Identification*, Cambridge 2007.
-:func:`n4sid` runs these steps, one private function each:
+:func:`n4sid` runs these steps, one private function each (named with its module):
 
-1. :func:`_hankel_factor`. Block Hankel matrices of ``2 i`` block rows (``i`` =
+1. ``_data._hankel_factor``. Block Hankel matrices of ``2 i`` block rows (``i`` =
    ``horizon``) of inputs and outputs, ``U_{0|2i-1}`` and ``Y_{0|2i-1}``, split into past
    ``U_p, Y_p`` and future ``U_f, Y_f`` halves (the paper's eq. (6)). They are never formed:
    only the triangular factor ``R`` of ``H = [U_{0|2i-1}; Y_{0|2i-1}]ᵀ = Q R`` is computed
@@ -28,17 +28,20 @@ Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB c
    is then carried out on the rows of ``L = Rᵀ``: inner products between Hankel rows equal
    inner products between rows of ``L``, so projections and singular values are exact, and
    memory is ``O(((m+l) i)²)``, independent of the number of samples.
-2. :func:`_oblique_projections`. ``O_i = Y_f /_{U_f} W_p`` with ``W_p = [U_p; Y_p]`` and its
+2. ``_projections._oblique_projections``.
+   ``O_i = Y_f /_{U_f} W_p`` with ``W_p = [U_p; Y_p]`` and its
    shifted twin ``O_{i-1} = Y_f⁻ /_{U_f⁻} W_p⁺`` ([VODM] eq. (6.1), p. 166), computed as the
    ``W_p`` part of the least-squares regression of ``Y_f`` on ``[W_p; U_f]`` with a
    rank-revealing (SVD) solve.
-3. :func:`_weighted_svd`. ``W₁ O_i W₂ = U S Vᵀ`` ([VODM] chapter 4, combined algorithm 1,
+3. ``_projections._weighted_svd``.
+   ``W₁ O_i W₂ = U S Vᵀ`` ([VODM] chapter 4, combined algorithm 1,
    Figure 4.6, p. 121): ``"n4sid"``: ``W₁ = I, W₂ = I``; ``"moesp"``: ``W₁ = I,
    W₂ = Π_{U_f⊥}`` (PI/PO-MOESP, [VV] §9.6; these are the singular values SLICOT IB01AD
    prints); ``"cva"``: ``W₁ = ((Y_f/U_f⊥)(Y_f/U_f⊥)ᵀ)^{-1/2}, W₂ = Π_{U_f⊥}``. The order
    ``n`` is the number of singular values kept; the extended observability matrix of the
    paper's eq. (5) is ``Γ_i = W₁⁻¹ U₁ S₁^{1/2}``.
-4. :func:`_system_matrices`. ``estimator="states"`` (the paper's eq. (8)): state sequences
+4. ``_estimate._system_matrices``.
+   ``estimator="states"`` (the paper's eq. (8)): state sequences
    ``X_i = Γ_i^† O_i`` and ``X_{i+1} = Γ_{i-1}^† O_{i-1}`` (the paper's eq. (7);
    deterministic version: [VODM] algorithm 1, p. 52), then the least squares
    ``[X_{i+1}; Y_{i|i}] = [A B; C D] [X_i; U_{i|i}] + [ρ_w; ρ_v]``.
@@ -47,7 +50,7 @@ Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB c
    §9.2, as SLICOT IB01BD with ``METH='M'`` or ``'C'``), then ``B, D`` from the regression
    on the orthogonal projections ``Z_i = Y_f / [W_p; U_f]``, ``Z_{i+1}`` and eq. (4.53),
    p. 119 of [VODM] (their combined algorithm 1, Figure 4.6, p. 121; see
-   :func:`_bd_from_projections`).
+   ``_estimate._bd_from_projections``).
    ``estimator="output-error"`` (default): ``A, C`` (and the residuals of step 5) exactly
    as with ``"shift"``, then ``B, D`` by output-error least squares on the whole record
    with ``A, C`` fixed (:func:`output_error_bd`): ``ŷ[k] = C A^k x₀ + Σ_{q<k} C A^(k-1-q)
@@ -55,7 +58,7 @@ Linear Systems*, Kluwer 1996 (page numbers as cited in the authors' own MATLAB c
    linear least-squares solve, and ``x₀`` is discarded. This is the step SLICOT IB01CD
    and MATLAB's ``n4sid`` offer; unlike the regressions above it needs only that the input
    excite every mode of ``A``, not that it be persistently exciting of order ``2 i``.
-5. :func:`_noise_model`. Residual covariances ``[QN NN; NNᵀ RN] = ρ ρᵀ / j`` of the
+5. ``_estimate._noise_model``. Residual covariances ``[QN NN; NNᵀ RN] = ρ ρᵀ / j`` of the
    regression and ``L`` from the discrete Riccati equation of the innovation form
    (``scipy.linalg.solve_discrete_are`` with the cross term ``NN``). For ``"shift"`` and
    ``"output-error"`` ``ρ`` is the residual of the *unstructured* regression of the
