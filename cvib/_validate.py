@@ -10,6 +10,7 @@ was expected and what was found, and returns the cleaned value, so a public func
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections.abc import Iterable
 from typing import Any
 
@@ -28,6 +29,7 @@ __all__ = [
     "check_symmetric_psd",
     "counted",
     "noun",
+    "renamed",
 ]
 
 
@@ -201,3 +203,28 @@ def counted(count: int, singular: str, plural: str | None = None) -> str:
     ('1 state', '10 states', '0 inputs')
     """
     return f"{count} {noun(count, singular, plural)}"
+
+
+def renamed(old: str, new: str, note: str = "") -> property:
+    """A read-only property ``old`` that warns (``DeprecationWarning``) and reads ``new``.
+
+    For a public attribute given a new name: ``K = renamed("K", "L")`` in a class body.
+
+    >>> class Fit:
+    ...     L = 2.0
+    ...     K = renamed("K", "L")
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True) as seen:
+    ...     warnings.simplefilter("always")
+    ...     Fit().K, str(seen[0].message)
+    (2.0, 'Fit.K is now Fit.L')
+    """
+
+    def get(self: Any) -> Any:
+        owner = type(self).__name__
+        warnings.warn(
+            f"{owner}.{old} is now {owner}.{new}{note}", DeprecationWarning, stacklevel=2
+        )
+        return getattr(self, new)
+
+    return property(get, doc=f"Deprecated name of :attr:`{new}`.")

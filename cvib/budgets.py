@@ -62,7 +62,7 @@ import pandas as pd
 import scipy.linalg
 
 from ._lti import check_system, frequency_response
-from ._validate import check_choice, check_integer, check_positive
+from ._validate import check_choice, check_integer, check_positive, renamed
 from .lqg import LQGDesign, design
 from .subspace import IdentifiedModel
 
@@ -143,17 +143,8 @@ class BudgetDesign:
     s_peak: float
     s_peak_hz: float
 
-    W = property(lambda self: self._renamed("W", "QN"), doc="Deprecated name of :attr:`QN`.")
-    V = property(lambda self: self._renamed("V", "RN"), doc="Deprecated name of :attr:`RN`.")
-
-    def _renamed(self, old: str, new: str) -> np.ndarray:
-        warnings.warn(
-            f"BudgetDesign.{old} is now BudgetDesign.{new} (python-control's name of the noise "
-            "covariance, as in cvib.lqg)",
-            DeprecationWarning,
-            stacklevel=3,
-        )
-        return getattr(self, new)
+    W = renamed("W", "QN", " (python-control's name of the noise covariance)")
+    V = renamed("V", "RN", " (python-control's name of the noise covariance)")
 
     def summary(self) -> pd.DataFrame:
         """The report as a table: quantity, value, unit.

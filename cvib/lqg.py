@@ -85,6 +85,7 @@ from ._validate import (
     check_symmetric_psd,
     counted,
     noun,
+    renamed,
 )
 from .subspace import IdentifiedModel
 
@@ -234,18 +235,9 @@ class LQGDesign:
         """Sample time in s."""
         return float(self.model.dt)
 
-    W = property(lambda self: self._renamed("W", "QN"), doc="Deprecated name of :attr:`QN`.")
-    V = property(lambda self: self._renamed("V", "RN"), doc="Deprecated name of :attr:`RN`.")
-    S = property(lambda self: self._renamed("S", "NN"), doc="Deprecated name of :attr:`NN`.")
-
-    def _renamed(self, old: str, new: str) -> np.ndarray:
-        warnings.warn(
-            f"LQGDesign.{old} is now LQGDesign.{new} (python-control's name of the noise "
-            "covariance, as in IdentifiedModel)",
-            DeprecationWarning,
-            stacklevel=3,
-        )
-        return getattr(self, new)
+    W = renamed("W", "QN", " (python-control's name of the noise covariance)")
+    V = renamed("V", "RN", " (python-control's name of the noise covariance)")
+    S = renamed("S", "NN", " (python-control's name of the noise covariance)")
 
     @property
     def closed_loop_poles(self) -> np.ndarray:
@@ -296,7 +288,7 @@ class LQGDesign:
 
 
 def kalman_gains(
-    model, QN=None, RN=None, NN=None, **renamed
+    model, QN=None, RN=None, NN=None, **old_names
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady Kalman gains of a discrete plant, in predictor and current form.
 
@@ -316,7 +308,7 @@ def kalman_gains(
         Measurement-noise covariance, ``p × p``, symmetric positive definite.
     NN : array_like, optional
         Cross-covariance ``E{w v^T}``, ``n × p`` (default zero).
-    **renamed
+    **old_names
         ``W=``, ``V=``, ``S=``: the old names of `QN`, `RN`, `NN`, accepted for one release
         with a ``DeprecationWarning``.
 
@@ -341,7 +333,7 @@ def kalman_gains(
     True
     """
     QN, RN, NN = _renamed_arguments(
-        "kalman_gains", {"QN": QN, "RN": RN, "NN": NN}, renamed
+        "kalman_gains", {"QN": QN, "RN": RN, "NN": NN}, old_names
     ).values()
     model = _check_discrete("model", model)
     n, p = model.nstates, model.noutputs
@@ -358,14 +350,14 @@ def kalman_gains(
 _OLD_NAMES = {"W": "QN", "V": "RN", "S": "NN"}
 
 
-def _renamed_arguments(func: str, values: dict, renamed: dict) -> dict:
-    """``values`` (new name -> value) with the deprecated keywords of ``renamed`` moved in.
+def _renamed_arguments(func: str, values: dict, old_names: dict) -> dict:
+    """``values`` (new name -> value) with the deprecated keywords of ``old_names`` moved in.
 
     Accepts ``W=``, ``V=``, ``S=`` for the parameters of ``values`` they are the old names
     of, with a ``DeprecationWarning``; any other keyword is a ``TypeError``, as Python's.
     """
     values = dict(values)
-    for old, value in renamed.items():
+    for old, value in old_names.items():
         new = _OLD_NAMES.get(old)
         if new not in values:
             raise TypeError(f"{func}() got an unexpected keyword argument {old!r}")
@@ -545,7 +537,7 @@ def design(
     disturbance_hz: float | Sequence[float] = (),
     disturbance_damping: float = 0.0,
     disturbance_variance: float | None = None,
-    **renamed,
+    **old_names,
 ) -> LQGDesign:
     """Design a discrete LQG (or, with ``integral=True``, LQI) controller.
 
@@ -626,7 +618,7 @@ def design(
         averaged over ``disturbance_hz`` (that is ``w`` for ``QN = w BBᵀ``). Being a ratio
         of output quantities it does not change with the state basis, as no default of
         this function does (``bᵀ QN b / (bᵀb)²``, an earlier rule, did).
-    **renamed
+    **old_names
         ``W=``, ``V=``: the old names of `QN`, `RN`, accepted for one release with a
         ``DeprecationWarning``.
 
@@ -659,7 +651,7 @@ def design(
     >>> d.disturbance_states, round(float(abs(cvib.loop.sensitivity(d, [35.0])[0])), 9)
     (slice(4, 6, None), 0.0)
     """
-    QN, RN = _renamed_arguments("design", {"QN": QN, "RN": RN}, renamed).values()
+    QN, RN = _renamed_arguments("design", {"QN": QN, "RN": RN}, old_names).values()
     model = _check_discrete("model", model)
     if not isinstance(integral, bool):
         raise TypeError(f"integral must be a bool, got {type(integral).__name__}")

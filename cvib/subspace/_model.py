@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,11 +10,14 @@ import numpy as np
 import pandas as pd
 
 from .._lti import state_trajectory
-from .._validate import check_array, check_integer
+from .._validate import check_array, check_integer, renamed
 from ._data import _as_columns, _matrices
 from ._estimate import _simulate
 
 __all__ = ["IdentifiedModel"]
+
+#: Why the Kalman gain and the noise covariances were renamed (the warnings say it).
+_RENAMED = " (python-control's name; K, Q, R are kept for the regulator's gain and weights)"
 
 
 @dataclass(frozen=True)
@@ -94,19 +96,10 @@ class IdentifiedModel:
         """Sample time in s."""
         return float(self.model.dt)
 
-    K = property(lambda self: self._renamed("K", "L"), doc="Deprecated name of :attr:`L`.")
-    Q = property(lambda self: self._renamed("Q", "QN"), doc="Deprecated name of :attr:`QN`.")
-    R = property(lambda self: self._renamed("R", "RN"), doc="Deprecated name of :attr:`RN`.")
-    S = property(lambda self: self._renamed("S", "NN"), doc="Deprecated name of :attr:`NN`.")
-
-    def _renamed(self, old: str, new: str) -> np.ndarray:
-        warnings.warn(
-            f"IdentifiedModel.{old} is now IdentifiedModel.{new} (python-control's name; "
-            f"{old} is kept for the regulator's gain and weights in cvib.lqg)",
-            DeprecationWarning,
-            stacklevel=3,
-        )
-        return getattr(self, new)
+    K = renamed("K", "L", _RENAMED)
+    Q = renamed("Q", "QN", _RENAMED)
+    R = renamed("R", "RN", _RENAMED)
+    S = renamed("S", "NN", _RENAMED)
 
     @property
     def poles(self) -> np.ndarray:
