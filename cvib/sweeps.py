@@ -34,17 +34,19 @@ import json
 import numbers
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy.stats
 from joblib import Parallel, delayed, parallel_config
 from joblib import parallel as _joblib_parallel
 from tqdm import tqdm
 
-from ._validate import check_integer, noun
+from ._validate import check_integer, check_positive, noun
 
-__all__ = ["backends", "grid", "run_seed", "sweep"]
+__all__ = ["RateBound", "backends", "chains_needed", "grid", "rate_bound", "run_seed", "sweep"]
 
 #: joblib backends that run on this machine: with ``n_jobs=1`` the sweep stays in-process.
 _LOCAL_BACKENDS = ("loky", "multiprocessing", "threading", "sequential")
@@ -345,3 +347,117 @@ def sweep(
                 row["warnings"] = caught
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+# ------------------------------------------------------------------------------ rates, bounds
+@dataclass(frozen=True)
+class RateBound:
+    """An observed rate ``k of n`` with its one-sided Clopper–Pearson upper bound.
+
+    Attributes
+    ----------
+    k, n : int
+        Events (e.g. unstable loops) and trials (chains).
+    confidence : float
+        Confidence level of the bound (e.g. 0.95).
+    fraction : float
+        ``k / n``.
+    upper : float
+        One-sided upper bound: the largest rate ``p`` for which seeing at most ``k`` events
+        in ``n`` trials still has probability ``>= 1 - confidence``
+        (``scipy.stats.beta.ppf(confidence, k + 1, n - k)``, 1 when ``k = n``).
+    """
+
+    k: int
+    n: int
+    confidence: float
+    fraction: float
+    upper: float
+
+    def __str__(self) -> str:
+        return (
+            f"{self.k} of {self.n} (one-sided {100 * self.confidence:g} % upper bound "
+            f"{_percent(self.upper)})"
+        )
+
+    def at_most(self, rate: float) -> bool:
+        """True when the upper bound is at most ``rate`` (a verdict "≤ rate" at this level)."""
+        return bool(self.upper <= rate)
+
+
+def _percent(p: float) -> str:
+    """A bound as a percentage, rounded *up* (a bound is never shown smaller than it is):
+    one decimal from 1 %, two significant digits below."""
+    pct = 100.0 * p
+    digits = 1 if pct >= 1.0 else max(1, 1 - int(np.floor(np.log10(max(pct, 1e-12)))))
+    shown = np.ceil(pct * 10.0**digits - 1e-6) / 10.0**digits
+    return f"{shown:.{digits}f} %"
+
+
+def rate_bound(k: int, n: int, *, confidence: float = 0.95) -> RateBound:
+    """The rate ``k of n`` with its one-sided Clopper–Pearson (exact binomial) upper bound.
+
+    "0 of 100 chains unstable" does not mean "at most 1 %": a true rate of 3 % gives 0 of
+    100 with probability 0.048. The bound is the rate above which the observation would be
+    rarer than ``1 - confidence``; a verdict "at most r" needs ``upper <= r``
+    (:meth:`RateBound.at_most`), which for ``k = 0`` takes ``n >= log(1 - confidence) /
+    log(1 - r)`` trials (:func:`chains_needed`: 299 for 1 % at 95 %).
+
+    Parameters
+    ----------
+    k : int
+        Number of events, ``0 <= k <= n``.
+    n : int
+        Number of trials, >= 1.
+    confidence : float, default 0.95
+        One-sided confidence level, in (0, 1).
+
+    Returns
+    -------
+    RateBound
+
+    Raises
+    ------
+    ValueError
+        Counts that are not integers, ``n < 1``, ``k`` outside ``[0, n]`` or a confidence
+        outside (0, 1).
+
+    Examples
+    --------
+    >>> from cvib.sweeps import rate_bound
+    >>> print(rate_bound(0, 100))
+    0 of 100 (one-sided 95 % upper bound 3.0 %)
+    >>> rate_bound(0, 299).at_most(0.01), rate_bound(0, 298).at_most(0.01)
+    (True, False)
+    """
+    n = check_integer("n", n, minimum=1)
+    k = check_integer("k", k, minimum=0)
+    if k > n:
+        raise ValueError(f"k must be at most n = {n} (events among the trials), got {k}")
+    confidence = check_positive("confidence", confidence)
+    if not confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    upper = 1.0 if k == n else float(scipy.stats.beta.ppf(confidence, k + 1, n - k))
+    return RateBound(k=k, n=n, confidence=float(confidence), fraction=k / n, upper=upper)
+
+
+def chains_needed(rate: float, *, confidence: float = 0.95) -> int:
+    """Trials with no event needed for the verdict "at most `rate`" at `confidence`.
+
+    The smallest ``n`` with ``(1 - rate)^n <= 1 - confidence``, i.e. the ``n`` for which
+    :func:`rate_bound` ``(0, n)`` has ``upper <= rate``.
+
+    Examples
+    --------
+    >>> from cvib.sweeps import chains_needed
+    >>> chains_needed(0.01), chains_needed(0.05)
+    (299, 59)
+    """
+    rate = check_positive("rate", rate)
+    confidence = check_positive("confidence", confidence)
+    if not (rate < 1.0 and confidence < 1.0):
+        raise ValueError(f"rate and confidence must be in (0, 1), got {rate!r}, {confidence!r}")
+    n = int(np.ceil(np.log1p(-confidence) / np.log1p(-rate) - 1e-9))
+    while rate_bound(0, n, confidence=confidence).upper > rate:
+        n += 1
+    return n

@@ -5,6 +5,7 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+import scipy.stats
 
 from cvib.sweeps import grid, run_seed, sweep
 
@@ -178,3 +179,42 @@ def test_sweeps_holds_only_the_generic_machinery():
     assert from_cvib == {"_validate"}
     for name in cvib.sweeps.__all__:
         assert getattr(cvib.sweeps, name).__module__ == "cvib.sweeps", name
+
+
+# ------------------------------------------------------------------- rate bounds
+@pytest.mark.parametrize(("k", "n"), [(0, 1), (0, 100), (0, 299), (3, 1000), (117, 121), (5, 5)])
+def test_rate_bound_is_the_exact_binomial_bound(k, n):
+    from cvib.sweeps import rate_bound
+
+    b = rate_bound(k, n)
+    assert b.fraction == k / n
+    if k == n:
+        assert b.upper == 1.0
+    else:  # P(X <= k | upper) = 1 - confidence: the defining equation, by scipy's binomial
+        assert scipy.stats.binom.cdf(k, n, b.upper) == pytest.approx(0.05, rel=1e-8)
+        assert b.upper > b.fraction
+
+
+def test_rate_bound_text_rounds_up_and_verdict_needs_299():
+    from cvib.sweeps import chains_needed, rate_bound
+
+    assert str(rate_bound(0, 100)) == "0 of 100 (one-sided 95 % upper bound 3.0 %)"
+    assert "0.78 %" in str(rate_bound(3, 1000))  # 0.7739... shown rounded up
+    assert chains_needed(0.01) == 299
+    assert rate_bound(0, 299).at_most(0.01) and not rate_bound(0, 298).at_most(0.01)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"k": 3, "n": 2}, "k must be at most n"),
+        ({"k": 0, "n": 0}, "n must be"),
+        ({"k": -1, "n": 4}, "k must be"),
+        ({"k": 0, "n": 4, "confidence": 1.0}, "confidence"),
+    ],
+)
+def test_rate_bound_rejects_bad_counts(kwargs, match):
+    from cvib.sweeps import rate_bound
+
+    with pytest.raises(ValueError, match=match):
+        rate_bound(**kwargs)
