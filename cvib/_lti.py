@@ -464,3 +464,28 @@ def _connect(blocks, feed, inputs, outputs, dt) -> control.StateSpace:
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(closed))
     outputs = np.asarray(outputs, dtype=float)
     return control.ss(A, B[:, inputs], outputs @ C, outputs @ D[:, inputs], dt)
+
+
+def with_input_delay(plant, n_samples: int) -> control.StateSpace:
+    """``plant`` preceded by ``n_samples`` samples of delay at each of its inputs.
+
+    The states are the plant's, then the shift registers (``n_samples`` per input, the
+    newest first): ``s[k+1]_0 = u[k]``, ``s[k+1]_i = s[k]_{i-1}``, and the plant sees the
+    oldest, ``u[k - n_samples]``. ``n_samples = 0`` returns ``plant`` itself. For a single
+    loop this is the loop :func:`cvib.loop.implemented_plant` builds (the delay there sits
+    at the plant's output; the loop gain is the same).
+    """
+    if n_samples == 0:
+        return plant
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(plant))
+    n, m = B.shape
+    k = int(n_samples)
+    shift = np.kron(np.eye(k, k=-1), np.eye(m))  # block i takes block i - 1
+    last = np.zeros((m, k * m))
+    last[:, -m:] = np.eye(m)
+    first = np.zeros((k * m, m))
+    first[:m] = np.eye(m)
+    Ad = np.block([[A, B @ last], [np.zeros((k * m, n)), shift]])
+    Bd = np.vstack([np.zeros((n, m)), first])
+    Cd = np.hstack([C, D @ last])
+    return control.ss(Ad, Bd, Cd, np.zeros_like(D), plant.dt)

@@ -2,19 +2,23 @@ r"""LQG weights from budgets: the actuator's voltage limit and the measured nois
 
 The book's replication chapters tune the LQG weights until the paper's suppression is
 reached. On a structure of one's own there is no such target; what is known is what the
-amplifier can deliver and what the sensor's noise is. :func:`design_for_budget` turns
-those into weights by a stated rule:
+amplifier can deliver, what the sensor's noise is and, often, a record of the disturbance
+itself. :func:`design_for_budget` turns those into weights by a stated rule:
 
 1. **Scales (Bryson's rule).** The output is scaled by the expected disturbance's open-loop
    amplitude ``a`` at the sensor, the input by the budget ``u_b``:
-   ``Q = Cᵀ C / a²`` and ``R = ρ / u_b²``, with one free number ``ρ``.
+   ``Q = Cᵀ C / a²`` and ``R = ρ / u_b²``, with one free number ``ρ``. With ``modes=``
+   only the chosen modes' part of the output is weighted, ``Q = (C Π)ᵀ (C Π) / a²`` with
+   ``Π`` the spectral projector of ``A`` onto those modes (basis-free), so the weights do
+   not chase the strongest modes instead of the ones to be damped.
 2. **Noise.** The measurement-noise covariance ``RN = V`` is the measured noise variance
    ``V`` (of the one-step prediction errors on held-back data,
    :attr:`cvib.validation.ResidualTest.residual_covariance`); the process noise is an input
    disturbance ``QN = w B Bᵀ`` with the variance ``w = a² / (2 |P(f_d)|²)`` of the input
    sinusoid that gives the expected amplitude ``a`` at the sensor at ``f_d``.
 3. **Budget.** ``ρ`` is found by bisection on ``log ρ`` so that the closed loop's command
-   just meets the budget: the steady-state command is the sinusoid of amplitude
+   just meets the budget. For the **sinusoid** form (``disturbance_hz``,
+   ``disturbance_amplitude``) the steady-state command is the sinusoid of amplitude
    ``|C S|(f_d) · a`` (the same whether the disturbance enters at the plant input or at
    its output, since its open-loop amplitude at the sensor is ``a`` either way) plus the
    response ``-C S v`` to the sensor noise, of variance ``V ‖C S‖₂²`` (H2 norm, from a
@@ -26,18 +30,32 @@ those into weights by a stated rule:
        \qquad u_\mathrm{peak} = |CS(f_d)|\, a + 3 \sqrt{V \|CS\|_2^2}
 
    (the peak counts three standard deviations of the noise part,
-   :data:`PEAK_SIGMAS`). A larger ``ρ`` means more expensive control and less command;
-   the bisection keeps the end that meets the budget.
+   :data:`PEAK_SIGMAS`). For a **measured** disturbance (``disturbance=``, the sensor's
+   record with the loop open, which already holds the sensor noise) the command is that
+   record replayed through ``-C S``, and its peak and RMS are those of the replay:
+   ``a = √2 · std`` of the record, and ``f_d`` its spectral peak unless given. A larger
+   ``ρ`` means more expensive control and less command; the bisection keeps the end that
+   meets the budget.
 4. **Robustness.** A budget alone does not keep the loop robust: with a quiet sensor and
    a generous budget the cheapest control drives the peak of ``|S|`` (the inverse of the
    modulus margin) far above 1 (above 100 for the measured robot arm of
    ``data/external``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
-   :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB): the design is the most aggressive one that
-   meets both, and the report says which one limits it.
+   :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB).
+5. **Implementation.** What survives the book's chain study (chapter 12), by default:
+   the design is made for one sample of **computation delay** (``delay_samples=1``: the
+   target writes the command computed from ``y[k]`` at ``t[k+1]``,
+   :attr:`cvib.lqg.LQGDesign.delay_samples`), the **controller is stable**
+   (``stable_controller=True``: an unstable controller's loop is at best conditionally
+   stable, and it runs away when the loop is opened or saturates), and the loop must be
+   stable on every model of ``check_models`` too, with its peak ``|S|`` within the same
+   bound (e.g. the models of neighbouring orders,
+   :func:`cvib.validation.neighbouring_models`).
 
-The result reports what the design achieves: the command's RMS and peak, ``|S|`` at the
-disturbance frequency and its peak over frequency. Check its margins
-(:func:`cvib.margins`) and its behaviour on other plants before the hardware.
+The design is the most aggressive ``ρ`` that meets all of these, and the report says which
+one limits it, with the command's RMS and peak, ``|S|`` at the disturbance frequency, its
+peak over frequency, and the radii of the controller and of the loops. Check its margins
+(:func:`cvib.margins`) and its behaviour on other plants before the hardware;
+:func:`cvib.export_controller` checks the exported loop again.
 
 Examples
 --------
@@ -46,22 +64,27 @@ Examples
 >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
 >>> b = cvib.design_for_budget(plant, u_rms=0.5, disturbance_hz=30.0,
 ...                            disturbance_amplitude=1.0, noise_variance=1e-4)
->>> round(b.u_rms, 4), round(b.s_at_disturbance, 2)  # budget met, resonance damped 50×
-(0.5, 0.02)
+>>> round(b.u_rms, 4), b.delay_samples, bool(b.controller_radius < 1)
+(0.5, 1, True)
+>>> bool(b.s_at_disturbance < 0.05)  # resonance damped more than 20×
+True
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import control
 import numpy as np
 import pandas as pd
 import scipy.linalg
+import scipy.signal
 
-from ._lti import check_system, frequency_response
+from ._lti import check_system, frequency_response, simulate
+from ._spectra import default_nperseg
 from ._validate import check_choice, check_integer, check_positive, renamed
 from .lqg import LQGDesign, design
 from .subspace import IdentifiedModel
@@ -72,8 +95,10 @@ __all__ = ["BudgetDesign", "design_for_budget"]
 #: exceeds 3 σ in 0.27 % of the samples).
 PEAK_SIGMAS = 3.0
 
-#: Default bound on the peak of ``|S|``: 2 (6 dB), a modulus margin of 0.5, which
-#: guarantees a gain margin of at least 2 and a phase margin of at least 29°.
+#: Default bound on the peak of ``|S|``: 2 (6 dB), a modulus margin of 0.5. It guarantees
+#: only that the loop stays stable for gain factors in ``[2/3, 2]`` (``1 / (1 ± 0.5)``) and
+#: for a phase change below 29° (``2 arcsin(0.25)``), each alone; and, since
+#: ``|S - 1/2| <= |S| + 1/2``, a balanced disk margin of at least 0.4.
 MAX_SENSITIVITY = 2.0
 
 #: Bisection on ``log10 ρ`` stops when the bracket is narrower than this (a relative
@@ -91,12 +116,13 @@ class BudgetDesign:
     Attributes
     ----------
     design : LQGDesign
-        The controller (:attr:`cvib.lqg.LQGDesign.controller`, ``u = -F(z) y``).
+        The controller (:attr:`cvib.lqg.LQGDesign.controller`, ``u = -F(z) y``), made for
+        :attr:`delay_samples` of computation delay.
     rho : float
         The free number of the rule, ``R = ρ / u_b²`` (dimensionless).
     Q, R, QN, RN : numpy.ndarray
-        The LQ weights and the noise covariances the design used (also in :attr:`design`;
-        python-control's names, as in :mod:`cvib.lqg`). The old names ``W``, ``V`` of the
+        The LQ weights and the noise covariances the design used, for the model's states
+        (python-control's names, as in :mod:`cvib.lqg`). The old names ``W``, ``V`` of the
         covariances still read, with a ``DeprecationWarning``.
     budget : float
         The command budget ``u_b`` (input unit).
@@ -105,22 +131,43 @@ class BudgetDesign:
     limited_by : str
         What stopped ``ρ`` from going lower (more aggressive control): ``"budget"`` (the
         command would exceed it), ``"sensitivity"`` (the peak of ``|S|`` would exceed
-        `max_sensitivity`) or ``"rho_range"`` (neither, within the bracket).
+        `max_sensitivity`), ``"controller stability"`` (the controller would have a pole
+        on or outside the unit circle), ``"check_models"`` (the loop on one of them would
+        be unstable, or its peak ``|S|`` above the bound), ``"loop stability"`` (the loop on the model itself would) or
+        ``"rho_range"`` (none of them, within the bracket).
     max_sensitivity : float or None
         The bound on the peak of ``|S|`` that was imposed (None: none).
+    delay_samples : int
+        The computation delay the design is made for, in samples.
+    disturbance_kind : str
+        ``"sinusoid"`` (``disturbance_hz``, ``disturbance_amplitude``) or ``"record"``
+        (``disturbance=``, replayed).
     u_rms, u_peak : float
-        Steady-state RMS and peak (``PEAK_SIGMAS`` rule) of the command (input unit).
+        RMS and peak of the command (input unit): steady state of the sinusoid and the
+        noise (``PEAK_SIGMAS`` rule), or of the replayed record.
     u_disturbance_amplitude : float
-        Amplitude of the command's sinusoid at ``f_d``, ``|C S|(f_d) · a``.
+        Amplitude of the command's sinusoid at ``f_d``, ``|C S|(f_d) · a`` (NaN for a
+        record).
     u_noise_rms : float
-        RMS of the command's response to the sensor noise, ``√(V ‖C S‖₂²)``.
+        RMS of the command's response to the sensor noise, ``√(V ‖C S‖₂²)`` (NaN for a
+        record, whose replay holds its own noise).
     disturbance_hz, disturbance_amplitude : float
-        ``f_d`` (Hz) and its open-loop amplitude ``a`` at the sensor (output unit).
+        ``f_d`` (Hz) and the open-loop amplitude ``a`` at the sensor (output unit); for a
+        record ``a = √2 · std`` and ``f_d`` its spectral peak unless given.
+    modes_hz : tuple of float
+        Natural frequencies (Hz) of the model's modes that ``Q`` weights (``modes=``);
+        empty when the whole output is weighted.
     s_at_disturbance : float
         ``|S(f_d)|``: the closed-loop amplitude at the sensor is ``|S(f_d)| · a``.
     s_peak, s_peak_hz : float
         ``max |S|`` over 0 … Nyquist and its frequency (Hz); ``1 / s_peak`` is the modulus
         margin.
+    controller_radius : float
+        Largest ``|pole|`` of the controller (below 1: a stable controller).
+    closed_loop_radius : float
+        Largest ``|pole|`` of the loop on the model, through the delay.
+    check_radii : tuple of float
+        The same on each of ``check_models``, in order.
     """
 
     design: LQGDesign = field(repr=False)
@@ -142,6 +189,12 @@ class BudgetDesign:
     s_at_disturbance: float
     s_peak: float
     s_peak_hz: float
+    delay_samples: int = 1
+    disturbance_kind: str = "sinusoid"
+    modes_hz: tuple[float, ...] = ()
+    controller_radius: float = math.nan
+    closed_loop_radius: float = math.nan
+    check_radii: tuple[float, ...] = ()
 
     W = renamed("W", "QN", " (python-control's name of the noise covariance)")
     V = renamed("V", "RN", " (python-control's name of the noise covariance)")
@@ -169,11 +222,20 @@ class BudgetDesign:
             ("command peak", self.u_peak, "u"),
             ("command amplitude at f_d", self.u_disturbance_amplitude, "u"),
             ("command RMS from sensor noise", self.u_noise_rms, "u"),
+            ("disturbance", self.disturbance_kind, "—"),
             ("disturbance frequency f_d", self.disturbance_hz, "Hz"),
             ("open-loop amplitude at f_d", self.disturbance_amplitude, "y"),
             ("|S(f_d)|", self.s_at_disturbance, "—"),
             ("peak |S|", self.s_peak, "—"),
             ("frequency of peak |S|", self.s_peak_hz, "Hz"),
+            ("computation delay", self.delay_samples, "samples"),
+            ("controller radius (max |pole|)", self.controller_radius, "—"),
+            ("closed-loop radius on the model", self.closed_loop_radius, "—"),
+            (
+                "largest closed-loop radius on check_models",
+                max(self.check_radii, default=math.nan),
+                "—",
+            ),
             ("rho (R = rho / budget²)", self.rho, "—"),
             ("bound on peak |S|", _or_nan(self.max_sensitivity), "—"),
             ("limited by", self.limited_by, "—"),
@@ -184,11 +246,16 @@ class BudgetDesign:
 def design_for_budget(
     model: control.StateSpace | IdentifiedModel,
     *,
-    disturbance_hz: float,
-    disturbance_amplitude: float,
     noise_variance: float,
     u_rms: float | None = None,
     u_peak: float | None = None,
+    disturbance_hz: float | None = None,
+    disturbance_amplitude: float | None = None,
+    disturbance: np.ndarray | None = None,
+    modes: Sequence[float] | None = None,
+    delay_samples: int = 1,
+    stable_controller: bool = True,
+    check_models: Sequence[control.StateSpace | IdentifiedModel] = (),
     max_sensitivity: float | None = MAX_SENSITIVITY,
     estimator: str = "current",
     rho_range: tuple[float, float] = (1e-8, 1e8),
@@ -196,14 +263,18 @@ def design_for_budget(
 ) -> BudgetDesign:
     """LQG weights from a command budget and the measured noise (the module's rule).
 
-    Give exactly one of `u_rms` and `u_peak`. The rule (module docstring): Bryson scales
-    ``Q = CᵀC / a²``, ``R = ρ / u_b²``; ``RN = V`` the measured noise variance,
-    ``QN = a² / (2 |P(f_d)|²) · B Bᵀ``; ``ρ`` the smallest in `rho_range` (found by
-    bisection on ``log10 ρ``) for which the steady-state command (disturbance sinusoid
-    plus sensor noise, computed exactly from ``|C S|`` and ``‖C S‖₂``) meets the budget
-    and the peak of ``|S|`` stays at most `max_sensitivity`. The bisection assumes that
-    both grow as ``ρ`` falls; the returned design meets both (it is the feasible end of
-    the final bracket, 0.02 % wide in ρ).
+    Give exactly one of `u_rms` and `u_peak`, and the disturbance either as a sinusoid
+    (`disturbance_hz` and `disturbance_amplitude`) or as a record (`disturbance`). The
+    rule (module docstring): Bryson scales ``Q = CᵀC / a²`` (only the chosen `modes`'
+    part of the output with ``modes=``), ``R = ρ / u_b²``; ``RN = V`` the measured noise
+    variance, ``QN = a² / (2 |P(f_d)|²) · B Bᵀ``; the design made for `delay_samples` of
+    computation delay; ``ρ`` the smallest in `rho_range` (bisection on ``log10 ρ``) for
+    which the command (the sinusoid and the noise, exact; or the record replayed) meets
+    the budget, the peak of ``|S|`` stays at most `max_sensitivity`, the controller is
+    stable (`stable_controller`) and the loop is stable on the model and on each of
+    `check_models`. The bisection assumes that these fail only below some ``ρ``; the
+    returned design meets them all (it is the feasible end of the final bracket, 0.02 %
+    wide in ρ).
 
     Parameters
     ----------
@@ -211,21 +282,40 @@ def design_for_budget(
         Single-input single-output discrete plant (``dt`` > 0, in s), from the command
         (e.g. V before the ×30 amplifier) to the sensor (e.g. µm); an identified model's
         ``.model`` is used.
-    disturbance_hz : float
-        Frequency ``f_d`` of the expected disturbance in Hz, in ``(0, Nyquist)``.
-    disturbance_amplitude : float
-        Its open-loop amplitude ``a`` at the sensor (output unit), > 0.
     noise_variance : float
         Variance of the sensor noise ``V`` (output unit squared), > 0: e.g.
         ``residual_test(fit, u_val, y_val).residual_covariance.item()``.
     u_rms : float, optional
-        Budget for the command's steady-state RMS (input unit), > 0.
+        Budget for the command's RMS (input unit), > 0.
     u_peak : float, optional
         Budget for its peak (input unit), > 0: the amplifier's voltage limit divided by
         its gain, for a command before the amplifier.
+    disturbance_hz : float, optional
+        Frequency ``f_d`` of the expected disturbance in Hz, in ``(0, Nyquist)``. Required
+        for the sinusoid form; with `disturbance` it overrides the record's spectral peak.
+    disturbance_amplitude : float, optional
+        Open-loop amplitude ``a`` of the sinusoid at the sensor (output unit), > 0; not
+        with `disturbance`.
+    disturbance : array_like, shape (N,) or (N, 1), optional
+        The sensor's record with the loop open (the disturbance the structure really has,
+        with the sensor noise), at the model's sample time, in the model's output unit,
+        offset removed, ``N >= 64``. The budget is then met by the command of this record
+        replayed through the closed loop.
+    modes : sequence of float, optional
+        Frequencies (Hz) of the modes to damp: ``Q`` weights only the output of the
+        model's modes nearest to them (each within 10 %). Default: the whole output.
+    delay_samples : int, default 1
+        Computation delay of the target, in samples (:func:`cvib.lqg.design`); 0 only for
+        a target that applies ``u[k]`` within the sample that measured ``y[k]``.
+    stable_controller : bool, default True
+        Require a stable controller (all poles strictly inside the unit circle).
+    check_models : sequence of control.StateSpace or IdentifiedModel, default ()
+        Further SISO plants with the model's sample time (e.g. the models of neighbouring
+        orders, :func:`cvib.validation.neighbouring_models`) on which the loop, through
+        the delay, must be stable too, with its peak ``|S|`` within `max_sensitivity`
+        (a loop stable by a hair is no test passed).
     max_sensitivity : float or None, default 2.0
-        Bound on the peak of ``|S|`` over 0 … Nyquist (> 1); None for none (the budget
-        alone).
+        Bound on the peak of ``|S|`` over 0 … Nyquist (> 1); None for none.
     estimator : {"current", "predictor"}, default "current"
         Kalman filter form, as in :func:`cvib.lqg.design`.
     rho_range : (float, float), default (1e-8, 1e8)
@@ -236,23 +326,26 @@ def design_for_budget(
     Returns
     -------
     BudgetDesign
-        The design and the report (command RMS and peak, ``|S(f_d)|``, peak ``|S|``).
+        The design and the report (command RMS and peak, ``|S(f_d)|``, peak ``|S|``, radii).
 
     Raises
     ------
     TypeError
-        `model` not a state-space model or an ``IdentifiedModel``.
+        `model` or a check model not a state-space model or an ``IdentifiedModel``.
     ValueError
-        Neither or both budgets, non-positive values, a MIMO or continuous model,
-        ``f_d`` outside ``(0, Nyquist)``, a plant with no gain at ``f_d``, a bad
-        `rho_range`, ``max_sensitivity <= 1``, or a budget or bound that even
+        Neither or both budgets; the disturbance given in neither or both forms;
+        non-positive values; a MIMO or continuous model; ``f_d`` outside
+        ``(0, Nyquist)``; a plant with no gain at ``f_d``; a record with a non-finite
+        sample (its index named), fewer than 64 samples, several columns or no variation;
+        a mode with no model mode within 10 %; a check model with another sample time; a
+        bad `rho_range`; ``max_sensitivity <= 1``; or constraints that even
         ``rho_range[1]`` (the most expensive control) violates.
 
     Warns
     -----
     UserWarning
-        When neither the budget nor `max_sensitivity` binds within `rho_range`: the design
-        is the cheapest control tried, with command to spare.
+        When no constraint binds within `rho_range`: the design is the cheapest control
+        tried, with command to spare.
 
     Examples
     --------
@@ -263,11 +356,23 @@ def design_for_budget(
     ...                            disturbance_amplitude=1.0, noise_variance=1e-4)
     >>> round(b.u_peak, 4), b.limited_by, bool(1 < b.s_peak <= 2)
     (1.0, 'budget', True)
+
+    A measured disturbance (here a simulated one: a 30 Hz tone and broadband noise,
+    through the plant), replayed:
+
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.arange(20000) * 0.002
+    >>> d = np.sin(2 * np.pi * 30.0 * t) + 0.3 * rng.standard_normal(t.size)
+    >>> r = cvib.design_for_budget(plant, u_peak=1.0, disturbance=d, noise_variance=1e-4)
+    >>> r.disturbance_kind, round(r.disturbance_hz), bool(r.u_peak <= 1.0)
+    ('record', 30, True)
     """
     args = _check_budget_arguments(
         model,
         disturbance_hz=disturbance_hz,
         disturbance_amplitude=disturbance_amplitude,
+        disturbance=disturbance,
+        modes=modes,
         noise_variance=noise_variance,
         u_rms=u_rms,
         u_peak=u_peak,
@@ -275,16 +380,20 @@ def design_for_budget(
         estimator=estimator,
         rho_range=rho_range,
         n_points=n_points,
+        delay_samples=delay_samples,
+        stable_controller=stable_controller,
+        check_models=check_models,
     )
     plant, f_d, a = args.plant, args.disturbance_hz, args.disturbance_amplitude
-    B, C = np.asarray(plant.B, float), np.asarray(plant.C, float)
-    Q = C.T @ C / a**2
+    B = np.asarray(plant.B, float)
+    Cq = args.weighted_output
+    Q = Cq.T @ Cq / a**2
     QN = a**2 / (2 * args.gain**2) * (B @ B.T)
     RN = np.array([[args.noise_variance]])
     f = np.unique(np.append(np.linspace(0.0, 0.5 / float(plant.dt), args.n_points), f_d))
     best, limited_by = _bisect_rho(args, Q, QN, RN, f)
-    amp, noise_rms, s = best.amp, best.noise_rms, best.s
-    k = int(np.argmax(s))
+    k = int(np.argmax(best.s))
+    record = args.record is not None
     return BudgetDesign(
         design=best.design,
         rho=float(best.rho),
@@ -296,33 +405,51 @@ def design_for_budget(
         budget_kind=args.kind,
         limited_by=limited_by,
         max_sensitivity=args.max_sensitivity,
-        u_rms=float(math.hypot(amp / math.sqrt(2), noise_rms)),
-        u_peak=float(amp + PEAK_SIGMAS * noise_rms),
-        u_disturbance_amplitude=float(amp),
-        u_noise_rms=float(noise_rms),
+        u_rms=best.u_rms,
+        u_peak=best.u_peak,
+        u_disturbance_amplitude=math.nan if record else float(best.amp),
+        u_noise_rms=math.nan if record else float(best.noise_rms),
         disturbance_hz=f_d,
         disturbance_amplitude=a,
-        s_at_disturbance=float(s[np.searchsorted(f, f_d)]),
-        s_peak=float(s[k]),
+        s_at_disturbance=float(best.s[np.searchsorted(f, f_d)]),
+        s_peak=float(best.s[k]),
         s_peak_hz=float(f[k]),
+        delay_samples=args.delay_samples,
+        disturbance_kind="record" if record else "sinusoid",
+        modes_hz=args.modes_hz,
+        controller_radius=best.controller_radius,
+        closed_loop_radius=best.radius,
+        check_radii=best.check_radii,
     )
 
 
 @dataclass(frozen=True)
 class _BudgetArguments:
-    """The checked arguments of :func:`design_for_budget`, and the plant's gain at ``f_d``."""
+    """The checked arguments of :func:`design_for_budget`, and what follows from them."""
 
     plant: control.StateSpace
     kind: str  # "rms" or "peak"
     budget: float
     disturbance_hz: float
     disturbance_amplitude: float
+    record: np.ndarray | None  # the disturbance record, or None for the sinusoid
     noise_variance: float
     estimator: str
     n_points: int
     rho_range: tuple[float, float]
     max_sensitivity: float | None
     gain: float  # |P(f_d)|
+    weighted_output: np.ndarray  # C, or C Π for the chosen modes
+    modes_hz: tuple[float, ...]
+    delay_samples: int
+    stable_controller: bool
+    check_models: tuple[control.StateSpace, ...]
+
+
+def _as_plant(name, model) -> control.StateSpace:
+    if isinstance(model, IdentifiedModel):
+        model = model.model
+    return check_system(name, model, discrete=True, siso=True)
 
 
 def _check_budget_arguments(
@@ -330,6 +457,8 @@ def _check_budget_arguments(
     *,
     disturbance_hz,
     disturbance_amplitude,
+    disturbance,
+    modes,
     noise_variance,
     u_rms,
     u_peak,
@@ -337,11 +466,12 @@ def _check_budget_arguments(
     estimator,
     rho_range,
     n_points,
+    delay_samples,
+    stable_controller,
+    check_models,
 ) -> _BudgetArguments:
     """Validate :func:`design_for_budget`'s arguments (its Raises section), in its order."""
-    if isinstance(model, IdentifiedModel):
-        model = model.model
-    plant = check_system("model", model, discrete=True, siso=True)
+    plant = _as_plant("model", model)
     if plant.nstates < 1:
         raise ValueError("model must have at least one state, got a static gain")
     if (u_rms is None) == (u_peak is None):
@@ -349,12 +479,30 @@ def _check_budget_arguments(
     kind = "rms" if u_rms is not None else "peak"
     budget = check_positive(f"u_{kind}", u_rms if u_rms is not None else u_peak)
     dt = float(plant.dt)
+    record = None
+    if disturbance is not None:
+        if disturbance_amplitude is not None:
+            raise ValueError(
+                "give the disturbance as a sinusoid (disturbance_hz=, disturbance_amplitude=) "
+                "or as a record (disturbance=), not both: a record's amplitude is "
+                "sqrt(2) * its std"
+            )
+        record = _check_record(disturbance)
+        a = float(math.sqrt(2.0) * np.std(record))
+        if disturbance_hz is None:
+            disturbance_hz = _spectral_peak_hz(record, dt)
+    elif disturbance_hz is None or disturbance_amplitude is None:
+        raise ValueError(
+            "give the disturbance: disturbance_hz= and disturbance_amplitude= (a sinusoid), "
+            "or disturbance= (the sensor's record with the loop open)"
+        )
+    else:
+        a = check_positive("disturbance_amplitude", disturbance_amplitude)
     f_d = check_positive("disturbance_hz", disturbance_hz)
     if f_d >= 0.5 / dt:
         raise ValueError(
             f"disturbance_hz must be below the Nyquist frequency {0.5 / dt:g} Hz, got {f_d:g}"
         )
-    a = check_positive("disturbance_amplitude", disturbance_amplitude)
     V = check_positive("noise_variance", noise_variance)
     estimator = check_choice("estimator", estimator, ("current", "predictor"))
     n_points = check_integer("n_points", n_points, minimum=16)
@@ -368,56 +516,110 @@ def _check_budget_arguments(
     gain = abs(complex(frequency_response(plant, f_d)))
     if not gain > 0:
         raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
+    weighted, modes_hz = _weighted_output(plant, modes)
+    delay = check_integer("delay_samples", delay_samples, minimum=0)
+    if not isinstance(stable_controller, bool):
+        raise TypeError(
+            f"stable_controller must be a bool, got {type(stable_controller).__name__}"
+        )
+    checks = []
+    for i, other in enumerate(check_models):
+        p = _as_plant(f"check_models[{i}]", other)
+        if not math.isclose(float(p.dt), dt, rel_tol=1e-9):
+            raise ValueError(
+                f"check_models[{i}] must have the model's sample time {dt:g} s, "
+                f"got {float(p.dt):g} s"
+            )
+        checks.append(p)
     return _BudgetArguments(
-        plant, kind, budget, f_d, a, V, estimator, n_points, (lo, hi), s_max, gain
-    )
+        plant, kind, budget, f_d, a, record, V, estimator, n_points, (lo, hi), s_max, gain,
+        weighted, modes_hz, delay, stable_controller, tuple(checks),
+    )  # fmt: skip
+
+
+def _check_record(disturbance) -> np.ndarray:
+    d = np.asarray(disturbance, dtype=float)
+    if d.ndim == 2 and d.shape[1] == 1:
+        d = d[:, 0]
+    if d.ndim != 1:
+        raise ValueError(
+            "disturbance must be the single sensor's record, shape (N,) or (N, 1), "
+            f"got shape {d.shape}"
+        )
+    if d.size < 64:
+        raise ValueError(f"disturbance must have at least 64 samples, got {d.size}")
+    bad = np.flatnonzero(~np.isfinite(d))
+    if bad.size:
+        raise ValueError(
+            f"disturbance has {bad.size} non-finite samples, the first at index {bad[0]}"
+        )
+    if not np.std(d) > 0:
+        raise ValueError("disturbance is constant: no disturbance to reject")
+    return d - np.mean(d)
+
+
+def _spectral_peak_hz(record: np.ndarray, dt: float) -> float:
+    """Frequency of the largest Welch PSD value above 0 Hz (cvib's segment rule)."""
+    f, p = scipy.signal.welch(record, fs=1.0 / dt, nperseg=default_nperseg(record.size))
+    k = 1 + int(np.argmax(p[1:-1]))
+    return float(f[k])
+
+
+def _weighted_output(plant, modes) -> tuple[np.ndarray, tuple[float, ...]]:
+    """``C``, or ``C Π`` with ``Π`` the spectral projector onto the modes nearest `modes`."""
+    C = np.asarray(plant.C, dtype=float)
+    if modes is None:
+        return C, ()
+    wanted = [check_positive("modes", f) for f in np.atleast_1d(np.asarray(modes, float))]
+    if not wanted:
+        raise ValueError("modes must name at least one frequency in Hz (or be None)")
+    A = np.asarray(plant.A, dtype=float)
+    dt = float(plant.dt)
+    lam, vec = np.linalg.eig(A)
+    with np.errstate(divide="ignore"):
+        f_n = np.abs(np.log(lam.astype(complex))) / (2 * np.pi * dt)
+    pairs = np.flatnonzero(lam.imag > 0)
+    if not pairs.size:
+        raise ValueError("modes: the model has no complex pole pair (no mode) to weight")
+    chosen = set()
+    for f in wanted:
+        j = pairs[int(np.argmin(np.abs(f_n[pairs] - f)))]
+        if abs(f_n[j] - f) > 0.1 * f:
+            have = ", ".join(f"{x:.4g}" for x in sorted(f_n[pairs]))
+            raise ValueError(
+                f"modes: no mode of the model within 10 % of {f:g} Hz (its modes: {have} Hz)"
+            )
+        chosen.add(int(j))
+    keep = np.zeros(lam.size, dtype=bool)
+    for j in chosen:  # the pair and its conjugate
+        keep |= np.isclose(lam, lam[j]) | np.isclose(lam, np.conj(lam[j]))
+    Vi = np.linalg.inv(vec)
+    proj = (vec[:, keep] @ Vi[keep, :]).real  # real: conjugate pairs together
+    return C @ proj, tuple(sorted(float(f_n[j]) for j in chosen))
 
 
 def _bisect_rho(args: _BudgetArguments, Q, QN, RN, f) -> tuple[_Trial, str]:
     """The most aggressive feasible design in ``rho_range`` and what limits it.
 
     Bisection on ``log10 ρ`` down to :data:`LOG_RHO_TOLERANCE`, keeping the feasible end
-    (command within the budget, peak ``|S|`` within the bound). Raises if even the most
+    (every constraint of :func:`design_for_budget` met). Raises if even the most
     expensive control is infeasible; warns, and returns the cheapest, if even that is
     feasible (``limited_by = "rho_range"``).
     """
-    plant, budget, kind, s_max = args.plant, args.budget, args.kind, args.max_sensitivity
-    f_d, a, V = args.disturbance_hz, args.disturbance_amplitude, args.noise_variance
-    p_f = frequency_response(plant, f)
-
-    def evaluate(rho: float) -> _Trial:
-        R = np.array([[rho / budget**2]])
-        d = design(plant, Q, R, QN, RN, estimator=args.estimator)
-        amp, noise_rms = _command(plant, d, f_d, a, V)
-        value = (
-            math.hypot(amp / math.sqrt(2), noise_rms)
-            if kind == "rms"
-            else (amp + PEAK_SIGMAS * noise_rms)
-        )
-        s = np.abs(1.0 / (1.0 + p_f * frequency_response(d.controller, f)))
-        return _Trial(rho, d, R, amp, noise_rms, value, s)
-
-    def feasible(trial: _Trial) -> bool:
-        return trial.value <= budget and (s_max is None or trial.s_peak <= s_max)
-
     lo, hi = args.rho_range
-    top = evaluate(hi)
-    if not feasible(top):
-        what = (
-            f"a command {kind} of {top.value:.4g} > the budget {budget:.4g}"
-            if top.value > budget
-            else f"a peak |S| of {top.s_peak:.4g} > max_sensitivity = {s_max:g}"
-        )
+    top = _evaluate(args, Q, QN, RN, f, hi)
+    if top.failure:
         raise ValueError(
-            f"even rho = {hi:g} (the most expensive control tried) gives {what}: raise "
-            "rho_range[1], the budget or max_sensitivity"
+            f"even rho = {hi:g} (the most expensive control tried) gives {top.failure}: "
+            "raise rho_range[1], the budget or max_sensitivity"
+            + (", or drop that check model" if top.failed == "check_models" else "")
         )
-    bottom = evaluate(lo)
-    if feasible(bottom):
+    bottom = _evaluate(args, Q, QN, RN, f, lo)
+    if not bottom.failure:
         warnings.warn(
-            f"neither the budget nor max_sensitivity binds: even rho = {lo:g} (the cheapest "
-            f"control tried) needs only a command {kind} of {bottom.value:.4g} <= "
-            f"{budget:.4g}; the design is that of rho_range[0]",
+            f"no constraint binds: even rho = {lo:g} (the cheapest control tried) needs only "
+            f"a command {args.kind} of {bottom.value:.4g} <= {args.budget:.4g}; the design "
+            "is that of rho_range[0]",
             UserWarning,
             stacklevel=3,
         )
@@ -425,17 +627,85 @@ def _bisect_rho(args: _BudgetArguments, Q, QN, RN, f) -> tuple[_Trial, str]:
     log_lo, log_hi, best, last_fail = math.log10(lo), math.log10(hi), top, bottom
     while log_hi - log_lo > LOG_RHO_TOLERANCE:
         mid = 0.5 * (log_lo + log_hi)
-        trial = evaluate(10.0**mid)
-        if feasible(trial):
-            log_hi, best = mid, trial
-        else:
+        trial = _evaluate(args, Q, QN, RN, f, 10.0**mid)
+        if trial.failure:
             log_lo, last_fail = mid, trial
-    return best, "budget" if last_fail.value > budget else "sensitivity"
+        else:
+            log_hi, best = mid, trial
+    return best, last_fail.failed
+
+
+def _evaluate(args: _BudgetArguments, Q, QN, RN, f, rho: float) -> _Trial:
+    """The design at ``ρ`` and the first constraint it fails (in the order checked)."""
+    R = np.array([[rho / args.budget**2]])
+    d = design(
+        args.plant, Q, R, QN, RN, estimator=args.estimator, delay_samples=args.delay_samples
+    )
+    nan = math.nan
+    trial = dict(rho=rho, design=d, R=R, amp=nan, noise_rms=nan, value=math.inf)
+    trial |= dict(u_rms=nan, u_peak=nan, s=np.full(f.shape, nan))
+    c_radius = float(np.max(np.abs(d.controller.poles()), initial=0.0))
+    radius = _radius(d.loop_plant(), d)
+    trial |= dict(controller_radius=c_radius, radius=radius, check_radii=())
+    if radius >= 1.0:
+        return _Trial(**trial, failed="loop stability", failure=f"an unstable loop on the model "
+                      f"(closed-loop radius {radius:.6g})")  # fmt: skip
+    looped = d.loop_plant()
+    if args.record is None:
+        amp, noise_rms = _command(looped, d, args.disturbance_hz, args.disturbance_amplitude,
+                                  args.noise_variance)  # fmt: skip
+        u_rms = math.hypot(amp / math.sqrt(2), noise_rms)
+        u_peak = amp + PEAK_SIGMAS * noise_rms
+    else:
+        amp, noise_rms = nan, nan
+        u = simulate(_command_system(looped, d), args.record)[:, 0]
+        u_rms, u_peak = float(np.sqrt(np.mean(u**2))), float(np.max(np.abs(u)))
+    value = u_rms if args.kind == "rms" else u_peak
+    p_f = frequency_response(looped, f)
+    s = np.abs(1.0 / (1.0 + p_f * frequency_response(d.controller, f)))
+    check_radii, check_peaks = [], []
+    c_f = frequency_response(d.controller, f)
+    for p in args.check_models:
+        lp = d.loop_plant(p)
+        check_radii.append(_radius(lp, d))
+        with np.errstate(all="ignore"):
+            check_peaks.append(
+                float(np.max(np.abs(1.0 / (1.0 + frequency_response(lp, f) * c_f))))
+            )
+    check_radii = tuple(check_radii)
+    trial |= dict(amp=amp, noise_rms=noise_rms, value=value, u_rms=u_rms, u_peak=u_peak, s=s)
+    trial["check_radii"] = check_radii
+    failed, failure = "", ""
+    if value > args.budget:
+        failed, failure = (
+            "budget",
+            f"a command {args.kind} of {value:.4g} > the budget {args.budget:.4g}",
+        )
+    elif args.max_sensitivity is not None and np.max(s) > args.max_sensitivity:
+        failed = "sensitivity"
+        failure = f"a peak |S| of {np.max(s):.4g} > max_sensitivity = {args.max_sensitivity:g}"
+    elif args.stable_controller and c_radius >= 1.0:
+        failed = "controller stability"
+        failure = f"an unstable controller (pole radius {c_radius:.6g})"
+    elif check_radii and max(check_radii) >= 1.0:
+        i = int(np.argmax(check_radii))
+        failed = "check_models"
+        failure = (
+            f"an unstable loop on check_models[{i}] (closed-loop radius {check_radii[i]:.6g})"
+        )
+    elif args.max_sensitivity is not None and max(check_peaks, default=0.0) > args.max_sensitivity:
+        i = int(np.argmax(check_peaks))
+        failed = "check_models"
+        failure = (
+            f"a peak |S| of {check_peaks[i]:.4g} > max_sensitivity = {args.max_sensitivity:g} "
+            f"on check_models[{i}]"
+        )
+    return _Trial(**trial, failed=failed, failure=failure)
 
 
 @dataclass(frozen=True, eq=False)
 class _Trial:
-    """One design of the bisection and what it gives."""
+    """One design of the bisection, what it gives, and the constraint it fails ("": none)."""
 
     rho: float
     design: LQGDesign
@@ -443,11 +713,19 @@ class _Trial:
     amp: float
     noise_rms: float
     value: float
+    u_rms: float
+    u_peak: float
     s: np.ndarray
+    controller_radius: float
+    radius: float
+    check_radii: tuple[float, ...]
+    failed: str
+    failure: str
 
-    @property
-    def s_peak(self) -> float:
-        return float(np.max(self.s))
+
+def _radius(looped: control.StateSpace, d: LQGDesign) -> float:
+    closed = control.feedback(looped, d.controller)
+    return float(np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))))
 
 
 def _or_nan(x: float | None) -> float:
@@ -465,7 +743,9 @@ def _check_range(rho_range) -> tuple[float, float]:
 
 
 def _command_system(plant: control.StateSpace, d: LQGDesign) -> control.StateSpace:
-    """``-C S``: from a disturbance at the sensor (or the sensor noise) to the command."""
+    """``-C S``: from a disturbance at the sensor (or the sensor noise) to the command.
+
+    ``plant`` is the plant as the controller meets it (:meth:`LQGDesign.loop_plant`)."""
     return control.feedback(-d.controller, plant, sign=1)  # u = -C (v + P u)
 
 
@@ -473,8 +753,6 @@ def _command(plant, d, f_d, a, V) -> tuple[float, float]:
     """Amplitude of the command's sinusoid and RMS of its noise part (exact, steady)."""
     cs = _command_system(plant, d)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(cs))
-    if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
-        raise ValueError("the closed loop is unstable: no steady command")
     amp = abs(complex(frequency_response(cs, f_d))) * a
     # a diagonal scaling by powers of two first (exact): the loop's states can differ by
     # orders of magnitude in scale, which the Kronecker solve of small systems dislikes

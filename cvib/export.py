@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import control
@@ -186,19 +187,37 @@ def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray):
 # --------------------------------------------------------------------------------------
 # Export
 # --------------------------------------------------------------------------------------
-def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str = "modal") -> str:
-    """The controller as JSON matrices or as C99 source, with the feedback sign included.
+def export_controller(
+    design: LQGDesign,
+    fmt: str = "json",
+    *,
+    realization: str = "modal",
+    delay_samples: int | None = None,
+    check: bool = True,
+) -> str:
+    """The controller as JSON matrices or as C99 source, checked for the loop it will run in.
 
-    Both give ``u[k] = C x[k] + D y[k]``, ``x[k+1] = A x[k] + B y[k]`` with ``u`` the
+    Both give ``u = C x[k] + D y[k]``, ``x[k+1] = A x[k] + B y[k]`` with ``u`` the
     command to apply (the design's ``u = -F(z) y`` with its minus sign folded in), in the
     realisation of :func:`controller_realization` (default the real modal form; see the
     module docstring for why). Nothing is written to disk: save the string where you
     want it.
 
+    **Timing.** At each tick ``t[k]`` the target reads ``y[k]``, calls the step with it,
+    and writes the returned command at ``t[k + delay_samples]`` (the next tick for the
+    default of a design made for one sample of computation delay,
+    :attr:`cvib.lqg.LQGDesign.delay_samples`). Both formats state it.
+
+    **Check** (``check=True``): before anything is written, the loop as it will run, the
+    design's model behind `delay_samples` of delay, is tested; an unstable loop, or one
+    whose balanced disk margin is below :data:`MIN_DISK_MARGIN`, raises ``ValueError``
+    naming the radius or the margin and the fix. ``check=False`` exports anyway, with a
+    ``UserWarning`` saying what failed.
+
     ``"json"``: an object with ``"A"``, ``"B"``, ``"C"``, ``"D"`` (lists of rows),
-    ``"dt"`` (s), and ``"realization"`` and ``"convention"`` saying what they are. Floats
-    are written with Python's shortest round-trip representation, so reading them back
-    gives the same doubles.
+    ``"dt"`` (s), ``"delay_samples"``, and ``"realization"``, ``"convention"`` and
+    ``"timing"`` saying what they are. Floats are written with Python's shortest
+    round-trip representation, so reading them back gives the same doubles.
 
     ``"c"`` (single-input single-output designs): a self-contained C99 translation unit
     that includes only ``<string.h>`` and ``<math.h>`` and defines
@@ -217,6 +236,16 @@ def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str 
         Output format.
     realization : {"modal", "companion", "design"}, default "modal"
         State basis (:func:`controller_realization`).
+    delay_samples : int, optional
+        The target's computation delay in samples: the command computed from ``y[k]`` is
+        written at ``t[k + delay_samples]``. Default: the design's own
+        (:attr:`~cvib.lqg.LQGDesign.delay_samples`, 1 for
+        :func:`cvib.design_for_budget`). A design made for no delay (its ``u[k]`` needs
+        ``y[k]``) is exported for a target without delay only when ``delay_samples=0`` is
+        given explicitly; with the default it is checked with one sample of delay.
+        Not below the design's own.
+    check : bool, default True
+        Refuse an unsafe loop (above); ``False`` exports it with a warning.
 
     Returns
     -------
@@ -228,19 +257,37 @@ def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str 
     TypeError
         `design` not an ``LQGDesign``.
     ValueError
-        An unknown `fmt` or `realization`; ``"c"`` for a MIMO design.
+        An unknown `fmt` or `realization`; ``"c"`` for a MIMO design; a `delay_samples`
+        below the design's; with `check`, a loop that is unstable or has a disk margin
+        below :data:`MIN_DISK_MARGIN` with that delay.
+
+    Warns
+    -----
+    UserWarning
+        With ``check=False``, when the check would have refused the loop.
 
     Examples
     --------
     >>> import control, cvib
     >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
-    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
+    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1,
+    ...                 delay_samples=1)
     >>> source = cvib.export_controller(d, "c")
     >>> [line for line in source.splitlines() if line.startswith(("double", "void"))]
     ['void cvib_controller_reset(void)', 'double cvib_controller_step(double y)']
+    >>> [line for line in source.splitlines() if "next tick" in line]
+    [' * and write the returned u at the next tick, t[k+1]: 1 sample(s) of computation delay,']
     """
     fmt = check_choice("fmt", fmt, FORMATS)
     sys, form = controller_realization(design, realization)
+    delay = _check_delay(design, delay_samples)
+    if not isinstance(check, bool):
+        raise TypeError(f"check must be a bool, got {type(check).__name__}")
+    problem = _unsafe(design, delay)
+    if problem and check:
+        raise ValueError(problem)
+    if problem:
+        warnings.warn(f"exported anyway (check=False): {problem}", UserWarning, stacklevel=2)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
     dt = float(sys.dt)
     if fmt == "json":
@@ -252,6 +299,8 @@ def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str 
                 "D": D.tolist(),
                 "dt": dt,
                 "realization": form,
+                "delay_samples": delay,
+                "timing": _timing(delay),
                 "convention": (
                     "u[k] = C x[k] + D y[k], x[k+1] = A x[k] + B y[k]; y the measured "
                     "output, u the command to apply (negative feedback included), dt in s"
@@ -265,7 +314,72 @@ def export_controller(design: LQGDesign, fmt: str = "json", *, realization: str 
             f"{counted(sys.noutputs, 'output')} and {counted(sys.ninputs, 'input')}: "
             'use fmt="json"'
         )
-    return _c_source(A, B[:, 0], C[0], float(D[0, 0]), dt, form)
+    return _c_source(A, B[:, 0], C[0], float(D[0, 0]), dt, form, delay)
+
+
+#: Least balanced disk margin (:func:`cvib.margins`) of a loop :func:`export_controller`
+#: writes: 0.3 guarantees gain factors in [0.74, 1.35] and ±17° of phase together.
+MIN_DISK_MARGIN = 0.3
+
+
+def _check_delay(design: LQGDesign, delay_samples) -> int:
+    if not isinstance(design, LQGDesign):
+        raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
+    own = int(design.delay_samples)
+    if delay_samples is None:
+        return max(own, 1)
+    delay = check_integer("delay_samples", delay_samples, minimum=0)
+    if delay < own:
+        raise ValueError(
+            f"delay_samples = {delay} is below the {own} sample(s) of computation delay the "
+            f"design was made for: export with delay_samples >= {own}, or redesign with "
+            f"delay_samples={delay}"
+        )
+    return delay
+
+
+def _timing(delay: int) -> str:
+    if delay == 0:
+        return (
+            "at each tick t[k] read y[k], call step(y[k]) and write the returned u at once, "
+            "within the same tick (no computation delay)"
+        )
+    when = "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
+    return (
+        f"at each tick t[k] read y[k], call step(y[k]) and write the returned u at {when} "
+        f"({delay} sample{'s' if delay > 1 else ''} of computation delay, as checked)"
+    )
+
+
+def _unsafe(design: LQGDesign, delay: int) -> str:
+    """Why the loop on the design's model with `delay` samples is unsafe ("" if it is not)."""
+    from .loop import implemented_plant, margins  # (loop imports lqg, as export does)
+
+    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
+        return ""  # (the loop analysis is SISO; a MIMO design is exported unchecked)
+    extra = delay - int(design.delay_samples)
+    plant = implemented_plant(design.model, delay_samples=extra)
+    fix = (
+        "redesign with delay_samples="
+        f"{delay} (cvib.design_for_budget does by default) or a lower gain"
+        if extra
+        else "redesign with more robustness (a larger rho, a lower max_sensitivity)"
+    )
+    mg = margins(design, plant=plant, n_points=2001)
+    radius = _radius(design.loop_plant(plant), -design.controller)
+    if radius >= 1.0:
+        return (
+            f"the loop on the design's model with {delay} sample(s) of computation delay is "
+            f"unstable (closed-loop radius {radius:.4f}): {fix}; or, if the target writes "
+            "u[k] within the tick that read y[k], export with delay_samples=0"
+        )
+    if mg.disk_margin < MIN_DISK_MARGIN:
+        return (
+            f"the loop on the design's model with {delay} sample(s) of computation delay has "
+            f"a disk margin of {mg.disk_margin:.3f} < {MIN_DISK_MARGIN} "
+            f"(closed-loop radius {radius:.4f}): {fix}"
+        )
+    return ""
 
 
 def _states(n: int) -> str:
@@ -277,15 +391,27 @@ def _num(x: float) -> str:
     return text if any(c in text for c in ".eE") else text + ".0"
 
 
-def _c_source(A, B, C, D, dt, form) -> str:
+def _c_source(A, B, C, D, dt, form, delay) -> str:
     n = A.shape[0]
+    if delay == 0:
+        when = [
+            " * and write the returned u at once, within the same tick (no computation",
+            " * delay: the loop was checked without one).",
+        ]
+    else:
+        at = "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
+        when = [
+            f" * and write the returned u at {at}: {delay} sample(s) of computation delay,",
+            " * the delay the exported loop was checked with.",
+        ]
     head = [
         f"/* cvib controller u = -F(z) y: {_states(n)}, {form} realisation, sample time",
         f" * {_num(dt)} s ({1.0 / dt:.6g} Hz). Generated by cvib.export_controller.",
         " *",
         " * The feedback sign is included: apply u as returned.",
-        " * Call cvib_controller_reset() once before the loop, then once per sample:",
-        " *     u = cvib_controller_step(y);   (y measured, u the command)",
+        " * Call cvib_controller_reset() once before the loop, then at each tick t[k]:",
+        " *     u = cvib_controller_step(y);   (y = y[k] as measured, u the command)",
+        *when,
         " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clamp u to [-CVIB_U_MAX, CVIB_U_MAX];",
         " * the state does not see the clamp (no anti-windup). A non-finite y resets the",
         " * state and returns 0.",

@@ -85,7 +85,10 @@ _DOCS = {
         plant : control.StateSpace, optional
             SISO discrete plant from the control input to the sensor with the design's sample
             time; default the design model. Pass another plant (the true beam's control
-            channel, say) to see the controller on a plant it was not designed for.""",
+            channel, say) to see the controller on a plant it was not designed for. The
+            loop is closed behind the computation delay the design was made for
+            (:attr:`cvib.lqg.LQGDesign.delay_samples`, :meth:`~cvib.lqg.LQGDesign.loop_plant`):
+            pass the physical plant.""",
     "f_hz": """
         f_hz : array_like
             Frequencies in Hz, from 0 to the Nyquist frequency ``1 / (2 dt)``.""",
@@ -150,7 +153,10 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     f = np.atleast_1d(np.asarray(f_hz, dtype=float))
     if f.ndim != 1:
         raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
-    return frequency_response(plant, f) * frequency_response(design.controller, f)
+    # behind the computation delay the design was made for (LQGDesign.loop_plant)
+    return frequency_response(design.loop_plant(plant), f) * frequency_response(
+        design.controller, f
+    )
 
 
 @_docs()
@@ -392,7 +398,8 @@ class Margins:
 
 def _closed_loop_radius(design, plant) -> float:
     """Spectral radius of ``plant`` in negative feedback with the controller."""
-    return float(np.max(np.abs(control.feedback(plant, design.controller).poles())))
+    loop = control.feedback(design.loop_plant(plant), design.controller)
+    return float(np.max(np.abs(loop.poles())))
 
 
 def _radius_at_gain(design, plant, k: float) -> float:
@@ -429,7 +436,7 @@ def _stable_gain_range(design, plant, critical) -> tuple[float, float]:
 
 def _disk_margin(design, plant, f) -> tuple[float, float, float, float]:
     """Balanced disk margin by :func:`control.disk_margins`, its peak refined locally."""
-    lp = control.series(design.controller, plant)  # the state-space loop F then G
+    lp = control.series(design.controller, design.loop_plant(plant))  # the loop F then G
     w = 2 * np.pi * f
     with np.errstate(all="ignore"):
         dm = np.asarray(control.disk_margins(lp, w, skew=0.0, returnall=True)[0])
@@ -662,9 +669,10 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
     if np.any(bad):
         smooth[bad] = np.interp(theta[bad], theta[~bad], smooth[~bad])
     lhs = float(np.trapezoid(smooth, theta) / np.pi)
-    poles = np.concatenate([np.linalg.eigvals(plant.A), np.linalg.eigvals(design.controller.A)])
+    looped = design.loop_plant(plant)
+    poles = np.concatenate([np.linalg.eigvals(looped.A), np.linalg.eigvals(design.controller.A)])
     unstable = poles[np.abs(poles) > 1.0 + 1e-12]
-    d_inf = float(np.asarray(plant.D)[0, 0] * np.asarray(design.controller.D)[0, 0])
+    d_inf = float(np.asarray(looped.D)[0, 0] * np.asarray(design.controller.D)[0, 0])
     rhs = float(np.sum(np.log(np.abs(unstable))) - np.log(abs(1.0 + d_inf)))
     return BodeIntegral(integral=lhs, prediction=rhs)
 
@@ -794,7 +802,8 @@ def suppression(
     # Blocks: plant (input u), disturbance path (input d), controller (input y).
     feed = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
     out = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 1.0]])  # y = y_p + y_d; u
-    loop = _connect([plant, gd, design.controller_positive], feed, [1], out, dt)
+    blocks = [design.loop_plant(plant), gd, design.controller_positive]
+    loop = _connect(blocks, feed, [1], out, dt)
     rho = float(np.max(np.abs(np.linalg.eigvals(loop.A)))) if loop.nstates else 0.0
     if rho >= 1.0:
         raise ValueError(

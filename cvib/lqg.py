@@ -76,10 +76,11 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._lti import _check_discrete, _connect, check_system
+from ._lti import _check_discrete, _connect, check_system, with_input_delay
 from ._validate import (
     check_choice,
     check_in_range,
+    check_integer,
     check_positive,
     check_square,
     check_symmetric_psd,
@@ -134,7 +135,15 @@ class LQGDesign:
     Attributes
     ----------
     model : control.StateSpace
-        The plant the controller was designed for (inputs ``u``, outputs ``y``).
+        The plant the controller was designed for (inputs ``u``, outputs ``y``), without
+        the computation delay.
+    delay_samples : int
+        The computation delay, in samples, the controller was designed for: the command
+        it computes from ``y[k]`` reaches the plant at ``t[k + delay_samples]``. The
+        regulator and the Kalman filter act on :attr:`design_model`, the plant preceded
+        by this delay (its shift-register states after the plant's), and every loop
+        function of :mod:`cvib.loop` closes the loop through it
+        (:meth:`loop_plant`). 0: the command is applied when computed.
     Q, R : numpy.ndarray
         Regulator weights: state weight (``n × n``, or ``(n + p) × (n + p)`` with integral
         action, the integrator states last) and input weight (``m × m``), in the model's
@@ -217,18 +226,54 @@ class LQGDesign:
     disturbance_variance: float
     regulator_poles: np.ndarray = field(repr=False)
     estimator_poles: np.ndarray = field(repr=False)
+    delay_samples: int = 0
     controller: control.StateSpace = field(init=False, repr=False)
     controller_positive: control.StateSpace = field(init=False, repr=False)
     closed_loop: control.StateSpace = field(init=False, repr=False)
 
     def __post_init__(self):
-        em = _estimator_model(self.model, self.disturbance_hz, self.disturbance_damping)
+        em = _estimator_model(self.design_model, self.disturbance_hz, self.disturbance_damping)
         ctrl_pos, ctrl_neg = _controllers(
             em, self.K, self.L, self.M, self.integral, self.estimator, self.dt
         )
         object.__setattr__(self, "controller", ctrl_neg)
         object.__setattr__(self, "controller_positive", ctrl_pos)
-        object.__setattr__(self, "closed_loop", _close(self.model, ctrl_pos, self.integral))
+        object.__setattr__(self, "closed_loop", _close(self.design_model, ctrl_pos, self.integral))
+
+    @property
+    def design_model(self) -> control.StateSpace:
+        """:attr:`model` preceded by :attr:`delay_samples` of delay at its input: the plant
+        the regulator and the Kalman filter were designed for (its states first)."""
+        return with_input_delay(self.model, self.delay_samples)
+
+    def loop_plant(self, plant: control.StateSpace | None = None) -> control.StateSpace:
+        """The plant as this controller meets it: ``plant`` behind the design's delay.
+
+        The loop functions (:mod:`cvib.loop`, :func:`cvib.validation.robustness_over`,
+        the export's check) close ``u = -F(z) y`` around this, so a design made for a
+        computation delay is always analysed with it.
+
+        Parameters
+        ----------
+        plant : control.StateSpace, optional
+            The physical plant (e.g. the true beam's control channel); default
+            :attr:`model`.
+
+        Returns
+        -------
+        control.StateSpace
+            ``plant`` preceded by :attr:`delay_samples` samples of delay (``plant`` itself
+            for a design without delay).
+
+        Examples
+        --------
+        >>> import control, cvib
+        >>> plant = control.ss([[0.9]], [[1.0]], [[1.0]], 0, 0.01)
+        >>> d = cvib.design(plant, 1.0, 1.0, 1.0, 0.1, delay_samples=1)
+        >>> d.model.nstates, d.loop_plant().nstates, d.controller.nstates
+        (1, 2, 2)
+        """
+        return with_input_delay(self.model if plant is None else plant, self.delay_samples)
 
     @property
     def dt(self) -> float:
@@ -248,14 +293,14 @@ class LQGDesign:
     def disturbance_states(self) -> slice:
         """Where the disturbance model's states sit in the controller state (and in ``K``,
         ``L``, ``M``, ``QN``, ``P``): ``slice(n, n + 2 m k)``, empty for plain LQG."""
-        n = self.model.nstates
+        n = self.design_model.nstates
         return slice(n, self.L.shape[0])
 
     @property
     def estimator_model(self) -> control.StateSpace:
         """The model the Kalman filter runs on: the plant with the disturbance oscillators
         at its input (the plant itself for plain LQG). Inputs ``u``, outputs ``y``."""
-        em = _estimator_model(self.model, self.disturbance_hz, self.disturbance_damping)
+        em = _estimator_model(self.design_model, self.disturbance_hz, self.disturbance_damping)
         return control.ss(em.A, em.B, em.C, em.D, self.dt)
 
     def with_estimator(self, estimator: str) -> LQGDesign:
@@ -537,6 +582,7 @@ def design(
     disturbance_hz: float | Sequence[float] = (),
     disturbance_damping: float = 0.0,
     disturbance_variance: float | None = None,
+    delay_samples: int = 0,
     **old_names,
 ) -> LQGDesign:
     """Design a discrete LQG (or, with ``integral=True``, LQI) controller.
@@ -618,6 +664,15 @@ def design(
         averaged over ``disturbance_hz`` (that is ``w`` for ``QN = w BBᵀ``). Being a ratio
         of output quantities it does not change with the state basis, as no default of
         this function does (``bᵀ QN b / (bᵀb)²``, an earlier rule, did).
+    delay_samples : int, optional
+        Computation delay to design for, in samples (>= 0, default 0). With ``k > 0`` the
+        controller computes from ``y[k]`` the command the target writes ``k`` ticks later:
+        regulator and Kalman filter act on the plant preceded by ``k`` samples of delay
+        (:attr:`LQGDesign.design_model`; the weights `Q`, `QN`, `NN` and `noise` are
+        given for `model` and padded with zeros for the delay states, which are known
+        exactly: they hold the controller's own past commands). A controller designed
+        for no delay and run with one can be unstable (chapter 11 of the book); this one
+        is designed for it.
     **old_names
         ``W=``, ``V=``: the old names of `QN`, `RN`, accepted for one release with a
         ``DeprecationWarning``.
@@ -661,6 +716,15 @@ def design(
     R = check_symmetric_psd("R", R, m, definite=True)
     QN, RN, NN = _noise_covariances(model, QN, RN, noise)
     freqs, damping = _check_disturbance(disturbance_hz, disturbance_damping, float(model.dt))
+    delay_samples = check_integer("delay_samples", delay_samples, minimum=0)
+    plant = model
+    if delay_samples:
+        model = with_input_delay(plant, delay_samples)
+        k = model.nstates - n
+        Q = np.insert(np.insert(Q, [n] * k, 0.0, axis=0), [n] * k, 0.0, axis=1)
+        QN = scipy.linalg.block_diag(QN, np.zeros((k, k)))
+        NN = np.vstack([NN, np.zeros((k, p))])
+        n = model.nstates
     _check_stabilisable_and_detectable(model)
     Aa, Ba = _regulator_model(model, integral)
     Kz, X = _regulator_gain(Aa, Ba, Q, R)
@@ -668,7 +732,7 @@ def design(
     QN, NN, disturbance_variance = _estimator_noise(model, em, QN, NN, freqs, disturbance_variance)
     L, M, P = _kalman(em.A, em.C, QN, RN, NN)
     return LQGDesign(
-        model=model,
+        model=plant,
         Q=Q,
         R=R,
         QN=QN,
@@ -687,6 +751,7 @@ def design(
         disturbance_variance=disturbance_variance,
         regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
         estimator_poles=np.linalg.eigvals(em.A - L @ em.C),
+        delay_samples=delay_samples,
     )
 
 

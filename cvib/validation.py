@@ -92,6 +92,7 @@ from ._validate import (
     check_choice,
     check_in_range,
     check_integer,
+    check_real,
     check_rng,
     counted,
 )
@@ -104,6 +105,7 @@ __all__ = [
     "ResidualTest",
     "Robustness",
     "bootstrap_models",
+    "neighbouring_models",
     "residual_test",
     "robustness_over",
 ]
@@ -795,7 +797,7 @@ class Robustness:
 
 def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
     """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller."""
-    closed = control.feedback(plant, design.controller)
+    closed = control.feedback(design.loop_plant(plant), design.controller)
     if np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))) >= 1.0:
         return True, 0.0
     s = sensitivity(design, f, plant=plant)
@@ -880,3 +882,86 @@ def robustness_over(
         unstable=np.asarray(unstable, dtype=bool),
         nominal_disk_margin=nominal,
     )
+
+
+# --------------------------------------------------------------------------------------
+# Models of neighbouring orders
+# --------------------------------------------------------------------------------------
+def neighbouring_models(
+    fit: IdentifiedModel,
+    u: Any,
+    y: Any,
+    u_val: Any,
+    y_val: Any,
+    *,
+    order_steps: Iterable[int] = (-2, 2),
+    min_fit_percent: float = 90.0,
+    **options: Any,
+) -> tuple[IdentifiedModel, ...]:
+    """The models of neighbouring orders that validate as well: a controller's test set.
+
+    An order chosen from data is one of several that describe the record: models a few
+    states smaller or larger often fit held-out data as well, and a controller that is
+    stable on only one of them relies on what the data cannot decide. This re-identifies
+    ``(u, y)`` at ``fit.order + step`` for each of `order_steps`, with ``fit``'s horizon,
+    weighting, estimator and feedthrough (``options`` override them), and keeps each model
+    that succeeds, has a stable ``A`` and fits the validation record
+    (:meth:`~cvib.subspace.IdentifiedModel.fit_percent`, simulation) by at least
+    `min_fit_percent` (%). Hand them to :func:`cvib.design_for_budget` as
+    ``check_models``.
+
+    Parameters
+    ----------
+    fit : IdentifiedModel
+        The chosen model (:func:`cvib.n4sid`).
+    u, y : array_like
+        Its identification record.
+    u_val, y_val : array_like
+        A validation record (not used for the identification).
+    order_steps : iterable of int, default (-2, 2)
+        Order differences to try; orders below 1 are skipped.
+    min_fit_percent : float, default 90.0
+        Least held-out fit (%) of a kept model (of its worst output).
+    **options
+        Further :func:`cvib.n4sid` keyword arguments.
+
+    Returns
+    -------
+    tuple of IdentifiedModel
+        The kept models, in the order of `order_steps` (possibly empty).
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> sys = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(4000)
+    >>> y = control.forced_response(sys, U=u).outputs + 0.01 * rng.standard_normal(4000)
+    >>> fit = cvib.n4sid(u[:3000], y[:3000], 2, dt=0.01, horizon=10, feedthrough=False)
+    >>> near = cvib.validation.neighbouring_models(fit, u[:3000], y[:3000], u[3000:],
+    ...                                            y[3000:], order_steps=(1, 2))
+    >>> [m.order for m in near]
+    [3, 4]
+    """
+    if not isinstance(fit, IdentifiedModel):
+        raise TypeError(f"fit must be an IdentifiedModel, got {type(fit).__name__}")
+    steps = [check_integer("order_steps", s) for s in order_steps]
+    min_fit = check_real("min_fit_percent", min_fit_percent)
+    base = _bootstrap_options(fit, options)
+    kept = []
+    for step in steps:
+        order = fit.order + step
+        if order < 1 or step == 0:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                cand = n4sid(u, y, **{**base, "order": order})
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        if np.max(np.abs(cand.poles)) >= 1.0:
+            continue
+        score = float(np.min(np.atleast_1d(cand.fit_percent(u_val, y_val))))
+        if score >= min_fit:
+            kept.append(cand)
+    return tuple(kept)

@@ -28,7 +28,9 @@ def two_modes() -> control.StateSpace:
 
 
 def closed_loop_run(plant, design, *, n=60_000, route="input", seed=0, noise=True):
-    """Simulate y = P (u + d_u) + d_y + v, u = -C(z) y; return (t, u, y) after settling."""
+    """Simulate y = P (u_applied + d_u) + d_y + v, u = -C(z) y, with the command computed
+    from y[k] applied ``design.delay_samples`` later (as a target writes it at a later
+    tick); return (t, u, y) after settling."""
     Ap, Bp, Cp, Dp = (np.asarray(x, float) for x in control.ssdata(plant))
     ctrl = design.controller
     Ac, Bc, Cc, Dc = (np.asarray(x, float) for x in control.ssdata(ctrl))
@@ -42,10 +44,12 @@ def closed_loop_run(plant, design, *, n=60_000, route="input", seed=0, noise=Tru
     v = np.sqrt(NOISE_VAR) * np.random.default_rng(seed).standard_normal(n) if noise else 0 * t
     xp, xc = np.zeros(Ap.shape[0]), np.zeros(Ac.shape[0])
     u, y = np.empty(n), np.empty(n)
+    delay = design.delay_samples
     for k in range(n):
         y[k] = Cp[0] @ xp + d_y[k] + v[k]
         u[k] = -(Cc[0] @ xc + Dc[0, 0] * y[k])  # u = -C(z) y
-        xp = Ap @ xp + Bp[:, 0] * (u[k] + d_u[k])
+        applied = u[k - delay] if k >= delay else 0.0
+        xp = Ap @ xp + Bp[:, 0] * (applied + d_u[k])
         xc = Ac @ xc + Bc[:, 0] * y[k]
     keep = slice(n // 4, n)
     return t[keep], u[keep], y[keep]
@@ -116,12 +120,13 @@ def test_sensitivity_against_python_control(rms_design):
     plant = two_modes()
     f = np.linspace(0, 0.5 / DT, 4001)
     z = np.exp(2j * np.pi * f * DT)
-    s = 1 / (1 + plant(z) * d.controller(z))
+    assert d.delay_samples == 1  # the default: one sample of computation delay
+    s = 1 / (1 + plant(z) * z**-1 * d.controller(z))
     assert rms_design.s_peak == pytest.approx(np.max(np.abs(s)), rel=1e-6)
     assert rms_design.s_peak_hz == pytest.approx(f[np.argmax(np.abs(s))], abs=2 * f[1])
     z_d = np.exp(2j * np.pi * F_D * DT)
     assert rms_design.s_at_disturbance == pytest.approx(
-        abs(1 / (1 + plant(z_d) * d.controller(z_d))), rel=1e-9
+        abs(1 / (1 + plant(z_d) * z_d**-1 * d.controller(z_d))), rel=1e-9
     )
 
 
@@ -163,7 +168,7 @@ def test_a_generous_budget_is_limited_by_the_sensitivity_peak():
 
 
 def test_a_budget_that_does_not_bind_warns():
-    with pytest.warns(UserWarning, match="neither the budget nor max_sensitivity binds"):
+    with pytest.warns(UserWarning, match="no constraint binds"):
         b = design_for_budget(
             two_modes(),
             u_rms=100.0,
@@ -186,7 +191,7 @@ def test_an_identified_model_is_accepted():
     )
     assert b.design.model is fit.model and b.u_rms == pytest.approx(0.02, rel=1e-3)
     table = b.summary()
-    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 13
+    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 18
 
 
 def test_argument_errors():
@@ -213,3 +218,138 @@ def test_argument_errors():
         design_for_budget(plant, u_rms=1.0, max_sensitivity=0.9, **kw)
     with pytest.raises(TypeError, match=r"model must be a control\.StateSpace"):
         design_for_budget("plant", u_rms=1.0, **kw)
+
+
+# ------------------------------------------------------------------ the implementation
+def test_the_default_design_is_for_one_sample_of_delay_and_a_stable_controller(rms_design):
+    b = rms_design
+    assert b.delay_samples == 1 and b.design.delay_samples == 1
+    poles = np.linalg.eigvals(np.asarray(b.design.controller.A, float))
+    assert np.max(np.abs(poles)) == pytest.approx(b.controller_radius, rel=1e-9)
+    assert b.controller_radius < 1.0
+    # independently: the loop with the delay, closed by python-control, is stable
+    late = control.series(control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], DT), two_modes())
+    closed = control.feedback(late, b.design.controller)
+    assert np.max(np.abs(closed.poles())) == pytest.approx(b.closed_loop_radius, rel=1e-9)
+    assert b.closed_loop_radius < 1.0
+
+
+def test_check_models_keep_the_loop_stable_on_them():
+    kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": 1e-6}
+    plant = two_modes()
+    # a neighbour: the first mode 4 % lower (what another order or record might say)
+    w1 = 2 * np.pi * 28.8
+    other = control.ss(
+        control.parallel(
+            control.tf([w1**2], [1, 2 * 0.01 * w1, w1**2]),
+            control.tf(
+                [(2 * np.pi * 140) ** 2], [1, 2 * 0.01 * 2 * np.pi * 140, (2 * np.pi * 140) ** 2]
+            ),
+        )
+    ).sample(DT)
+    free = design_for_budget(plant, u_rms=0.05, max_sensitivity=None, **kw)
+    late = free.design.loop_plant(other)
+    r_free = float(np.max(np.abs(control.feedback(late, free.design.controller).poles())))
+    checked = design_for_budget(
+        plant, u_rms=0.05, max_sensitivity=None, check_models=[other], **kw
+    )
+    late = checked.design.loop_plant(other)
+    r_checked = float(np.max(np.abs(control.feedback(late, checked.design.controller).poles())))
+    assert checked.check_radii == (pytest.approx(r_checked, rel=1e-9),)
+    assert r_checked < 1.0
+    if r_free >= 1.0:  # the check mattered: it limits the design
+        assert checked.limited_by == "check_models" and checked.rho > free.rho
+
+
+def test_a_measured_disturbance_record_meets_the_budget_when_replayed():
+    plant = two_modes()
+    rng = np.random.default_rng(5)
+    n = 30_000
+    t = DT * np.arange(n)
+    # what the sensor saw with the loop open: a 30 Hz tone through the plant's input,
+    # a broadband input disturbance, and sensor noise
+    gain = abs(complex(plant(np.exp(2j * np.pi * F_D * DT))))
+    d_u = (AMPLITUDE / gain) * np.sin(2 * np.pi * F_D * t) + 0.02 * rng.standard_normal(n)
+    v = np.sqrt(NOISE_VAR) * rng.standard_normal(n)
+    record = control.forced_response(plant, U=d_u).outputs + v
+    b = design_for_budget(plant, u_peak=0.1, disturbance=record, noise_variance=NOISE_VAR)
+    assert b.disturbance_kind == "record" and b.disturbance_hz == pytest.approx(F_D, abs=0.5)
+    assert b.disturbance_amplitude == pytest.approx(np.sqrt(2) * np.std(record), rel=1e-12)
+    assert b.u_peak <= 0.1 and b.limited_by in ("budget", "sensitivity")
+    # independently: replay the record through the loop sample by sample (the disturbance
+    # added at the sensor, the controller's command applied one tick later)
+    Ac, Bc, Cc, Dc = (np.asarray(x, float) for x in control.ssdata(b.design.controller))
+    Ap, Bp, Cp, _ = (np.asarray(x, float) for x in control.ssdata(plant))
+    xp, xc, prev = np.zeros(Ap.shape[0]), np.zeros(Ac.shape[0]), 0.0
+    u = np.empty(n)
+    for k in range(n):
+        y = Cp[0] @ xp + record[k] - np.mean(record)
+        u[k] = -(Cc[0] @ xc + Dc[0, 0] * y)
+        xp = Ap @ xp + Bp[:, 0] * prev
+        xc = Ac @ xc + Bc[:, 0] * y
+        prev = u[k]
+    assert np.max(np.abs(u)) == pytest.approx(b.u_peak, rel=1e-6)
+    assert np.sqrt(np.mean(u**2)) == pytest.approx(b.u_rms, rel=1e-6)
+    # the sinusoid rule on the same amplitude is not what the record needs
+    sine = design_for_budget(
+        plant, u_peak=0.1, disturbance_hz=F_D, disturbance_amplitude=b.disturbance_amplitude,
+        noise_variance=NOISE_VAR,
+    )  # fmt: skip
+    assert sine.rho != pytest.approx(b.rho, rel=1e-3)
+
+
+def modal_two_modes() -> control.StateSpace:
+    """The same two modes, each a well-scaled 2 × 2 block (a companion form's eigenvalues
+    are too ill-conditioned to survive a change of basis to many digits)."""
+    blocks = [
+        np.array([[0.0, w], [-w, -2 * 0.01 * w]]) for w in 2 * np.pi * np.array([30.0, 140.0])
+    ]
+    A = np.zeros((4, 4))
+    A[:2, :2], A[2:, 2:] = blocks
+    B = np.array([[0.0], [2 * np.pi * 30.0], [0.0], [2 * np.pi * 140.0]])
+    return control.c2d(control.ss(A, B, [[1.0, 0.0, 1.0, 0.0]], 0), DT)
+
+
+def test_modes_weight_only_the_chosen_mode_and_do_not_depend_on_the_basis():
+    plant = modal_two_modes()
+    kw = {"u_rms": 0.03, "disturbance_hz": 140.0, "disturbance_amplitude": 0.1}
+    b = design_for_budget(plant, modes=[140.0], noise_variance=NOISE_VAR, **kw)
+    assert b.modes_hz == (pytest.approx(140.0, rel=0.01),)
+    # Q sees the 140 Hz mode's output only: zero on the 30 Hz mode's eigenvectors
+    lam, vec = np.linalg.eig(np.asarray(plant.A, float))
+    low = np.abs(np.abs(np.angle(lam)) / (2 * np.pi * DT) - 30.0) < 1.0
+    assert np.allclose(b.Q @ vec[:, low], 0.0, atol=1e-9 * np.abs(b.Q).max())
+    # the same design in another state basis: the same controller transfer function
+    T = np.linalg.qr(np.random.default_rng(0).standard_normal((4, 4)))[0] @ np.diag([1, 2, 0.5, 3])
+    Ti = np.linalg.inv(T)
+    moved = control.ss(Ti @ plant.A @ T, Ti @ plant.B, plant.C @ T, plant.D, DT)
+    b2 = design_for_budget(moved, modes=[140.0], noise_variance=NOISE_VAR, **kw)
+    f = np.array([10.0, 30.0, 140.0, 200.0])
+    h1 = cvib._lti.frequency_response(b.design.controller, f)
+    h2 = cvib._lti.frequency_response(b2.design.controller, f)
+    np.testing.assert_allclose(h2, h1, rtol=1e-5)
+
+
+def test_record_and_mode_errors():
+    plant = two_modes()
+    kw = {"u_rms": 1.0, "noise_variance": 1e-3}
+    good = np.sin(np.arange(1000) * 0.3)
+    with pytest.raises(ValueError, match=r"shape \(N,\) or \(N, 1\), got shape \(1000, 2\)"):
+        design_for_budget(plant, disturbance=np.column_stack([good, good]), **kw)
+    bad = good.copy()
+    bad[17] = np.nan
+    with pytest.raises(ValueError, match="the first at index 17"):
+        design_for_budget(plant, disturbance=bad, **kw)
+    with pytest.raises(ValueError, match="at least 64 samples"):
+        design_for_budget(plant, disturbance=good[:10], **kw)
+    with pytest.raises(ValueError, match="not both"):
+        design_for_budget(plant, disturbance=good, disturbance_amplitude=1.0, **kw)
+    with pytest.raises(ValueError, match="give the disturbance"):
+        design_for_budget(plant, disturbance_hz=30.0, **kw)
+    with pytest.raises(ValueError, match="no mode of the model within 10 % of 80 Hz"):
+        design_for_budget(
+            plant, disturbance_hz=30.0, disturbance_amplitude=1.0, modes=[80.0], **kw
+        )
+    with pytest.raises(ValueError, match=r"check_models\[0\] must have the model's sample time"):
+        design_for_budget(plant, disturbance_hz=30.0, disturbance_amplitude=1.0,
+                          check_models=[plant.sample(DT) if False else control.ss(plant.A, plant.B, plant.C, plant.D, 2 * DT)], **kw)  # fmt: skip

@@ -4,6 +4,7 @@ against a float64 simulation of the JSON one, the realisations and the float32 r
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -65,9 +66,13 @@ def modes(freqs_hz, dt, zeta=0.02) -> control.StateSpace:
     return control.c2d(control.ss(A, B, C, 0), dt)
 
 
-def lqg(plant, estimator="current", **kw):
+def lqg(plant, estimator="current", delay_samples=1, **kw):
+    """LQG designed for one sample of computation delay (what export checks by default)."""
     B, C = plant.B, plant.C
-    return cvib.design(plant, 10.0 * C.T @ C, 1.0, 0.1 * B @ B.T, 1e-3, estimator=estimator, **kw)
+    return cvib.design(
+        plant, 1.0 * C.T @ C, 1.0, 0.1 * B @ B.T, 1e-3, estimator=estimator,
+        delay_samples=delay_samples, **kw,
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -262,3 +267,60 @@ def test_argument_errors(beam):
         export_controller(beam.controller, "json")
     with pytest.raises(ValueError, match="dtype must be one of"):
         rounding_effect(beam, dtype="int8")
+
+
+# ------------------------------------------------------------------ the export's check
+A4 = [[0.4933, -0.8513, 0.0474, -0.0366], [0.8514, 0.5098, 0.0324, -0.0139],
+      [-0.1372, 0.0714, 0.3828, 0.3508], [0.0797, -0.0527, 0.0799, 0.8603]]  # fmt: skip
+B4 = [[-0.0061], [-0.0034], [-0.0288], [0.0157]]
+BEAM200 = control.ss(A4, B4, [[313.457, -221.691, -53.6114, -4.8011]], 0.0, 0.005)
+
+
+def _no_delay_design():
+    """Chapter 6's kind of design: current estimator, 35 Hz disturbance model, no delay
+    (q = 0.03: its disk margin without delay is 0.38, above the export's 0.3)."""
+    Q, R, QN, RN = cvib.lqg.output_weighting(BEAM200, 0.03, 1e8)
+    return cvib.design(BEAM200, Q, R, QN, RN, disturbance_hz=35.0)
+
+
+def _radius(plant, d):
+    return float(np.max(np.abs(control.feedback(plant, d.controller).poles())))
+
+
+def test_export_refuses_a_loop_that_the_computation_delay_destabilises():
+    d = _no_delay_design()
+    assert _radius(d.loop_plant(), d) < 1.0  # stable as designed, without delay
+    late = cvib.loop.implemented_plant(BEAM200, delay_samples=1)
+    radius = _radius(late, d)
+    assert radius > 1.0  # independent: the delayed loop is unstable
+    with pytest.raises(ValueError, match=rf"unstable \(closed-loop radius {radius:.4f}\)"):
+        export_controller(d, "c")
+    with pytest.warns(UserWarning, match="exported anyway"):
+        source = export_controller(d, "c", check=False)
+    assert "cvib_controller_step" in source
+    # a target that writes u[k] within the tick may say so explicitly
+    k = json.loads(export_controller(d, "json", delay_samples=0))
+    assert k["delay_samples"] == 0 and "same tick" in k["timing"]
+
+
+def test_a_design_for_the_delay_exports_and_states_its_timing():
+    Q, R, QN, RN = cvib.lqg.output_weighting(BEAM200, 0.03, 1e8)
+    d = cvib.design(BEAM200, Q, R, QN, RN, disturbance_hz=35.0, delay_samples=1)
+    assert _radius(d.loop_plant(), d) < 1.0
+    k = json.loads(export_controller(d, "json"))
+    assert k["delay_samples"] == 1 and "t[k+1]" in k["timing"]
+    assert "t[k+1]" in export_controller(d, "c")
+    with pytest.raises(ValueError, match="below the 1 sample"):
+        export_controller(d, "json", delay_samples=0)
+
+
+def test_export_refuses_a_small_disk_margin():
+    Q, R, QN, RN = cvib.lqg.output_weighting(BEAM200, 0.1, 1e8)  # chapter 6's q
+    d = cvib.design(BEAM200, Q, R, QN, RN, disturbance_hz=35.0)
+    assert _radius(d.loop_plant(), d) < 1.0
+    # independently: the balanced disk margin 1 / max|S - 1/2| on a dense grid
+    f = np.linspace(0.0, 100.0, 200001)
+    alpha = 1.0 / np.max(np.abs(cvib.loop.sensitivity(d, f) - 0.5))
+    assert 0.2 < alpha < cvib.export.MIN_DISK_MARGIN
+    with pytest.raises(ValueError, match=r"disk margin of 0\.2\d\d < 0\.3"):
+        export_controller(d, "json", delay_samples=0)
