@@ -133,8 +133,9 @@ class BudgetDesign:
         command would exceed it), ``"sensitivity"`` (the peak of ``|S|`` would exceed
         `max_sensitivity`), ``"controller stability"`` (the controller would have a pole
         on or outside the unit circle), ``"check_models"`` (the loop on one of them would
-        be unstable, or its peak ``|S|`` above the bound), ``"loop stability"`` (the loop on the model itself would) or
-        ``"rho_range"`` (none of them, within the bracket).
+        be unstable, or its peak ``|S|`` above the bound), ``"loop stability"`` (the
+        loop on the model itself would) or ``"rho_range"`` (none of them, within the
+        bracket).
     max_sensitivity : float or None
         The bound on the peak of ``|S|`` that was imposed (None: none).
     delay_samples : int

@@ -351,5 +351,7 @@ def test_record_and_mode_errors():
             plant, disturbance_hz=30.0, disturbance_amplitude=1.0, modes=[80.0], **kw
         )
     with pytest.raises(ValueError, match=r"check_models\[0\] must have the model's sample time"):
-        design_for_budget(plant, disturbance_hz=30.0, disturbance_amplitude=1.0,
-                          check_models=[plant.sample(DT) if False else control.ss(plant.A, plant.B, plant.C, plant.D, 2 * DT)], **kw)  # fmt: skip
+        slow = control.ss(plant.A, plant.B, plant.C, plant.D, 2 * DT)
+        design_for_budget(
+            plant, disturbance_hz=30.0, disturbance_amplitude=1.0, check_models=[slow], **kw
+        )

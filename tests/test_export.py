@@ -4,7 +4,6 @@ against a float64 simulation of the JSON one, the realisations and the float32 r
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shutil
 import subprocess
