@@ -35,6 +35,7 @@ __all__ = [
     "observability_rows",
     "simulate",
     "state_trajectory",
+    "with_input_delay",
 ]
 
 #: Samples per block of the blocked state recursion (:func:`state_trajectory`). A choice of

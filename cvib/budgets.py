@@ -64,9 +64,9 @@ Examples
 >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
 >>> b = cvib.design_for_budget(plant, u_rms=0.5, disturbance_hz=30.0,
 ...                            disturbance_amplitude=1.0, noise_variance=1e-4)
->>> round(b.u_rms, 4), b.delay_samples, bool(b.controller_radius < 1)
-(0.5, 1, True)
->>> bool(b.s_at_disturbance < 0.05)  # resonance damped more than 20×
+>>> b.limited_by, b.delay_samples, bool(b.controller_radius < 1)  # |S| <= 2 binds first
+('sensitivity', 1, True)
+>>> bool(b.u_rms < 0.5 and b.s_at_disturbance < 0.05)  # resonance damped more than 20×
 True
 """
 
@@ -254,6 +254,7 @@ def design_for_budget(
     disturbance_amplitude: float | None = None,
     disturbance: np.ndarray | None = None,
     modes: Sequence[float] | None = None,
+    disturbance_model: bool = False,
     delay_samples: int = 1,
     stable_controller: bool = True,
     check_models: Sequence[control.StateSpace | IdentifiedModel] = (),
@@ -305,11 +306,18 @@ def design_for_budget(
     modes : sequence of float, optional
         Frequencies (Hz) of the modes to damp: ``Q`` weights only the output of the
         model's modes nearest to them (each within 10 %). Default: the whole output.
+    disturbance_model : bool, default False
+        Add an undamped model of the disturbance at ``f_d`` (:func:`cvib.lqg.design`'s
+        ``disturbance_hz``, the internal-model principle): ``|S(f_d)| = 0`` on every plant
+        the loop is stable with, for a command ``a / |P(f_d)|`` at ``f_d`` that no ``ρ``
+        changes. For a disturbance of known, steady frequency; its two controller poles
+        on the unit circle are intended and not counted by `stable_controller`.
     delay_samples : int, default 1
         Computation delay of the target, in samples (:func:`cvib.lqg.design`); 0 only for
         a target that applies ``u[k]`` within the sample that measured ``y[k]``.
     stable_controller : bool, default True
-        Require a stable controller (all poles strictly inside the unit circle).
+        Require a stable controller (all poles strictly inside the unit circle, apart
+        from those of the disturbance model).
     check_models : sequence of control.StateSpace or IdentifiedModel, default ()
         Further SISO plants with the model's sample time (e.g. the models of neighbouring
         orders, :func:`cvib.validation.neighbouring_models`) on which the loop, through
@@ -384,6 +392,7 @@ def design_for_budget(
         delay_samples=delay_samples,
         stable_controller=stable_controller,
         check_models=check_models,
+        disturbance_model=disturbance_model,
     )
     plant, f_d, a = args.plant, args.disturbance_hz, args.disturbance_amplitude
     B = np.asarray(plant.B, float)
@@ -445,6 +454,7 @@ class _BudgetArguments:
     delay_samples: int
     stable_controller: bool
     check_models: tuple[control.StateSpace, ...]
+    disturbance_model: bool
 
 
 def _as_plant(name, model) -> control.StateSpace:
@@ -470,6 +480,7 @@ def _check_budget_arguments(
     delay_samples,
     stable_controller,
     check_models,
+    disturbance_model,
 ) -> _BudgetArguments:
     """Validate :func:`design_for_budget`'s arguments (its Raises section), in its order."""
     plant = _as_plant("model", model)
@@ -519,6 +530,10 @@ def _check_budget_arguments(
         raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
     weighted, modes_hz = _weighted_output(plant, modes)
     delay = check_integer("delay_samples", delay_samples, minimum=0)
+    if not isinstance(disturbance_model, bool):
+        raise TypeError(
+            f"disturbance_model must be a bool, got {type(disturbance_model).__name__}"
+        )
     if not isinstance(stable_controller, bool):
         raise TypeError(
             f"stable_controller must be a bool, got {type(stable_controller).__name__}"
@@ -534,7 +549,7 @@ def _check_budget_arguments(
         checks.append(p)
     return _BudgetArguments(
         plant, kind, budget, f_d, a, record, V, estimator, n_points, (lo, hi), s_max, gain,
-        weighted, modes_hz, delay, stable_controller, tuple(checks),
+        weighted, modes_hz, delay, stable_controller, tuple(checks), disturbance_model,
     )  # fmt: skip
 
 
@@ -640,12 +655,13 @@ def _evaluate(args: _BudgetArguments, Q, QN, RN, f, rho: float) -> _Trial:
     """The design at ``ρ`` and the first constraint it fails (in the order checked)."""
     R = np.array([[rho / args.budget**2]])
     d = design(
-        args.plant, Q, R, QN, RN, estimator=args.estimator, delay_samples=args.delay_samples
-    )
+        args.plant, Q, R, QN, RN, estimator=args.estimator, delay_samples=args.delay_samples,
+        disturbance_hz=(args.disturbance_hz,) if args.disturbance_model else (),
+    )  # fmt: skip
     nan = math.nan
     trial = dict(rho=rho, design=d, R=R, amp=nan, noise_rms=nan, value=math.inf)
     trial |= dict(u_rms=nan, u_peak=nan, s=np.full(f.shape, nan))
-    c_radius = float(np.max(np.abs(d.controller.poles()), initial=0.0))
+    c_radius = _controller_radius(d)
     radius = _radius(d.loop_plant(), d)
     trial |= dict(controller_radius=c_radius, radius=radius, check_radii=())
     if radius >= 1.0:
@@ -722,6 +738,20 @@ class _Trial:
     check_radii: tuple[float, ...]
     failed: str
     failure: str
+
+
+def _controller_radius(d: LQGDesign) -> float:
+    """Largest ``|pole|`` of the controller, leaving out its disturbance model's poles
+    ``e^{±j2πf dt}`` (intended on the unit circle, the internal model)."""
+    poles = np.linalg.eigvals(np.asarray(d.controller.A, dtype=float))
+    for f in d.disturbance_hz:
+        z = np.exp(2j * np.pi * f * d.dt)
+        for target in (z, np.conj(z)):
+            if poles.size:
+                k = int(np.argmin(np.abs(poles - target)))
+                if abs(poles[k] - target) < 1e-6:
+                    poles = np.delete(poles, k)
+    return float(np.max(np.abs(poles), initial=0.0))
 
 
 def _radius(looped: control.StateSpace, d: LQGDesign) -> float:

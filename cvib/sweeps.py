@@ -381,7 +381,23 @@ class RateBound:
         )
 
     def at_most(self, rate: float) -> bool:
-        """True when the upper bound is at most ``rate`` (a verdict "≤ rate" at this level)."""
+        """The verdict "the rate is at most `rate`" at this confidence: ``upper <= rate``.
+
+        Parameters
+        ----------
+        rate : float
+            The claimed largest rate, e.g. 0.01 for "≤ 1 %".
+
+        Returns
+        -------
+        bool
+
+        Examples
+        --------
+        >>> from cvib.sweeps import rate_bound
+        >>> rate_bound(0, 100).at_most(0.01), rate_bound(0, 100).at_most(0.05)
+        (False, True)
+        """
         return bool(self.upper <= rate)
 
 
@@ -446,6 +462,18 @@ def chains_needed(rate: float, *, confidence: float = 0.95) -> int:
 
     The smallest ``n`` with ``(1 - rate)^n <= 1 - confidence``, i.e. the ``n`` for which
     :func:`rate_bound` ``(0, n)`` has ``upper <= rate``.
+
+    Parameters
+    ----------
+    rate : float
+        The rate to bound, in (0, 1) (0.01 for "≤ 1 %").
+    confidence : float, default 0.95
+        One-sided confidence level, in (0, 1).
+
+    Returns
+    -------
+    int
+        Trials needed, all without the event.
 
     Examples
     --------

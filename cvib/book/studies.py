@@ -45,6 +45,7 @@ import scipy.signal
 
 from .. import loop, lqg, signals, validation
 from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
+from ..budgets import BudgetDesign, design_for_budget
 from ..sim import rig
 from ..sim.beam import CantileverBeam
 from ..subspace import n4sid, suggest_horizon
@@ -65,6 +66,7 @@ __all__ = [
     "long_form",
     "oscillatory_part",
     "rig_accuracy_run",
+    "robust_design",
     "robust_model",
     "robustness_prediction_run",
     "summarize",
@@ -79,11 +81,11 @@ __all__ = [
 DESIGNS = ("lqg", "dm")
 #: Where the Kalman filter's noise covariances come from: hand-picked ``W = w BBᵀ, V = 1``
 #: (:func:`cvib.lqg.output_weighting`), the identified noise model (``noise=fit``), or
-#: ``"robust"``: the identified noise model of the oscillatory part of a stable
-#: identified model (:func:`robust_model`).
+#: ``"robust"``: the core's own procedure, :func:`cvib.design_for_budget` with its
+#: defaults on a stable identification (:func:`robust_model`, :func:`robust_design`).
 NOISE_MODELS = ("hand", "fit", "robust")
 #: The controllers of one chain, ``"<design>-<noise>"``: the four of chapter 7's first
-#: study, then ``"dm-robust"``, the design procedure of :func:`robust_model`.
+#: study, then ``"dm-robust"``, the core's procedure (:func:`robust_design`).
 VARIANTS = (*tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS[:2]), "dm-robust")
 #: Orders tried, in turn, when the chain's 4th-order identification fails or is unstable
 #: (the robust procedure): the order of the largest singular-value gap of the rig's
@@ -241,18 +243,12 @@ def oscillatory_part(fit):
 
 
 def robust_model(u, y, fit, **options):
-    """The model the robust procedure (``"dm-robust"``) designs on.
+    """The model the robust procedure (``"dm-robust"``) designs on: a stable identification.
 
-    1. The 4th-order identification ``fit``, if it succeeded with a stable ``A``; else
-       :func:`cvib.n4sid` again with each of :data:`ROBUST_FALLBACKS` in turn (same
-       ``options``), the first stable one.
-    2. Its oscillatory part (:func:`oscillatory_part`): no real poles (drift near
-       ``z = 1``, where the model's gain is the fit's least reliable).
-
-    The controller is then LQG with the identified noise model of that part
-    (``noise=``, so a realistic ``V``), an undamped disturbance model at
-    :func:`disturbance_hz` with the basis-invariant default ``disturbance_variance``, and
-    ``Q = HAND_Q CᵀC``, ``R = 1``.
+    The chain's 4th-order identification ``fit`` if it succeeded with a stable ``A``; else
+    :func:`cvib.n4sid` again with each of :data:`ROBUST_FALLBACKS` in turn (same
+    ``options``), the first stable one. The controller is then made by the core alone
+    (:func:`robust_design`).
 
     Parameters
     ----------
@@ -281,7 +277,49 @@ def robust_model(u, y, fit, **options):
     >>> robust_model(u, y, None, dt=0.01, horizon=10, feedthrough=False).order
     2
     """
-    return oscillatory_part(_robust_fit(u, y, fit, **options))
+    return _robust_fit(u, y, fit, **options)
+
+
+def robust_design(fit) -> BudgetDesign:
+    """The controller of the robust procedure (``"dm-robust"``): one call of the core.
+
+    :func:`cvib.design_for_budget` with its defaults (one sample of computation delay in
+    the design, a stable controller) on the stable identification ``fit``
+    (:func:`robust_model`), for the paper's disturbance (:func:`disturbance_hz`, its
+    open-loop amplitude ``disturbance_35hz_open_loop_amplitude`` of
+    :func:`cvib.book.paper.claims`) with a disturbance model at that frequency, the
+    weights on the paper's first mode only (``modes=[first_natural_frequency]``), the
+    rig's amplifier budget (``u_peak = VOLTAGE_LIMIT_V / AMPLIFIER_GAIN`` of
+    :mod:`cvib.sim.rig`, V before the amplifier) and the identified innovation variance
+    (``fit.RN``) as the sensor noise. Nothing in it is tuned to the chain's outcome.
+
+    Parameters
+    ----------
+    fit : IdentifiedModel
+        A stable identification of the exciter channel (:func:`robust_model`).
+
+    Returns
+    -------
+    cvib.budgets.BudgetDesign
+
+    Examples
+    --------
+    >>> row = identify_design_run(200.0, 20.0, 1.0, rng=0, variants=("dm-robust",))
+    >>> row["dm-robust:unstable"], bool(row["dm-robust:s35"] < 1e-6)
+    (False, True)
+    """
+    claims = paper.claims()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "no constraint binds": reported
+        return design_for_budget(
+            fit,
+            u_peak=rig.VOLTAGE_LIMIT_V / rig.AMPLIFIER_GAIN,
+            disturbance_hz=disturbance_hz(),
+            disturbance_amplitude=float(claims["disturbance_35hz_open_loop_amplitude"]),
+            noise_variance=float(np.asarray(fit.RN).item()),
+            modes=[float(claims["first_natural_frequency"])],
+            disturbance_model=True,
+        )
 
 
 def _robust_fit(u, y, fit, **options):
@@ -311,7 +349,9 @@ def _design(fit, variant: str, q: float, w: float):
     extra: dict[str, Any] = {"estimator": "current"}
     if structure == "dm":
         extra["disturbance_hz"] = (disturbance_hz(),)
-    if noise in ("fit", "robust"):  # (robust: fit is already robust_model's)
+    if noise == "robust":  # the core's procedure on robust_model's identification
+        return robust_design(fit).design
+    if noise == "fit":
         return lqg.design(model, Q, R, noise=fit, **extra)
     return lqg.design(model, Q, R, W, V, **extra)
 
@@ -330,7 +370,7 @@ def _model_disk_margin(dsg) -> float:
 
 def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
     """Spectral radius, |S| at ``f_ref`` (Hz) and band edge of ``dsg`` on the true beam."""
-    closed = control.feedback(true_ctrl, dsg.controller)
+    closed = control.feedback(dsg.loop_plant(true_ctrl), dsg.controller)
     rho = float(np.max(np.abs(np.linalg.eigvals(closed.A))))
     out = {"rho": rho, "unstable": bool(rho >= 1.0)}
     if rho >= 1.0:  # no steady state: suppression and band are undefined
@@ -372,9 +412,11 @@ def identify_design_run(
        (:func:`cvib.lqg.design`, ``Q = q CᵀC``, ``R = 1``, the current estimator):
        ``"lqg-hand"`` with ``W = w BBᵀ``, ``V = 1``; ``"lqg-fit"`` with the identified noise
        model (``noise=fit``); ``"dm-…"`` the same with a disturbance model at
-       :func:`disturbance_hz` (``disturbance_hz=(35.0,)``); ``"dm-robust"`` the
-       procedure of :func:`robust_model` (its own fallback identification when the
-       chain's fails or is unstable, the oscillatory part, the disturbance model).
+       :func:`disturbance_hz` (``disturbance_hz=(35.0,)``); ``"dm-robust"`` the core's
+       procedure, :func:`robust_design` (:func:`cvib.design_for_budget` with its
+       defaults: one sample of computation delay, a stable controller) on
+       :func:`robust_model` (its own fallback identification when the chain's fails or
+       is unstable).
     4. Each controller is closed around the true control channel (control patch → beam
        with 3 modes → averaged sensor, sampled at ``fs``: :meth:`cvib.sim.rig.Rig.plant`).
        With the disturbance entering anywhere upstream of the sensor, its steady
@@ -501,7 +543,7 @@ def robustness_prediction_run(
     ``rng`` after the record), and each controller over it
     (:func:`cvib.validation.robustness_over`, 801 frequencies). ``"dm-robust"``'s set is
     that of its own identification (:func:`robust_model`: the chain's when stable, else
-    its stable fallback), the full model, not the oscillatory part it designs on.
+    its stable fallback), the model it designs on.
 
     Parameters
     ----------
@@ -567,7 +609,7 @@ def robustness_prediction_run(
         try:
             if v == "dm-robust":
                 base = _robust_fit(rec.u, rec.y, fit, **options)
-                dsg = _design(oscillatory_part(base), v, q, w)
+                dsg = _design(base, v, q, w)
             elif fit is None:
                 raise _NoModel(why)
             else:

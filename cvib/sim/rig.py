@@ -1022,7 +1022,7 @@ class Rig:
         controller: Any,
         u: np.ndarray,
         *,
-        delay_samples: int = 0,
+        delay_samples: int | None = None,
         rng: np.random.Generator | int | None = None,
     ) -> ClosedLoopRecord:
         """Close a discrete controller around the control patch and run it, sample by sample.
@@ -1054,8 +1054,10 @@ class Rig:
             before the amplifier.
         u : array_like
             Exciter command in V before the amplifier, one value per DAQ sample.
-        delay_samples : int, default 0
+        delay_samples : int, optional
             Computation delay in samples (>= 0): ``c_k`` is written at ``t_{k + delay}``.
+            Default: the delay an :class:`~cvib.lqg.LQGDesign` was made for
+            (:attr:`~cvib.lqg.LQGDesign.delay_samples`), 0 for a bare controller.
         rng : numpy.random.Generator or int or None
             Source of the sensor noise and the exciter's ``disturbance_std_v`` (as
             :meth:`run`).
@@ -1091,7 +1093,11 @@ class Rig:
         from ..lqg import LQGDesign  # the core, imported where it is needed
 
         if isinstance(controller, LQGDesign):
+            if delay_samples is None:
+                delay_samples = controller.delay_samples
             controller = controller.controller
+        if delay_samples is None:
+            delay_samples = 0
         if isinstance(controller, control.TransferFunction):
             controller = control.ss(controller)
         if not isinstance(controller, control.StateSpace):
