@@ -404,6 +404,9 @@ def analyse(
             else _clamp("u_peak", u_peak, 1e-300, 1e300)
         )
         noise = float(np.real(resid.residual_covariance[0, 0]))
+        # the models of orders ±2 that fit the held-out part as well: the loop must hold
+        # on them too (cvib.design_for_budget's check_models)
+        near = validation.neighbouring_models(fit, ident.u, ident.y, valid.u, valid.y)
         try:
             b = budgets.design_for_budget(
                 fit,
@@ -412,6 +415,7 @@ def analyse(
                 disturbance_amplitude=amp,
                 noise_variance=noise,
                 max_sensitivity=s_max,
+                check_models=near,
             )
             error = ""
         except (ValueError, np.linalg.LinAlgError) as exc:
@@ -420,8 +424,11 @@ def analyse(
             m = loop.margins(b.design)
             f = np.linspace(0.0, nyq, N_POINTS)
             s = np.abs(loop.sensitivity(b.design, f))
-            js = export.export_controller(b.design, "json")
-            c = export.export_controller(b.design, "c")
+            try:  # the export checks the loop with the delay again, and may refuse it
+                js = export.export_controller(b.design, "json")
+                c = export.export_controller(b.design, "c")
+            except ValueError as exc:
+                js, c, error = "", "", f"not exported: {exc}"
         else:
             m, f, s, js, c = None, np.zeros(0), np.zeros(0), "", ""
     for w in caught:
