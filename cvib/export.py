@@ -586,7 +586,8 @@ def rounding_effect(
     sys, form = controller_realization(design, realization)
     if sys.ninputs != 1 or sys.noutputs != 1:
         raise ValueError("rounding_effect is for single-input single-output designs only")
-    plant = check_system("design.model", design.model, discrete=True, siso=True)
+    check_system("design.model", design.model, discrete=True, siso=True)
+    plant = design.loop_plant()  # behind the computation delay the design was made for
     mats = [np.asarray(x, dtype=float) for x in control.ssdata(sys)]
     rounded = control.ss(*[m.astype(dtype).astype(float) for m in mats], sys.dt)
     exact = control.ss(*mats, sys.dt)
