@@ -369,10 +369,15 @@ def _model_disk_margin(dsg) -> float:
 
 
 def _true_loop(dsg, true_ctrl, f_ref: float) -> dict[str, float]:
-    """Spectral radius, |S| at ``f_ref`` (Hz) and band edge of ``dsg`` on the true beam."""
+    """Spectral radius, |S| at ``f_ref`` (Hz) and band edge of ``dsg`` on the true beam,
+    and the radius with one sample of computation delay more than the design's."""
     closed = control.feedback(dsg.loop_plant(true_ctrl), dsg.controller)
     rho = float(np.max(np.abs(np.linalg.eigvals(closed.A))))
-    out = {"rho": rho, "unstable": bool(rho >= 1.0)}
+    late = control.feedback(
+        dsg.loop_plant(loop.implemented_plant(true_ctrl, delay_samples=1)), dsg.controller
+    )
+    rho_late = float(np.max(np.abs(np.linalg.eigvals(late.A))))
+    out = {"rho": rho, "unstable": bool(rho >= 1.0), "rho_late": rho_late}
     if rho >= 1.0:  # no steady state: suppression and band are undefined
         return out | {"s35": math.nan, "edge_hz": math.nan}
     s35 = float(abs(loop.sensitivity(dsg, [f_ref], plant=true_ctrl)[0]))
@@ -453,7 +458,9 @@ def identify_design_run(
         identified pair nearest the true f₁), ``f1_err_pct``,
         ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` (the horizon used,
         only when `horizon` is None: a given one is the caller's own setting), and for each
-        variant ``v``: ``v:rho`` (spectral radius of the true loop), ``v:unstable``,
+        variant ``v``: ``v:rho`` (spectral radius of the true loop, through the delay the
+        controller was designed for), ``v:unstable``, ``v:rho_late`` (the radius with one
+        sample of computation delay more),
         ``v:s35`` (``|S|`` at 35 Hz, NaN if unstable), ``v:edge_hz`` (upper edge of the
         band around 35 Hz where ``|S| < 1``, on a grid of 401 frequencies refined by root
         finding; NaN if unstable or no band), ``v:s35_model`` (``|S|`` at 35 Hz on the model the
@@ -497,7 +504,7 @@ def identify_design_run(
             else:
                 dsg = _design(fit, v, q, w)
         except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
-            res = {"rho": nan, "unstable": True, "s35": nan, "edge_hz": nan}
+            res = {"rho": nan, "unstable": True, "rho_late": nan, "s35": nan, "edge_hz": nan}
             res["s35_model"] = nan
             res["alpha_model"] = nan
             res["error"] = (
