@@ -26,6 +26,16 @@ to the Nyquist frequency ``1 / (2 dt)``.
   :func:`implementation_effect` (:class:`ImplementationEffect`: ``|S|``, peak ``|S|``,
   stability and disk margin of the loop with them).
 
+**Figures only for loops that settle.** ``|S|``, ``T``, a band, an edge, a suppression or a
+margin describe a steady state; an unstable closed loop (a pole with ``|z| >= 1``, decided
+by the eigenvalues of the state-space loop) has none. For it every such figure is NaN
+(a disk margin 0): the functions that return a bare array or number
+(:func:`sensitivity`, :func:`complementary_sensitivity`, :func:`suppression_band`,
+:func:`band_edge`) also warn (:class:`UnstableLoopWarning`, naming the closed-loop radius);
+the results (:class:`Margins`, :class:`SuppressionResult`, :class:`BodeIntegral`,
+:class:`ImplementationEffect`) carry ``stable`` and ``spectral_radius``. :func:`loop_gain`
+stays a plain frequency response.
+
 Examples
 --------
 A four-state beam model identified at 200 Hz (exciter voltage to sensor), and the ``|S|``
@@ -52,6 +62,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from . import _margins
 from ._docstrings import fill_doc
 from ._lti import _check_discrete, _connect, _nyquist, check_system, frequency_response, simulate
 from ._validate import check_choice, check_in_range, check_integer, check_positive
@@ -62,6 +73,7 @@ __all__ = [
     "ImplementationEffect",
     "Margins",
     "SuppressionResult",
+    "UnstableLoopWarning",
     "anti_alias_filter",
     "band_edge",
     "bode_integral",
@@ -125,6 +137,31 @@ def _loop_plant(design: LQGDesign, plant):
     return plant
 
 
+class UnstableLoopWarning(UserWarning):
+    """A figure of a closed loop that does not settle was asked for: it is NaN.
+
+    Warned by :func:`sensitivity`, :func:`complementary_sensitivity`,
+    :func:`suppression_band` and :func:`band_edge`, naming the closed-loop radius and the
+    fix; ``warnings.simplefilter("error", cvib.loop.UnstableLoopWarning)`` makes it an error.
+    """
+
+
+def _settles(design, plant, what: str, stacklevel: int = 3) -> bool:
+    """Whether the loop is stable; if not, an :class:`UnstableLoopWarning` about ``what``."""
+    rho = _margins.closed_loop_radius(design, plant)
+    if rho < 1.0:
+        return True
+    warnings.warn(
+        f"the closed loop is unstable (closed-loop radius {rho:.5g}): {what} is NaN, as an "
+        "unstable loop has no steady state; stabilise it first (redesign the controller on "
+        "this plant, e.g. with its delay in the design model, or lower the loop gain within "
+        "cvib.loop.margins(...).stable_gain_range of a stable loop)",
+        UnstableLoopWarning,
+        stacklevel=stacklevel,
+    )
+    return False
+
+
 @_docs()
 def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     """Loop gain ``G(z) F(z)`` (negative feedback ``u = -F y``) at the frequencies ``f_hz``.
@@ -150,9 +187,7 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     True
     """
     plant = _loop_plant(design, plant)
-    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
-    if f.ndim != 1:
-        raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
+    f = _margins.freqs(f_hz)
     # behind the computation delay the design was made for (LQGDesign.loop_plant)
     return frequency_response(design.loop_plant(plant), f) * frequency_response(
         design.controller, f
@@ -165,7 +200,8 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
 
     ``|S(f)|`` is the ratio of closed- to open-loop steady amplitude of a sinusoidal
     disturbance of frequency ``f`` at the sensor, whatever route it takes to the sensor
-    (plant input, output, or a separate exciter).
+    (plant input, output, or a separate exciter). Only a stable loop has a steady state: for
+    an unstable one ``S`` is NaN, with an :class:`UnstableLoopWarning`.
 
     Parameters
     ----------
@@ -176,6 +212,7 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     Returns
     -------
     %(complex_response)s
+        All NaN if the closed loop is unstable.
 
     Examples
     --------
@@ -187,17 +224,29 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     >>> d = cvib.lqg.design(m, *cvib.lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
     >>> np.round(np.abs(cvib.loop.sensitivity(d, [35.0, 50.0])), 3)
     array([0.265, 1.639])
+
+    With one sample of computation delay this loop does not settle:
+
+    >>> late = cvib.loop.implemented_plant(m, delay_samples=1)
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     s = cvib.loop.sensitivity(d, [35.0], plant=late)
+    >>> s, w[0].category.__name__
+    (array([nan+nanj]), 'UnstableLoopWarning')
     """
-    with np.errstate(invalid="ignore"):
-        lg = loop_gain(design, f_hz, plant=plant)
-    # an undamped disturbance model makes G F infinite at its frequency: there S = 0
-    finite = np.isfinite(lg)
-    return np.where(finite, 1.0 / (1.0 + np.where(finite, lg, 0.0)), 0.0)
+    plant = _loop_plant(design, plant)
+    f = _margins.freqs(f_hz)
+    if not _settles(design, plant, "|S|"):
+        return np.full(f.shape, complex(math.nan, math.nan))
+    return _margins.sensitivity(design, plant, f)
 
 
 @_docs()
 def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     """Complementary sensitivity ``T = G F / (1 + G F)`` at ``f_hz``; ``S + T = 1``.
+
+    NaN, with an :class:`UnstableLoopWarning`, if the closed loop is unstable.
 
     Parameters
     ----------
@@ -220,7 +269,11 @@ def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndar
     >>> bool(np.allclose(S + T, 1.0))
     True
     """
-    return 1.0 - sensitivity(design, f_hz, plant=plant)
+    plant = _loop_plant(design, plant)
+    f = _margins.freqs(f_hz)
+    if not _settles(design, plant, "T"):
+        return np.full(f.shape, complex(math.nan, math.nan))
+    return 1.0 - _margins.sensitivity(design, plant, f)
 
 
 def _grid(design, n_points):
@@ -230,7 +283,7 @@ def _grid(design, n_points):
 
 def _refine_crossing(design, plant, f_lo, f_hi):
     def g(f):
-        return abs(sensitivity(design, [f], plant=plant)[0]) - 1.0
+        return abs(_margins.sensitivity(design, plant, np.array([f]))[0]) - 1.0
 
     return float(scipy.optimize.brentq(g, f_lo, f_hi, xtol=1e-9))
 
@@ -245,7 +298,8 @@ def suppression_band(
     extends down and up to where ``|S|`` reaches 1 (crossings refined by root finding on a
     grid of ``n_points`` from 0 to Nyquist). An edge is 0 or the Nyquist frequency if ``|S|``
     stays below 1 there. If ``|S(f_ref_hz)| >= 1`` there is no band: a warning, and
-    ``(f_ref_hz, f_ref_hz)``.
+    ``(f_ref_hz, f_ref_hz)``. If the closed loop is unstable there is no steady state and no
+    band: ``(nan, nan)``, with an :class:`UnstableLoopWarning`.
 
     Parameters
     ----------
@@ -259,7 +313,7 @@ def suppression_band(
     Returns
     -------
     (f_low, f_high) : tuple of float
-        Hz. ``f_high`` is :func:`band_edge`.
+        Hz. ``f_high`` is :func:`band_edge`. NaN for an unstable loop.
 
     Examples
     --------
@@ -272,16 +326,23 @@ def suppression_band(
     >>> [round(f, 1) for f in cvib.loop.suppression_band(d, f_ref_hz=32.8)]
     [22.3, 39.9]
     """
+    return _band(design, plant, f_ref_hz, n_points, "the suppression band")
+
+
+def _band(design, plant, f_ref_hz, n_points, what) -> tuple[float, float]:
+    """:func:`suppression_band`, its warnings addressed to the caller's caller."""
     plant = _loop_plant(design, plant)
     f = _grid(design, n_points)
     if f_ref_hz is not None:
         f_ref_hz = check_in_range("f_ref_hz", f_ref_hz, 0.0, _nyquist(design.model))
         f = np.unique(np.append(f, f_ref_hz))
-    mag = np.abs(sensitivity(design, f, plant=plant))
+    if not _settles(design, plant, what, stacklevel=4):
+        return math.nan, math.nan
+    mag = np.abs(_margins.sensitivity(design, plant, f))
     i0 = int(np.argmin(mag)) if f_ref_hz is None else int(np.searchsorted(f, f_ref_hz))
     if mag[i0] >= 1.0:
         where = "nowhere" if f_ref_hz is None else f"not at f_ref_hz = {f_ref_hz:g} Hz"
-        warnings.warn(f"|S| is {where} below 1: no suppression band", stacklevel=2)
+        warnings.warn(f"|S| is {where} below 1: no suppression band", stacklevel=3)
         return float(f[i0]), float(f[i0])
     above = mag >= 1.0
     hi = np.nonzero(above[i0:])[0]
@@ -303,6 +364,7 @@ def band_edge(
 
     Searched upwards from ``f_ref_hz`` (default: the deepest notch of ``|S|``); the paper's
     38.7 Hz is such an edge above the first mode. See :func:`suppression_band` for both edges.
+    NaN, with an :class:`UnstableLoopWarning`, if the closed loop is unstable.
 
     Parameters
     ----------
@@ -315,7 +377,7 @@ def band_edge(
     Returns
     -------
     float
-        Hz.
+        Hz (NaN for an unstable loop).
 
     Examples
     --------
@@ -328,12 +390,18 @@ def band_edge(
     >>> round(cvib.loop.band_edge(d, f_ref_hz=32.8), 1)
     39.9
     """
-    return suppression_band(design, plant=plant, f_ref_hz=f_ref_hz, n_points=n_points)[1]
+    return _band(design, plant, f_ref_hz, n_points, "the band edge")[1]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Margins:
-    """Stability margins of the loop ``G F`` (negative feedback).
+    """Stability margins of the loop ``G F`` (negative feedback), for a loop that settles.
+
+    Stability comes first (:attr:`stable`, :attr:`spectral_radius`). An unstable loop has
+    no margins: its gain, phase and modulus figures are NaN, its disk margin 0, and its
+    ``str``/``repr`` reads ``"Margins: unstable (closed-loop radius 1.0078): no margins"``.
+    A stable loop prints a summary that names a conditionally stable loop and its stable
+    gain range.
 
     Attributes
     ----------
@@ -341,7 +409,8 @@ class Margins:
         Factor (not dB) by which the loop gain may change before instability, at the phase
         crossover where it is nearest 1: above 1 the gain may grow by it, below 1 it may
         shrink by it (a gain-reduction margin, as at 0 Hz when ``L(1) < -1``); inf if there
-        is no phase crossover. One-sided: :attr:`stable_gain_range` gives both sides.
+        is no phase crossover. One-sided: :attr:`stable_gain_range` gives both sides. NaN
+        if the loop is unstable (as :attr:`phase_margin`, the peak and their frequencies).
     phase_margin : float
         Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
         the loop gain never crosses 1), the smallest in magnitude over the crossovers
@@ -351,17 +420,18 @@ class Margins:
         the loop gain crosses 1 several times.
     gain_crossover_hz, phase_crossover_hz : float
         Frequencies of ``|GF| = 1`` (of :attr:`phase_margin`) and ``arg GF = -180°`` (of
-        :attr:`gain_margin`), Hz (NaN if absent).
+        :attr:`gain_margin`), Hz (NaN if absent or if the loop is unstable).
     peak_sensitivity : float
         ``max |S|``; its inverse is the modulus margin, the least distance of the Nyquist
         curve from -1.
     peak_sensitivity_hz : float
         Frequency of ``max |S|``, Hz.
     gain_crossovers_hz : tuple of float
-        Every gain crossover ``|GF| = 1``, Hz, ascending.
+        Every gain crossover ``|GF| = 1``, Hz, ascending: a fact of the loop gain, kept for
+        an unstable loop too.
     phase_margins : tuple of float
         The phase margin (degrees, wrapped to ``[-180°, 180°)``) at each of
-        :attr:`gain_crossovers_hz`.
+        :attr:`gain_crossovers_hz`; NaN each if the loop is unstable.
     stable_gain_range : tuple of float
         ``(k_low, k_high)``: the loop ``k G F`` is stable for every gain factor
         ``k_low < k < k_high`` (``k_low`` may be 0, ``k_high`` inf). A ``k_low > 0`` means a
@@ -379,6 +449,10 @@ class Margins:
         Degrees, the phase change (at unit gain) the disk guarantees; 0 if unstable.
     disk_margin_hz : float
         Frequency of ``max |S - 1/2|``, Hz (NaN if the loop is unstable).
+    stable : bool
+        Whether the closed loop is stable (``spectral_radius < 1``).
+    spectral_radius : float
+        The closed loop's largest pole modulus (eigenvalues of the state-space loop).
     """
 
     gain_margin: float
@@ -394,78 +468,20 @@ class Margins:
     disk_gain_range: tuple[float, float] = (1.0, 1.0)
     disk_phase_margin: float = 0.0
     disk_margin_hz: float = math.nan
+    stable: bool = False
+    spectral_radius: float = math.nan
 
-
-def _closed_loop_radius(design, plant) -> float:
-    """Spectral radius of ``plant`` in negative feedback with the controller."""
-    loop = control.feedback(design.loop_plant(plant), design.controller)
-    return float(np.max(np.abs(loop.poles())))
-
-
-def _radius_at_gain(design, plant, k: float) -> float:
-    """Spectral radius of the state-space loop ``k G`` in negative feedback with ``F``."""
-    scaled = control.ss(plant.A, k * plant.B, plant.C, k * plant.D, plant.dt)
-    return _closed_loop_radius(design, scaled)
-
-
-def _stable_gain_range(design, plant, critical) -> tuple[float, float]:
-    """The interval of gain factors around 1 with a stable loop.
-
-    Stability can change only at a gain ``k = 1 / |L|`` of a phase crossover (``critical``,
-    where ``-1/k`` is on the Nyquist curve); between two such gains it is constant. Each
-    interval is tested by the eigenvalues of the state-space loop at an inner point.
-    """
-    if _radius_at_gain(design, plant, 1.0) >= 1.0:
-        return math.nan, math.nan
-    above = sorted(c for c in critical if c > 1.0)
-    below = sorted((c for c in critical if c < 1.0), reverse=True)
-    k_high = math.inf
-    for i, c in enumerate(above):
-        nxt = above[i + 1] if i + 1 < len(above) else 2.0 * c
-        if _radius_at_gain(design, plant, math.sqrt(c * nxt)) >= 1.0:
-            k_high = c
-            break
-    k_low = 0.0
-    for i, c in enumerate(below):
-        nxt = below[i + 1] if i + 1 < len(below) else 0.5 * c
-        if _radius_at_gain(design, plant, math.sqrt(c * nxt)) >= 1.0:
-            k_low = c
-            break
-    return float(k_low), float(k_high)
-
-
-def _disk_margin(design, plant, f) -> tuple[float, float, float, float]:
-    """Balanced disk margin by :func:`control.disk_margins`, its peak refined locally."""
-    lp = control.series(design.controller, design.loop_plant(plant))  # the loop F then G
-    w = 2 * np.pi * f
-    with np.errstate(all="ignore"):
-        dm = np.asarray(control.disk_margins(lp, w, skew=0.0, returnall=True)[0])
-    i = int(np.nanargmin(dm))
-    fine = np.linspace(f[max(i - 1, 0)], f[min(i + 1, len(f) - 1)], 401)
-    with np.errstate(all="ignore"):
-        dm_f, dgm_f, dpm_f = control.disk_margins(lp, 2 * np.pi * fine, returnall=True)
-    j = int(np.nanargmin(dm_f))
-    if dm_f[j] > dm[i]:  # (cannot happen on a finer grid through the same points)
-        fine, j = f, i
-        dm_f, dgm_f, dpm_f = control.disk_margins(lp, w, returnall=True)
-    # python-control gives the gain margin in dB, 20 log10 of the upper gain factor
-    g = 10.0 ** (float(dgm_f[j]) / 20.0)
-    return float(dm_f[j]), g, float(dpm_f[j]), float(fine[j])
-
-
-def _roots(fun, f, g) -> list[float]:
-    """Zeros of ``fun`` between grid points ``f`` where its samples ``g`` change sign."""
-    out = [float(x) for x in f[g == 0]]
-    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-        out.append(float(scipy.optimize.brentq(fun, f[i], f[i + 1], xtol=1e-12, rtol=1e-14)))
-    return out
+    def __repr__(self) -> str:
+        return _margins.summary(self)
 
 
 @_docs(n_points=8001)
 def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
-    """Gain, phase, modulus and disk margins and the stable gain range, frequencies in Hz.
+    """Stability, then gain, phase, modulus and disk margins and the stable gain range (Hz).
 
-    Computed on the loop gain ``L = G F`` in Hz (:func:`cvib._lti.frequency_response`, no
+    Stability is decided first, by the eigenvalues of the state-space loop
+    (:attr:`Margins.spectral_radius`); an unstable loop gets NaN margins and a disk margin
+    0. Those of a stable loop are computed on the loop gain ``L = G F`` in Hz (no
     transfer-function polynomials): the crossovers are located on a grid of ``n_points``
     frequencies from 0 to Nyquist and refined by root finding. The conventions are those
     of :func:`control.stability_margins`: the phase crossovers are where ``L`` is real and
@@ -523,9 +539,22 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     (0.53, [0.58, 1.72])
     >>> round(mg.disk_phase_margin, 1)
     29.7
+    >>> print(mg)
+    Margins: stable (closed-loop radius 0.99941)
+      peak |S| 2.39 at 0.188 Hz (modulus margin 0.419)
+      disk margin 0.53: gain ×[0.581, 1.72], phase ±29.7°
+      gain margin 1.72 at 0.277 Hz, phase margin 41.9° at 0.0128 Hz
+      conditionally stable: stable for gain factors 0.285 < k < 1.72
+
+    The same controller on a plant twice as sensitive does not settle:
+
+    >>> twice = control.ss(m.A, 2 * m.B, m.C, 0.0, 0.005)
+    >>> cvib.loop.margins(d, plant=twice)
+    Margins: unstable (closed-loop radius 1.0223): no margins
     """
     plant = _loop_plant(design, plant)
     f = _grid(design, n_points)
+    rho = _margins.closed_loop_radius(design, plant)
     with np.errstate(invalid="ignore"):
         lg = loop_gain(design, f, plant=plant)
 
@@ -533,8 +562,15 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
         return complex(loop_gain(design, [x], plant=plant)[0])
 
     with np.errstate(invalid="ignore"):
-        f_gc = _roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
-        f_pc = _roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
+        f_gc = _margins.roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
+        if rho >= 1.0:  # no margins: only the loop gain's crossovers
+            return Margins(
+                *(math.nan,) * 6,
+                gain_crossovers_hz=tuple(sorted(f_gc)),
+                phase_margins=(math.nan,) * len(f_gc),
+                spectral_radius=rho,
+            )
+        f_pc = _margins.roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
     f_pc += [float(f[k]) for k in (0, -1) if lg[k].real < 0]  # L is real at 0 and Nyquist
     f_pc = [x for x in f_pc if np.isfinite(at(x)) and at(x).real < 0]
     f_pc = [x for x in f_pc if abs(at(x).imag) <= 1e-6 * abs(at(x))]  # not a pole of L
@@ -554,13 +590,10 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     )
     with np.errstate(divide="ignore"):
         critical = [1.0 / abs(at(x)) for x in f_pc]
-    k_range = _stable_gain_range(design, plant, critical)
-    mag = np.abs(sensitivity(design, f, plant=plant))
+    k_range = _margins.stable_gain_range(design, plant, critical)
+    mag = np.abs(_margins.sensitivity(design, plant, f))
     i = int(np.argmax(mag))
-    if np.isnan(k_range[0]):
-        dm, g_dm, dpm, f_dm = 0.0, 1.0, 0.0, math.nan
-    else:
-        dm, g_dm, dpm, f_dm = _disk_margin(design, plant, f)
+    dm, g_dm, dpm, f_dm = _margins.disk_margin(design, plant, f)
     return Margins(
         gain_margin=gm,
         phase_margin=pm,
@@ -575,6 +608,8 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
         disk_gain_range=(1.0 / g_dm, g_dm),
         disk_phase_margin=dpm,
         disk_margin_hz=f_dm,
+        stable=True,
+        spectral_radius=rho,
     )
 
 
@@ -590,10 +625,17 @@ class BodeIntegral:
     prediction : float
         The right side, from the poles: ``Σ ln|p_i| + ln|S(∞)|`` over the poles ``p_i`` of
         the loop gain outside the unit circle (dimensionless).
+    stable : bool
+        Whether the closed loop is stable; if not, the theorem does not hold and both sides
+        are NaN.
+    spectral_radius : float
+        The closed loop's largest pole modulus.
     """
 
     integral: float
     prediction: float
+    stable: bool = True
+    spectral_radius: float = math.nan
 
 
 @_docs(n_points=20001)
@@ -632,10 +674,7 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
         frequencies, and ``prediction``, the right side from the poles. Both dimensionless
         (the ``1/π`` form).
 
-    Raises
-    ------
-    ValueError
-        If the closed loop with ``plant`` is unstable.
+        For an unstable closed loop both are NaN, with ``stable=False``.
 
     Examples
     --------
@@ -650,13 +689,14 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
     '9.7e-05 9.7e-05'
     """
     plant = _loop_plant(design, plant)
-    if _closed_loop_radius(design, plant) >= 1.0:
-        raise ValueError("the closed loop with this plant is unstable: the integral does not hold")
+    rho = _margins.closed_loop_radius(design, plant)
+    if rho >= 1.0:  # the theorem is for a stable closed loop
+        return BodeIntegral(math.nan, math.nan, stable=False, spectral_radius=rho)
     f = _grid(design, n_points)
     theta = 2 * np.pi * f * design.dt
     z = np.exp(1j * theta)
     with np.errstate(divide="ignore"):
-        s = np.abs(sensitivity(design, f, plant=plant))
+        s = np.abs(_margins.sensitivity(design, plant, f))
     ln_q = np.zeros_like(theta)
     if design.disturbance_damping == 0.0:  # (errstate: a grid point may sit on the notch)
         for f0 in design.disturbance_hz:
@@ -674,7 +714,7 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
     unstable = poles[np.abs(poles) > 1.0 + 1e-12]
     d_inf = float(np.asarray(looped.D)[0, 0] * np.asarray(design.controller.D)[0, 0])
     rhs = float(np.sum(np.log(np.abs(unstable))) - np.log(abs(1.0 + d_inf)))
-    return BodeIntegral(integral=lhs, prediction=rhs)
+    return BodeIntegral(integral=lhs, prediction=rhs, stable=True, spectral_radius=rho)
 
 
 # --------------------------------------------------------------------------- time domain
@@ -696,6 +736,12 @@ class SuppressionResult:
         Steady amplitudes (least-squares sinusoid fit over the last ``n_measure`` samples).
     settle_samples : int
         Index of the first sample used for the fit.
+    stable : bool
+        Whether the closed loop is stable. If not, there is no steady amplitude: the
+        closed-loop amplitude (so :attr:`ratio` and :attr:`percent`) is NaN, and the
+        simulated signals show the loop diverging.
+    spectral_radius : float
+        The closed loop's largest pole modulus.
     """
 
     f_hz: float
@@ -706,6 +752,8 @@ class SuppressionResult:
     open_amplitude: float
     closed_amplitude: float
     settle_samples: int
+    stable: bool = True
+    spectral_radius: float = math.nan
 
     @property
     def ratio(self) -> float:
@@ -741,7 +789,9 @@ def suppression(
     disturbance path and the controller appended by :func:`control.append` and closed by
     :func:`control.feedback`) is simulated from rest for ``duration`` s
     (:func:`cvib._lti.simulate`); the steady amplitude is fitted over the last
-    ``n_measure`` samples. In steady state ``closed / open = |S(f)|``.
+    ``n_measure`` samples. In steady state ``closed / open = |S(f)|``. An unstable loop has
+    no steady state: its result has ``stable=False`` and a NaN closed-loop amplitude (the
+    default duration is then twice the measuring window, enough to see it diverge).
 
     Parameters
     ----------
@@ -760,7 +810,8 @@ def suppression(
         disturbance to the sensor, e.g. the beam's exciter-patch channel.
     duration : float, optional
         Simulated time in s. Default: long enough for the slowest closed-loop pole to decay
-        by 10⁻⁶, plus the measuring window (at most 10⁶ samples).
+        by 10⁻⁶, plus the measuring window (at most 10⁶ samples); for an unstable loop two
+        measuring windows.
     n_measure : int, optional
         Samples in the fitting window (default: 20 periods, at least 200 samples).
 
@@ -805,15 +856,14 @@ def suppression(
     blocks = [design.loop_plant(plant), gd, design.controller_positive]
     loop = _connect(blocks, feed, [1], out, dt)
     rho = float(np.max(np.abs(np.linalg.eigvals(loop.A)))) if loop.nstates else 0.0
-    if rho >= 1.0:
-        raise ValueError(
-            f"the closed loop is unstable (spectral radius {rho:.4g}): no steady amplitude"
-        )
+    stable = bool(rho < 1.0)
     period = 1.0 / f_hz
     if n_measure is None:
         n_measure = max(200, math.ceil(20 * period / dt))
     n_measure = check_integer("n_measure", n_measure, minimum=10)
-    if duration is None:
+    if duration is None and not stable:
+        n_total = 2 * n_measure
+    elif duration is None:
         n_settle = math.ceil(math.log(1e-6) / math.log(max(rho, 1e-12)))
         n_total = min(n_settle + n_measure, 10**6)
     else:
@@ -822,7 +872,8 @@ def suppression(
         raise ValueError(f"duration must exceed n_measure samples ({n_measure * dt:g} s)")
     t = np.arange(n_total) * dt
     d = (amplitude / g_f) * np.sin(2 * np.pi * f_hz * t)
-    yu = simulate(control.ss(*control.ssdata(loop), dt), d)
+    with np.errstate(over="ignore", invalid="ignore"):
+        yu = simulate(control.ss(*control.ssdata(loop), dt), d)
     y_ol = simulate(control.ss(*control.ssdata(gd), dt), d)[:, 0]
     k0 = n_total - n_measure
     win = slice(k0, n_total)
@@ -833,8 +884,10 @@ def suppression(
         y_closed=yu[:, 0],
         u_closed=yu[:, 1],
         open_amplitude=_amplitude(t[win], y_ol[win], f_hz),
-        closed_amplitude=_amplitude(t[win], yu[win, 0], f_hz),
+        closed_amplitude=_amplitude(t[win], yu[win, 0], f_hz) if stable else math.nan,
         settle_samples=k0,
+        stable=stable,
+        spectral_radius=rho,
     )
 
 
@@ -1111,7 +1164,7 @@ def implementation_effect(
     if f.ndim != 1 or f.size == 0:
         raise ValueError(f"f_hz must be a 1-D array of frequencies in Hz, got shape {f.shape}")
     p = implemented_plant(plant, delay_samples=n, anti_alias=anti_alias)
-    rho = _closed_loop_radius(design, p)
+    rho = _margins.closed_loop_radius(design, p)
     stable = bool(rho < 1.0)
     nan = math.nan
     if stable:

@@ -140,9 +140,28 @@ def test_analysis_errors():
         loop.sensitivity(d, [1.0], plant=control.ss(m.A, np.hstack([m.B, m.B]), m.C, 0, DT))
     with pytest.raises(TypeError, match="design must be an LQGDesign"):
         loop.sensitivity(m, [1.0])
-    unstable = control.ss(np.diag([1.2, 0.3]), [[0.0], [1.0]], [[1.0, 1.0]], 0, DT)
-    with pytest.raises(ValueError, match="closed loop is unstable"):
-        loop.suppression(d, 35.0, 1.0, plant=unstable)
+
+
+def test_suppression_of_a_loop_that_does_not_settle_is_nan():
+    d = ch4_design()
+    m = d.model
+    twice = control.ss(m.A, 2 * m.B, m.C, 2 * m.D, DT)  # radius 1.022
+    r = loop.suppression(d, 35.0, 1.0, plant=twice, disturbance="input")
+    rho = float(np.max(np.abs(control.feedback(twice, d.controller).poles())))
+    assert rho > 1.01 and not r.stable
+    assert r.spectral_radius == pytest.approx(rho, rel=1e-9)
+    assert np.isnan(r.closed_amplitude) and np.isnan(r.ratio) and np.isnan(r.percent)
+    assert np.isfinite(r.open_amplitude)  # the open loop is still a number
+    # the simulated loop diverges: the last window is far larger than the first
+    n = r.t.size // 2
+    assert r.t.size == 2 * r.settle_samples
+    assert np.max(np.abs(r.y_closed[n:])) > 10 * np.max(np.abs(r.y_closed[:n]))
+    ok = loop.suppression(d, 35.0, 1.0, disturbance="input")
+    assert ok.stable and ok.spectral_radius < 1 and np.isfinite(ok.percent)
+    # an unstable mode the inputs cannot reach is still an unstable loop (eigenvalues)
+    hidden = control.ss(np.diag([1.2, 0.3]), [[0.0], [1.0]], [[1.0, 1.0]], 0, DT)
+    r = loop.suppression(d, 35.0, 1.0, plant=hidden)
+    assert not r.stable and r.spectral_radius == pytest.approx(1.2) and np.isnan(r.percent)
 
 
 # ----------------------------------------------------------------------------- margins
@@ -263,11 +282,109 @@ def test_chapter_4_loop_margins():
 def test_margins_of_an_unstable_loop():
     m = published()
     d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
-    big = control.ss(m.A, 3 * m.B, m.C, 3 * m.D, DT)
-    mg = loop.margins(d, plant=big)
-    assert np.all(np.isnan(mg.stable_gain_range))
-    assert mg.disk_margin == 0.0 and mg.disk_gain_range == (1.0, 1.0)
-    assert np.isnan(mg.disk_margin_hz)
+    for factor in (2.0, 3.0):  # both above the stable gain range's 1.72
+        big = control.ss(m.A, factor * m.B, m.C, factor * m.D, DT)
+        mg = loop.margins(d, plant=big)
+        rho = _radius(m, d.controller, factor)
+        assert rho > 1.01 and not mg.stable
+        assert mg.spectral_radius == pytest.approx(rho, rel=1e-9)
+        for name in (
+            "gain_margin",
+            "phase_margin",
+            "gain_crossover_hz",
+            "phase_crossover_hz",
+            "peak_sensitivity",
+            "peak_sensitivity_hz",
+            "disk_margin_hz",
+        ):
+            assert np.isnan(getattr(mg, name)), name
+        assert np.all(np.isnan(mg.stable_gain_range))
+        assert mg.disk_margin == 0.0 and mg.disk_gain_range == (1.0, 1.0)
+        assert mg.disk_phase_margin == 0.0
+        # the loop gain's crossovers are kept (facts of L), their phase margins are not
+        assert len(mg.gain_crossovers_hz) == len(mg.phase_margins) > 0
+        assert np.all(np.isnan(mg.phase_margins))
+        for fc in mg.gain_crossovers_hz:
+            assert abs(loop.loop_gain(d, [fc], plant=big)[0]) == pytest.approx(1.0, abs=1e-9)
+        assert (
+            repr(mg)
+            == str(mg)
+            == (f"Margins: unstable (closed-loop radius {rho:.5g}): no margins")
+        )
+
+
+def test_a_stable_loops_summary_names_a_conditionally_stable_loop():
+    m = published()
+    d = lqg.design(m, *lqg.output_weighting(m, 0.1, 1e8), estimator="predictor")
+    mg = loop.margins(d)
+    assert mg.stable and mg.spectral_radius == pytest.approx(_radius(m, d.controller, 1.0))
+    lo, hi = mg.stable_gain_range
+    text = str(mg)
+    assert text.startswith(f"Margins: stable (closed-loop radius {mg.spectral_radius:.5g})")
+    assert f"conditionally stable: stable for gain factors {lo:.3g} < k < {hi:.3g}" in text
+    assert "0.285 < k < 1.72" in text
+    # a loop that is not conditionally stable says only where it stops being stable
+    osc = oscillator(30.0)
+    mo = loop.margins(lqg.design(osc, 10 * osc.C.T @ osc.C, 1.0, osc.B @ osc.B.T, 1e-3))
+    assert mo.stable and mo.stable_gain_range[0] == 0.0
+    assert "conditionally" not in str(mo)
+    assert f"stable for gain factors 0 < k < {mo.stable_gain_range[1]:.3g}" in str(mo)
+
+
+def test_stable_margins_equal_python_control_on_a_well_conditioned_loop():
+    # One damped mode (no zero near z = 1): python-control's polynomial crossovers are
+    # reliable here, and its disk margins on a dense grid are an independent computation.
+    osc = oscillator(30.0, 0.05)
+    d = lqg.design(osc, 30 * osc.C.T @ osc.C, 1.0, osc.B @ osc.B.T, 1e-3)
+    mg = loop.margins(d)
+    lp = control.series(d.controller, osc)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(lp)
+    assert np.isfinite(gm) and np.isfinite(pm)  # both margins exist on this loop
+    # python-control's crossovers are roots of transfer-function polynomials, good to
+    # ~1e-6 here (ours satisfy |L| = 1 and Im L = 0 to 1e-9: the tests above)
+    assert mg.gain_margin == pytest.approx(gm, rel=1e-5)
+    assert mg.phase_margin == pytest.approx(pm, abs=1e-4)
+    assert mg.phase_crossover_hz == pytest.approx(wpc / (2 * np.pi), rel=1e-5)
+    assert mg.gain_crossover_hz == pytest.approx(wgc / (2 * np.pi), rel=1e-5)
+    f = np.linspace(0.0, 0.5 / DT, 400001)  # a dense grid: peak |S| and α to ~1e-9
+    S = frequency_response(control.feedback(control.ss([], [], [], [[1.0]], DT), lp), f)
+    assert mg.peak_sensitivity == pytest.approx(np.max(np.abs(S)), rel=1e-6)
+    alpha = np.min(control.disk_margins(lp, 2 * np.pi * f[::20], returnall=True)[0])
+    assert mg.disk_margin == pytest.approx(alpha, rel=1e-5)
+
+
+def test_figures_of_an_unstable_loop_are_nan_and_warn():
+    d = ch4_design()
+    m = d.model
+    twice = control.ss(m.A, 2 * m.B, m.C, 2 * m.D, DT)
+    f = [10.0, 35.0, 50.0]
+    rho = _radius(m, d.controller, 2.0)
+    calls = {
+        "|S|": lambda: loop.sensitivity(d, f, plant=twice),
+        "T": lambda: loop.complementary_sensitivity(d, f, plant=twice),
+        "suppression band": lambda: np.array(loop.suppression_band(d, plant=twice)),
+        "band edge": lambda: np.array(loop.band_edge(d, plant=twice, f_ref_hz=32.8)),
+    }
+    for what, call in calls.items():
+        with pytest.warns(loop.UnstableLoopWarning, match=f"closed-loop radius {rho:.5g}"):
+            out = call()
+        assert np.all(np.isnan(out)), what
+    with pytest.warns(loop.UnstableLoopWarning, match="redesign the controller") as rec:
+        loop.sensitivity(d, f, plant=twice)
+    assert rec[0].filename == __file__  # the warning points at the caller
+    # the loop gain stays a plain (finite) frequency response
+    assert np.all(np.isfinite(loop.loop_gain(d, f, plant=twice)))
+    b = loop.bode_integral(d, plant=twice)
+    assert not b.stable and np.isnan(b.integral) and np.isnan(b.prediction)
+    assert b.spectral_radius == pytest.approx(rho, rel=1e-9)
+    # a stable loop: no warning, finite figures
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", loop.UnstableLoopWarning)
+        assert np.all(np.isfinite(loop.sensitivity(d, f)))
+        assert np.isfinite(loop.band_edge(d, f_ref_hz=32.8))
+        assert loop.bode_integral(d).stable
 
 
 # ----------------------------------------------------------------------------- implementation
