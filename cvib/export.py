@@ -508,14 +508,15 @@ class RoundingEffect:
     f_hz : numpy.ndarray
         Frequencies, Hz, 0 to Nyquist.
     sensitivity : numpy.ndarray
-        ``S = 1 / (1 + P C)`` of the design, complex (float64 controller).
+        ``S = 1 / (1 + P C)`` of the design, complex (float64 controller); NaN if that
+        loop is unstable (no steady state).
     sensitivity_rounded : numpy.ndarray
-        The same with the rounded coefficients.
+        The same with the rounded coefficients (NaN if the rounded loop is unstable).
     max_change_db : float
         ``max_f |20 log10 |S_rounded| − 20 log10 |S||`` in dB (inf if the rounded loop
-        is unstable).
+        is unstable: no threshold passes it; NaN if the float64 loop already is).
     peak, peak_rounded : float
-        ``max |S|`` before and after.
+        ``max |S|`` before and after (NaN for an unstable loop).
     closed_loop_radius, closed_loop_radius_rounded : float
         Largest closed-loop pole magnitude before and after (``< 1``: stable).
     """
@@ -602,8 +603,13 @@ def rounding_effect(
         change = np.abs(20 * np.log10(np.abs(s_r)) - 20 * np.log10(np.abs(s)))
     finite = np.isfinite(change)
     max_change = float(np.max(change[finite])) if np.any(finite) else math.inf
+    # |S| only of a loop that settles (cvib.loop's rule)
     if radius_r >= 1.0:
         max_change = math.inf
+        s_r = np.full_like(s_r, complex(math.nan, math.nan))
+    if radius >= 1.0:
+        max_change = math.nan
+        s = np.full_like(s, complex(math.nan, math.nan))
     return RoundingEffect(
         realization=form,
         dtype=dtype,
@@ -611,8 +617,8 @@ def rounding_effect(
         sensitivity=s,
         sensitivity_rounded=s_r,
         max_change_db=max_change,
-        peak=float(np.nanmax(np.abs(s))),
-        peak_rounded=float(np.nanmax(np.abs(s_r))),
+        peak=float(np.nanmax(np.abs(s))) if radius < 1.0 else math.nan,
+        peak_rounded=float(np.nanmax(np.abs(s_r))) if radius_r < 1.0 else math.nan,
         closed_loop_radius=radius,
         closed_loop_radius_rounded=radius_r,
     )

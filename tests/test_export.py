@@ -255,6 +255,21 @@ def test_float32_rounding_hurts_the_companion_form_and_not_the_modal_one():
     assert companion.max_change_db > 100 * modal.max_change_db
     assert modal.peak == pytest.approx(companion.peak, rel=1e-6)
     assert rounding_effect(d, dtype="float16").max_change_db > modal.max_change_db
+    # float16 in companion form destabilises the loop: no |S| of it, only its radius
+    bad = rounding_effect(d, realization="companion", dtype="float16")
+    rounded = control.ss(
+        *[
+            np.asarray(m, dtype=np.float16).astype(float)
+            for m in control.ssdata(controller_realization(d, "companion")[0])
+        ],
+        d.dt,
+    )
+    rho = np.max(np.abs(control.feedback(d.model, rounded, sign=1).poles()))
+    assert rho > 1.1 and not bad.stable
+    assert bad.closed_loop_radius_rounded == pytest.approx(rho, rel=1e-9)
+    assert np.isnan(bad.peak_rounded) and np.all(np.isnan(bad.sensitivity_rounded))
+    assert bad.max_change_db == np.inf  # fails every threshold
+    assert bad.peak == pytest.approx(modal.peak, rel=1e-6)  # the float64 loop settles
 
 
 def test_argument_errors(beam):

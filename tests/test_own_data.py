@@ -51,6 +51,27 @@ def test_analysis_agrees_with_the_core_path(robot):
     assert table.loc[table.quantity == "model order (n4sid)", "value"].item() == str(fit.order)
 
 
+def test_the_summary_states_the_loops_stability_before_any_margin(robot):
+    import dataclasses
+
+    a = own_data.analyse(robot)
+    m = a.margins
+    table = own_data.summary_table(a).set_index("quantity")["value"]
+    kind = "conditionally stable" if m.stable_gain_range[0] > 0 else "stable"
+    assert m.stable and table["closed loop"] == f"{kind} (radius {m.spectral_radius:.5g})"
+    assert table["peak |S|"] == f"{a.budget.s_peak:.3g}"
+    # with one sample of computation delay the same controller does not settle
+    late = cvib.loop.implemented_plant(a.budget.design.model, delay_samples=1)
+    m_late = cvib.margins(a.budget.design, plant=late)
+    assert not m_late.stable
+    table = own_data.summary_table(dataclasses.replace(a, margins=m_late))
+    rows = table.set_index("quantity")["value"]
+    assert rows["closed loop"] == (f"unstable (radius {m_late.spectral_radius:.5g}): no margins")
+    for figure in ("peak |S|", "|S| at the disturbance", "gain margin", "phase margin"):
+        assert figure not in rows.index
+    assert not table.value.str.contains("nan", case=False).any()
+
+
 def test_a_simulated_two_mode_csv_passes_every_check():
     content, _, _ = _two_modes_csv()
     rec = own_data.record_from_csv(content, u="force", y="accel", time="time")

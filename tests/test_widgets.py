@@ -71,6 +71,33 @@ def test_amplification_is_written_as_a_factor_not_a_negative_percentage():
     assert not re.search(r"-\d+(\.\d+)? ?%", v.summary)
 
 
+def test_a_loop_that_does_not_settle_shows_no_abs_s(monkeypatch):
+    # an LQG design is stable on its own model; a stand-in whose closed loop is not shows
+    # what the views and both explorers do then: a flag and NaN, never a number
+    from types import SimpleNamespace
+
+    fake = SimpleNamespace(closed_loop_poles=np.array([1.0078, 0.5]))
+    monkeypatch.setattr(views._LQGViews, "_design", lambda self, q, w, est: fake)
+    v = views.lqg_view(MODEL, 0.1, 1e8)
+    assert not v.stable and v.spectral_radius == pytest.approx(1.0078)
+    assert np.all(np.isnan(v.s_abs)) and np.all(np.isnan(v.s_disturbances))
+    assert np.isnan(v.peak) and np.isnan(v.peak_hz) and v.band_hz is None
+    assert v.summary == "unstable loop (closed-loop radius 1.0078): no |S|"
+    stage, parts, peak_text = widgets._lqg_stage(None)
+    widgets._draw_lqg(stage, parts, peak_text, v, False)
+    assert peak_text.get_text() == v.summary
+    assert len(parts["peak"].get_xdata()) == 0
+    x = static_explorers.lqg_static_explorer(
+        MODEL, q_values=[1.0], w_values=[1e4], estimators=("current",)
+    )
+    assert "closed-loop radius 1.0078" in x.html
+    assert not re.search(r"\bnan\b", x.html, re.IGNORECASE)
+    assert views.lqg_view(MODEL, 0.1, 1e8).stable is False  # (still the stand-in)
+    monkeypatch.undo()
+    real = views.lqg_view(MODEL, 0.1, 1e8)
+    assert real.stable and real.spectral_radius < 1 and np.isfinite(real.peak)
+
+
 def test_lqg_view_refuses_bad_weights_and_models():
     with pytest.raises(ValueError, match="q must be"):
         views.lqg_view(MODEL, 0.0, 1.0)

@@ -512,13 +512,30 @@ def summary_table(result: OwnDataAnalysis) -> pd.DataFrame:
             ("ρ (R = ρ / budget²)", f"{b.rho:.3g}", "—"),
             ("limited by", b.limited_by, "—"),
             ("command peak", f"{b.u_peak:.3g}", "u"),
-            ("|S| at the disturbance", f"{b.s_at_disturbance:.3g}", "—"),
-            ("peak |S|", f"{b.s_peak:.3g}", "—"),
-            ("gain margin", f"{m.gain_margin:.3g}", "×"),
-            ("phase margin", f"{m.phase_margin:.3g}", "°"),
-            ("controller order", f"{b.design.controller.nstates}", "—"),
         ]
+        if m.stable:  # |S| only of a loop that settles
+            rows += [
+                ("|S| at the disturbance", f"{b.s_at_disturbance:.3g}", "—"),
+                ("peak |S|", f"{b.s_peak:.3g}", "—"),
+            ]
+        rows += _margin_rows(m)
+        rows.append(("controller order", f"{b.design.controller.nstates}", "—"))
     return pd.DataFrame(rows, columns=["quantity", "value", "unit"])
+
+
+def _margin_rows(m: loop.Margins) -> list[tuple[str, str, str]]:
+    """The closed loop's stability, then its margins (none for a loop that does not settle)."""
+    if not m.stable:
+        return [("closed loop", f"unstable (radius {m.spectral_radius:.5g}): no margins", "—")]
+    lo, hi = m.stable_gain_range
+    kind = "conditionally stable" if lo > 0 else "stable"
+    return [
+        ("closed loop", f"{kind} (radius {m.spectral_radius:.5g})", "—"),
+        ("stable gain factors", f"{lo:.3g} < k < {hi:.3g}", "×"),
+        ("gain margin", f"{m.gain_margin:.3g}", "×"),
+        ("phase margin", f"{m.phase_margin:.3g}", "°"),
+        ("disk margin", f"{m.disk_margin:.3g}", "—"),
+    ]
 
 
 def figure(result: OwnDataAnalysis):

@@ -215,7 +215,9 @@ def disturbance_response(result, *, title: str | None = None, t_max: float | Non
     Parameters
     ----------
     result : cvib.loop.SuppressionResult
-        From :func:`cvib.loop.suppression`.
+        From :func:`cvib.loop.suppression`. A loop that does not settle
+        (``result.stable`` false) is drawn diverging, labelled with its closed-loop
+        radius, and without a steady amplitude.
     title : str, optional
         Figure title.
     t_max : float, optional
@@ -243,8 +245,13 @@ def disturbance_response(result, *, title: str | None = None, t_max: float | Non
     k = result.t <= t_max
     fig, ax = plt.subplots(figsize=(7.5, 3.2))
     ax.plot(result.t[k], result.y_open[k], color="0.6", lw=1.0, label="open loop")
-    ax.plot(result.t[k], result.y_closed[k], color="C3", lw=1.2, label="closed loop (LQG)")
-    for a, style in ((result.open_amplitude, "--"), (result.closed_amplitude, ":")):
+    stable = bool(getattr(result, "stable", True))
+    label = "closed loop (LQG)"
+    if not stable:
+        label = f"closed loop (LQG), unstable: radius {result.spectral_radius:.5g}"
+    ax.plot(result.t[k], result.y_closed[k], color="C3", lw=1.2, label=label)
+    levels = [(result.open_amplitude, "--")] + [(result.closed_amplitude, ":")] * stable
+    for a, style in levels:
         for s in (-1, 1):
             ax.axhline(s * a, color="0.3", ls=style, lw=0.8)
     ax.set_xlabel("time (s)")

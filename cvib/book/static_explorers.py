@@ -461,8 +461,9 @@ def lqg_static_explorer(
     nyq = float(first.f_hz[-1])
     every = max(1, (first.f_hz.size - 1) // (CURVE_POINTS - 1))
     f_draw = first.f_hz[::every]
-    lo = min(v.s_abs.min() for v in grid.values())
-    hi = max(v.s_abs.max() for v in grid.values())
+    settled = [v for v in grid.values() if v.stable] or [None]  # |S| only of these
+    lo = min(float(np.min(v.s_abs)) if v else 1.0 for v in settled)
+    hi = max(float(np.max(v.s_abs)) if v else 1.0 for v in settled)
     targets = dict(targets or {})
     ylim = _decades(max(min(lo, *targets.values(), 0.1), 1e-4), max(hi, 10.0))
     plot = _Plot((110, 34, WIDTH - 20, HEIGHT - 62), (0.0, nyq), ylim, xlog=False)
@@ -478,13 +479,16 @@ def lqg_static_explorer(
             x_lo, x_hi = (int(x) for x in plot.px(v.band_hz))
             a["band"] = {"visibility": "visible", "x": x_lo, "width": max(x_hi - x_lo, 1)}
             a["edge"] = {"visibility": "visible", "x1": x_hi, "x2": x_hi}
-        xp, yp = int(plot.px(v.peak_hz)), int(plot.py(v.peak))
-        a["peak"] = {"transform": f"translate({xp},{yp})"}
-        a["peaklabel"] = {
-            "x": min(xp + 12, WIDTH - 250),
-            "y": max(yp - 10, plot.y0 + 16),
-            "text": f"max |S| {v.peak:.2f} at {v.peak_hz:.1f} Hz",
-        }
+        if v.stable:
+            xp, yp = int(plot.px(v.peak_hz)), int(plot.py(v.peak))
+            a["peak"] = {"transform": f"translate({xp},{yp})"}
+            text = f"max |S| {v.peak:.2f} at {v.peak_hz:.1f} Hz"
+        else:  # a loop that does not settle has no |S|: no peak, the verdict instead
+            xp, yp = int(plot.px(0.0)), one
+            a["peak"] = {"transform": "translate(-100,-100)"}  # off the figure
+            text = v.summary
+        a["peaklabel"] = {"x": min(xp + 12, WIDTH - 250), "y": max(yp - 10, plot.y0 + 16)}
+        a["peaklabel"]["text"] = text
         for n, (fd, sd) in enumerate(zip(v.disturbances_hz, v.s_disturbances, strict=True)):
             a[f"d{n}"] = {"cx": int(plot.px(fd)), "cy": int(plot.py(sd))}
         frames[f"{i}|{j}|{k}"] = {

@@ -28,6 +28,7 @@ Examples
 from __future__ import annotations
 
 import functools
+import math
 import re
 import warnings
 from collections.abc import Mapping, Sequence
@@ -118,6 +119,12 @@ class LQGView:
         Largest ``|S|`` on ``f_hz`` and where it is, Hz (it may be 0 Hz).
     disturbances_hz, s_disturbances : tuple of float
         Disturbance frequencies (Hz) and ``|S|`` there.
+    stable : bool
+        Whether the closed loop on the model settles. If not, ``s_abs``, ``peak``,
+        ``peak_hz`` and ``s_disturbances`` are NaN and ``band_hz`` is None
+        (:mod:`cvib.loop`: no figure of a loop that does not settle).
+    spectral_radius : float
+        The closed loop's largest pole modulus.
     """
 
     q: float
@@ -130,6 +137,8 @@ class LQGView:
     peak_hz: float
     disturbances_hz: tuple[float, ...]
     s_disturbances: tuple[float, ...]
+    stable: bool = True
+    spectral_radius: float = math.nan
 
     @property
     def band_edge_hz(self) -> float | None:
@@ -139,6 +148,8 @@ class LQGView:
     @property
     def summary(self) -> str:
         """The text line beside the figure: band, maximum ``|S|``, each disturbance."""
+        if not self.stable:
+            return f"unstable loop (closed-loop radius {self.spectral_radius:.5g}): no |S|"
         if self.band_hz is None:
             parts = ["no suppression"]
         else:
@@ -181,13 +192,15 @@ class _LQGViews:
         w = check_positive("w", w)
         estimator = check_choice("estimator", estimator, lqg.ESTIMATORS)
         d = self.design(q, w, estimator)
-        s = np.abs(loop.sensitivity(d, np.concatenate([self.f_hz, self.disturbances])))
+        rho = float(np.max(np.abs(d.closed_loop_poles)))
+        f_all = np.concatenate([self.f_hz, self.disturbances])
+        s = np.abs(loop.sensitivity(d, f_all)) if rho < 1.0 else np.full(f_all.size, np.nan)
         s_abs, s_dist = s[: self.f_hz.size], s[self.f_hz.size :]
         band = None
-        if s_abs.min() < 1.0 - SUPPRESSION_TOL:
+        if rho < 1.0 and s_abs.min() < 1.0 - SUPPRESSION_TOL:
             lo, hi = loop.suppression_band(d, n_points=self.f_hz.size)
             band = (float(lo), float(hi))
-        i = int(np.argmax(s_abs))
+        i = int(np.argmax(s_abs)) if rho < 1.0 else 0
         return LQGView(
             q=q,
             w=w,
@@ -196,9 +209,11 @@ class _LQGViews:
             s_abs=s_abs,
             band_hz=band,
             peak=float(s_abs[i]),
-            peak_hz=float(self.f_hz[i]),
+            peak_hz=float(self.f_hz[i]) if rho < 1.0 else math.nan,
             disturbances_hz=self.disturbances,
             s_disturbances=tuple(float(x) for x in s_dist),
+            stable=rho < 1.0,
+            spectral_radius=rho,
         )
 
 

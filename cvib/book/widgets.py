@@ -190,8 +190,8 @@ def _draw_lqg(stage, parts, peak_text, v: LQGView, log_axis: bool) -> None:
     ax.set_xlim(lo_x, nyq)
     keep = v.f_hz >= lo_x if log_axis else slice(None)
     parts["s"].set_data(v.f_hz[keep], v.s_abs[keep])
-    top = max(10.0, 10 ** np.ceil(np.log10(v.peak)))
-    bottom = min(0.1, 10 ** np.floor(np.log10(max(v.s_abs.min(), 1e-6))))
+    top = max(10.0, 10 ** np.ceil(np.log10(v.peak))) if v.stable else 10.0
+    bottom = min(0.1, 10 ** np.floor(np.log10(max(np.nanmin(v.s_abs), 1e-6)))) if v.stable else 0.1
     ax.set_ylim(bottom, top)
     if v.band_hz is None:
         parts["band"].set_visible(False)
@@ -203,10 +203,15 @@ def _draw_lqg(stage, parts, peak_text, v: LQGView, log_axis: bool) -> None:
         parts["band"].set_width(hi - max(lo, lo_x))
         parts["edge"].set_data([hi, hi], [bottom, top])
     parts["dist"].set_data(v.disturbances_hz, v.s_disturbances)
-    x_peak = max(v.peak_hz, lo_x)  # 0 Hz sits on the left edge of a log axis
-    parts["peak"].set_data([x_peak], [v.peak])
-    peak_text.xy = (x_peak, v.peak)
-    peak_text.set_text(f"max {v.peak:.2f} at {v.peak_hz:.1f} Hz")
+    if not v.stable:  # no |S| of a loop that does not settle: say so, draw no peak
+        parts["peak"].set_data([], [])
+        peak_text.xy = (lo_x + 0.02 * (nyq - lo_x), 1.0)
+        peak_text.set_text(v.summary)
+    else:
+        x_peak = max(v.peak_hz, lo_x)  # 0 Hz sits on the left edge of a log axis
+        parts["peak"].set_data([x_peak], [v.peak])
+        peak_text.xy = (x_peak, v.peak)
+        peak_text.set_text(f"max {v.peak:.2f} at {v.peak_hz:.1f} Hz")
     parts["title"].set_text(f"q = {v.q:.3g}, w = {v.w:.3g}, {v.estimator} estimator")
 
 
