@@ -153,9 +153,9 @@ def _settles(design, plant, what: str, stacklevel: int = 3) -> bool:
         return True
     warnings.warn(
         f"the closed loop is unstable (closed-loop radius {rho:.5g}): {what} is NaN, as an "
-        "unstable loop has no steady state; stabilise it first (redesign the controller on "
-        "this plant, e.g. with its delay in the design model, or lower the loop gain within "
-        "cvib.loop.margins(...).stable_gain_range of a stable loop)",
+        "unstable loop has no steady state; stabilise it first: redesign the controller "
+        "for this plant (with its computation delay in the design model, say) or check "
+        "the plant model (cvib.loop.margins gives the radius and the stable gain range)",
         UnstableLoopWarning,
         stacklevel=stacklevel,
     )
