@@ -264,7 +264,7 @@ def test_float32_rounding_hurts_the_companion_form_and_not_the_modal_one():
         ],
         d.dt,
     )
-    rho = np.max(np.abs(control.feedback(d.model, rounded, sign=1).poles()))
+    rho = np.max(np.abs(control.feedback(d.loop_plant(), rounded, sign=1).poles()))
     assert rho > 1.1 and not bad.stable
     assert bad.closed_loop_radius_rounded == pytest.approx(rho, rel=1e-9)
     assert np.isnan(bad.peak_rounded) and np.all(np.isnan(bad.sensitivity_rounded))

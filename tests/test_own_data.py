@@ -60,9 +60,11 @@ def test_the_summary_states_the_loops_stability_before_any_margin(robot):
     kind = "conditionally stable" if m.stable_gain_range[0] > 0 else "stable"
     assert m.stable and table["closed loop"] == f"{kind} (radius {m.spectral_radius:.5g})"
     assert table["peak |S|"] == f"{a.budget.s_peak:.3g}"
-    # with one sample of computation delay the same controller does not settle
-    late = cvib.loop.implemented_plant(a.budget.design.model, delay_samples=1)
-    m_late = cvib.margins(a.budget.design, plant=late)
+    # on a plant more sensitive than its stable gain range allows, the same controller
+    # does not settle
+    g = a.budget.design.model
+    k = 2.0 * m.stable_gain_range[1]
+    m_late = cvib.margins(a.budget.design, plant=control.ss(g.A, k * g.B, g.C, k * g.D, g.dt))
     assert not m_late.stable
     table = own_data.summary_table(dataclasses.replace(a, margins=m_late))
     rows = table.set_index("quantity")["value"]
