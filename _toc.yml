@@ -55,6 +55,7 @@ parts:
           - file: api/loop
           - file: api/budgets
           - file: api/export
+          - file: api/certificate
           - file: api/sweeps
           - file: api/sim/beam
           - file: api/sim/rig

@@ -11,7 +11,8 @@ The package has three layers, and imports point down the list, never up:
   (:func:`residual_test`, :mod:`~cvib.validation`), LQG design (:func:`design`,
   :mod:`~cvib.lqg`), loop analysis (:func:`sensitivity`, :func:`margins`,
   :mod:`~cvib.loop`), weights from a command budget (:func:`design_for_budget`,
-  :mod:`~cvib.budgets`), the controller for a real-time target
+  :mod:`~cvib.budgets`), robust stability certificates (:func:`nu_gap`,
+  :func:`stability_margin`, :mod:`~cvib.certificate`), the controller for a real-time target
   (:func:`export_controller`, :mod:`~cvib.export`) and seeded parameter sweeps
   (:mod:`~cvib.sweeps`);
 - :mod:`cvib.sim`, the virtual rig: the piezo cantilever and the simulated experiment;
@@ -39,6 +40,7 @@ Examples
 from . import (
     analysis,
     budgets,
+    certificate,
     export,
     loop,
     lqg,
@@ -52,6 +54,7 @@ from . import (
 )
 from .analysis import h1_estimate, modal_table
 from .budgets import BudgetDesign, design_for_budget
+from .certificate import nu_gap, stability_margin
 from .export import export_controller
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
@@ -70,6 +73,7 @@ __all__ = [
     "__version__",
     "analysis",
     "budgets",
+    "certificate",
     "design",
     "design_for_budget",
     "export",
@@ -82,10 +86,12 @@ __all__ = [
     "metrics",
     "modal_table",
     "n4sid",
+    "nu_gap",
     "records",
     "residual_test",
     "sensitivity",
     "signals",
+    "stability_margin",
     "stabilization",
     "stabilization_diagram",
     "subspace",
