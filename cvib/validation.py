@@ -60,6 +60,8 @@ closes a controller designed on the nominal model around every member: its worst
 margin over the set and the fraction it destabilises (:class:`Robustness`), figures known
 before the loop meets the structure. The set holds the estimation error of the model
 structure, not what the structure lacks (another actuator, an unmodelled mode).
+:func:`asymptotic_models` is the textbook alternative: models drawn from the asymptotic
+(prediction-error) covariance of the model's ARMAX parameters.
 
 Examples
 --------
@@ -76,6 +78,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Iterable
@@ -84,6 +87,7 @@ from typing import Any
 
 import control
 import numpy as np
+import scipy.signal
 import scipy.stats
 
 from ._lti import check_system, observability_rows, simulate, state_trajectory
@@ -104,6 +108,7 @@ __all__ = [
     "ModelSet",
     "ResidualTest",
     "Robustness",
+    "asymptotic_models",
     "bootstrap_models",
     "neighbouring_models",
     "residual_test",
@@ -545,9 +550,12 @@ class ModelSet:
         Re-identifications left out because their ``A`` has an eigenvalue on or outside
         the unit circle (``stable_only=True``; else 0).
     block_length : int
-        Length of the resampled blocks of prediction errors, samples.
+        Length of the resampled blocks of prediction errors, samples (0 for
+        :func:`asymptotic_models`: no resampling).
     options : dict
-        The :func:`cvib.n4sid` keyword arguments of every re-identification.
+        The :func:`cvib.n4sid` keyword arguments of every re-identification (for
+        :func:`asymptotic_models`: ``parametrisation``, ``n_parameters``, ``sigma2``,
+        ``n_discarded``).
     """
 
     nominal: IdentifiedModel
@@ -741,6 +749,190 @@ def bootstrap_models(
         n_unstable=unstable,
         block_length=block_length,
         options={"order": order, **opts},
+    )
+
+
+def _armax(A, B, C, D, L) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``a, b, c`` (powers of z⁻¹, ``a, c`` monic) of ``a(q) y = b(q) u + c(q) e``.
+
+    The innovation form ``x⁺ = A x + B u + L e``, ``y = C x + D u + e``: ``a = det(zI − A)``,
+    ``b = D a + det(zI − A + BC) − a`` (the numerator of ``C (zI − A)⁻¹ B + D``) and
+    ``c = det(zI − A + LC)`` (the predictor's poles), each divided by ``zⁿ``.
+    """
+    a = np.poly(A) if A.size else np.ones(1)
+    c = np.poly(A - L @ C) if A.size else np.ones(1)
+    b = float(D[0, 0]) * a + ((np.poly(A - B @ C) - a) if A.size else 0.0)
+    return a, np.atleast_1d(b), c
+
+
+def _from_armax(a, b, c, dt) -> tuple[control.StateSpace, np.ndarray]:
+    """The observer canonical form of ARMAX polynomials: the model and its gain ``L``."""
+    n = len(a) - 1
+    A = np.zeros((n, n))
+    A[:, 0] = -a[1:]
+    A[:-1, 1:] = np.eye(n - 1)
+    d = b[0]
+    B = (b[1:] - d * a[1:])[:, None]
+    L = (c[1:] - a[1:])[:, None]
+    C = np.zeros((1, n))
+    C[0, 0] = 1.0
+    return control.ss(A, B, C, [[d]], dt), L
+
+
+def asymptotic_models(
+    fit: IdentifiedModel,
+    u: Any,
+    y: Any,
+    *,
+    n_models: int = 20,
+    rng: np.random.Generator | int | None,
+    stable_only: bool = True,
+) -> ModelSet:
+    r"""A set of models from the asymptotic (prediction-error) covariance of an identification.
+
+    The standard alternative to :func:`bootstrap_models`. The innovation form of a SISO
+    ``fit`` is written, basis-free, as the ARMAX model ``a(q) y = b(q) u + c(q) e`` of its
+    input-output behaviour (``a`` the poles, ``b`` the numerator of ``G``, ``c`` the
+    predictor's poles ``det(zI − A + LC)``; ``3n`` parameters θ, ``3n + 1`` with a
+    feedthrough). Its one-step prediction errors ``ε(θ) = (a/c) y − (b/c) u`` on the record
+    have the Jacobian ``J = ∂ε/∂θ`` in closed form (the filtered ``y``, ``u`` and ``ε``,
+    delayed), and the asymptotic covariance of a prediction-error estimate at θ̂ is
+    (Ljung, *System Identification*, 1999, eq. 9.17)
+
+    .. math::
+
+        \operatorname{cov} θ̂ ≈ σ^2 (J^T J)^{-1}, \qquad
+        σ^2 = \frac{ε^T ε}{N_e − d},
+
+    with ``N_e`` the errors used (the first samples, until the predictor's slowest mode has
+    decayed to 0.1 %, are left out: zero initial conditions) and ``d`` the parameters. The
+    members are drawn from ``N(θ̂, cov θ̂)`` and returned in observer canonical form, as
+    :class:`~cvib.subspace.IdentifiedModel` objects with the drawn noise model
+    (``L``, ``RN = σ²``, ``QN = L σ² Lᵀ``, ``NN = L σ²``). The set is centred on the
+    subspace estimate, and it is a linearisation: it describes the noise of *this* model
+    structure, like the bootstrap, and says nothing about what the structure lacks.
+
+    Parameters
+    ----------
+    fit : IdentifiedModel
+        A single-input single-output identification of ``(u, y)`` (:func:`cvib.n4sid`)
+        whose predictor ``A − LC`` is stable.
+    u, y : array_like, shape (n_samples,)
+        The identification record (e.g. V before the ×30 amplifier, and µm).
+    n_models : int, default 20
+        Models drawn (``>= 1``).
+    rng : numpy.random.Generator or int
+        Source of the draws.
+    stable_only : bool, default True
+        Leave out draws whose ``A`` has an eigenvalue on or outside the unit circle.
+
+    Returns
+    -------
+    ModelSet
+        As :func:`bootstrap_models`, with ``n_failed = 0``, ``block_length = 0`` and
+        ``options`` holding ``parametrisation`` (``"armax"``), ``n_parameters``,
+        ``sigma2`` (σ², the output's units squared) and ``n_discarded``.
+
+    Raises
+    ------
+    TypeError
+        If ``fit`` is not an IdentifiedModel.
+    ValueError
+        If ``fit`` is not SISO, its predictor is unstable, ``u``/``y`` do not match, the
+        record has fewer samples than twice the parameters, or ``n_models`` < 1.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> true = control.ss([[0.9, 0.3], [-0.3, 0.9]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> gen = np.random.default_rng(0)
+    >>> u = gen.standard_normal(2000)
+    >>> y = control.forced_response(true, U=u).outputs + 0.3 * gen.standard_normal(2000)
+    >>> fit = cvib.n4sid(u, y, 2, dt=0.01, horizon=10, feedthrough=False)
+    >>> models = cvib.validation.asymptotic_models(fit, u, y, n_models=10, rng=1)
+    >>> len(models), models.options["n_parameters"]
+    (10, 6)
+    >>> poles = np.array([np.sort_complex(m.poles) for m in models.models])
+    >>> bool(np.all(np.abs(poles - np.sort_complex(fit.poles)) < 0.05))  # near the fit's
+    True
+    """
+    if not isinstance(fit, IdentifiedModel):
+        raise TypeError(f"fit must be an IdentifiedModel, got {type(fit).__name__}")
+    n_models = check_integer("n_models", n_models, minimum=1)
+    gen = check_rng("rng", rng, allow_none=True)
+    model = check_system("fit.model", fit.model, discrete=True, siso=True)
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(model))
+    L = np.asarray(fit.L, dtype=float)
+    u1 = _columns("u", u, 1)[:, 0]
+    y1 = _columns("y", y, 1)[:, 0]
+    if len(u1) != len(y1):
+        raise ValueError(f"u and y must have the same length, got {len(u1)} and {len(y1)}")
+    radius = float(np.max(np.abs(np.linalg.eigvals(A - L @ C)))) if A.size else 0.0
+    if radius >= 1.0:
+        raise ValueError(
+            f"fit's predictor A − L C must be stable, got a pole of modulus {radius:.6g}"
+        )
+    a, b, c = _armax(A, B, C, D, L)
+    n = len(a) - 1
+    feed = bool(np.any(D != 0.0))
+    b_free = b if feed else b[1:]
+    d = 2 * n + len(b_free)
+    N = len(y1)
+    skip = _decay_samples(radius, 1e-3, N // 4)
+    if N - skip < 2 * d:
+        raise ValueError(f"u and y must have at least {2 * d + skip} samples, got {N}")
+    e = scipy.signal.lfilter(a, c, y1) - scipy.signal.lfilter(b, c, u1)
+    yf, uf, ef = (scipy.signal.lfilter([1.0], c, x) for x in (y1, u1, e))
+
+    def delayed(x, i):
+        return np.concatenate([np.zeros(i), x[: N - i]])
+
+    cols = [delayed(yf, i) for i in range(1, n + 1)]
+    cols += [-delayed(uf, i) for i in range(0 if feed else 1, n + 1)]
+    cols += [-delayed(ef, i) for i in range(1, n + 1)]
+    J = np.column_stack(cols)[skip:]
+    e = e[skip:]
+    sigma2 = float(e @ e) / (len(e) - d)
+    # cov = σ² (JᵀJ)⁻¹ by the SVD of J (column-scaled: the parameters differ in size)
+    scale = np.linalg.norm(J, axis=0)
+    scale[scale == 0.0] = 1.0
+    _, sv, Vt = np.linalg.svd(J / scale, full_matrices=False)
+    root = (Vt.T / sv) / scale[:, None] * math.sqrt(sigma2)  # cov = root rootᵀ
+    theta = np.concatenate([a[1:], b_free, c[1:]])
+    models, unstable = [], 0
+    for _ in range(n_models):
+        t = theta + root @ gen.standard_normal(d)
+        a_k = np.concatenate([[1.0], t[:n]])
+        b_k = t[n : n + len(b_free)]
+        b_k = b_k if feed else np.concatenate([[0.0], b_k])
+        c_k = np.concatenate([[1.0], t[n + len(b_free) :]])
+        sys, L_k = _from_armax(a_k, b_k, c_k, model.dt)
+        if stable_only and np.max(np.abs(np.linalg.eigvals(sys.A))) >= 1.0:
+            unstable += 1
+            continue
+        RN = np.array([[sigma2]])
+        member = dataclasses.replace(
+            fit,
+            model=sys,
+            L=L_k,
+            QN=L_k @ RN @ L_k.T,
+            RN=RN,
+            NN=L_k @ RN,
+            noise_covariance=RN,
+            order_selection=None,
+        )
+        models.append(member)
+    if not models:
+        warnings.warn(f"no member left of {n_models} draws ({unstable} unstable)", stacklevel=2)
+    options = {"parametrisation": "armax", "n_parameters": d, "sigma2": sigma2}
+    return ModelSet(
+        nominal=fit,
+        models=tuple(models),
+        n_records=n_models,
+        n_failed=0,
+        n_unstable=unstable,
+        block_length=0,
+        options=options | {"n_discarded": skip},
     )
 
 

@@ -336,3 +336,97 @@ def test_robustness_over_counts_a_destabilised_member():
         cvib.validation.robustness_over(d, ["not a model"])
     with pytest.raises(ValueError, match="q"):
         rob.disk_margin_quantile(1.5)
+
+
+# ----------------------------------------------------------------------------- asymptotic set
+def armax_record(gen, n=2000):
+    """``(1 − 0.9 q⁻¹) y = 0.5 q⁻¹ u + (1 − 0.3 q⁻¹) e``, white u (var 1), e (std 0.2)."""
+    import scipy.signal
+
+    u = gen.standard_normal(n)
+    e = 0.2 * gen.standard_normal(n)
+    y = scipy.signal.lfilter([0.0, 0.5], [1.0, -0.9], u)
+    return u, y + scipy.signal.lfilter([1.0, -0.3], [1.0, -0.9], e)
+
+
+def armax_theta(model, L):
+    from cvib.validation import _armax
+
+    A, B, C, D = (np.asarray(m, dtype=float) for m in control.ssdata(model))
+    a, b, c = _armax(A, B, C, D, np.asarray(L, dtype=float))
+    return np.concatenate([a[1:], b[1:], c[1:]])
+
+
+def test_the_asymptotic_covariance_is_the_prediction_error_estimates_spread():
+    """σ²(JᵀJ)⁻¹ from one record against the Monte-Carlo spread of the prediction-error
+    estimate (scipy's least squares on the same ε(θ)) over 200 records: each standard
+    deviation within 20 % (the Monte-Carlo std of a std from 200 runs is about 5 %)."""
+    import scipy.optimize
+    import scipy.signal
+
+    def eps(t, u, y):
+        return scipy.signal.lfilter([1.0, t[0]], [1.0, t[2]], y) - scipy.signal.lfilter(
+            [0.0, t[1]], [1.0, t[2]], u
+        )
+
+    gen = np.random.default_rng(5)
+    pem = []
+    for _ in range(200):
+        u, y = armax_record(gen)
+        pem.append(scipy.optimize.least_squares(eps, [-0.9, 0.5, -0.3], args=(u, y)).x)
+    mc_std = np.std(pem, axis=0, ddof=1)
+    u, y = armax_record(np.random.default_rng(99))
+    fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
+    models = cvib.validation.asymptotic_models(fit, u, y, n_models=4000, rng=1)
+    assert models.n_unstable == 0 and len(models) == 4000
+    draws = np.array([armax_theta(m.model, m.L) for m in models.models])
+    np.testing.assert_allclose(np.std(draws, axis=0, ddof=1), mc_std, rtol=0.2)
+    # centred on the subspace estimate; σ² the innovation variance 0.2²
+    np.testing.assert_allclose(draws.mean(axis=0), armax_theta(fit.model, fit.L), atol=2e-3)
+    assert models.options["sigma2"] == pytest.approx(0.04, rel=0.1)
+
+
+def test_the_asymptotic_set_round_trips_the_model_and_is_seeded():
+    from cvib.validation import _armax, _from_armax
+
+    sys = two_modes()
+    A, B, C, D = (np.asarray(m, dtype=float) for m in control.ssdata(sys))
+    L = 0.1 * np.ones((A.shape[0], 1))
+    back, L2 = _from_armax(*_armax(A, B, C, D, L), sys.dt)
+    f = np.linspace(0.0, 50.0, 201)
+    from cvib.analysis import frequency_response
+
+    # the polynomials of a lightly damped model lose about 7 digits: rtol 1e-6
+    np.testing.assert_allclose(frequency_response(back, f), frequency_response(sys, f), rtol=1e-6)
+    pred = control.ss(A - L @ C, L, -C, 1.0, sys.dt)  # e → ε: the inverse noise model
+    pred2 = control.ss(back.A - L2 @ back.C, L2, -back.C, 1.0, sys.dt)
+    np.testing.assert_allclose(
+        frequency_response(pred2, f), frequency_response(pred, f), rtol=1e-6
+    )
+    gen = np.random.default_rng(0)
+    u = gen.standard_normal(3000)
+    y = control.forced_response(sys, U=u).outputs + 0.05 * gen.standard_normal(3000)
+    fit = cvib.n4sid(u, y, 4, dt=DT, horizon=12, feedthrough=False)
+    one = cvib.validation.asymptotic_models(fit, u, y, n_models=5, rng=3)
+    two = cvib.validation.asymptotic_models(fit, u, y, n_models=5, rng=3)
+    for m1, m2 in zip(one.models, two.models, strict=True):
+        np.testing.assert_array_equal(m1.model.A, m2.model.A)
+    assert one.nominal is fit and one.block_length == 0
+    assert one.options["n_parameters"] == 12
+
+
+def test_the_asymptotic_set_refuses_bad_input():
+    gen = np.random.default_rng(0)
+    u, y = armax_record(gen, 500)
+    fit = cvib.n4sid(u, y, 1, dt=1.0, horizon=10, feedthrough=False)
+    with pytest.raises(TypeError, match="fit must be an IdentifiedModel"):
+        cvib.validation.asymptotic_models(fit.model, u, y, rng=0)
+    with pytest.raises(ValueError, match="same length"):
+        cvib.validation.asymptotic_models(fit, u[:-1], y, rng=0)
+    with pytest.raises(ValueError, match="n_models"):
+        cvib.validation.asymptotic_models(fit, u, y, n_models=0, rng=0)
+    with pytest.raises(ValueError, match="at least"):
+        cvib.validation.asymptotic_models(fit, u[:5], y[:5], rng=0)
+    bad = dataclasses.replace(fit, L=np.array([[5.0]]))
+    with pytest.raises(ValueError, match="predictor A − L C must be stable"):
+        cvib.validation.asymptotic_models(bad, u, y, rng=0)
