@@ -13,8 +13,11 @@ Run from the repository's top level, one BLAS thread per process::
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py horizon --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py rig-horizon --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py robustness --n-jobs 2
+    OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py certificate --n-jobs 2
 
-``--time-one`` times one run of each setting instead (to plan the precomputation).
+``--n-seeds N`` runs only the first N seeds of every setting (a quick study, recorded in
+the sidecar's command); ``--time-one`` times one run of each setting instead (to plan the
+precomputation).
 """
 
 from __future__ import annotations
@@ -54,6 +57,10 @@ CHAIN_SEEDS_OTHER = 100
 PRED_SEEDS = 20
 PRED_MODELS = 20
 PRED_SEED_KEYS = ("fs", "duration", "noise_std_um")
+#: ν-gap certificate (chapter 13): the same chains and bootstrap sets as the robustness
+#: prediction, plus the asymptotic sets and the wide set (CERT_RECORDS other records).
+CERT_SEEDS = 20
+CERT_RECORDS = 2
 
 #: Accuracy study (chapter 8): two-mode beam at 1 kHz, baseline 10⁵ samples, 20 dB, 20 block
 #: rows; every weighting × estimator; the data depend only on (n_samples, snr_db) and the
@@ -110,6 +117,14 @@ def prediction_settings() -> list[tuple[dict, range]]:
     return [({**s, "n_models": PRED_MODELS}, range(PRED_SEEDS)) for s, _ in chain_settings()]
 
 
+def certificate_settings() -> list[tuple[dict, range]]:
+    """(setting, seeds) of the certificate study: the robustness prediction's chains."""
+    return [
+        ({**s, "n_models": PRED_MODELS, "n_records": CERT_RECORDS}, range(CERT_SEEDS))
+        for s, _ in chain_settings()
+    ]
+
+
 def accuracy_settings() -> list[tuple[dict, range]]:
     """Every setting × method; ``"output-error"`` only along the record length up to 10⁵.
 
@@ -157,14 +172,28 @@ STUDIES = {
         PRED_SEED_KEYS,
         "robustness_prediction",
     ),
+    "certificate": (
+        studies.certificate_run,
+        certificate_settings,
+        PRED_SEED_KEYS,
+        "certificate_study",
+    ),
 }
 
 
-def run(name: str, n_jobs: int, progress: bool = True) -> pd.DataFrame:
+def settings_of(name: str, n_seeds: int | None = None) -> list[tuple[dict, range]]:
+    """The (setting, seeds) pairs of a study, only the first ``n_seeds`` seeds if given."""
+    make = STUDIES[name][1]
+    if n_seeds is None:
+        return make()
+    return [(s, range(seeds.start, min(seeds.stop, seeds.start + n_seeds))) for s, seeds in make()]
+
+
+def run(name: str, n_jobs: int, progress: bool = True, n_seeds: int | None = None) -> pd.DataFrame:
     """Run one study; rows in the order of its settings, seeds within each."""
-    func, make, seed_keys, _ = STUDIES[name]
+    func, _, seed_keys, _ = STUDIES[name]
     frames = []
-    for setting, seeds in make():
+    for setting, seeds in settings_of(name, n_seeds):
         frames.append(
             sweeps.sweep(
                 func,
@@ -199,28 +228,31 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study", choices=sorted(STUDIES))
     parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--n-seeds", type=int, default=None, help="first N seeds only")
     parser.add_argument("--time-one", action="store_true", help="time one run per setting")
     args = parser.parse_args(argv)
-    func, make, seed_keys, stem = STUDIES[args.study]
+    func, _, seed_keys, stem = STUDIES[args.study]
+    settings = settings_of(args.study, args.n_seeds)
     if args.time_one:
-        for setting, _ in make():
+        for setting, _ in settings:
             t0 = time.perf_counter()
             func(**setting, rng=0)
             print(f"{time.perf_counter() - t0:6.2f} s  {setting}", flush=True)
         return
     t0 = time.perf_counter()
-    frame = run(args.study, args.n_jobs)
+    frame = run(args.study, args.n_jobs, n_seeds=args.n_seeds)
     elapsed = time.perf_counter() - t0
     OUT.mkdir(parents=True, exist_ok=True)
     frame.to_csv(OUT / f"{stem}.csv", index=False)
     sidecar = {
         "command": "OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py "
-        f"{args.study} --n-jobs {args.n_jobs}",
+        f"{args.study} --n-jobs {args.n_jobs}"
+        + (f" --n-seeds {args.n_seeds}" if args.n_seeds is not None else ""),
         "run_function": f"cvib.book.studies.{func.__name__}",
         "seeding": "cvib.sweeps.sweep: numpy.random.default_rng(run_seed(setting, seed))"
         + (f" with seed_keys={list(seed_keys)}" if seed_keys else ""),
         "seed_keys": None if seed_keys is None else list(seed_keys),
-        "settings": [{"setting": s, "seeds": [seeds.start, seeds.stop]} for s, seeds in make()],
+        "settings": [{"setting": s, "seeds": [seeds.start, seeds.stop]} for s, seeds in settings],
         "rows": len(frame),
         "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared), {platform.system()}",

@@ -14,6 +14,11 @@ Reusable run functions, shaped for :func:`cvib.sweeps.sweep` (keyword settings p
   the true beam, each controller over a bootstrap set of models of the chain's own record
   (:func:`cvib.validation.bootstrap_models`, :func:`cvib.validation.robustness_over`):
   the robustness a user predicts from one record.
+- :func:`certificate_run`: the same chain up to the designs, then Vinnicombe's ν-gap
+  certificate (:mod:`cvib.certificate`) of each controller over three model sets of the
+  record (the bootstrap, the asymptotic covariance, and a "wide" set with what
+  identification cannot see: the control patch's channel, neighbouring orders, other
+  records), beside the true control channel and the loop's outcome on it.
 - :func:`accuracy_run`: the first mode's frequency and damping errors of one subspace
   identification of a known two-mode beam (:func:`two_mode_beam`), for a record length, an
   SNR, a horizon, a weighting and an estimator.
@@ -43,7 +48,7 @@ import numpy as np
 import pandas as pd
 import scipy.signal
 
-from .. import loop, lqg, signals, validation
+from .. import certificate, loop, lqg, signals, validation
 from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
 from ..budgets import BudgetDesign, design_for_budget
 from ..sim import rig
@@ -53,6 +58,7 @@ from . import paper
 from .protocol import nearest_mode
 
 __all__ = [
+    "CERTIFICATE_SETS",
     "DESIGNS",
     "HAND_Q",
     "HAND_W",
@@ -61,6 +67,7 @@ __all__ = [
     "TWO_MODE_ZETA",
     "VARIANTS",
     "accuracy_run",
+    "certificate_run",
     "disturbance_hz",
     "identify_design_run",
     "long_form",
@@ -640,6 +647,230 @@ def robustness_prediction_run(
                     "alpha_median": rob.disk_margin_quantile(0.5),
                     "unstable_frac": rob.unstable_fraction,
                 }
+        row |= {f"{v}:{k}": val for k, val in res.items()}
+    return row
+
+
+#: The model sets of :func:`certificate_run`: the residual bootstrap, the asymptotic
+#: (prediction-error) covariance, and the "wide" set of what identification cannot see.
+CERTIFICATE_SETS = ("boot", "asym", "wide")
+
+
+def _stable_models(models) -> list:
+    """The members with a stable ``A`` (a beam is a stable structure)."""
+    return [m for m in models if m is not None and np.max(np.abs(m.poles)) < 1.0]
+
+
+def _try_fit(u, y, order, options):
+    """:func:`cvib.n4sid` or None if it fails."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return n4sid(u, y, order, **options)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+
+
+def _wide_set(base, chain, other_records, options) -> dict[str, Any]:
+    """Models identification of the exciter record cannot give: by name (None: failed)."""
+    u_c, y_c, recs = other_records
+    out = {"ctrl": _try_fit(u_c, y_c, base.order, options)}
+    for d in (-2, 2):
+        out[f"order{d:+d}"] = (
+            _try_fit(chain.rec.u, chain.rec.y, base.order + d, options)
+            if base.order + d >= 1
+            else None
+        )
+    for k, (u_k, y_k) in enumerate(recs):
+        out[f"record{k + 1}"] = _try_fit(u_k, y_k, base.order, options)
+    return out
+
+
+def certificate_run(
+    fs: float,
+    duration: float,
+    noise_std_um: float,
+    *,
+    rng: np.random.Generator | int | None,
+    n_models: int = 20,
+    n_records: int = 2,
+    variants: Iterable[str] = VARIANTS,
+    order: int = 4,
+    horizon: int | None = None,
+    weighting: str = "moesp",
+    estimator: str = "output-error",
+    chirp_hz: tuple[float, float] = (0.0, 100.0),
+    rms: float = 1.0,
+    q: float = HAND_Q,
+    w: float = HAND_W,
+) -> dict[str, Any]:
+    """One chain's ν-gap certificate over three model sets, beside the true beam.
+
+    Steps 1–3 of :func:`identify_design_run` with the same arguments and ``rng`` (in a
+    sweep with ``seed_keys=("fs", "duration", "noise_std_um")``, the records, models and
+    controllers of the chain study), and the bootstrap sets of
+    :func:`robustness_prediction_run` (drawn first, in the same order). Then, from the
+    same generator: the asymptotic sets (:func:`cvib.validation.asymptotic_models`,
+    ``n_models`` draws), one record of the same chirp driven at the *control* patch
+    (:meth:`cvib.sim.rig.Rig.run` with ``u_control``) and ``n_records`` more exciter
+    records. Every figure is in the book's scaling (:data:`cvib.certificate.BOOK_SCALES`:
+    outputs in units of 40 µm, commands in V).
+
+    For each controller ``F`` designed on the model ``P̂`` (for ``"dm-robust"`` the
+    oscillatory part of its identification, the sets being those of the full
+    identification), ``b = b(P̂, F)`` (:func:`cvib.stability_margin`) and, for each set
+    of :data:`CERTIFICATE_SETS` (its stable members only; ``"wide"``: the control
+    patch's channel identified from its own record, the orders ``order ± 2`` of the
+    chain's record at the same horizon, and the ``n_records`` other records' models),
+    the largest ν-gap ``max δν(P̂, member)`` (:func:`cvib.nu_gap`) and whether every
+    member is certified (``b`` above it). The truth: ``δν(P̂, P_true)`` for the true
+    control channel (:meth:`cvib.sim.rig.Rig.plant` ``[0, 1]``) and for the exciter
+    channel (``[0, 0]``, what the record measured), and the loop's radius on the control
+    channel.
+
+    Parameters
+    ----------
+    fs, duration, noise_std_um, rng, variants, order, horizon, weighting, estimator,
+    chirp_hz, rms, q, w
+        As :func:`identify_design_run`.
+    n_models : int, default 20
+        Bootstrap records, and asymptotic draws, per identification.
+    n_records : int, default 2
+        Other exciter records in the wide set.
+
+    Returns
+    -------
+    dict
+        ``identified``, and for each variant ``v``: ``v:b`` (``b(P̂, F)``, 0 if the loop
+        on its model is unstable), ``v:gap_true`` and ``v:gap_exciter`` (ν-gaps from
+        ``P̂`` to the true control and exciter channels), ``v:cert_true`` (``b`` above
+        ``gap_true``: what a certificate with the truth in its set would say),
+        ``v:rho`` and ``v:unstable`` (the loop on the true control channel), for each
+        set ``s``: ``v:s_n`` (stable members), ``v:s_gap_min``, ``v:s_gap_max``,
+        ``v:s_cert`` (every member certified; False for an empty set), ``v:s_covers``
+        (``gap_true ≤ s_gap_max``: the set's ν-gap ball reaches the truth) and
+        ``v:s_n_unstable`` (members on which the loop is actually unstable); the wide
+        set's parts ``v:gap_ctrl``, ``v:gap_order-2``, ``v:gap_order+2`` and
+        ``v:gap_records`` (the largest of the other records'; NaN where no stable
+        model); and ``v:error`` (empty, or why there is no design or no set; its figures
+        are then NaN).
+
+    Examples
+    --------
+    >>> row = certificate_run(200.0, 20.0, 300.0, rng=0, n_models=3, n_records=1,
+    ...                       variants=("lqg-hand",))
+    >>> 0.0 < row["lqg-hand:b"] < 1.0, row["lqg-hand:unstable"]
+    (True, False)
+    >>> bool(row["lqg-hand:gap_exciter"] < row["lqg-hand:gap_true"])
+    True
+    """
+    fs = check_positive("fs", fs)
+    duration = check_positive("duration", duration)
+    noise_std_um = check_positive("noise_std_um", noise_std_um, strict=False)
+    order = check_integer("order", order, minimum=1)
+    n_models = check_integer("n_models", n_models, minimum=1)
+    n_records = check_integer("n_records", n_records, minimum=0)
+    variants = tuple(check_choice("variants", v, VARIANTS) for v in variants)
+    gen = check_rng("rng", rng, allow_none=True)
+    chain = _chain(
+        fs, duration, noise_std_um, gen, order, horizon, weighting, estimator, chirp_hz, rms
+    )
+    rec, true_ctrl, options, fit, why, _ = chain
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        true_exc = rig.Rig(fs).plant()[0, 0]
+    scales = certificate.BOOK_SCALES
+    designs: dict[str, Any] = {}
+    for v in variants:  # the designs and the bootstrap sets, in robustness_prediction_run's order
+        try:
+            if v == "dm-robust":
+                base = _robust_fit(rec.u, rec.y, fit, **options)
+                dsg = _design(oscillatory_part(base), v, q, w)
+            elif fit is None:
+                raise _NoModel(why)
+            else:
+                base = fit
+                dsg = _design(fit, v, q, w)
+            if np.max(np.abs(base.poles)) >= 1.0:
+                raise _NoModel("unstable identification: no model set")
+        except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
+            msg = str(exc) if isinstance(exc, _NoModel) else f"{type(exc).__name__}: {exc}"
+            designs[v] = (None, None, msg[:160])
+            continue
+        designs[v] = (base, dsg, "")
+    sets: dict[int, dict[str, list]] = {}
+    bases = list({id(b): b for b, _, _ in designs.values() if b is not None}.values())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        for base in bases:
+            boot = validation.bootstrap_models(
+                base, rec.u, rec.y, n_models=n_models, rng=gen, stable=options["stable"]
+            )
+            sets[id(base)] = {"boot": list(boot.models)}
+        for base in bases:
+            asym = validation.asymptotic_models(base, rec.u, rec.y, n_models=n_models, rng=gen)
+            sets[id(base)]["asym"] = list(asym.models)
+        u = rec.u
+        rec_c = rig.Rig(fs, noise_std_um=noise_std_um).run(np.zeros_like(u), u_control=u, rng=gen)
+        others = [rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=gen) for _ in range(n_records)]
+    records = (rec_c.u_control, rec_c.y, [(r.u, r.y) for r in others])
+    for base in bases:
+        wide = _wide_set(base, chain, records, options)
+        sets[id(base)]["wide"] = _stable_models(wide.values())
+        sets[id(base)]["parts"] = wide
+    nan = math.nan
+    row: dict[str, Any] = {"identified": fit is not None}
+    gaps: dict[tuple[int, int], float] = {}
+
+    def gap(p0, member):
+        key = (id(p0), id(member))
+        if key not in gaps:
+            gaps[key] = certificate.nu_gap(p0, member, **scales)
+        return gaps[key]
+
+    for v in variants:
+        base, dsg, err = designs[v]
+        res: dict[str, Any] = {"error": err}
+        if dsg is None:
+            row |= {f"{v}:{k}": val for k, val in res.items()}
+            continue
+        p0 = dsg.model
+        b = certificate.stability_margin(dsg, **scales)
+        g_true = gap(p0, true_ctrl)
+        rho = certificate.closed_loop_radius(dsg, true_ctrl)
+        res |= {
+            "b": b,
+            "gap_true": g_true,
+            "gap_exciter": gap(p0, true_exc),
+            "cert_true": bool(b > g_true),
+            "rho": rho,
+            "unstable": bool(rho >= 1.0),
+        }
+        for s in CERTIFICATE_SETS:
+            members = sets[id(base)][s]
+            g = np.array([gap(p0, m.model) for m in members])
+            n_bad = sum(certificate.closed_loop_radius(dsg, m.model) >= 1.0 for m in members)
+            g_max = float(g.max()) if g.size else nan
+            res |= {
+                f"{s}_n": len(members),
+                f"{s}_gap_min": float(g.min()) if g.size else nan,
+                f"{s}_gap_max": g_max,
+                f"{s}_cert": bool(g.size and b > g_max),
+                f"{s}_covers": bool(g.size and g_true <= g_max),
+                f"{s}_n_unstable": int(n_bad),
+            }
+        parts = sets[id(base)]["parts"]
+
+        def part_gap(m, p0=p0):
+            return gap(p0, m.model) if _stable_models([m]) else nan
+
+        rec_gaps = [part_gap(parts[k]) for k in parts if k.startswith("record")]
+        res |= {
+            "gap_ctrl": part_gap(parts["ctrl"]),
+            "gap_order-2": part_gap(parts["order-2"]),
+            "gap_order+2": part_gap(parts["order+2"]),
+            "gap_records": float(np.nanmax(rec_gaps)) if np.isfinite(rec_gaps).any() else nan,
+        }
         row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
 
