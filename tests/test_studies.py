@@ -432,9 +432,43 @@ def _compare_prediction(c: _Compare):
             c.close(f"{v}:{m}", RTOL)
 
 
+def _compare_certificate(c: _Compare):
+    # rerun only at 200 Hz, like the prediction (the same chains and bootstrap sets): set
+    # sizes, verdicts and errors exactly; b, the ν-gaps and the radius to rounding (the
+    # maxima are refined by a bounded search, deterministic for a given code)
+    assert float(c.stored["fs"]) == 200.0, "rows at 500 or 1000 Hz are ill conditioned"
+    c.exact("identified")
+    for v in studies.VARIANTS:
+        c.exact(f"{v}:error")
+        if _text(c.stored[f"{v}:error"]):
+            continue
+        for col in ("cert_true", "unstable"):
+            c.exact(f"{v}:{col}")
+        for col in ("b", "gap_true", "gap_exciter", "rho", "gap_ctrl", "gap_records"):
+            c.close(f"{v}:{col}", RTOL)
+        for s in studies.CERTIFICATE_SETS:
+            for col in ("n", "cert", "covers", "n_unstable"):
+                c.exact(f"{v}:{s}_{col}")
+            for col in ("gap_min", "gap_max"):
+                c.close(f"{v}:{s}_{col}", RTOL)
+
+
+def _certificate_rows():
+    """The first row of the first setting and of the fourth (200 Hz, a 15 s record)."""
+    path = GENERATED / "certificate_study.csv"
+    n = sum(1 for _ in path.open()) - 1 if path.exists() else 7
+    return [0, 3 * n // 7]
+
+
 @pytest.mark.parametrize(
     "stem, func, compare, rows",
     [
+        (
+            "certificate_study",
+            studies.certificate_run,
+            _compare_certificate,
+            _certificate_rows(),
+        ),
         (
             "robustness_prediction",
             studies.robustness_prediction_run,
@@ -503,3 +537,22 @@ def test_robustness_prediction_sees_the_chain_studys_records():
         assert ((frac >= 0) & (frac <= 1)).all() and (both.loc[has, f"{v}:n_models"] > 0).all()
         lo, mid = both.loc[has, f"{v}:alpha_min"], both.loc[has, f"{v}:alpha_median"]
         assert (lo <= mid).all()
+
+
+def test_certificate_study_is_the_predictions_chains():
+    # the same settings and seed keys as the robustness prediction, with its set sizes
+    cert, meta = _stored("certificate_study")
+    _, pred_meta = _stored("robustness_prediction")
+    assert meta["seed_keys"] == pred_meta["seed_keys"]
+    strip = [{k: v for k, v in s["setting"].items() if k != "n_records"} for s in meta["settings"]]
+    assert strip == [s["setting"] for s in pred_meta["settings"]]
+    for v in studies.VARIANTS:
+        ok = cert[f"{v}:error"].isna()
+        assert (cert.loc[ok, f"{v}:boot_n"] <= cert.loc[ok, "n_models"]).all(), v
+        # a certified set has every member stable under the loop (Vinnicombe's theorem)
+        for s in studies.CERTIFICATE_SETS:
+            certified = ok & cert[f"{v}:{s}_cert"].astype(bool)
+            assert (cert.loc[certified, f"{v}:{s}_n_unstable"] == 0).all(), (v, s)
+        # and a certificate whose set holds the truth holds on the beam
+        truth = ok & cert[f"{v}:cert_true"].astype(bool)
+        assert not cert.loc[truth, f"{v}:unstable"].astype(bool).any(), v
