@@ -8,7 +8,7 @@ Two numbers from the frequency responses of discrete SISO systems, both in [0, 1
 - :func:`stability_margin` — the generalised stability margin ``b(P, F)`` of the loop
   ``u = −F y`` (the sign convention of :mod:`cvib.loop`), 0 if that loop is unstable.
 
-**The certificate** (Vinnicombe, 2001, Thm. 3.8 and 3.9): a controller ``F`` with
+**The certificate** (Vinnicombe, 2001, ch. 3): a controller ``F`` with
 ``b(P0, F) > δν(P0, P1)`` stabilises ``P1`` too, with
 ``b(P1, F) ≥ sin(arcsin b(P0, F) − arcsin δν(P0, P1))``. :func:`certify` applies it to a
 design and a list of plants.
@@ -18,9 +18,9 @@ measured, in scaled units ``ỹ = y / output_scale`` and ``ũ = u / input_scale`
 ``P̃ = P · input_scale / output_scale`` and the controller ``F̃ = F · output_scale /
 input_scale`` (so ``P̃ F̃ = P F``: stability does not change, the margin does). For
 example ``output_scale=40.0`` with a model in µm/V reads the outputs in units of 40 µm.
-Use one scaling for ``b`` and ``δν`` when they are compared. The book uses
-:data:`BOOK_SCALES`: outputs in units of 40 µm (about the rig's open-loop response to a
-1 V command at the first mode's flank), commands in V before the amplifier.
+Use one scaling for ``b`` and ``δν`` when they are compared: the certificate holds in
+any scaling, but how much it certifies depends on it. The book uses :data:`BOOK_SCALES`:
+outputs in units of 40 µm, commands in V before the ×30 amplifier.
 
 References: G. Vinnicombe, *Uncertainty and Feedback: H∞ loop-shaping and the ν-gap
 metric*, Imperial College Press, 2001, ch. 3 (continuous time; in discrete time the
@@ -398,7 +398,7 @@ def certify(
     With ``b = b(P0, F)`` on the design's model ``P0`` (:func:`stability_margin`), a plant
     ``P1`` is **certified** if ``b > δν(P0, P1)`` (:func:`nu_gap`): then the loop on
     ``P1`` is stable, with ``b(P1, F) ≥ sin(arcsin b − arcsin δν)`` (Vinnicombe, 2001,
-    Thm. 3.8). A plant not certified may still be stable: the certificate is sufficient,
+    ch. 3). A plant not certified may still be stable: the certificate is sufficient,
     not necessary.
 
     Parameters
