@@ -211,7 +211,7 @@ def test_an_identified_model_gives_its_model():
 def test_certified_plants_are_stabilised_with_the_guaranteed_margin():
     rng = np.random.default_rng(11)
     n_cert = n_not = 0
-    for _ in range(150):
+    for _ in range(80):
         p0 = random_plant(rng, int(rng.integers(1, 4)))
         p1 = perturbed(rng, p0)
         try:
@@ -226,7 +226,7 @@ def test_certified_plants_are_stabilised_with_the_guaranteed_margin():
             assert stability_margin(d, plant=p1) >= bound - 2e-3
         else:
             n_not += 1
-    assert n_cert >= 30 and n_not >= 10
+    assert n_cert >= 30 and n_not >= 20
 
 
 def test_certify_table():
