@@ -22,9 +22,8 @@ Use one scaling for ``b`` and ``δν`` when they are compared: the certificate h
 any scaling, but how much it certifies depends on it. The book uses :data:`BOOK_SCALES`:
 outputs in units of 40 µm, commands in V before the ×30 amplifier.
 
-References: G. Vinnicombe, *Uncertainty and Feedback: H∞ loop-shaping and the ν-gap
-metric*, Imperial College Press, 2001, ch. 3 (continuous time; in discrete time the
-Nyquist D-contour becomes the unit circle, see :func:`nu_gap`).
+Reference: G. Vinnicombe, *Uncertainty and Feedback: H∞ loop-shaping and the ν-gap
+metric*, Imperial College Press, 2001, ch. 3 (continuous time; discrete: :func:`nu_gap`).
 
 Examples
 --------
@@ -73,9 +72,9 @@ def _plant(name: str, p: Any) -> control.StateSpace:
 
 def _scales(output_scale: float, input_scale: float) -> float:
     """The factor ``input_scale / output_scale`` that scales a plant."""
-    output_scale = check_positive("output_scale", output_scale)
-    input_scale = check_positive("input_scale", input_scale)
-    return input_scale / output_scale
+    return check_positive("input_scale", input_scale) / check_positive(
+        "output_scale", output_scale
+    )
 
 
 def _scaled(sys: control.StateSpace, k: float) -> tuple[np.ndarray, ...]:
@@ -139,8 +138,7 @@ def _winding_condition(s1: tuple, s2: tuple) -> bool:
     A1, B1, C1, D1 = s1
     A2, B2, C2, D2 = s2
     n1, n2 = A1.shape[0], A2.shape[0]
-    lam1 = np.linalg.eigvals(A1) if n1 else np.zeros(0)
-    lam2 = np.linalg.eigvals(A2) if n2 else np.zeros(0)
+    lam1, lam2 = (np.linalg.eigvals(A) if A.size else np.zeros(0) for A in (A1, A2))
     eta1 = _count(lam1, "out")
     eta2, eta02 = _count(lam2, "out"), _count(lam2, "on")
     # poles of g in the closed disc: P1's there, and 1/λ of P2's λ with |λ| ≥ 1
@@ -256,8 +254,7 @@ def nu_gap(
         d[ib & ~ia] = 1.0 / np.sqrt(1 + np.abs(a[ib & ~ia]) ** 2)
         return np.clip(d, 0.0, 1.0)
 
-    f = _grid(n_points, nyq, s1[0], s2[0])
-    kappa = _sup(chordal, f, nyq, maximise=True)
+    kappa = _sup(chordal, _grid(n_points, nyq, s1[0], s2[0]), nyq, maximise=True)
     if kappa >= 1.0 - 1e-12 or not _winding_condition(s1, s2):
         return 1.0
     return float(kappa)
@@ -267,8 +264,7 @@ def _check_design(design: Any, plant: Any) -> tuple[LQGDesign, control.StateSpac
     """The design and the plant its loop is closed around (the design's model if None)."""
     if not isinstance(design, LQGDesign):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
-    ctrl = design.controller
-    if ctrl.ninputs != 1 or ctrl.noutputs != 1:
+    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
         raise ValueError("design must be single-input single-output")
     p = _plant("plant", design.model if plant is None else plant)
     if not math.isclose(float(p.dt), design.dt, rel_tol=1e-9):
@@ -279,7 +275,8 @@ def _check_design(design: Any, plant: Any) -> tuple[LQGDesign, control.StateSpac
 
 
 def closed_loop_radius(design: LQGDesign, plant: Any = None) -> float:
-    """Largest |pole| of the loop ``u = −F y`` of ``design`` around ``plant`` (default: its model).
+    """Largest |pole| of the loop ``u = −F y`` of ``design`` around ``plant`` (default: its
+    model), behind the design's delay (:meth:`~cvib.lqg.LQGDesign.loop_plant`).
 
     Parameters
     ----------
@@ -301,7 +298,7 @@ def closed_loop_radius(design: LQGDesign, plant: Any = None) -> float:
     True
     """
     design, p = _check_design(design, plant)
-    closed = control.feedback(p, design.controller)
+    closed = control.feedback(design.loop_plant(p), design.controller)
     A = np.asarray(closed.A, dtype=float)
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
@@ -323,7 +320,10 @@ def stability_margin(
           = \min_{|z|=1} \frac{|1 + P F|}{\sqrt{1 + |P|^2}\,\sqrt{1 + |F|^2}}
 
     for a stable closed loop (every closed-loop eigenvalue inside the unit circle), and 0
-    for an unstable one. ``b`` is the loop's distance from instability in the ν-gap: every
+    for an unstable one. ``P`` is the plant as the controller meets it, behind the
+    design's computation delay (:meth:`~cvib.lqg.LQGDesign.loop_plant`); a common delay
+    does not change a ν-gap, so the certificate compares it with ``δν`` of the plants
+    themselves. ``b`` is the loop's distance from instability in the ν-gap: every
     plant ``P1`` with ``δν(P, P1) < b`` is stabilised by ``F`` (:func:`nu_gap`,
     :func:`certify`).
 
@@ -371,7 +371,7 @@ def stability_margin(
     n_points = check_integer("n_points", n_points, minimum=2)
     if closed_loop_radius(design, p) >= 1.0:
         return 0.0
-    ps = control.ss(*_scaled(p, k), p.dt)
+    ps = control.ss(*_scaled(design.loop_plant(p), k), p.dt)  # behind the design's delay
     fs = control.ss(*_scaled(design.controller, 1.0 / k), p.dt)
     nyq = 0.5 / float(p.dt)
 
@@ -381,8 +381,8 @@ def stability_margin(
             r = np.abs(1 + a * c) / np.sqrt((1 + np.abs(a) ** 2) * (1 + np.abs(c) ** 2))
         return np.nan_to_num(r, nan=1.0)  # at a pole of P or F: the rank-one term's limit
 
-    f = _grid(n_points, nyq, np.asarray(ps.A), np.asarray(fs.A))
-    return float(np.clip(_sup(ratio, f, nyq, maximise=False), 0.0, 1.0))
+    b = _sup(ratio, _grid(n_points, nyq, np.asarray(ps.A), np.asarray(fs.A)), nyq, maximise=False)
+    return float(np.clip(b, 0.0, 1.0))
 
 
 def certify(

@@ -197,6 +197,19 @@ def test_stability_margin_is_zero_for_an_unstable_loop_and_depends_on_the_scalin
     )
 
 
+def test_a_design_with_a_computation_delay_is_measured_behind_it():
+    p = first_order(0.9)
+    d = lqg.design(p, 1.0, 1.0, 1.0, 1.0, delay_samples=1)
+    delayed = d.loop_plant(p)
+    assert delayed.nstates == 2
+    assert stability_margin(d) == pytest.approx(reference_margin(d, delayed), abs=2e-3)
+    radius = np.max(np.abs(control.feedback(delayed, d.controller).poles()))
+    assert closed_loop_radius(d) == pytest.approx(radius, rel=1e-12)
+    # a common delay does not change the ν-gap, so the certificate compares like with like
+    q = first_order(0.8)
+    assert nu_gap(delayed, d.loop_plant(q)) == pytest.approx(nu_gap(p, q), abs=1e-9)
+
+
 def test_an_identified_model_gives_its_model():
     rng = np.random.default_rng(0)
     u = rng.standard_normal(2000)

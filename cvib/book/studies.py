@@ -716,9 +716,10 @@ def certificate_run(
     records. Every figure is in the book's scaling (:data:`cvib.certificate.BOOK_SCALES`:
     outputs in units of 40 µm, commands in V).
 
-    For each controller ``F`` designed on the model ``P̂`` (for ``"dm-robust"`` the
-    oscillatory part of its identification, the sets being those of the full
-    identification), ``b = b(P̂, F)`` (:func:`cvib.stability_margin`) and, for each set
+    For each controller ``F`` designed on the model ``P̂`` (for ``"dm-robust"`` its own
+    stable identification, :func:`robust_model`; a design with a computation delay is
+    analysed behind it, :meth:`cvib.lqg.LQGDesign.loop_plant`), ``b = b(P̂, F)``
+    (:func:`cvib.stability_margin`) and, for each set
     of :data:`CERTIFICATE_SETS` (its stable members only; ``"wide"``: the control
     patch's channel identified from its own record, the orders ``order ± 2`` of the
     chain's record at the same horizon, and the ``n_records`` other records' models),
@@ -785,7 +786,7 @@ def certificate_run(
         try:
             if v == "dm-robust":
                 base = _robust_fit(rec.u, rec.y, fit, **options)
-                dsg = _design(oscillatory_part(base), v, q, w)
+                dsg = _design(base, v, q, w)  # as robustness_prediction_run
             elif fit is None:
                 raise _NoModel(why)
             else:
