@@ -9,12 +9,17 @@ the date, the machine and the run time.
 Run from the repository's top level, one BLAS thread per process::
 
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py chain --n-jobs 2
+    OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py chain-control --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py accuracy --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py horizon --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py rig-horizon --n-jobs 2
     OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py robustness --n-jobs 2
 
-``--time-one`` times one run of each setting instead (to plan the precomputation).
+``--time-one`` times one run of each setting instead (to plan the precomputation), and
+``--seeds N`` runs only the first N seeds of every setting (a check; the file then says so
+in its sidecar). On a cluster, ``--scheduler tcp://host:8786`` connects a
+``dask.distributed.Client`` and runs the same sweep on its workers (the Dask backend of
+:func:`cvib.sweeps.sweep`); the frame is the same, row for row.
 """
 
 from __future__ import annotations
@@ -47,7 +52,15 @@ OUT = Path(__file__).resolve().parent.parent / "data" / "generated"
 CHAIN_BASE = {"fs": 200.0, "duration": 60.0, "noise_std_um": 300.0}
 CHAIN_AXES = {"fs": [500.0, 1000.0], "duration": [15.0, 240.0], "noise_std_um": [1.0, 3000.0]}
 CHAIN_SEEDS_BASE = 400
-CHAIN_SEEDS_OTHER = 100
+#: Chains of every other setting: the fewest for which 0 unstable loops give a one-sided
+#: 95 % upper bound of at most 1 % (:func:`cvib.sweeps.chains_needed`: 299, seeds 0–298).
+CHAIN_SEEDS_OTHER = sweeps.chains_needed(0.01)
+#: The chain-control study (chapter 7): the same settings and seeds, the chirp driving the
+#: control patch instead of the exciter (``identify_channel="control"``); seed keys of the
+#: experiment only, so each of its chains sees the sensor noise of the chain study's chain
+#: with the same setting and seed (common random numbers: the difference is the channel).
+CONTROL_CHANNEL = {"identify_channel": "control"}
+CHAIN_SEED_KEYS = ("fs", "duration", "noise_std_um")
 #: Robustness predicted from the data alone (chapter 7): the chain study's first chains of
 #: every setting (the same records: seed keys fs, duration, noise_std_um), each with a
 #: bootstrap set of PRED_MODELS re-identifications.
@@ -100,9 +113,14 @@ def one_factor(base: dict, axes: dict) -> list[dict]:
 
 
 def chain_settings() -> list[tuple[dict, range]]:
-    """(setting, seeds) pairs of the chain study: 1,000 chains in all."""
+    """(setting, seeds) pairs of the chain study: 400 + 6 × 299 = 2,194 chains in all."""
     sets = one_factor(CHAIN_BASE, CHAIN_AXES)
     return [(sets[0], range(CHAIN_SEEDS_BASE))] + [(s, range(CHAIN_SEEDS_OTHER)) for s in sets[1:]]
+
+
+def chain_control_settings() -> list[tuple[dict, range]]:
+    """The chain study's settings and seeds, identified on the control patch's channel."""
+    return [({**s, **CONTROL_CHANNEL}, seeds) for s, seeds in chain_settings()]
 
 
 def prediction_settings() -> list[tuple[dict, range]]:
@@ -148,6 +166,12 @@ def rig_settings() -> list[tuple[dict, range]]:
 #: name: (run function, settings, seed keys, output file stem)
 STUDIES = {
     "chain": (studies.identify_design_run, chain_settings, None, "chain_study"),
+    "chain-control": (
+        studies.identify_design_run,
+        chain_control_settings,
+        CHAIN_SEED_KEYS,
+        "chain_control",
+    ),
     "accuracy": (studies.accuracy_run, accuracy_settings, ACC_SEED_KEYS, "subspace_accuracy"),
     "horizon": (studies.accuracy_run, horizon_settings, ACC_SEED_KEYS, "subspace_horizon"),
     "rig-horizon": (studies.rig_accuracy_run, rig_settings, (), "rig_horizon"),
@@ -160,8 +184,19 @@ STUDIES = {
 }
 
 
-def run(name: str, n_jobs: int, progress: bool = True) -> pd.DataFrame:
-    """Run one study; rows in the order of its settings, seeds within each."""
+def run(
+    name: str,
+    n_jobs: int,
+    progress: bool = True,
+    *,
+    backend: str = "loky",
+    n_seeds: int | None = None,
+) -> pd.DataFrame:
+    """Run one study; rows in the order of its settings, seeds within each.
+
+    ``n_seeds`` keeps only the first seeds of every setting (a check of the script);
+    ``backend="dask"`` runs on the workers of the current ``dask.distributed.Client``.
+    """
     func, make, seed_keys, _ = STUDIES[name]
     frames = []
     for setting, seeds in make():
@@ -169,8 +204,9 @@ def run(name: str, n_jobs: int, progress: bool = True) -> pd.DataFrame:
             sweeps.sweep(
                 func,
                 [setting],
-                seeds=seeds,
+                seeds=seeds if n_seeds is None else seeds[:n_seeds],
                 n_jobs=n_jobs,
+                backend=backend,
                 progress=progress,
                 description=f"{name} {setting}",
                 seed_keys=seed_keys,
@@ -200,36 +236,60 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("study", choices=sorted(STUDIES))
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--time-one", action="store_true", help="time one run per setting")
+    parser.add_argument(
+        "--seeds", type=int, default=None, help="only the first SEEDS seeds of every setting"
+    )
+    parser.add_argument(
+        "--scheduler", default=None, help="a Dask scheduler's address: run on its workers"
+    )
+    parser.add_argument("--out", type=Path, default=OUT, help="output folder")
     args = parser.parse_args(argv)
     func, make, seed_keys, stem = STUDIES[args.study]
     if args.time_one:
-        for setting, _ in make():
+        for setting, seeds in make():
             t0 = time.perf_counter()
-            func(**setting, rng=0)
-            print(f"{time.perf_counter() - t0:6.2f} s  {setting}", flush=True)
+            for seed in seeds[: args.seeds or 1]:
+                func(**setting, rng=seed)
+            each = (time.perf_counter() - t0) / len(seeds[: args.seeds or 1])
+            print(f"{each:6.2f} s per run × {len(seeds)}  {setting}", flush=True)
         return
+    backend = "loky"
+    if args.scheduler is not None:
+        from dask.distributed import Client
+
+        client = Client(args.scheduler)  # noqa: F841 (the sweep's backend finds it)
+        backend = "dask"
     t0 = time.perf_counter()
-    frame = run(args.study, args.n_jobs)
+    frame = run(args.study, args.n_jobs, backend=backend, n_seeds=args.seeds)
     elapsed = time.perf_counter() - t0
-    OUT.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(OUT / f"{stem}.csv", index=False)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(out / f"{stem}.csv", index=False)
+    flags = f" --n-jobs {args.n_jobs}" + (f" --seeds {args.seeds}" if args.seeds else "")
+    settings = []
+    for s, seeds in make():
+        used = seeds if args.seeds is None else seeds[: args.seeds]
+        settings.append({"setting": s, "seeds": [used.start, used.stop]})
     sidecar = {
-        "command": "OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py "
-        f"{args.study} --n-jobs {args.n_jobs}",
+        "command": f"OPENBLAS_NUM_THREADS=1 python scripts/make_studies.py {args.study}{flags}"
+        + (" --scheduler <address>" if args.scheduler else ""),
         "run_function": f"cvib.book.studies.{func.__name__}",
         "seeding": "cvib.sweeps.sweep: numpy.random.default_rng(run_seed(setting, seed))"
         + (f" with seed_keys={list(seed_keys)}" if seed_keys else ""),
         "seed_keys": None if seed_keys is None else list(seed_keys),
-        "settings": [{"setting": s, "seeds": [seeds.start, seeds.stop]} for s, seeds in make()],
+        "settings": settings,
         "rows": len(frame),
         "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores (shared), {platform.system()}",
         "elapsed_s": round(elapsed, 1),
         "n_jobs": args.n_jobs,
+        "backend": backend,
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        # with these kernels and versions a rerun of any row gives the same bits
+        "blas_kernels": studies.blas_kernels(),
         "versions": versions(),
     }
-    (OUT / f"{stem}.json").write_text(json.dumps(sidecar, indent=1) + "\n")
+    (out / f"{stem}.json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(f"{stem}: {len(frame)} rows in {elapsed:.0f} s", file=sys.stderr)
 
 

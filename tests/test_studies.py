@@ -13,6 +13,8 @@ import control
 import numpy as np
 import pandas as pd
 import pytest
+import scipy
+from scipy.signal import detrend
 
 import cvib
 from cvib import loop, lqg, signals, sweeps
@@ -211,6 +213,74 @@ def test_identify_design_run_robust_procedure():
     assert 0 < row["dm-robust:alpha_model"] <= 2
 
 
+def test_identify_design_run_on_the_control_channel():
+    """The control patch's own channel: the same sensor noise, a model of the loop's plant."""
+    setting = {"fs": 200.0, "duration": 30.0, "noise_std_um": 300.0}
+    args = (3, 4, 16, "moesp", "output-error", (0.0, 100.0), 1.0)
+    exc = studies._chain(*setting.values(), *args, identify_channel="exciter")
+    ctl = studies._chain(*setting.values(), *args, identify_channel="control")
+    bench = rig.Rig(200.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        # y = detrend(drift + response + noise), and detrending is linear
+        noise_exc = exc.rec.y - detrend(bench.simulate(exc.rec.u))
+        noise_ctl = ctl.rec.y - detrend(bench.simulate(np.zeros_like(ctl.rec.u), ctl.rec.u))
+    # the same draws: equal to rounding (of responses some 10² µm)
+    np.testing.assert_allclose(noise_ctl, noise_exc, rtol=0, atol=1e-9 * np.std(exc.rec.y))
+    np.testing.assert_array_equal(ctl.rec.u, exc.rec.u)  # the same chirp, on the other patch
+    f = np.linspace(5.0, 60.0, 56)
+    true = frequency_response(ctl.true_ctrl, f)
+
+    def misfit(chain):
+        return float(np.max(np.abs(frequency_response(chain.fit.model, f) / true - 1)))
+
+    assert misfit(ctl) < 0.1 < misfit(exc)  # the exciter's channel is another channel
+    row = studies.identify_design_run(**setting, rng=3, identify_channel="control")
+    assert row["dm-hand:error"] == "" and not row["dm-hand:unstable"]
+    with pytest.raises(ValueError, match="identify_channel"):
+        studies.identify_design_run(**setting, rng=3, identify_channel="sensor")
+
+
+def test_long_form_outcome_is_per_variant():
+    """A chain whose identification failed: "no model" only where the variant had none."""
+    wide = pd.DataFrame(
+        {
+            "seed": [0, 1],
+            "identified": [False, True],
+            "lqg-fit:rho": [np.nan, 0.95],
+            "lqg-fit:unstable": [True, False],
+            "lqg-fit:s35": [np.nan, 0.5],
+            "lqg-fit:error": ["no model: ValueError: unstable A", ""],
+            "dm-robust:rho": [0.94, np.nan],
+            "dm-robust:unstable": [False, True],
+            "dm-robust:s35": [1e-15, np.nan],
+            "dm-robust:error": ["", "no model: ValueError: no stable identification"],
+            "dm-hand:rho": [np.nan, np.nan],
+            "dm-hand:unstable": [True, True],
+            "dm-hand:s35": [np.nan, np.nan],
+            "dm-hand:error": ["no model: ValueError: unstable A", "ValueError: not stabilisable"],
+        }
+    )
+    long = studies.long_form(wide).set_index(["seed", "design", "noise"]).outcome
+    assert long.to_dict() == {
+        (0, "lqg", "fit"): "no model",
+        (1, "lqg", "fit"): "stable",
+        (0, "dm", "hand"): "no model",
+        (1, "dm", "hand"): "no design",
+        (0, "dm", "robust"): "stable",
+        (1, "dm", "robust"): "no model",
+    }
+    # the stored chain study: every chain the 4th-order identification failed in has a
+    # dm-robust loop from the procedure's own fallback, counted by its outcome
+    chain, _ = _stored("chain_study")
+    failed = chain[~chain.identified.astype(bool)]
+    out = studies.long_form(failed)
+    assert len(failed) > 0
+    assert (out[out.noise != "robust"].outcome == "no model").all()
+    robust = out[out.noise == "robust"]
+    assert (robust.outcome == np.where(robust.unstable, "unstable", "stable")).all()
+
+
 def test_long_form_and_summarize():
     frame = sweeps.sweep(
         studies.identify_design_run,
@@ -229,11 +299,14 @@ def test_long_form_and_summarize():
 
 # ------------------------------------------------------- stored studies: rerun and compare
 # A stored row is re-verified by rerunning it from its setting and seed: the same record,
-# the same identification, the same designs. Only the rounding differs from the machine that
-# made the CSVs (another CPU, another BLAS kernel), and how much a quantity moves with the
-# rounding is its conditioning. It was measured by rerunning sampled rows of each study
-# under three kernel sets: the machine that made the CSVs, an AMD EPYC (OpenBLAS's Haswell
-# kernels) and the same EPYC with OPENBLAS_CORETYPE=Prescott. The comparison follows it:
+# the same identification, the same designs. With the BLAS kernels and package versions
+# that made the file (its sidecar's ``blas_kernels`` and ``versions``), the rerun is
+# bit-identical (one BLAS thread; in-process and loky workers give the same bits): every
+# row is then compared to RTOL, whatever its conditioning, so that any change of the code
+# that moves a stored number fails here until the study is regenerated. Under other
+# kernels (another CPU, CI's second kernel set) only the rounding differs, and how much a
+# quantity moves with the rounding is its conditioning. It was measured by rerunning
+# sampled rows of each study under three kernel sets, with the same code:
 #
 # - Well conditioned: a white input to the two-mode beam (subspace_accuracy,
 #   subspace_horizon) and the chain's chirp at 200 Hz, which sweeps the whole Nyquist band.
@@ -244,10 +317,11 @@ def test_long_form_and_summarize():
 # - Ill conditioned: a chirp 0–100 Hz at 500 Hz or 1 kHz (the chain's higher rates, and all
 #   of rig_horizon) is not persistently exciting of order 2·horizon: the numerical rank of
 #   its Hankel matrix is itself uncertain (61 to 64 of 78 on the three kernels), and the
-#   identified model moves with it. Such a row is compared by what it means, with
-#   tolerances of MARGIN times the largest spread measured (ILL_SPREAD, RIG_SPREAD below);
-#   stable or not on the beam is compared unless the spectral radius lies within that
-#   tolerance of 1 (too close to call), a band edge only where |S(35 Hz)| is clear of 1.
+#   identified model moves with it. Under other kernels such a row is compared by what it
+#   means, with tolerances of MARGIN times the largest spread measured over the kernels
+#   (ILL_SPREAD, RIG_SPREAD below; a code change is not part of that spread); stable or
+#   not on the beam is compared unless the spectral radius lies within that tolerance of 1
+#   (too close to call), a band edge only where |S(35 Hz)| is clear of 1.
 #   The spread is kept in view, not hidden: rig_horizon row 0 (horizon 10, eq. (8)) has no
 #   first mode near 32.8 Hz at all, and the spurious pair that stands in for it lies
 #   138.66, 144.69 and 140.02 % above it on the three kernels: that row is compared only
@@ -255,30 +329,35 @@ def test_long_form_and_summarize():
 RTOL = 1e-9
 NULL = 1e-12
 MARGIN = 3.0
-# chain_study at 500 and 1000 Hz: largest relative spread over rows 405, 410, 450, 505, 510
-# and 550, on the three kernel sets and with both groupings of the Hankel factor's sums
-# (before and after issue 19's second pass: lags from FFTs or dot products, then from
-# blocks): these identifications are determined only up to directions the chirp does not
-# excite, so every change of rounding moves them this much (measured, rounded up)
+# chain_study at 500 and 1000 Hz: largest relative spread over rows of seeds 0–19 of both
+# settings, rerun with one code (issue 26) under three kernel sets of one AMD EPYC:
+# OpenBLAS's Haswell kernels, OPENBLAS_CORETYPE=Prescott and OPENBLAS_CORETYPE=Sandybridge
+# (rounded up; nulls below NULL left out). These identifications are determined only up
+# to directions the chirp does not excite: α on the model (alpha_model) moves by up to
+# half its value with the rounding alone, so under another kernel that comparison is weak
+# by nature, and the bit-identical comparison on the file's own kernels is the check.
 ILL_SPREAD = {
     "f1_hz": 1.5e-3,
-    "zeta1": 0.07,
-    "lqg-hand:rho": 4e-3,
-    "lqg-hand:s35": 0.07,
-    "lqg-hand:edge_hz": 0.02,
-    "lqg-hand:s35_model": 0.05,
-    "lqg-fit:rho": 4e-3,
-    "lqg-fit:s35": 0.3,
-    "lqg-fit:edge_hz": 0.18,
-    "lqg-fit:s35_model": 0.3,
-    "dm-hand:rho": 0.13,
-    "dm-hand:edge_hz": 0.01,
-    "dm-fit:rho": 5e-3,
-    "dm-fit:edge_hz": 0.05,
-    # dm-robust (added later): the same rows on two kernel sets before the second pass
-    # (largest spread 5.0e-4 for rho, 8.4e-3 for edge_hz), three after
-    "dm-robust:rho": 2.5e-3,
-    "dm-robust:edge_hz": 0.025,
+    "zeta1": 0.11,
+    "lqg-hand:rho": 0.012,
+    "lqg-hand:s35": 0.056,
+    "lqg-hand:edge_hz": 0.026,
+    "lqg-hand:s35_model": 0.054,
+    "lqg-hand:alpha_model": 0.24,
+    "lqg-fit:rho": 8.6e-3,
+    "lqg-fit:s35": 0.33,
+    "lqg-fit:edge_hz": 0.11,
+    "lqg-fit:s35_model": 0.36,
+    "lqg-fit:alpha_model": 0.48,
+    "dm-hand:rho": 0.17,
+    "dm-hand:edge_hz": 2.5e-3,
+    "dm-hand:alpha_model": 0.048,
+    "dm-fit:rho": 9.7e-3,
+    "dm-fit:edge_hz": 0.021,
+    "dm-fit:alpha_model": 0.19,
+    "dm-robust:rho": 2.4e-3,
+    "dm-robust:edge_hz": 0.021,
+    "dm-robust:alpha_model": 0.19,
 }
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
@@ -294,6 +373,19 @@ def _stored(stem):
     meta = json.loads((GENERATED / f"{stem}.json").read_text())
     frame = pd.read_csv(path, keep_default_na=False, na_values=[""])
     return frame, meta
+
+
+def _same_build(meta) -> bool:
+    """This process has the BLAS kernels and package versions that made the stored file."""
+    recorded = meta.get("blas_kernels")
+    versions = meta.get("versions", {})
+    current = {"numpy": np.__version__, "scipy": scipy.__version__}
+    current["control"] = control.__version__
+    return (
+        recorded is not None
+        and recorded == studies.blas_kernels()
+        and all(versions.get(k) == v for k, v in current.items())
+    )
 
 
 def _rerun(func, frame, meta, index):
@@ -320,8 +412,9 @@ def _kinds(text: str) -> str:
 class _Compare:
     """The differences of one rerun row from its stored row, collected for one assert."""
 
-    def __init__(self, stored, fresh):
+    def __init__(self, stored, fresh, *, same_build=False):
         self.stored, self.fresh, self.problems = stored, fresh, []
+        self.same_build = same_build  # the file's own kernels: bit-identical expected
 
     def values(self, col):
         return float(self.stored[col]), float(self.fresh[col])
@@ -366,6 +459,9 @@ def _compare_two_mode(c: _Compare):
 def _compare_rig(c: _Compare):
     # every row is ill conditioned (the rig's chirp 0–100 Hz at 1 kHz)
     c.exact("horizon")  # the setting, or the horizon the run chose
+    if c.same_build:  # bit-identical on the file's own kernels: compared as well conditioned
+        _compare_two_mode(c)
+        return
     c.exact("warnings", key=_kinds)
     f1_old, f1_new = c.values("f1_err_pct")
     found_old, found_new = abs(f1_old) < FOUND_PCT, abs(f1_new) < FOUND_PCT
@@ -383,7 +479,7 @@ def _compare_chain(c: _Compare):
     # exciting at 500 and 1000 Hz, as the identification itself warns
     ill = float(c.stored["fs"]) > 200.0
     assert ill == ("persistently exciting" in _text(c.stored["warnings"])), c.stored["fs"]
-    if not ill:
+    if not ill or c.same_build:  # well conditioned, or bit-identical on the file's kernels
         c.exact("warnings")
         for col in ("f1_hz", "zeta1"):
             c.close(col, RTOL)
@@ -393,6 +489,7 @@ def _compare_chain(c: _Compare):
             c.exact(f"{v}:unstable")
             c.close(f"{v}:rho", RTOL)
             c.close(f"{v}:edge_hz", RTOL)
+            c.close(f"{v}:alpha_model", RTOL)
             c.null_or_close(f"{v}:s35", RTOL)
             c.null_or_close(f"{v}:s35_model", RTOL)
         return
@@ -401,6 +498,7 @@ def _compare_chain(c: _Compare):
         c.close(col, MARGIN * ILL_SPREAD[col])  # the errors in % follow from these
     for v in studies.VARIANTS:
         c.null_or_close(f"{v}:s35_model", MARGIN * ILL_SPREAD.get(f"{v}:s35_model", 0.0))
+        c.close(f"{v}:alpha_model", MARGIN * ILL_SPREAD[f"{v}:alpha_model"])
         band = MARGIN * ILL_SPREAD[f"{v}:rho"]
         rho_old, rho_new = c.values(f"{v}:rho")
         c.close(f"{v}:rho", band)
@@ -432,6 +530,25 @@ def _compare_prediction(c: _Compare):
             c.close(f"{v}:{m}", RTOL)
 
 
+def _locate(frame, where: dict, seed: int) -> int:
+    """Position of the row with the setting values ``where`` and ``seed``."""
+    keep = frame["seed"] == seed
+    for key, value in where.items():
+        keep &= frame[key] == value
+    (found,) = np.flatnonzero(keep.to_numpy())
+    return int(found)
+
+
+#: chain rows re-verified: (setting values other than the baseline's, seed), one per kind
+CHAIN_BASE = {"fs": 200.0, "duration": 60.0, "noise_std_um": 300.0}
+CHAIN_ROWS = [
+    (CHAIN_BASE, 0),
+    ({**CHAIN_BASE, "fs": 500.0}, 50),
+    ({**CHAIN_BASE, "fs": 1000.0}, 50),
+    ({**CHAIN_BASE, "noise_std_um": 3000.0}, 50),
+]
+
+
 @pytest.mark.parametrize(
     "stem, func, compare, rows",
     [
@@ -444,17 +561,20 @@ def _compare_prediction(c: _Compare):
         ("subspace_accuracy", studies.accuracy_run, _compare_two_mode, [0, 1, 200, 400]),
         ("subspace_horizon", studies.accuracy_run, _compare_two_mode, [0, 100]),
         ("rig_horizon", studies.rig_accuracy_run, _compare_rig, [0, 25, 145]),
-        ("chain_study", studies.identify_design_run, _compare_chain, [0, 450, 550, 950]),
+        ("chain_study", studies.identify_design_run, _compare_chain, CHAIN_ROWS),
+        ("chain_control", studies.identify_design_run, _compare_chain, CHAIN_ROWS),
     ],
 )
 def test_stored_rows_are_reproduced(stem, func, compare, rows):
     frame, meta = _stored(stem)
     assert meta["rows"] == len(frame)
+    same = _same_build(meta)
     problems = []
     for i in rows:
+        i = i if isinstance(i, int) else _locate(frame, *i)
         stored, fresh = _rerun(func, frame, meta, i)
         assert set(fresh.index) <= set(stored.index), set(fresh.index) - set(stored.index)
-        check = _Compare(stored, fresh)
+        check = _Compare(stored, fresh, same_build=same)
         compare(check)
         problems += [f"row {i}: {p}" for p in check.problems]
     assert not problems, "\n".join(problems)
@@ -463,24 +583,52 @@ def test_stored_rows_are_reproduced(stem, func, compare, rows):
 def test_stored_row_comparison_can_fail():
     """The comparison above catches a change beyond rounding, in each kind of row."""
     frame, _ = _stored("chain_study")
-    for i in (0, 450):
+    for where, seed in CHAIN_ROWS[:2]:
+        i = _locate(frame, where, seed)
         stored = frame.iloc[i]
-        bad = stored.copy()
-        bad["f1_hz"] = stored["f1_hz"] * 1.01
-        bad["lqg-hand:unstable"] = not stored["lqg-hand:unstable"]
-        check = _Compare(stored, bad)
-        _compare_chain(check)
-        assert any(p.startswith("f1_hz") for p in check.problems), i
-        assert any(p.startswith("lqg-hand:unstable") for p in check.problems), i
-        same = _Compare(stored, stored.copy())
-        _compare_chain(same)
-        assert same.problems == [], same.problems
+        for same_build in (False, True):
+            bad = stored.copy()
+            bad["f1_hz"] = stored["f1_hz"] * 1.01
+            # dm-robust's ρ lies clear of 1 (by more than its tolerance) in both rows
+            bad["dm-robust:unstable"] = not stored["dm-robust:unstable"]
+            check = _Compare(stored, bad, same_build=same_build)
+            _compare_chain(check)
+            assert any(p.startswith("f1_hz") for p in check.problems), i
+            assert any(p.startswith("dm-robust:unstable") for p in check.problems), i
+            same = _Compare(stored, stored.copy(), same_build=same_build)
+            _compare_chain(same)
+            assert same.problems == [], same.problems
+        # on the file's own kernels a change within the kernels' spread fails too (the
+        # issue's stale row: α on the model 0.544 on rerun, 0.488 stored)
+        nudged = stored.copy()
+        nudged["dm-robust:alpha_model"] = stored["dm-robust:alpha_model"] * (1 + 1e-6)
+        strict = _Compare(stored, nudged, same_build=True)
+        _compare_chain(strict)
+        assert [p.split(" ")[0] for p in strict.problems] == ["dm-robust:alpha_model:"]
 
 
-def test_chain_study_has_at_least_1000_chains():
-    frame, meta = _stored("chain_study")
-    assert len(frame) >= 1000
+@pytest.mark.parametrize("stem", ["chain_study", "chain_control"])
+def test_chain_studies_bound_every_rate(stem):
+    """≥ 299 chains per setting: 0 unstable loops then bound the rate by 1 % (95 %)."""
+    frame, meta = _stored(stem)
+    per_setting = frame.groupby(["fs", "duration", "noise_std_um"]).size()
+    assert len(per_setting) == 7
+    assert per_setting.min() >= sweeps.chains_needed(0.01) == 299, per_setting.to_dict()
+    assert sweeps.rate_bound(0, int(per_setting.min())).at_most(0.01)
     assert "seed" in meta["seeding"] and meta["command"].startswith("OPENBLAS")
+    # the kernels that made it, so that its rows can be re-verified bit for bit
+    assert meta.get("blas_kernels"), "sidecar without blas_kernels: regenerate the study"
+
+
+def test_chain_control_sees_the_chain_studys_noise():
+    """Same settings and seeds, the same sensor noise; only the identified channel differs."""
+    control_frame, meta = _stored("chain_control")
+    chain, _ = _stored("chain_study")
+    assert meta["seed_keys"] == ["fs", "duration", "noise_std_um"]
+    assert set(control_frame["identify_channel"]) == {"control"}
+    keys = ["fs", "duration", "noise_std_um", "seed"]
+    both = control_frame.merge(chain, on=keys, how="left", validate="one_to_one", indicator=True)
+    assert (both["_merge"] == "both").all()  # every control chain has its exciter chain
 
 
 def test_robustness_prediction_sees_the_chain_studys_records():

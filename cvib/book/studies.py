@@ -56,11 +56,13 @@ __all__ = [
     "DESIGNS",
     "HAND_Q",
     "HAND_W",
+    "IDENTIFY_CHANNELS",
     "NOISE_MODELS",
     "ROBUST_FALLBACKS",
     "TWO_MODE_ZETA",
     "VARIANTS",
     "accuracy_run",
+    "blas_kernels",
     "disturbance_hz",
     "identify_design_run",
     "long_form",
@@ -87,6 +89,11 @@ NOISE_MODELS = ("hand", "fit", "robust")
 #: The controllers of one chain, ``"<design>-<noise>"``: the four of chapter 7's first
 #: study, then ``"dm-robust"``, the core's procedure (:func:`robust_design`).
 VARIANTS = (*tuple(f"{d}-{n}" for d in DESIGNS for n in NOISE_MODELS[:2]), "dm-robust")
+#: Which patch the identification chirp drives (:func:`identify_design_run`): the exciter
+#: (the paper's experiment: the model is of the exciter → sensor channel, while the
+#: controller actuates the control patch) or the control patch itself (the model is of the
+#: channel the loop closes, ``Rig.plant()[0, 1]``).
+IDENTIFY_CHANNELS = ("exciter", "control")
 #: Orders tried, in turn, when the chain's 4th-order identification fails or is unstable
 #: (the robust procedure): the order of the largest singular-value gap of the rig's
 #: records (2: the first mode), then 4 with ``stable=True``.
@@ -404,12 +411,14 @@ def identify_design_run(
     rms: float = 1.0,
     q: float = HAND_Q,
     w: float = HAND_W,
+    identify_channel: str = "exciter",
 ) -> dict[str, Any]:
     """One chain: identify on the virtual rig, design on the model, run on the true beam.
 
     1. A linear chirp ``chirp_hz`` (RMS ``rms`` V before the ×30 amplifier) of ``duration``
        s at ``fs`` drives the exciter of the virtual rig (:meth:`cvib.sim.rig.Rig.run`,
-       sensor noise ``noise_std_um`` per internal sample, every other setting the rig's).
+       sensor noise ``noise_std_um`` per internal sample, every other setting the rig's),
+       or, with ``identify_channel="control"``, the control patch (the exciter at rest).
     2. :func:`cvib.n4sid` identifies an ``order``-state model with the options given (all
        explicit, ``D = 0``; ``horizon`` None means :func:`cvib.subspace.suggest_horizon`
        for the true first mode, 2.5 of its periods).
@@ -449,12 +458,21 @@ def identify_design_run(
         Chirp RMS in V before the amplifier.
     q, w : float, default :data:`HAND_Q`, :data:`HAND_W`
         Weights of :func:`cvib.lqg.output_weighting`.
+    identify_channel : {"exciter", "control"}, default "exciter"
+        The patch the chirp drives (:data:`IDENTIFY_CHANNELS`). ``"exciter"`` is the
+        paper's experiment: the model is of the exciter → sensor channel, a different
+        channel from the one the controller actuates (``Rig.plant()[0, 1]``, the control
+        patch → sensor). ``"control"`` identifies that channel itself, with the same sensor
+        noise (same ``rng``): the difference between the two is the share of the
+        exciter/control mismatch in a result.
 
     Returns
     -------
     dict
         ``identified`` (False if :func:`cvib.n4sid` failed: then every model number is NaN,
-        every loop counts as unstable and its ``error`` says why), ``f1_hz``, ``zeta1`` (the
+        every loop counts as unstable and its ``error`` says why; ``"dm-robust"`` has its
+        own fallback identification, and its ``error`` starts with ``"no model"`` only when
+        that fails too), ``f1_hz``, ``zeta1`` (the
         identified pair nearest the true f₁), ``f1_err_pct``,
         ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` (the horizon used,
         only when `horizon` is None: a given one is the caller's own setting), and for each
@@ -483,8 +501,19 @@ def identify_design_run(
     f_true, zeta_true = true_first_mode()
     f_dist = disturbance_hz()
     dt = 1.0 / fs
+    identify_channel = check_choice("identify_channel", identify_channel, IDENTIFY_CHANNELS)
     rec, true_ctrl, options, fit, why, chosen = _chain(
-        fs, duration, noise_std_um, rng, order, horizon, weighting, estimator, chirp_hz, rms
+        fs,
+        duration,
+        noise_std_um,
+        rng,
+        order,
+        horizon,
+        weighting,
+        estimator,
+        chirp_hz,
+        rms,
+        identify_channel,
     )
     horizon = options["horizon"]
     nan = math.nan
@@ -498,7 +527,11 @@ def identify_design_run(
     for v in variants:
         try:
             if v == "dm-robust":
-                dsg = _design(robust_model(rec.u, rec.y, fit, **options), v, q, w)
+                try:  # its own identification: no model only when that fails too
+                    model = robust_model(rec.u, rec.y, fit, **options)
+                except (ValueError, np.linalg.LinAlgError) as exc:
+                    raise _NoModel(f"no model: {type(exc).__name__}: {exc}"[:160]) from exc
+                dsg = _design(model, v, q, w)
             elif fit is None:
                 raise _NoModel(why)
             else:
@@ -644,10 +677,17 @@ def robustness_prediction_run(
     return row
 
 
+class _Signals(NamedTuple):
+    """The identification record of one chain: input ``u`` (V before the amplifier), ``y`` (µm)."""
+
+    u: np.ndarray
+    y: np.ndarray
+
+
 class _Chain(NamedTuple):
     """The record, the true control channel and the identification of one chain."""
 
-    rec: Any
+    rec: _Signals
     true_ctrl: control.StateSpace
     options: dict[str, Any]
     fit: Any
@@ -656,15 +696,37 @@ class _Chain(NamedTuple):
 
 
 def _chain(
-    fs, duration, noise_std_um, rng, order, horizon, weighting, estimator, chirp_hz, rms
+    fs,
+    duration,
+    noise_std_um,
+    rng,
+    order,
+    horizon,
+    weighting,
+    estimator,
+    chirp_hz,
+    rms,
+    identify_channel="exciter",
 ) -> _Chain:
-    """Steps 1 and 2 of :func:`identify_design_run`: record and identification."""
+    """Steps 1 and 2 of :func:`identify_design_run`: record and identification.
+
+    ``identify_channel="exciter"`` drives the exciter patch with the chirp (the paper's
+    experiment); ``"control"`` drives the control patch instead (exciter at rest), so the
+    model is of the channel the controller actuates. The sensor noise is drawn the same
+    way in both (same ``rng``: the same noise for the same seed).
+    """
+    identify_channel = check_choice("identify_channel", identify_channel, IDENTIFY_CHANNELS)
     dt = 1.0 / fs
     f0, f1 = (check_real("chirp_hz", c) for c in chirp_hz)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
         u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
-        rec = rig.Rig(fs, noise_std_um=noise_std_um).run(u, rng=rng)
+        bench = rig.Rig(fs, noise_std_um=noise_std_um)
+        if identify_channel == "exciter":
+            rec = _Signals(u, bench.run(u, rng=rng).y)
+        else:
+            run = bench.run(np.zeros_like(u), u_control=u, rng=rng)
+            rec = _Signals(run.u_control, run.y)
         true_ctrl = rig.Rig(fs).plant()[0, 1]
     chosen = horizon is None  # report the horizon only when this run chose it
     if chosen:
@@ -705,9 +767,14 @@ def long_form(frame: pd.DataFrame) -> pd.DataFrame:
     pandas.DataFrame
         The chain's own columns, plus ``design`` (:data:`DESIGNS`), ``noise``
         (:data:`NOISE_MODELS`) and the metrics without their prefix; ``suppression_pct``
-        is ``100 (1 − |S(35 Hz)|)``; ``outcome`` is ``"no model"`` (the identification
-        failed), ``"no design"`` (the design raised, e.g. an unstable mode of the model
-        that the input cannot move), ``"unstable"`` (on the true beam) or ``"stable"``.
+        is ``100 (1 − |S(35 Hz)|)``; ``outcome``, per variant: ``"no model"`` (that
+        variant had no model to design on: its ``error`` starts with ``"no model"``; without
+        an ``error`` column, the chain's ``identified`` is False), ``"no design"`` (the
+        design raised, e.g. an unstable mode of the model that the input cannot move),
+        ``"unstable"`` (on the true beam) or ``"stable"``. The chain's ``identified`` is
+        its own 4th-order identification; ``"dm-robust"`` has its own fallback
+        (:func:`robust_model`), so its loop may be stable in a chain that is not
+        identified.
 
     Examples
     --------
@@ -715,6 +782,16 @@ def long_form(frame: pd.DataFrame) -> pd.DataFrame:
     >>> wide = pd.DataFrame({"seed": [0], "lqg-hand:s35": [0.25], "lqg-hand:rho": [0.9]})
     >>> long_form(wide)[["design", "noise", "suppression_pct", "outcome"]].to_dict("records")
     [{'design': 'lqg', 'noise': 'hand', 'suppression_pct': 75.0, 'outcome': 'stable'}]
+
+    A chain whose identification failed, where the robust procedure found its own model:
+
+    >>> nan = float("nan")
+    >>> wide = pd.DataFrame({"seed": [0], "identified": [False],
+    ...     "lqg-hand:s35": [nan], "lqg-hand:unstable": [True],
+    ...     "lqg-hand:error": ["no model: ValueError: ..."], "dm-robust:s35": [1e-15],
+    ...     "dm-robust:unstable": [False], "dm-robust:error": [""]})
+    >>> long_form(wide)[["noise", "outcome"]].to_dict("records")
+    [{'noise': 'hand', 'outcome': 'no model'}, {'noise': 'robust', 'outcome': 'stable'}]
     """
     if not isinstance(frame, pd.DataFrame):
         raise TypeError(f"frame must be a pandas DataFrame, got {type(frame).__name__}")
@@ -734,11 +811,15 @@ def long_form(frame: pd.DataFrame) -> pd.DataFrame:
     out = pd.concat(parts, ignore_index=True)
     out["suppression_pct"] = 100.0 * (1.0 - out["s35"])
     none = pd.Series(False, index=out.index)
-    identified = out["identified"].astype(bool) if "identified" in out else ~none
-    failed = out["error"].fillna("").astype(str) != "" if "error" in out else none
+    if "error" in out:
+        error = out["error"].astype(object).where(out["error"].notna(), "").astype(str)
+        no_model, failed = error.str.startswith("no model"), error != ""
+    else:  # no per-variant error: the chain's own identification decides
+        no_model = ~out["identified"].astype(bool) if "identified" in out else none
+        failed = none
     unstable = out["unstable"].astype(bool) if "unstable" in out else none
     out["outcome"] = np.select(
-        [~identified, failed, unstable], ["no model", "no design", "unstable"], "stable"
+        [no_model, failed, unstable], ["no model", "no design", "unstable"], "stable"
     )
     return out
 
@@ -992,3 +1073,35 @@ def summarize(values: Iterable[float], *, quantiles: Iterable[float] = (0.05, 0.
         out[key] = float(np.quantile(finite, p)) if finite.size else math.nan
     out["n_undefined"] = int(x.size - finite.size)
     return out
+
+
+# --------------------------------------------------------------------------------------
+# What made a stored study (for its sidecar and its re-verification)
+# --------------------------------------------------------------------------------------
+def blas_kernels() -> list[str]:
+    """The BLAS libraries loaded in this process and their kernels, e.g. ``["openblas Haswell"]``.
+
+    A stored study rerun with the same kernels (and package versions, one BLAS thread)
+    gives the same bits; with other kernels only the rounding differs. NumPy's and SciPy's
+    linear algebra are loaded first, so both their libraries are listed.
+
+    Returns
+    -------
+    list of str
+        Sorted, distinct ``"<library> <kernel>"`` strings (:func:`threadpoolctl.threadpool_info`).
+
+    Examples
+    --------
+    >>> kernels = blas_kernels()
+    >>> isinstance(kernels, list) and all(isinstance(k, str) for k in kernels)
+    True
+    """
+    import scipy.linalg  # noqa: F401 (load SciPy's BLAS too)
+    import threadpoolctl
+
+    found = {
+        f"{info.get('internal_api', '?')} {info.get('architecture', '?')}"
+        for info in threadpoolctl.threadpool_info()
+        if info.get("user_api") == "blas"
+    }
+    return sorted(found)
