@@ -61,11 +61,13 @@ __all__ = [
     "ROBUST_FALLBACKS",
     "TWO_MODE_ZETA",
     "VARIANTS",
+    "LoopPoles",
     "accuracy_run",
     "blas_kernels",
     "disturbance_hz",
     "identify_design_run",
     "long_form",
+    "loop_poles",
     "oscillatory_part",
     "rig_accuracy_run",
     "robust_design",
@@ -1105,3 +1107,96 @@ def blas_kernels() -> list[str]:
         if info.get("user_api") == "blas"
     }
     return sorted(found)
+
+
+class LoopPoles(NamedTuple):
+    """Where the spectral radius of a loop comes from (:func:`loop_poles`)."""
+
+    #: Spectral radius of the closed loop (its largest pole modulus).
+    rho: float
+    #: Largest modulus of the closed-loop poles the controller moved (farther than ``tol``
+    #: from every pole of the plant); NaN if it moved none.
+    rho_moved: float
+    #: Largest modulus of the closed-loop poles left at a pole of the plant; NaN if none.
+    rho_kept: float
+    #: The plant pole that ``rho_kept`` sits at (NaN if none): compare it with
+    #: ``exp(s_k Δt)`` of the beam's modes to name the mode (a mode above ``fs / 2`` is
+    #: aliased, so the pole alone does not tell its frequency).
+    kept_pole: complex
+    #: Smallest distance of a moved pole from the plant's poles, and largest distance of a
+    #: kept one: the gap that makes the split unambiguous.
+    gap: tuple[float, float]
+
+
+def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPoles:
+    """Split the closed-loop poles of ``dsg`` on ``plant`` into the moved and the kept.
+
+    A closed-loop pole within ``tol`` of a pole of the plant is one the controller left in
+    place (a mode it neither sees nor drives, such as the rig's second mode at 205 Hz,
+    aliased to 5.5 Hz at ``fs = 200`` Hz, whose modulus ``exp(−ζ₂ ω₂ Δt)`` is then a floor
+    under the loop's spectral radius); the others are the poles the controller placed.
+    Plant poles at ``z = 0`` (pure delays: the sensor's moving average) are left out, as
+    their cluster is defective and its eigenvalues are not resolved to ``tol``.
+
+    Parameters
+    ----------
+    dsg : LQGDesign
+        The design (its ``controller``, negative feedback ``u = −F y``).
+    plant : control.StateSpace
+        Discrete SISO plant, same sample time.
+    tol : float, default 1e-3
+        Distance in the z-plane below which a closed-loop pole is a plant pole left in
+        place.
+
+    Returns
+    -------
+    LoopPoles
+
+    Examples
+    --------
+    Chapter 4's design, identified from a clean 30 s chirp at 200 Hz, on the true beam:
+
+    >>> import warnings
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore", UserWarning)
+    ...     u = signals.chirp(30.0, 200.0, f0_hz=0.0, f1_hz=100.0, amplitude=2**0.5)
+    ...     rec = rig.Rig(200.0).run(u, rng=0)
+    ...     fit = n4sid(rec.u, rec.y, 4, dt=0.005, horizon=16, feedthrough=False)
+    ...     plant = rig.Rig(200.0).plant()[0, 1]
+    >>> dsg = lqg.design(fit.model, *lqg.output_weighting(fit.model, HAND_Q, HAND_W))
+    >>> split = loop_poles(dsg, plant)
+    >>> modes = rig.Rig(200.0).beam.modal_model(3)
+    >>> w, zeta = modes.omegas, modes.damping_ratios
+    >>> z_modes = np.exp(0.005 * w * (-zeta + 1j * np.sqrt(1 - zeta**2)))
+    >>> int(np.argmin(np.abs(z_modes - split.kept_pole)))  # the second mode, 205 Hz
+    1
+    >>> round(split.rho_kept, 4), round(split.rho_moved, 4)  # e^(−ζ₂ω₂Δt), the controller's
+    (0.9375, 0.9992)
+    """
+    tol = check_positive("tol", tol)
+    closed = control.feedback(plant, dsg.controller)
+    cl = np.linalg.eigvals(np.asarray(closed.A, dtype=float))
+    op = np.linalg.eigvals(np.asarray(plant.A, dtype=float))
+    op = op[np.abs(op) > 1e-6]
+    cl = cl[np.abs(cl) > 1e-6] if op.size else cl
+    dist = (
+        np.min(np.abs(cl[:, None] - op[None, :]), axis=1) if op.size else np.full(cl.size, np.inf)
+    )
+    kept, moved = cl[dist < tol], cl[dist >= tol]
+    nan = math.nan
+    rho = float(np.max(np.abs(cl))) if cl.size else 0.0
+    rho_kept = float(np.max(np.abs(kept))) if kept.size else nan
+    kept_pole = complex(nan, nan)
+    if kept.size:
+        z = kept[np.argmax(np.abs(kept))]
+        kept_pole = complex(op[np.argmin(np.abs(op - z))])
+    return LoopPoles(
+        rho=rho,
+        rho_moved=float(np.max(np.abs(moved))) if moved.size else nan,
+        rho_kept=rho_kept,
+        kept_pole=kept_pole,
+        gap=(
+            float(np.min(dist[dist >= tol])) if moved.size else nan,
+            float(np.max(dist[dist < tol])) if kept.size else nan,
+        ),
+    )
