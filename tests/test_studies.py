@@ -332,7 +332,9 @@ MARGIN = 3.0
 # chain_study at 500 and 1000 Hz: largest relative spread over rows of seeds 0–19 of both
 # settings, rerun with one code (issue 26) under three kernel sets of one AMD EPYC:
 # OpenBLAS's Haswell kernels, OPENBLAS_CORETYPE=Prescott and OPENBLAS_CORETYPE=Sandybridge
-# (rounded up; nulls below NULL left out). These identifications are determined only up
+# (rounded up; nulls below NULL left out; at 200 Hz, seeds 0–19 of the baseline and of the
+# noisiest sensor agreed to 1e-12 in every column, rho_moved and alpha_model included).
+# These identifications are determined only up
 # to directions the chirp does not excite: α on the model (alpha_model) moves by up to
 # half its value with the rounding alone, so under another kernel that comparison is weak
 # by nature, and the bit-identical comparison on the file's own kernels is the check.
@@ -340,22 +342,27 @@ ILL_SPREAD = {
     "f1_hz": 1.5e-3,
     "zeta1": 0.11,
     "lqg-hand:rho": 0.012,
+    "lqg-hand:rho_moved": 0.012,
     "lqg-hand:s35": 0.056,
     "lqg-hand:edge_hz": 0.026,
     "lqg-hand:s35_model": 0.054,
     "lqg-hand:alpha_model": 0.24,
     "lqg-fit:rho": 8.6e-3,
+    "lqg-fit:rho_moved": 0.026,
     "lqg-fit:s35": 0.33,
     "lqg-fit:edge_hz": 0.11,
     "lqg-fit:s35_model": 0.36,
     "lqg-fit:alpha_model": 0.48,
     "dm-hand:rho": 0.17,
+    "dm-hand:rho_moved": 0.17,
     "dm-hand:edge_hz": 2.5e-3,
     "dm-hand:alpha_model": 0.048,
     "dm-fit:rho": 9.7e-3,
+    "dm-fit:rho_moved": 0.029,
     "dm-fit:edge_hz": 0.021,
     "dm-fit:alpha_model": 0.19,
     "dm-robust:rho": 2.4e-3,
+    "dm-robust:rho_moved": 0.032,
     "dm-robust:edge_hz": 0.021,
     "dm-robust:alpha_model": 0.19,
 }
@@ -490,6 +497,7 @@ def _compare_chain(c: _Compare):
             c.close(f"{v}:rho", RTOL)
             c.close(f"{v}:edge_hz", RTOL)
             c.close(f"{v}:alpha_model", RTOL)
+            c.close(f"{v}:rho_moved", RTOL)
             c.null_or_close(f"{v}:s35", RTOL)
             c.null_or_close(f"{v}:s35_model", RTOL)
         return
@@ -499,6 +507,7 @@ def _compare_chain(c: _Compare):
     for v in studies.VARIANTS:
         c.null_or_close(f"{v}:s35_model", MARGIN * ILL_SPREAD.get(f"{v}:s35_model", 0.0))
         c.close(f"{v}:alpha_model", MARGIN * ILL_SPREAD[f"{v}:alpha_model"])
+        c.close(f"{v}:rho_moved", MARGIN * ILL_SPREAD[f"{v}:rho_moved"])
         band = MARGIN * ILL_SPREAD[f"{v}:rho"]
         rho_old, rho_new = c.values(f"{v}:rho")
         c.close(f"{v}:rho", band)

@@ -479,8 +479,11 @@ def identify_design_run(
         ``zeta1_err_pct`` (relative to the true beam, %), ``horizon`` (the horizon used,
         only when `horizon` is None: a given one is the caller's own setting), and for each
         variant ``v``: ``v:rho`` (spectral radius of the true loop, through the delay the
-        controller was designed for), ``v:unstable``, ``v:rho_late`` (the radius with one
-        sample of computation delay more),
+        controller was designed for), ``v:rho_moved`` (the largest modulus of the
+        closed-loop poles the controller moved, :func:`loop_poles`: at 200 Hz ``v:rho`` is
+        often the beam's second mode, 205 Hz aliased to 5.5 Hz, which no controller here
+        moves), ``v:unstable``, ``v:rho_late`` (the radius with one sample of computation
+        delay more),
         ``v:s35`` (``|S|`` at 35 Hz, NaN if unstable), ``v:edge_hz`` (upper edge of the
         band around 35 Hz where ``|S| < 1``, on a grid of 401 frequencies refined by root
         finding; NaN if unstable or no band), ``v:s35_model`` (``|S|`` at 35 Hz on the model the
@@ -540,6 +543,7 @@ def identify_design_run(
                 dsg = _design(fit, v, q, w)
         except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
             res = {"rho": nan, "unstable": True, "rho_late": nan, "s35": nan, "edge_hz": nan}
+            res["rho_moved"] = nan
             res["s35_model"] = nan
             res["alpha_model"] = nan
             res["error"] = (
@@ -547,6 +551,7 @@ def identify_design_run(
             )
         else:
             res = _true_loop(dsg, true_ctrl, f_dist)
+            res["rho_moved"] = loop_poles(dsg, true_ctrl).rho_moved
             s35_model = abs(loop.sensitivity(dsg, [f_dist])[0])
             res |= {
                 "s35_model": float(s35_model),
@@ -1131,6 +1136,8 @@ class LoopPoles(NamedTuple):
 def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPoles:
     """Split the closed-loop poles of ``dsg`` on ``plant`` into the moved and the kept.
 
+    The loop is closed through the design's own delay (:meth:`cvib.lqg.LQGDesign.loop_plant`).
+
     A closed-loop pole within ``tol`` of a pole of the plant is one the controller left in
     place (a mode it neither sees nor drives, such as the rig's second mode at 205 Hz,
     aliased to 5.5 Hz at ``fs = 200`` Hz, whose modulus ``exp(−ζ₂ ω₂ Δt)`` is then a floor
@@ -1174,7 +1181,7 @@ def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPole
     (0.9375, 0.9992)
     """
     tol = check_positive("tol", tol)
-    closed = control.feedback(plant, dsg.controller)
+    closed = control.feedback(dsg.loop_plant(plant), dsg.controller)  # its own delay
     cl = np.linalg.eigvals(np.asarray(closed.A, dtype=float))
     op = np.linalg.eigvals(np.asarray(plant.A, dtype=float))
     op = op[np.abs(op) > 1e-6]
