@@ -368,7 +368,8 @@ ILL_SPREAD = {
 }
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
-# the horizon, the larger (0.005 points at 10 block rows, 3.8 at 40)
+# the horizon, the larger (0.005 points at 10 block rows, 3.8 at 40); measured again with
+# the code of issue 26 under the same three kernel sets: 1.6e-4 and 1.9 points, within
 RIG_SPREAD = {"f1": 3e-4, "zeta1_err_pct": 4.0}
 # rig_horizon: the first mode is found when its frequency error is below FOUND_PCT; every
 # row measured is either below 0.2 % or above 19 %, on all three kernels
@@ -591,10 +592,12 @@ def test_stored_rows_are_reproduced(stem, func, compare, rows):
 
 def test_stored_row_comparison_can_fail():
     """The comparison above catches a change beyond rounding, in each kind of row."""
-    frame, _ = _stored("chain_study")
+    frame, meta = _stored("chain_study")
     for where, seed in CHAIN_ROWS[:2]:
-        i = _locate(frame, where, seed)
-        stored = frame.iloc[i]
+        # a fresh row of the stored setting and seed, as the stored one would be once
+        # the file is regenerated (the check is of the comparison, not of the file)
+        _, stored = _rerun(studies.identify_design_run, frame, meta, _locate(frame, where, seed))
+        i = f"{where} seed {seed}"
         for same_build in (False, True):
             bad = stored.copy()
             bad["f1_hz"] = stored["f1_hz"] * 1.01
