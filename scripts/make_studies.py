@@ -253,15 +253,20 @@ def main(argv: list[str] | None = None) -> None:
             each = (time.perf_counter() - t0) / len(seeds[: args.seeds or 1])
             print(f"{each:6.2f} s per run × {len(seeds)}  {setting}", flush=True)
         return
-    backend = "loky"
+    backend, kernels, client = "loky", studies.blas_kernels(), None
     if args.scheduler is not None:
         from dask.distributed import Client
 
-        client = Client(args.scheduler)  # noqa: F841 (the sweep's backend finds it)
+        client = Client(args.scheduler)  # the sweep's Dask backend finds it
         backend = "dask"
+        # the rows are computed on the workers: record their kernels, not this process's
+        on_workers = client.run(studies.blas_kernels).values()
+        kernels = sorted({k for found in on_workers for k in found})
     t0 = time.perf_counter()
     frame = run(args.study, args.n_jobs, backend=backend, n_seeds=args.seeds)
     elapsed = time.perf_counter() - t0
+    if client is not None:
+        client.close()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     frame.to_csv(out / f"{stem}.csv", index=False)
@@ -286,7 +291,7 @@ def main(argv: list[str] | None = None) -> None:
         "backend": backend,
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         # with these kernels and versions a rerun of any row gives the same bits
-        "blas_kernels": studies.blas_kernels(),
+        "blas_kernels": kernels,
         "versions": versions(),
     }
     (out / f"{stem}.json").write_text(json.dumps(sidecar, indent=1) + "\n")
