@@ -330,41 +330,49 @@ RTOL = 1e-9
 NULL = 1e-12
 MARGIN = 3.0
 # chain_study at 500 and 1000 Hz: largest relative spread over rows of seeds 0–19 of both
-# settings, rerun with one code (issue 26) under three kernel sets of one AMD EPYC:
-# OpenBLAS's Haswell kernels, OPENBLAS_CORETYPE=Prescott and OPENBLAS_CORETYPE=Sandybridge
-# (rounded up; nulls below NULL left out; at 200 Hz, seeds 0–19 of the baseline and of the
-# noisiest sensor agreed to 1e-12 in every column, rho_moved and alpha_model included).
-# These identifications are determined only up
-# to directions the chirp does not excite: α on the model (alpha_model) moves by up to
-# half its value with the rounding alone, so under another kernel that comparison is weak
-# by nature, and the bit-identical comparison on the file's own kernels is the check.
+# settings, rerun with one code (issue 26, after dm-robust became the core's procedure)
+# under four kernel sets of one AMD EPYC: OPENBLAS_CORETYPE=Haswell (the kernels that made
+# the stored files), Prescott, Sandybridge and SkylakeX (what OpenBLAS picks on that CPU),
+# by scripts/kernel_spread.py (rounded up; nulls below NULL left out; at 200 Hz every
+# column agreed to 1e-12). These identifications are determined only up to directions the
+# chirp does not excite: α on the model (alpha_model) moves by up to half its value with
+# the rounding alone, so under another kernel that comparison is weak by nature, and the
+# bit-identical comparison on the file's own kernels is the check. After a change of the
+# code, measure again (same command) before the study is regenerated:
+#   python scripts/kernel_spread.py chain --where fs=500 --where fs=1000 --seeds 20 \
+#       --coretypes Haswell,Prescott,Sandybridge,SkylakeX
 ILL_SPREAD = {
-    "f1_hz": 1.5e-3,
-    "zeta1": 0.11,
+    "f1_hz": 0.0015,
+    "zeta1": 0.15,
     "lqg-hand:rho": 0.012,
-    "lqg-hand:rho_moved": 0.012,
+    "lqg-hand:rho_late": 0.0093,
     "lqg-hand:s35": 0.056,
     "lqg-hand:edge_hz": 0.026,
+    "lqg-hand:rho_moved": 0.012,
     "lqg-hand:s35_model": 0.054,
     "lqg-hand:alpha_model": 0.24,
-    "lqg-fit:rho": 8.6e-3,
+    "lqg-fit:rho": 0.013,
+    "lqg-fit:rho_late": 0.011,
+    "lqg-fit:s35": 0.55,
+    "lqg-fit:edge_hz": 0.13,
     "lqg-fit:rho_moved": 0.026,
-    "lqg-fit:s35": 0.33,
-    "lqg-fit:edge_hz": 0.11,
-    "lqg-fit:s35_model": 0.36,
+    "lqg-fit:s35_model": 0.56,
     "lqg-fit:alpha_model": 0.48,
     "dm-hand:rho": 0.17,
+    "dm-hand:rho_late": 0.088,
+    "dm-hand:edge_hz": 0.0025,
     "dm-hand:rho_moved": 0.17,
-    "dm-hand:edge_hz": 2.5e-3,
-    "dm-hand:alpha_model": 0.048,
-    "dm-fit:rho": 9.7e-3,
-    "dm-fit:rho_moved": 0.029,
-    "dm-fit:edge_hz": 0.021,
-    "dm-fit:alpha_model": 0.19,
-    "dm-robust:rho": 2.4e-3,
-    "dm-robust:rho_moved": 0.032,
-    "dm-robust:edge_hz": 0.021,
-    "dm-robust:alpha_model": 0.19,
+    "dm-hand:alpha_model": 0.056,
+    "dm-fit:rho": 0.0097,
+    "dm-fit:rho_late": 0.021,
+    "dm-fit:edge_hz": 0.039,
+    "dm-fit:rho_moved": 0.036,
+    "dm-fit:alpha_model": 0.21,
+    "dm-robust:rho": 0.021,
+    "dm-robust:rho_late": 0.013,
+    "dm-robust:edge_hz": 0.026,
+    "dm-robust:rho_moved": 0.024,
+    "dm-robust:alpha_model": 0.32,
 }
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
@@ -499,6 +507,7 @@ def _compare_chain(c: _Compare):
             c.close(f"{v}:edge_hz", RTOL)
             c.close(f"{v}:alpha_model", RTOL)
             c.close(f"{v}:rho_moved", RTOL)
+            c.close(f"{v}:rho_late", RTOL)
             c.null_or_close(f"{v}:s35", RTOL)
             c.null_or_close(f"{v}:s35_model", RTOL)
         return
@@ -509,6 +518,7 @@ def _compare_chain(c: _Compare):
         c.null_or_close(f"{v}:s35_model", MARGIN * ILL_SPREAD.get(f"{v}:s35_model", 0.0))
         c.close(f"{v}:alpha_model", MARGIN * ILL_SPREAD[f"{v}:alpha_model"])
         c.close(f"{v}:rho_moved", MARGIN * ILL_SPREAD[f"{v}:rho_moved"])
+        c.close(f"{v}:rho_late", MARGIN * ILL_SPREAD[f"{v}:rho_late"])
         band = MARGIN * ILL_SPREAD[f"{v}:rho"]
         rho_old, rho_new = c.values(f"{v}:rho")
         c.close(f"{v}:rho", band)
