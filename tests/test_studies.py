@@ -608,15 +608,22 @@ def test_stored_row_comparison_can_fail():
         # the file is regenerated (the check is of the comparison, not of the file)
         _, stored = _rerun(studies.identify_design_run, frame, meta, _locate(frame, where, seed))
         i = f"{where} seed {seed}"
+        # a controller whose ρ lies clear of 1 by more than its tolerance: its verdict
+        # "stable on the beam" is compared under any kernels
+        clear = [
+            v
+            for v in studies.VARIANTS
+            if abs(float(stored[f"{v}:rho"]) - 1.0) > MARGIN * ILL_SPREAD[f"{v}:rho"]
+        ]
+        assert clear, i
         for same_build in (False, True):
             bad = stored.copy()
             bad["f1_hz"] = stored["f1_hz"] * 1.01
-            # dm-robust's ρ lies clear of 1 (by more than its tolerance) in both rows
-            bad["dm-robust:unstable"] = not stored["dm-robust:unstable"]
+            bad[f"{clear[0]}:unstable"] = not stored[f"{clear[0]}:unstable"]
             check = _Compare(stored, bad, same_build=same_build)
             _compare_chain(check)
             assert any(p.startswith("f1_hz") for p in check.problems), i
-            assert any(p.startswith("dm-robust:unstable") for p in check.problems), i
+            assert any(p.startswith(f"{clear[0]}:unstable") for p in check.problems), i
             same = _Compare(stored, stored.copy(), same_build=same_build)
             _compare_chain(same)
             assert same.problems == [], same.problems
