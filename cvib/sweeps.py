@@ -377,8 +377,14 @@ class RateBound:
     def __str__(self) -> str:
         return (
             f"{self.k} of {self.n} (one-sided {100 * self.confidence:g} % upper bound "
-            f"{_percent(self.upper)})"
+            f"{self.upper_percent})"
         )
+
+    @property
+    def upper_percent(self) -> str:
+        """:attr:`upper` as a percentage, rounded up (one decimal from 1 %, two significant
+        digits below), e.g. ``"3.0 %"``: a bound is never shown smaller than it is."""
+        return _percent(self.upper)
 
     def at_most(self, rate: float) -> bool:
         """The verdict "the rate is at most `rate`" at this confidence: ``upper <= rate``.
