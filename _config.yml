@@ -28,20 +28,24 @@ parse:
 bibtex_bibfiles:
   - references.bib
 
-repository:
-  url: https://github.com/cvib-book/cvib-book
-  path_to_book: book
-  branch: main
-
-launch_buttons:
-  notebook_interface: jupyterlab
-  binderhub_url: https://mybinder.org
-  colab_url: https://colab.research.google.com
+# No repository, launch (Binder, Colab) or issues buttons: the project's public address is not
+# recorded anywhere in this repository, and a button to a guessed one leads nowhere. Add
+# `repository: url:` and `launch_buttons:` here once the repository is published.
 
 html:
-  use_repository_button: true
-  use_issues_button: true
   home_page_in_navbar: true
+  # Every page's footer: the licences (text and figures CC BY 4.0, code BSD-3-Clause) and how
+  # to cite; tests/test_release.py checks it against CITATION.cff and cvib.__version__
+  extra_footer: >-
+    <p class="cvib-licence">Text and figures:
+    <a href="https://creativecommons.org/licenses/by/4.0/">CC BY 4.0</a>
+    (LICENSES/CC-BY-4.0.txt); code, the cvib package and the notebooks' code cells:
+    BSD-3-Clause (LICENSE).</p>
+    <p class="cvib-citation">Cite as: the cvib-book contributors, <em>cvib-book: an open
+    replication of &ldquo;Linear System Identification and Vibration Control of End-Effector
+    for Industrial Robots&rdquo;</em>, version 0.1.0, 2026 (CITATION.cff); the replicated
+    paper: Appl. Sci. 2020, 10(23), 8537,
+    <a href="https://doi.org/10.3390/app10238537">doi:10.3390/app10238537</a>.</p>
 
 sphinx:
   extra_extensions:
