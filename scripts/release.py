@@ -189,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run:
         print(f"checks passed: would tag {head} as {release.tag} (dry run, no tag made)")
         return 0
-    made = _git(args.repo, "tag", "-a", release.tag, "-m", message, "HEAD")
+    # whitespace only: git's default cleanup drops the changelog's "### Added" lines as comments
+    made = _git(args.repo, "tag", "-a", "--cleanup=whitespace", release.tag, "-m", message, "HEAD")
     if made.returncode != 0:
         print(f"git tag failed: {made.stderr.strip()}", file=sys.stderr)
         return 1

@@ -100,7 +100,7 @@ def test_release_makes_an_annotated_tag_with_the_changelog(repo):
     assert _git(repo, "rev-list", "-n", "1", "v1.2.0") == _git(repo, "rev-parse", "HEAD")
     message = _git(repo, "tag", "-l", "--format=%(contents)", "v1.2.0")
     assert message.startswith("cvib-book 1.2.0 (2027-01-15)")
-    assert "- a thing" in message and "an older thing" not in message
+    assert "### Added\n- a thing" in message and "an older thing" not in message
     # a second release of the same version is refused
     assert release.main(["--repo", str(repo)]) == 1
     assert any("exists already" in p for p in release.check(repo).problems)
