@@ -5,7 +5,7 @@
 #   Your own structure (numbered: 05b_own_structure),
 #   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
-#   Appendices (not numbered: notation, glossary, api, benchmarks, references, status).
+#   Appendices (not numbered: course map, theory, notation, glossary, api, references, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
 format: jb-book
 root: intro
@@ -38,6 +38,7 @@ parts:
       - file: 08_subspace_accuracy
   - caption: Appendices
     chapters:
+      - file: course
       - file: theory_lqr_kalman
       - file: theory_subspace
       - file: notation
