@@ -261,12 +261,14 @@ def run_times_from_record(path: Path) -> tuple[dict[str, float], str]:
 
 def run_times_from_page(page: str) -> tuple[dict[str, float], str]:
     """The run times and their source line already on the page (to keep them)."""
+    files = {Path(f).stem: f for _, _, week in SYLLABUS for f in week}
     times = {}
-    for match in re.finditer(
-        r"^  - `(?P<file>[\w.]+)`\n(?:  - .*\n){3}  - (?P<run>\S+)$", page, re.M
-    ):
+    row = re.compile(
+        r"^\* - (?:\d+\. )?\{doc\}`(?P<stem>[\w.]+)`\n(?:  - .*\n){3}  - (?P<run>\S+)$", re.M
+    )
+    for match in row.finditer(page):
         if match.group("run") != "—":
-            times[match.group("file")] = float(match.group("run"))
+            times[files[match.group("stem")]] = float(match.group("run"))
     source = re.search(r"^Run times: (?P<s>.+?)\.$", page, re.MULTILINE)
     return times, source.group("s") if source else "not recorded"
 
@@ -314,7 +316,7 @@ def render(chapters: dict[str, Chapter], source: str) -> str:
         ":header-rows: 1",
         ":name: tab-course-chapters",
         "",
-        _row("chapter", "file", "words", "reading (min)", "solutions (min)", "run (s)"),
+        _row("chapter", "words", "reading (min)", "solutions (min)", "run (s)"),
     ]
     for _, _, files in SYLLABUS:
         for f in files:
@@ -324,7 +326,6 @@ def render(chapters: dict[str, Chapter], source: str) -> str:
                 "\n".join(
                     [
                         f"* - {number}{{doc}}`{Path(f).stem}`",
-                        f"  - `{f}`",
                         f"  - {ch.words}",
                         f"  - {ch.reading_min}",
                         f"  - {ch.solutions_min}",
