@@ -5,7 +5,8 @@
 #   Your own structure (numbered: 05b_own_structure),
 #   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
-#   Appendices (not numbered: course map, theory, notation, glossary, api, references, status).
+#   Appendices (not numbered: course map, theory, notation, glossary, api, references,
+#   changelog, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
 format: jb-book
 root: intro
@@ -72,4 +73,5 @@ parts:
           - file: api/book/own_data
           - file: api/book/ac_estimators
       - file: references
+      - file: changelog
       - file: status

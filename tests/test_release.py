@@ -259,3 +259,10 @@ def test_the_runtime_install_is_a_pinned_part_of_the_full_one():
     assert {"jupyterlab", "ipykernel", "ipywidgets", "myst-nb"} <= set(runtime)
     tools = {"jupyter-book", "pytest", "selenium", "ruff", "sphinx-book-theme"}
     assert not tools & set(runtime)
+
+
+def test_the_book_shows_the_changelog_and_the_citation():
+    page = (ROOT / "book" / "changelog.md").read_text(encoding="utf-8")
+    assert "```{include} ../CHANGELOG.md" in page
+    assert "```{literalinclude} ../CITATION.cff" in page
+    assert "file: changelog\n" in (ROOT / "_toc.yml").read_text(encoding="utf-8")
