@@ -72,7 +72,7 @@ sphinx:
     numpydoc_xref_param_type: false
     # third-party names stay plain text (no intersphinx: the build has no network)
     nitpick_ignore_regex:
-      - ["py:.*", "(numpy|np|scipy|control|pandas|pd|matplotlib|joblib|ipywidgets|dask)\\..*"]
+      - ["py:.*", "(numpy|np|scipy|control|pandas|pd|matplotlib|joblib|ipywidgets|dask|threadpoolctl)\\..*"]
     nb_execution_raise_on_error: true
     nb_execution_show_tb: true
     bibtex_reference_style: label
