@@ -637,7 +637,8 @@ def test_stored_rows_are_reproduced(stem, func, compare, rows):
 def test_stored_row_comparison_can_fail():
     """The comparison above catches a change beyond rounding, in each kind of row."""
     frame, meta = _stored("chain_study")
-    for where, seed in CHAIN_ROWS[:2]:
+    checked = 0
+    for where, seed in CHAIN_ROWS:
         # a fresh row of the stored setting and seed, as the stored one would be once
         # the file is regenerated (the check is of the comparison, not of the file)
         _, stored = _rerun(studies.identify_design_run, frame, meta, _locate(frame, where, seed))
@@ -649,7 +650,9 @@ def test_stored_row_comparison_can_fail():
             for v in studies.VARIANTS
             if abs(float(stored[f"{v}:rho"]) - 1.0) > MARGIN * ILL_SPREAD[f"{v}:rho"]
         ]
-        assert clear, i
+        if not clear:  # every loop of this row too close to 1 to flip under any kernels
+            continue
+        checked += 1
         for same_build in (False, True):
             bad = stored.copy()
             bad["f1_hz"] = stored["f1_hz"] * 1.01
@@ -668,6 +671,7 @@ def test_stored_row_comparison_can_fail():
         strict = _Compare(stored, nudged, same_build=True)
         _compare_chain(strict)
         assert [p.split(" ")[0] for p in strict.problems] == ["dm-robust:alpha_model:"]
+    assert checked >= 2, "fewer than two rows with a controller clear of the stability edge"
 
 
 @pytest.mark.parametrize("stem", ["chain_study", "chain_control"])
