@@ -63,7 +63,8 @@ Examples
 >>> wn = 2 * np.pi * 30.0
 >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
 >>> b = cvib.design_for_budget(plant, u_rms=0.5, disturbance_hz=30.0,
-...                            disturbance_amplitude=1.0, noise_variance=1e-4)
+...                            disturbance_amplitude=1.0, noise_variance=1e-4,
+...                            disturbance_model=False)
 >>> b.limited_by, b.delay_samples, bool(b.controller_radius < 1)  # |S| <= 2 binds first
 ('sensitivity', 1, True)
 >>> bool(b.u_rms < 0.5 and b.s_at_disturbance < 0.05)  # resonance damped more than 20×
@@ -72,6 +73,7 @@ True
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
@@ -89,7 +91,7 @@ from ._validate import check_choice, check_integer, check_positive, renamed
 from .lqg import LQGDesign, design
 from .subspace import IdentifiedModel
 
-__all__ = ["BudgetDesign", "design_for_budget"]
+__all__ = ["MAX_WASHOUT_HZ", "BudgetDesign", "auto_washout_hz", "design_for_budget"]
 
 #: The peak command counts this many standard deviations of its noise part (a Gaussian
 #: exceeds 3 σ in 0.27 % of the samples).
@@ -213,7 +215,8 @@ class BudgetDesign:
         >>> import numpy as np, control, cvib
         >>> plant = control.ss([[0.9]], [[1.0]], [[1.0]], [[0.0]], 0.01)
         >>> b = cvib.design_for_budget(plant, u_rms=0.1, disturbance_hz=5.0,
-        ...                            disturbance_amplitude=1.0, noise_variance=0.01)
+        ...                            disturbance_amplitude=1.0, noise_variance=0.01,
+        ...                            disturbance_model=False)
         >>> b.summary()["quantity"].tolist()[:3]
         ['command budget (rms)', 'command RMS', 'command peak']
         """
@@ -230,6 +233,8 @@ class BudgetDesign:
             ("peak |S|", self.s_peak, "—"),
             ("frequency of peak |S|", self.s_peak_hz, "Hz"),
             ("computation delay", self.delay_samples, "samples"),
+            ("disturbance model", bool(self.design.disturbance_hz), "—"),
+            ("washout (raw reading)", _or_nan(self.design.washout_hz), "Hz"),
             ("controller radius (max |pole|)", self.controller_radius, "—"),
             ("closed-loop radius on the model", self.closed_loop_radius, "—"),
             (
@@ -254,8 +259,9 @@ def design_for_budget(
     disturbance_amplitude: float | None = None,
     disturbance: np.ndarray | None = None,
     modes: Sequence[float] | None = None,
-    disturbance_model: bool = False,
+    disturbance_model: bool | None = None,
     delay_samples: int = 1,
+    washout_hz: float | str | None = "auto",
     stable_controller: bool = True,
     check_models: Sequence[control.StateSpace | IdentifiedModel] = (),
     max_sensitivity: float | None = MAX_SENSITIVITY,
@@ -306,15 +312,27 @@ def design_for_budget(
     modes : sequence of float, optional
         Frequencies (Hz) of the modes to damp: ``Q`` weights only the output of the
         model's modes nearest to them (each within 10 %). Default: the whole output.
-    disturbance_model : bool, default False
+    disturbance_model : bool or None, default None
         Add an undamped model of the disturbance at ``f_d`` (:func:`cvib.lqg.design`'s
         ``disturbance_hz``, the internal-model principle): ``|S(f_d)| = 0`` on every plant
         the loop is stable with, for a command ``a / |P(f_d)|`` at ``f_d`` that no ``ρ``
         changes. For a disturbance of known, steady frequency; its two controller poles
-        on the unit circle are intended and not counted by `stable_controller`.
+        on the unit circle are intended and not counted by `stable_controller`. None: with
+        it for a sinusoid (`disturbance_hz` and `disturbance_amplitude`), unless no ``ρ``
+        then meets the constraints (its notch beside a lightly damped mode can raise the
+        peak of ``|S|`` above `max_sensitivity` at every ``ρ``) or the model cannot carry
+        it (a transmission zero at ``f_d``): then without it, with a ``UserWarning``
+        saying why; without it for a record.
     delay_samples : int, default 1
         Computation delay of the target, in samples (:func:`cvib.lqg.design`); 0 only for
         a target that applies ``u[k]`` within the sample that measured ``y[k]``.
+    washout_hz : float, "auto" or None, default "auto"
+        Corner (Hz) of the washout on the reading (:func:`cvib.lqg.design`), so the
+        controller runs on the raw reading (a sensor's stand-off and slow drift included)
+        and has no loop gain at 0 Hz, where an identified model's gain is least certain.
+        ``"auto"``: :func:`auto_washout_hz`, a twentieth of the lowest of the weighted
+        modes (all the model's modes without `modes`) and `disturbance_hz`, at most
+        :data:`MAX_WASHOUT_HZ`. None: none (then zero the reading first).
     stable_controller : bool, default True
         Require a stable controller (all poles strictly inside the unit circle, apart
         from those of the disturbance model).
@@ -362,7 +380,8 @@ def design_for_budget(
     >>> wn = 2 * np.pi * 30.0
     >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     >>> b = cvib.design_for_budget(plant, u_peak=1.0, disturbance_hz=30.0,
-    ...                            disturbance_amplitude=1.0, noise_variance=1e-4)
+    ...                            disturbance_amplitude=1.0, noise_variance=1e-4,
+    ...                            disturbance_model=False)
     >>> round(b.u_peak, 4), b.limited_by, bool(1 < b.s_peak <= 2)
     (1.0, 'budget', True)
 
@@ -393,6 +412,7 @@ def design_for_budget(
         stable_controller=stable_controller,
         check_models=check_models,
         disturbance_model=disturbance_model,
+        washout_hz=washout_hz,
     )
     plant, f_d, a = args.plant, args.disturbance_hz, args.disturbance_amplitude
     B = np.asarray(plant.B, float)
@@ -401,7 +421,29 @@ def design_for_budget(
     QN = a**2 / (2 * args.gain**2) * (B @ B.T)
     RN = np.array([[args.noise_variance]])
     f = np.unique(np.append(np.linspace(0.0, 0.5 / float(plant.dt), args.n_points), f_d))
-    best, limited_by = _bisect_rho(args, Q, QN, RN, f)
+    if args.disturbance_model is None:  # the internal model for a sinusoid, if feasible
+        with_model = dataclasses.replace(args, disturbance_model=args.record is None)
+        try:
+            best, limited_by = _bisect_rho(with_model, Q, QN, RN, f)
+        except ValueError as exc:
+            if not with_model.disturbance_model:
+                raise
+            why = (
+                f"even the most expensive control gives {exc.failure}"
+                if isinstance(exc, _Infeasible)
+                else str(exc)
+            )
+            warnings.warn(
+                f"designed without a disturbance model at {f_d:g} Hz: with it, {why}; pass "
+                "disturbance_model=True (and relax what it fails) to keep it",
+                UserWarning,
+                stacklevel=2,
+            )
+            best, limited_by = _bisect_rho(
+                dataclasses.replace(args, disturbance_model=False), Q, QN, RN, f
+            )
+    else:
+        best, limited_by = _bisect_rho(args, Q, QN, RN, f)
     k = int(np.argmax(best.s))
     record = args.record is not None
     return BudgetDesign(
@@ -454,7 +496,8 @@ class _BudgetArguments:
     delay_samples: int
     stable_controller: bool
     check_models: tuple[control.StateSpace, ...]
-    disturbance_model: bool
+    disturbance_model: bool | None
+    washout_hz: float | None
 
 
 def _as_plant(name, model) -> control.StateSpace:
@@ -481,6 +524,7 @@ def _check_budget_arguments(
     stable_controller,
     check_models,
     disturbance_model,
+    washout_hz,
 ) -> _BudgetArguments:
     """Validate :func:`design_for_budget`'s arguments (its Raises section), in its order."""
     plant = _as_plant("model", model)
@@ -530,9 +574,9 @@ def _check_budget_arguments(
         raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
     weighted, modes_hz = _weighted_output(plant, modes)
     delay = check_integer("delay_samples", delay_samples, minimum=0)
-    if not isinstance(disturbance_model, bool):
+    if disturbance_model is not None and not isinstance(disturbance_model, bool):
         raise TypeError(
-            f"disturbance_model must be a bool, got {type(disturbance_model).__name__}"
+            f"disturbance_model must be a bool or None, got {type(disturbance_model).__name__}"
         )
     if not isinstance(stable_controller, bool):
         raise TypeError(
@@ -547,10 +591,65 @@ def _check_budget_arguments(
                 f"got {float(p.dt):g} s"
             )
         checks.append(p)
+    if isinstance(washout_hz, str):
+        if washout_hz != "auto":
+            raise ValueError(f'washout_hz must be a number, "auto" or None, got {washout_hz!r}')
+        washout_hz = auto_washout_hz(plant, modes_hz or None, f_d)
+    elif washout_hz is not None:
+        washout_hz = check_positive("washout_hz", washout_hz)
     return _BudgetArguments(
         plant, kind, budget, f_d, a, record, V, estimator, n_points, (lo, hi), s_max, gain,
         weighted, modes_hz, delay, stable_controller, tuple(checks), disturbance_model,
+        washout_hz,
     )  # fmt: skip
+
+
+#: Largest washout corner :func:`auto_washout_hz` chooses, Hz: thermal drift and a
+#: sensor's stand-off are far slower.
+MAX_WASHOUT_HZ = 1.0
+
+
+def auto_washout_hz(plant, modes_hz=None, disturbance_hz=None) -> float:
+    """The washout corner :func:`design_for_budget` chooses: ``min(f) / 20``, at most 1 Hz.
+
+    ``f`` runs over `modes_hz` (default: the natural frequencies of the plant's complex
+    poles) and `disturbance_hz`. A first-order washout at ``f / 20`` changes the loop at
+    ``f`` by a gain of ``0.9988`` and a phase lead of ``2.9°``; thermal drift and a
+    stand-off, far slower, are removed.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Discrete plant.
+    modes_hz : sequence of float, optional
+        The frequencies of the modes to be controlled, Hz.
+    disturbance_hz : float, optional
+        The disturbance's frequency, Hz.
+
+    Returns
+    -------
+    float
+        The corner in Hz.
+
+    Examples
+    --------
+    >>> import numpy as np, control
+    >>> wn = 2 * np.pi * 30.0
+    >>> plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
+    >>> round(auto_washout_hz(plant), 3), auto_washout_hz(plant, disturbance_hz=35.0)
+    (1.0, 1.0)
+    >>> round(auto_washout_hz(plant, modes_hz=[10.0]), 3)
+    0.5
+    """
+    freqs = list(modes_hz) if modes_hz else []
+    if not freqs:
+        dt = float(plant.dt)
+        z = np.linalg.eigvals(np.asarray(plant.A, dtype=float))
+        z = z[(z.imag > 0) & (np.abs(z) > 0)]
+        freqs = list(np.abs(np.log(z)) / (2 * np.pi * dt))
+    if disturbance_hz is not None:
+        freqs.append(float(disturbance_hz))
+    return float(min([MAX_WASHOUT_HZ, *(f / 20.0 for f in freqs if f > 0)]))
 
 
 def _check_record(disturbance) -> np.ndarray:
@@ -614,6 +713,14 @@ def _weighted_output(plant, modes) -> tuple[np.ndarray, tuple[float, ...]]:
     return C @ proj, tuple(sorted(float(f_n[j]) for j in chosen))
 
 
+class _Infeasible(ValueError):
+    """No ρ in the bracket meets the constraints; ``failure`` says what the best fails."""
+
+    def __init__(self, failure: str, message: str):
+        super().__init__(message)
+        self.failure = failure
+
+
 def _bisect_rho(args: _BudgetArguments, Q, QN, RN, f) -> tuple[_Trial, str]:
     """The most aggressive feasible design in ``rho_range`` and what limits it.
 
@@ -625,10 +732,11 @@ def _bisect_rho(args: _BudgetArguments, Q, QN, RN, f) -> tuple[_Trial, str]:
     lo, hi = args.rho_range
     top = _evaluate(args, Q, QN, RN, f, hi)
     if top.failure:
-        raise ValueError(
+        raise _Infeasible(
+            top.failure,
             f"even rho = {hi:g} (the most expensive control tried) gives {top.failure}: "
             "raise rho_range[1], the budget or max_sensitivity"
-            + (", or drop that check model" if top.failed == "check_models" else "")
+            + (", or drop that check model" if top.failed == "check_models" else ""),
         )
     bottom = _evaluate(args, Q, QN, RN, f, lo)
     if not bottom.failure:
@@ -657,6 +765,7 @@ def _evaluate(args: _BudgetArguments, Q, QN, RN, f, rho: float) -> _Trial:
     d = design(
         args.plant, Q, R, QN, RN, estimator=args.estimator, delay_samples=args.delay_samples,
         disturbance_hz=(args.disturbance_hz,) if args.disturbance_model else (),
+        washout_hz=args.washout_hz,
     )  # fmt: skip
     nan = math.nan
     trial = dict(rho=rho, design=d, R=R, amp=nan, noise_rms=nan, value=math.inf)

@@ -61,10 +61,18 @@ import scipy.linalg
 import scipy.signal
 
 from ._lti import check_system, frequency_response
-from ._validate import check_choice, check_integer, counted
+from ._validate import check_choice, check_integer, check_positive, counted
 from .lqg import LQGDesign
 
-__all__ = ["RoundingEffect", "controller_realization", "export_controller", "rounding_effect"]
+__all__ = [
+    "CONVENTION",
+    "MIN_DISK_MARGIN",
+    "ExportedController",
+    "RoundingEffect",
+    "controller_realization",
+    "export_controller",
+    "rounding_effect",
+]
 
 FORMATS = ("json", "c")
 REALIZATIONS = ("modal", "companion", "design")
@@ -119,27 +127,50 @@ def controller_realization(
     ...                        sorted(np.linalg.eigvals(d.controller.A), key=np.angle)))
     ('modal', True)
     """
+    sys, form, _ = _realized(design, realization)
+    return sys, form
+
+
+def _realized(design: LQGDesign, realization: str):
+    """:func:`controller_realization`, and the anti-windup column in its basis."""
     if not isinstance(design, LQGDesign):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
     realization = check_choice("realization", realization, REALIZATIONS)
     ctrl = check_system("design.controller", design.controller, discrete=True)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(ctrl))
     B, C, D = B, -C, -D  # u = -F(z) y: the export is -F(z), the sign included
+    b_aw = np.asarray(design.anti_windup_input, dtype=float)
     dt = float(ctrl.dt)
     if realization == "design":
-        return control.ss(A, B, C, D, dt), "design"
+        return control.ss(A, B, C, D, dt), "design", b_aw
     if realization == "companion":
         if ctrl.ninputs != 1 or ctrl.noutputs != 1:
             raise ValueError('realization="companion" is for SISO controllers only')
         # the polynomial route a transfer function takes: ss -> (num, den) -> companion
         num, den = scipy.signal.ss2tf(A, B, C, D)
-        return control.ss(*scipy.signal.tf2ss(num, den), dt), "companion"
-    (A, B, C), form = _modal(A, B, C)
-    return control.ss(A, B, C, D, dt), form
+        comp = control.ss(*scipy.signal.tf2ss(num, den), dt)
+        # the same state in the companion basis: x_c = T⁻¹ x with T = W W_c⁻¹ (W, W_c
+        # the two controllability matrices); a column of zeros if the map is singular
+        n = A.shape[0]
+        W = np.column_stack([np.linalg.matrix_power(A, i) @ B[:, 0] for i in range(n)])
+        Ac, Bc = np.asarray(comp.A), np.asarray(comp.B)
+        Wc = np.column_stack([np.linalg.matrix_power(Ac, i) @ Bc[:, 0] for i in range(n)])
+        try:
+            T = W @ np.linalg.inv(Wc)
+            b_c = np.linalg.solve(T, b_aw)
+        except np.linalg.LinAlgError:
+            b_c = np.zeros_like(b_aw)
+        return comp, "companion", b_c
+    (A, Bx, C), form = _modal(A, np.hstack([B, b_aw]), C, n_scaled=B.shape[1])
+    m = B.shape[1]
+    return control.ss(A, Bx[:, :m], C, D, dt), form, Bx[:, m:]
 
 
-def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray):
-    """Real modal form with per-mode scaling, or the real Schur form; and its name."""
+def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray, n_scaled: int | None = None):
+    """Real modal form with per-mode scaling, or the real Schur form; and its name.
+
+    Each mode is scaled by the norms of its rows of ``B[:, :n_scaled]`` (the further
+    columns, the anti-windup input, are carried along in the same basis)."""
     n = A.shape[0]
     if n == 0:
         return (A, B, C), "modal"
@@ -174,7 +205,7 @@ def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray):
     for size in blocks:
         s = slice(start, start + size)
         mask[s, s] = True
-        nb, nc = np.linalg.norm(Bm[s]), np.linalg.norm(Cm[:, s])
+        nb, nc = np.linalg.norm(Bm[s, :n_scaled]), np.linalg.norm(Cm[:, s])
         if nb > 0 and nc > 0:
             c = math.sqrt(nb / nc)
             Bm[s] /= c
@@ -215,8 +246,10 @@ def export_controller(
     ``UserWarning`` saying what failed.
 
     ``"json"``: an object with ``"A"``, ``"B"``, ``"C"``, ``"D"`` (lists of rows),
-    ``"dt"`` (s), ``"delay_samples"``, and ``"realization"``, ``"convention"`` and
-    ``"timing"`` saying what they are. Floats are written with Python's shortest
+    ``"dt"`` (s), ``"B_aw"`` (the anti-windup column), ``"X0"`` (the state at rest per
+    unit of reading), ``"washout_hz"``, ``"delay_samples"``, and ``"realization"``,
+    ``"convention"`` (:data:`CONVENTION`) and ``"timing"`` saying what they are;
+    :class:`ExportedController` runs it. Floats are written with Python's shortest
     round-trip representation, so reading them back gives the same doubles.
 
     ``"c"`` (single-input single-output designs): a self-contained C99 translation unit
@@ -224,9 +257,14 @@ def export_controller(
     ``void cvib_controller_reset(void)`` (zero state) and
     ``double cvib_controller_step(double y)`` (one sample: returns ``u``, then advances
     the state). With ``CVIB_U_MAX`` defined (``-DCVIB_U_MAX=10.0``) the returned ``u`` is
-    clamped to ``±CVIB_U_MAX``; the state update does not see the clamp (no anti-windup),
-    so keep the loop out of saturation. A non-finite ``y`` resets the state and returns
-    0 (no command). Coefficients are printed as doubles that round-trip exactly.
+    clipped to ``±CVIB_U_MAX`` and the state update is fed the clipped command
+    (anti-windup: ``x += B_aw (u_clipped - u)``, so the Kalman filter's model sees what
+    the actuator applied and the controller recovers as soon as the actuator leaves its
+    limit). The first call after a reset starts the state at rest on its reading
+    (``x = X0 y``): with a washout (:attr:`cvib.lqg.LQGDesign.washout_hz`, the default of
+    :func:`cvib.design_for_budget`) the command is then 0 and the raw reading, its
+    stand-off and drift included, needs no offset removed. A non-finite ``y`` resets the
+    state and returns 0 (no command). Coefficients are printed as doubles that round-trip exactly.
 
     Parameters
     ----------
@@ -279,7 +317,7 @@ def export_controller(
     [' * and write the returned u at the next tick, t[k+1]: 1 sample(s) of computation delay,']
     """
     fmt = check_choice("fmt", fmt, FORMATS)
-    sys, form = controller_realization(design, realization)
+    sys, form, b_aw = _realized(design, realization)
     delay = _check_delay(design, delay_samples)
     if not isinstance(check, bool):
         raise TypeError(f"check must be a bool, got {type(check).__name__}")
@@ -290,6 +328,7 @@ def export_controller(
         warnings.warn(f"exported anyway (check=False): {problem}", UserWarning, stacklevel=2)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
     dt = float(sys.dt)
+    x0 = _steady_start(A, B)
     if fmt == "json":
         return json.dumps(
             {
@@ -298,13 +337,13 @@ def export_controller(
                 "C": C.tolist(),
                 "D": D.tolist(),
                 "dt": dt,
+                "B_aw": b_aw.tolist(),
+                "X0": x0.tolist(),
+                "washout_hz": design.washout_hz,
                 "realization": form,
                 "delay_samples": delay,
                 "timing": _timing(delay),
-                "convention": (
-                    "u[k] = C x[k] + D y[k], x[k+1] = A x[k] + B y[k]; y the measured "
-                    "output, u the command to apply (negative feedback included), dt in s"
-                ),
+                "convention": CONVENTION,
             },
             indent=1,
         )
@@ -314,7 +353,29 @@ def export_controller(
             f"{counted(sys.noutputs, 'output')} and {counted(sys.ninputs, 'input')}: "
             'use fmt="json"'
         )
-    return _c_source(A, B[:, 0], C[0], float(D[0, 0]), dt, form, delay)
+    return _c_source(
+        A, B[:, 0], C[0], float(D[0, 0]), dt, form, delay, b_aw[:, 0], x0[:, 0], design.washout_hz
+    )
+
+
+#: What the exported matrices mean (the JSON's ``"convention"``).
+CONVENTION = (
+    "u[k] = C x[k] + D y[k] is the command; the target applies u_a[k] = clip(u[k]) and "
+    "x[k+1] = A x[k] + B y[k] + B_aw (u_a[k] - u[k]) (anti-windup: the estimator sees the "
+    "command applied); x[0] = X0 y[0] (a steady start on the first reading); y the raw "
+    "reading, u the command to apply (negative feedback included), dt in s"
+)
+
+
+def _steady_start(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``X0 = (I - A)⁻¹ B``: the state at rest under a constant reading (zeros if a pole is
+    at ``z = 1``). With a washout the command there is 0, so the loop starts bumplessly on
+    a raw reading."""
+    n = A.shape[0]
+    I_A = np.eye(n) - A
+    if n == 0 or np.linalg.cond(I_A) > 1e12:
+        return np.zeros_like(B)
+    return np.linalg.solve(I_A, B)
 
 
 #: Least balanced disk margin (:func:`cvib.margins`) of a loop :func:`export_controller`
@@ -391,7 +452,7 @@ def _num(x: float) -> str:
     return text if any(c in text for c in ".eE") else text + ".0"
 
 
-def _c_source(A, B, C, D, dt, form, delay) -> str:
+def _c_source(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
     n = A.shape[0]
     if delay == 0:
         when = [
@@ -404,6 +465,17 @@ def _c_source(A, B, C, D, dt, form, delay) -> str:
             f" * and write the returned u at {at}: {delay} sample(s) of computation delay,",
             " * the delay the exported loop was checked with.",
         ]
+    if washout_hz is None:
+        reading = [
+            " * y is the reading as the controller was designed for it: zero it first (no",
+            " * washout in this design).",
+        ]
+    else:
+        reading = [
+            f" * y is the raw reading: a washout (high-pass at {washout_hz:.3g} Hz) in the state",
+            " * ignores its static value and slow drift, and the first call starts the state",
+            " * at rest on that reading (u = 0), so no offset needs subtracting.",
+        ]
     head = [
         f"/* cvib controller u = -F(z) y: {_states(n)}, {form} realisation, sample time",
         f" * {_num(dt)} s ({1.0 / dt:.6g} Hz). Generated by cvib.export_controller.",
@@ -412,47 +484,77 @@ def _c_source(A, B, C, D, dt, form, delay) -> str:
         " * Call cvib_controller_reset() once before the loop, then at each tick t[k]:",
         " *     u = cvib_controller_step(y);   (y = y[k] as measured, u the command)",
         *when,
-        " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clamp u to [-CVIB_U_MAX, CVIB_U_MAX];",
-        " * the state does not see the clamp (no anti-windup). A non-finite y resets the",
-        " * state and returns 0.",
+        *reading,
+        " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clip u to [-CVIB_U_MAX, CVIB_U_MAX]",
+        " * as the actuator does: the state update is then fed the clipped command",
+        " * (anti-windup), so the estimator tracks what the plant received. A non-finite y",
+        " * resets the state and returns 0.",
         " */",
         "#include <string.h>",
         "#include <math.h>",
         "",
     ]
+    clip = [
+        "#ifdef CVIB_U_MAX",
+        "    if (u > (CVIB_U_MAX)) {",
+        "        u = (CVIB_U_MAX);",
+        "    } else if (u < -(CVIB_U_MAX)) {",
+        "        u = -(CVIB_U_MAX);",
+        "    }",
+        "#endif",
+    ]
     if n:
         rows = ",\n".join("    {" + ", ".join(_num(v) for v in row) + "}" for row in A)
+
+        def vec(name, v):
+            values = ", ".join(_num(x) for x in v)
+            return f"static const double {name}[CVIB_N] = {{{values}}};"
+
         body = [
             f"#define CVIB_N {n}",
             "",
             "static const double cvib_A[CVIB_N][CVIB_N] = {",
             rows,
             "};",
-            "static const double cvib_B[CVIB_N] = {" + ", ".join(_num(v) for v in B) + "};",
-            "static const double cvib_C[CVIB_N] = {" + ", ".join(_num(v) for v in C) + "};",
+            vec("cvib_B", B),
+            vec("cvib_C", C),
             f"static const double cvib_D = {_num(D)};",
+            "/* anti-windup: the clipped command's excess enters the state through cvib_Baw */",
+            vec("cvib_Baw", B_aw),
+            "/* the state at rest under a constant reading y is cvib_X0 * y */",
+            vec("cvib_X0", X0),
             "static double cvib_x[CVIB_N];",
+            "static int cvib_started;",
             "",
             "void cvib_controller_reset(void)",
             "{",
             "    memset(cvib_x, 0, sizeof cvib_x);",
+            "    cvib_started = 0;",
             "}",
             "",
             "double cvib_controller_step(double y)",
             "{",
             "    double x_next[CVIB_N];",
-            "    double u;",
+            "    double u, v;",
             "    int i, j;",
             "    if (!isfinite(y)) {",
             "        cvib_controller_reset();",
             "        return 0.0;",
             "    }",
-            "    u = cvib_D * y;",
-            "    for (i = 0; i < CVIB_N; ++i) {",
-            "        u += cvib_C[i] * cvib_x[i];",
+            "    if (!cvib_started) {",
+            "        for (i = 0; i < CVIB_N; ++i) {",
+            "            cvib_x[i] = cvib_X0[i] * y;",
+            "        }",
+            "        cvib_started = 1;",
             "    }",
+            "    v = cvib_D * y;",
             "    for (i = 0; i < CVIB_N; ++i) {",
-            "        double s = cvib_B[i] * y;",
+            "        v += cvib_C[i] * cvib_x[i];",
+            "    }",
+            "    u = v;",
+            *clip,
+            "    for (i = 0; i < CVIB_N; ++i) {",
+            "        double s = cvib_B[i] * y + cvib_Baw[i] * (u - v);",
             "        for (j = 0; j < CVIB_N; ++j) {",
             "            s += cvib_A[i][j] * cvib_x[j];",
             "        }",
@@ -475,20 +577,129 @@ def _c_source(A, B, C, D, dt, form, delay) -> str:
             "        return 0.0;",
             "    }",
             "    u = cvib_D * y;",
+            *clip,
         ]
-    tail = [
-        "#ifdef CVIB_U_MAX",
-        "    if (u > (CVIB_U_MAX)) {",
-        "        u = (CVIB_U_MAX);",
-        "    } else if (u < -(CVIB_U_MAX)) {",
-        "        u = -(CVIB_U_MAX);",
-        "    }",
-        "#endif",
-        "    return u;",
-        "}",
-        "",
-    ]
+    tail = ["    return u;", "}", ""]
     return "\n".join(head + body + tail)
+
+
+class ExportedController:
+    """The exported controller as a real-time target runs it: the C's step, in float64.
+
+    The reference the compiled C is checked against, and what
+    :meth:`cvib.sim.rig.Rig.run_closed_loop` runs for a design: at each tick
+    :meth:`step` takes the reading ``y[k]`` and returns the command, clipped to
+    ``±u_max`` if given, and updates the state with the command applied (anti-windup,
+    :attr:`cvib.lqg.LQGDesign.anti_windup_input`); the first reading after
+    :meth:`reset` starts the state at rest on it (``x = X0 y``).
+
+    Parameters
+    ----------
+    source : str or dict or LQGDesign
+        The JSON text of ``export_controller(design, "json")``, its parsed dict, or a
+        design (exported here in the modal form, unchecked).
+    u_max : float, optional
+        The actuator's limit in command units (> 0; the C's ``CVIB_U_MAX``). None: no
+        clipping.
+    anti_windup : bool, default True
+        Feed the state the clipped command, as the C does; False runs the same
+        controller with its state blind to the clip (to show what anti-windup does).
+
+    Attributes
+    ----------
+    A, B, C, D, B_aw, X0 : numpy.ndarray
+        The exported matrices (module docstring, :data:`CONVENTION`).
+    dt : float
+        Sample time, s.
+    delay_samples : int
+        The computation delay the export states.
+    washout_hz : float or None
+        The design's washout corner, Hz.
+    state : numpy.ndarray
+        The controller's state after the last :meth:`step`.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
+    >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1,
+    ...                 delay_samples=1, washout_hz=0.5)
+    >>> k = ExportedController(cvib.export_controller(d, "json"), u_max=1.0)
+    >>> k.reset()
+    >>> round(k.step(25_000.0), 12)  # a raw reading at rest: no command
+    0.0
+    >>> k.step(25_010.0)  # a step of 10 in the reading: clipped to u_max
+    -1.0
+    """
+
+    def __init__(self, source, *, u_max: float | None = None, anti_windup: bool = True):
+        if isinstance(source, LQGDesign):
+            sys, _, b_aw = _realized(source, "modal")
+            A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
+            k = {"A": A, "B": B, "C": C, "D": D, "B_aw": b_aw, "X0": _steady_start(A, B)}
+            k |= {"dt": float(sys.dt), "delay_samples": _check_delay(source, None)}
+            k["washout_hz"] = source.washout_hz
+        else:
+            k = json.loads(source) if isinstance(source, str) else dict(source)
+        try:
+            self.A, self.B, self.C, self.D = (
+                np.asarray(k[name], dtype=float).reshape(shape)
+                for name, shape in (("A", (-1, len(k["A"]))), ("B", (len(k["A"]), -1)),
+                                    ("C", (-1, len(k["A"]))), ("D", (1, -1)))
+            )  # fmt: skip
+            n = self.A.shape[0]
+            self.B_aw = np.asarray(k.get("B_aw", np.zeros((n, 1))), dtype=float).reshape(n, -1)
+            self.X0 = np.asarray(k.get("X0", np.zeros((n, 1))), dtype=float).reshape(n, -1)
+            self.dt = float(k["dt"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(
+                f"source must be an export_controller JSON (A, B, C, D, dt): {exc}"
+            ) from None
+        if self.B.shape[1] != 1 or self.C.shape[0] != 1:
+            raise ValueError("ExportedController runs single-input single-output controllers")
+        self.delay_samples = int(k.get("delay_samples", 0))
+        self.washout_hz = k.get("washout_hz")
+        self.u_max = None if u_max is None else check_positive("u_max", u_max)
+        if not isinstance(anti_windup, bool):
+            raise TypeError(f"anti_windup must be a bool, got {type(anti_windup).__name__}")
+        if not anti_windup:
+            self.B_aw = np.zeros_like(self.B_aw)
+        self.anti_windup = anti_windup
+        self.reset()
+
+    def __repr__(self) -> str:
+        limit = "no limit" if self.u_max is None else f"u_max {self.u_max:g}"
+        if self.u_max is not None and not self.anti_windup:
+            limit += ", no anti-windup"
+        return (
+            f"ExportedController({_states(self.A.shape[0])}, dt {self.dt:g} s, "
+            f"delay {self.delay_samples}, washout {self.washout_hz}, {limit})"
+        )
+
+    def reset(self) -> None:
+        """Zero the state; the next :meth:`step` starts it at rest on its reading."""
+        self.state = np.zeros(self.A.shape[0])
+        self._started = False
+
+    def step(self, y: float) -> float:
+        """One tick: the command for the reading ``y`` (clipped), and the state update."""
+        y = float(y)
+        if not math.isfinite(y):
+            self.reset()
+            return 0.0
+        if not self._started:
+            self.state = self.X0[:, 0] * y
+            self._started = True
+        v = float(self.C[0] @ self.state + self.D[0, 0] * y)
+        u = v if self.u_max is None else min(max(v, -self.u_max), self.u_max)
+        self.state = self.A @ self.state + self.B[:, 0] * y + self.B_aw[:, 0] * (u - v)
+        return u
+
+    def run(self, y) -> np.ndarray:
+        """:meth:`step` over a record of readings from a reset state: the commands."""
+        y = np.asarray(y, dtype=float).ravel()
+        self.reset()
+        return np.array([self.step(v) for v in y])
 
 
 # --------------------------------------------------------------------------------------

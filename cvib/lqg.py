@@ -144,6 +144,14 @@ class LQGDesign:
         by this delay (its shift-register states after the plant's), and every loop
         function of :mod:`cvib.loop` closes the loop through it
         (:meth:`loop_plant`). 0: the command is applied when computed.
+    washout_hz : float or None
+        Corner frequency (Hz) of the first-order washout (high-pass) the controller applies
+        to the reading before its Kalman filter, ``W(z) = g (z - 1) / (z - a)`` with
+        ``a = exp(-2π f_w dt)`` and ``g = (1 + a) / 2`` (unit gain at the Nyquist
+        frequency): the controller then does not act on the reading's static value (a
+        sensor's stand-off) or on drift slower than ``f_w``, so it runs on the raw
+        reading. Its state is the controller's last. None: no washout (the reading must
+        be zeroed, as a detrended record is).
     Q, R : numpy.ndarray
         Regulator weights: state weight (``n × n``, or ``(n + p) × (n + p)`` with integral
         action, the integrator states last) and input weight (``m × m``), in the model's
@@ -190,7 +198,17 @@ class LQGDesign:
         poles are their union. Neither depends on ``estimator``.
     controller : control.StateSpace
         ``F(z)`` from ``y`` to ``-u`` for **negative** feedback, ``u = -F(z) y``
-        (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i]``.
+        (reference ``r = 0``). States ``[x̂[k|k-1]; d̂[k|k-1]; x_i; w]`` (``w`` the
+        washout's, with ``washout_hz``).
+    anti_windup_input : numpy.ndarray
+        Column(s) ``B_aw`` (``n_c × m``, in the controller's state basis) through which the
+        command the plant actually received enters the Kalman filter: a target whose
+        actuator clips the command ``u`` to ``u_a`` runs
+        ``ξ[k+1] = A_F ξ[k] + B_F y[k] + B_aw (u_a[k] - u[k])`` (``A_F``, ``B_F`` of
+        :attr:`controller`), so the filter's model sees the command applied and does not
+        wind up (the observer form of anti-windup, Åström and Wittenmark). Zero rows for
+        the integrator and washout states. Without clipping ``u_a = u`` and the term
+        vanishes.
     controller_positive : control.StateSpace
         The same controller for positive feedback, ``u = F₊(z) y`` with ``F₊ = -F``
         (MATLAB's ``lqg`` convention).
@@ -227,16 +245,19 @@ class LQGDesign:
     regulator_poles: np.ndarray = field(repr=False)
     estimator_poles: np.ndarray = field(repr=False)
     delay_samples: int = 0
+    washout_hz: float | None = None
     controller: control.StateSpace = field(init=False, repr=False)
+    anti_windup_input: np.ndarray = field(init=False, repr=False)
     controller_positive: control.StateSpace = field(init=False, repr=False)
     closed_loop: control.StateSpace = field(init=False, repr=False)
 
     def __post_init__(self):
         em = _estimator_model(self.design_model, self.disturbance_hz, self.disturbance_damping)
-        ctrl_pos, ctrl_neg = _controllers(
-            em, self.K, self.L, self.M, self.integral, self.estimator, self.dt
+        ctrl_pos, ctrl_neg, b_aw = _controllers(
+            em, self.K, self.L, self.M, self.integral, self.estimator, self.dt, self.washout_hz
         )
         object.__setattr__(self, "controller", ctrl_neg)
+        object.__setattr__(self, "anti_windup_input", b_aw)
         object.__setattr__(self, "controller_positive", ctrl_pos)
         object.__setattr__(self, "closed_loop", _close(self.design_model, ctrl_pos, self.integral))
 
@@ -583,6 +604,7 @@ def design(
     disturbance_damping: float = 0.0,
     disturbance_variance: float | None = None,
     delay_samples: int = 0,
+    washout_hz: float | None = None,
     **old_names,
 ) -> LQGDesign:
     """Design a discrete LQG (or, with ``integral=True``, LQI) controller.
@@ -673,6 +695,15 @@ def design(
         exactly: they hold the controller's own past commands). A controller designed
         for no delay and run with one can be unstable (chapter 11 of the book); this one
         is designed for it.
+    washout_hz : float, optional
+        Corner frequency in Hz of a first-order washout (high-pass) on the reading, ahead
+        of the Kalman filter (:attr:`LQGDesign.washout_hz`), strictly between 0 and the
+        Nyquist frequency: the controller then ignores the reading's static value and
+        drift slower than it, and runs on a raw (not zeroed) reading. Put it well below
+        the first mode to be controlled (:func:`cvib.design_for_budget` chooses a
+        twentieth of it, at most 1 Hz): at a mode ``f`` it adds a phase lead of about
+        ``f_w / f`` rad. Not with ``integral=True`` (an integrator of a washed-out
+        reading has nothing to integrate). Default: none.
     **old_names
         ``W=``, ``V=``: the old names of `QN`, `RN`, accepted for one release with a
         ``DeprecationWarning``.
@@ -717,6 +748,18 @@ def design(
     QN, RN, NN = _noise_covariances(model, QN, RN, noise)
     freqs, damping = _check_disturbance(disturbance_hz, disturbance_damping, float(model.dt))
     delay_samples = check_integer("delay_samples", delay_samples, minimum=0)
+    if washout_hz is not None:
+        washout_hz = check_positive("washout_hz", washout_hz)
+        if washout_hz >= 0.5 / float(model.dt):
+            raise ValueError(
+                f"washout_hz must be below the Nyquist frequency {0.5 / float(model.dt):g} "
+                f"Hz, got {washout_hz:g}"
+            )
+        if integral:
+            raise ValueError(
+                "washout_hz with integral=True: the washout removes the static reading the "
+                "integrator would act on; use one or the other"
+            )
     plant = model
     if delay_samples:
         model = with_input_delay(plant, delay_samples)
@@ -752,6 +795,7 @@ def design(
         regulator_poles=np.linalg.eigvals(Aa - Ba @ Kz),
         estimator_poles=np.linalg.eigvals(em.A - L @ em.C),
         delay_samples=delay_samples,
+        washout_hz=washout_hz,
     )
 
 
@@ -877,16 +921,39 @@ def _noise_covariances(model, QN, RN, noise):
     return QN, RN, NN
 
 
-def _controllers(em: _EstimatorModel, K, L, M, integral, estimator, dt):
-    """The controller from ``y`` to ``u`` in its positive and negative form."""
-    Ac, Bc, Cc, Dc = _controller_matrices(em, K, L, M, dt, integral, estimator)
+def _controllers(em: _EstimatorModel, K, L, M, integral, estimator, dt, washout_hz=None):
+    """The controller from ``y`` to ``u`` in its positive and negative form, and ``B_aw``."""
+    Ac, Bc, Cc, Dc, Bu = _controller_matrices(em, K, L, M, dt, integral, estimator)
     (m, p), n_e, n_d = Dc.shape, em.A.shape[0], em.Cd.shape[1]
     states = [f"xhat[{i}]" for i in range(n_e - n_d)] + [f"dhat[{i}]" for i in range(n_d)]
     states += [f"xi[{i}]" for i in range(Ac.shape[0] - n_e)]
+    b_aw = np.vstack([Bu, np.zeros((Ac.shape[0] - n_e, m))])
+    if washout_hz is not None:
+        Ac, Bc, Cc, Dc = _washout_series(Ac, Bc, Cc, Dc, washout_hz, dt)
+        states += [f"w[{i}]" for i in range(p)]
+        b_aw = np.vstack([b_aw, np.zeros((p, m))])
     yn, un = _labels("y", p), _labels("u", m)
     ctrl_pos = control.ss(Ac, Bc, Cc, Dc, dt, inputs=yn, outputs=un, states=states)
     ctrl_neg = control.ss(Ac, Bc, -Cc, -Dc, dt, inputs=yn, outputs=un, states=states)
-    return ctrl_pos, ctrl_neg
+    return ctrl_pos, ctrl_neg, b_aw
+
+
+def _washout_series(Ac, Bc, Cc, Dc, washout_hz: float, dt: float):
+    """``(A, B, C, D)`` of the controller ``(Ac, Bc, Cc, Dc)`` behind a washout on each input.
+
+    ``W(z) = g (z - 1) / (z - a)``, ``a = exp(-2π f_w dt)``, ``g = (1 + a) / 2``, realised
+    as ``w[k+1] = a w[k] + y[k]``, ``y_w = g (a - 1) w + g y``; the washout states are
+    appended after the controller's.
+    """
+    a = math.exp(-2.0 * math.pi * washout_hz * dt)
+    g = 0.5 * (1.0 + a)
+    p = Bc.shape[1]
+    n = Ac.shape[0]
+    Cw, Dw = g * (a - 1.0) * np.eye(p), g * np.eye(p)
+    A = np.block([[Ac, Bc @ Cw], [np.zeros((p, n)), a * np.eye(p)]])
+    B = np.vstack([Bc @ Dw, np.eye(p)])
+    C = np.hstack([Cc, Dc @ Cw])
+    return A, B, C, Dc @ Dw
 
 
 def _labels(name: str, count: int) -> list[str]:
@@ -907,7 +974,8 @@ def _check_q(Q, nz, integral, n, p) -> np.ndarray:
 
 
 def _controller_matrices(em: _EstimatorModel, K, L, M, dt, integral, estimator):
-    """Controller ``(Ac, Bc, Cc, Dc)`` from y to u in the positive form ``u = Cc ξ + Dc y``.
+    """Controller ``(Ac, Bc, Cc, Dc)`` from y to u in the positive form ``u = Cc ξ + Dc y``,
+    and ``Bu``, the column through which the applied command enters the estimator states.
 
     ``em`` is the estimator model (state ``x̂``, ``n_e`` states), ``K`` the gain on
     ``[x̂; x_i]``. Both forms share the time update
@@ -932,7 +1000,7 @@ def _controller_matrices(em: _EstimatorModel, K, L, M, dt, integral, estimator):
         Cc = np.hstack([Fx, Fi])
     else:
         Ac, Bc, Cc = Ax + Bu @ Fx, By + Bu @ Fy, Fx
-    return Ac, Bc, Cc, Fy
+    return Ac, Bc, Cc, Fy, Bu
 
 
 def _close(model, ctrl_pos, integral) -> control.StateSpace:

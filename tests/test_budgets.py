@@ -191,7 +191,7 @@ def test_an_identified_model_is_accepted():
     )
     assert b.design.model is fit.model and b.u_rms == pytest.approx(0.02, rel=1e-3)
     table = b.summary()
-    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 18
+    assert table.columns.tolist() == ["quantity", "value", "unit"] and len(table) == 20
 
 
 def test_argument_errors():

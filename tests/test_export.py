@@ -15,7 +15,13 @@ from _chromium import in_ci
 
 import cvib
 from cvib import _lti
-from cvib.export import _modal, controller_realization, export_controller, rounding_effect
+from cvib.export import (
+    ExportedController,
+    _modal,
+    controller_realization,
+    export_controller,
+    rounding_effect,
+)
 
 GCC = shutil.which("gcc")
 
@@ -80,14 +86,16 @@ def beam():
     return lqg(modes([32.8, 195.0], 0.001))
 
 
-def simulate_json(k: dict, y: np.ndarray) -> np.ndarray:
-    """u of the JSON controller, in float64, one sample at a time."""
-    A, B, C, D = (np.asarray(k[name], dtype=float) for name in "ABCD")
-    x = np.zeros(A.shape[0])
+def simulate_json(k: dict, y: np.ndarray, u_max: float | None = None) -> np.ndarray:
+    """u of the JSON controller as its "convention" states, in float64, one sample at a
+    time: a steady start on the first reading, the clip, the anti-windup column."""
+    A, B, C, D, B_aw, X0 = (np.asarray(k[name], dtype=float) for name in "A B C D B_aw X0".split())
+    x = X0[:, 0] * y[0]
     u = np.empty(len(y))
     for i, yk in enumerate(y):
-        u[i] = C[0] @ x + D[0, 0] * yk
-        x = A @ x + B[:, 0] * yk
+        v = C[0] @ x + D[0, 0] * yk
+        u[i] = v if u_max is None else np.clip(v, -u_max, u_max)
+        x = A @ x + B[:, 0] * yk + B_aw[:, 0] * (u[i] - v)
     return u
 
 
@@ -167,23 +175,38 @@ def test_the_c_controller_matches_the_json_one(tmp_path, beam, estimator):
     exe = compile_controller(tmp_path, export_controller(design, "c"))
     y = np.random.default_rng(0).standard_normal(2000) * 10.0
     u_c = run(exe, y)
-    u_py = simulate_json(json.loads(export_controller(design, "json")), y)
+    k = json.loads(export_controller(design, "json"))
+    u_py = simulate_json(k, y)
     assert len(u_c) == 2000
     assert np.max(np.abs(u_c - u_py)) <= 1e-9 * np.max(np.abs(u_py))
-    # and the design's own controller, simulated by python-control
-    u_ref = -control.forced_response(design.controller, U=y).outputs
+    np.testing.assert_allclose(ExportedController(k).run(y), u_py, rtol=0, atol=1e-12)
+    # and the design's own controller, simulated by python-control from its state at
+    # rest on the first reading (the export's steady start)
+    A, B = np.asarray(design.controller.A), np.asarray(design.controller.B)
+    x0 = np.linalg.solve(np.eye(A.shape[0]) - A, B[:, 0] * y[0])
+    u_ref = -control.forced_response(design.controller, U=y, X0=x0).outputs
     assert np.max(np.abs(u_c - u_ref)) <= 1e-9 * np.max(np.abs(u_ref))
 
 
 @needs_gcc
-def test_the_clamp_limits_u_and_not_the_state(tmp_path, beam):
+def test_the_clamp_limits_u_and_feeds_the_state_the_command_applied(tmp_path, beam):
     source = export_controller(beam, "c")
     y = np.random.default_rng(1).standard_normal(2000) * 10.0
     free = run(compile_controller(tmp_path, source), y)
     u_max = float(0.5 * np.max(np.abs(free)))
     clamped = run(compile_controller(tmp_path, source, f"-DCVIB_U_MAX={u_max!r}"), y)
-    np.testing.assert_allclose(clamped, np.clip(free, -u_max, u_max), rtol=0, atol=1e-15)
-    assert np.any(np.abs(free) > u_max)
+    k = json.loads(export_controller(beam, "json"))
+    expected = simulate_json(k, y, u_max)
+    assert np.max(np.abs(clamped - expected)) <= 1e-9 * u_max
+    np.testing.assert_allclose(
+        ExportedController(k, u_max=u_max).run(y), expected, rtol=0, atol=1e-12
+    )
+    assert np.max(np.abs(clamped)) <= u_max and np.any(np.abs(free) > u_max)
+    # anti-windup: after the first clip the state differs from the unclipped one's
+    first = int(np.argmax(np.abs(free) > u_max))
+    assert np.max(np.abs(clamped[first + 1 :] - np.clip(free, -u_max, u_max)[first + 1 :])) > (
+        1e-6 * u_max
+    )
 
 
 @needs_gcc

@@ -506,7 +506,7 @@ def test_closed_loop_without_limit_is_the_linear_loop():
     bench = rig.Rig(1000.0, noise_std_um=0.0)
     c = control.ss([[0.5]], [[1.0]], [[0.002]], [[0.001]], 0.001)
     u = np.sin(2 * np.pi * 35.0 * np.arange(3000) / 1000.0)
-    run = bench.run_closed_loop(c, u, rng=0)
+    run = bench.run_closed_loop(c, u, reading="zeroed", rng=0)
     p = bench.plant()
     s = control.feedback(1, control.series(c, p[0, 1]))
     y = control.forced_response(control.series(p[0, 0], s), U=u).outputs
@@ -522,9 +522,10 @@ def test_closed_loop_noise_is_the_runs_sensor_noise():
     u = np.zeros(500)
     run = bench.run_closed_loop(c, u, rng=3)
     rec = bench.run(u, rng=3)
-    trend = bench.offset_um + bench.drift_um_per_s * rec.t
-    # the same noise draw: equal to rounding of the 25 000 µm offset
-    np.testing.assert_allclose(run.y - run.y_true, rec.y_raw - trend, atol=1e-8)
+    # the same noise draw on the same raw reading (stand-off and drift): equal to rounding
+    # of the 25 000 µm offset
+    np.testing.assert_allclose(run.y, rec.y_raw, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(run.y_true, 0.0)
 
 
 def test_closed_loop_delay_destabilises_as_the_linear_analysis_says():
@@ -540,8 +541,8 @@ def test_closed_loop_delay_destabilises_as_the_linear_analysis_says():
     u[:5] = 1.0  # a kick
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        calm = bench.run_closed_loop(c, u)
-        late = bench.run_closed_loop(c, u, delay_samples=delay)
+        calm = bench.run_closed_loop(c, u, reading="zeroed")
+        late = bench.run_closed_loop(c, u, reading="zeroed", delay_samples=delay)
     assert np.abs(calm.y_true[-200:]).max() < 1e-3 * np.abs(calm.y_true).max()
     assert np.abs(late.y_true[-200:]).max() > 1e6 * np.abs(late.y_true[:200]).max()
     assert late.settings["delay_samples"] == delay
@@ -560,7 +561,7 @@ def test_voltage_limit_clips_the_control_patch_only():
     assert lim.run(zero, u_control=u, rng=0).settings["voltage_limit_v"] == 100.0
     assert "voltage_limit_v" not in free.run(zero, rng=0).settings
     c = control.ss([], [], [], [[-0.5]], 1 / fs)  # positive feedback of 0.5 V/µm: clips
-    run = lim.run_closed_loop(c, u, rng=0)
+    run = lim.run_closed_loop(c, u, reading="zeroed", rng=0)
     assert np.abs(run.v_control).max() == 100.0 and run.saturated.any()
     np.testing.assert_array_equal(run.saturated, np.abs(30.0 * run.u_control) > 100.0)
 
@@ -571,7 +572,7 @@ def test_closed_loop_argument_errors():
         rig.Rig(1000.0, voltage_limit_v=0.0)
     with pytest.raises(ValueError, match="controller must have the rig's sample time"):
         bench.run_closed_loop(control.ss([], [], [], [[1.0]], 0.005), np.zeros(10))
-    with pytest.raises(TypeError, match=r"controller must be a control\.StateSpace"):
+    with pytest.raises(TypeError, match=r"controller must be an LQGDesign, a control\.StateSpace"):
         bench.run_closed_loop(1.0, np.zeros(10))
     with pytest.raises(ValueError, match="delay_samples"):
         bench.run_closed_loop(
@@ -603,7 +604,12 @@ def test_anti_alias_filter_in_the_plant_is_the_zoh_model_of_beam_and_filter():
     h1 = frequency_response(plant[0, 1], 35.0)
     _, hf = scipy.signal.freqs(b, a, worN=[2 * np.pi * 35.0])
     assert abs(np.angle(h1 / h0) - np.angle(hf[0])) < np.radians(0.5)
-    with pytest.raises(ValueError, match="anti_alias_hz is modelled by plant"):
-        bench.simulate(np.zeros(10))
+    # run() and simulate() model the filter too: the exact chain, without noise
+    cmd = np.random.default_rng(0).standard_normal(400)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        y = bench.simulate(np.zeros(400), cmd)
+    ref_y = control.forced_response(plant[0, 1], U=cmd).outputs
+    np.testing.assert_allclose(y, ref_y, atol=1e-9 * np.abs(ref_y).max())
     with pytest.raises(ValueError, match="anti_alias_order"):
         rig.Rig(fs, anti_alias_hz=100.0, anti_alias_order=0)

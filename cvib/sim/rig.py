@@ -58,6 +58,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,6 +71,7 @@ import scipy.linalg
 import scipy.signal
 
 from .. import records
+from .._lti import simulate
 from .._validate import (
     check_choice,
     check_integer,
@@ -83,11 +85,13 @@ from .beam import CantileverBeam
 __all__ = [
     "ALIASING_GAIN",
     "AMPLIFIER_GAIN",
+    "DAC_RANGE_V",
     "DRIFT_UM_PER_S",
     "MOVING_AVERAGE",
     "NOISE_STD_UM",
     "OFFSET_UM",
     "SENSOR_RATE_HZ",
+    "SENSOR_SPAN_UM",
     "VOLTAGE_LIMIT_V",
     "ClosedLoopRecord",
     "Rig",
@@ -122,6 +126,14 @@ DRIFT_UM_PER_S = 0.2
 #: 0.4 kV/mm, that is ±200 V; it also keeps a ±10 V DAQ output (±300 V after ×30) inside
 #: the amplifier's range. :class:`Rig` applies it only when asked (``voltage_limit_v``).
 VOLTAGE_LIMIT_V = 200.0
+
+#: Span of the laser sensor's measuring range, µm, centred on the stand-off
+#: :data:`OFFSET_UM`: the DAQ's ADC maps it onto its full scale. ASSUMPTION (a triangulation
+#: sensor with a 10 mm range); with ``adc_bits=16`` one step of the reading is 0.15 µm.
+SENSOR_SPAN_UM = 10_000.0
+#: Full scale of the DAQ's output (DAC), ±V before the amplifier. ASSUMPTION (the common
+#: ±10 V); with ``adc_bits=16`` one step of the command is 0.31 mV (9.2 mV at the patch).
+DAC_RANGE_V = 10.0
 
 #: Gain of the sensor filter at a simulated mode above which :meth:`Rig.run` and
 #: :meth:`Rig.plant` warn that this mode aliases (fs below twice its frequency).
@@ -577,6 +589,12 @@ class Rig:
         and :meth:`simulate` do not model it and raise.
     anti_alias_order : int, default 2
         Order of that filter (>= 1).
+    adc_bits : int or None, default None
+        Resolution of the DAQ's converters (>= 2 bits): the absolute reading is rounded to
+        the ADC's steps over the sensor's range (:data:`SENSOR_SPAN_UM` around
+        ``offset_um``, clipped at its ends) and the commands to the DAC's over
+        ``±DAC_RANGE_V``, in :meth:`run` and :meth:`run_closed_loop`. None: ideal
+        converters (the book's identification records); 16 is a common DAQ's.
     voltage_limit_v : float or None, default None
         Saturation of the control patch's amplifier: the voltage at the control patch
         (V, *after* the amplifier, > 0) is clipped to ``±voltage_limit_v`` in :meth:`run`,
@@ -625,6 +643,7 @@ class Rig:
     voltage_limit_v: float | None = None
     anti_alias_hz: float | None = None
     anti_alias_order: int = 2
+    adc_bits: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.beam, CantileverBeam):
@@ -650,6 +669,8 @@ class Rig:
             checked["anti_alias_hz"] = check_positive("anti_alias_hz", self.anti_alias_hz)
         if self.voltage_limit_v is not None:
             checked["voltage_limit_v"] = check_positive("voltage_limit_v", self.voltage_limit_v)
+        if self.adc_bits is not None:
+            checked["adc_bits"] = check_integer("adc_bits", self.adc_bits, minimum=2)
         for name, value in checked.items():
             object.__setattr__(self, name, value)
         self.beam.natural_frequencies(self.n_modes)  # the beam's own check of n_modes
@@ -672,15 +693,29 @@ class Rig:
         """Checked commands and the patch voltages they drive, shape ``(n, 2)``, V."""
         u = check_signal("u", u)
         drive = np.zeros((u.size, 2))
-        drive[:, 0] = self.amplifier_gain * u
+        drive[:, 0] = self.amplifier_gain * self._dac(u)
         if u_control is not None:
             u_control = check_signal("u_control", u_control)
             if u_control.size != u.size:
                 raise ValueError(
                     f"u_control must have {u.size} samples like u, got {u_control.size}"
                 )
-            drive[:, 1] = self._limit(self.amplifier_gain * u_control)
+            drive[:, 1] = self._limit(self.amplifier_gain * self._dac(u_control))
         return u, u_control, drive
+
+    def _adc(self, reading: np.ndarray) -> np.ndarray:
+        """The absolute reading (µm) as the ADC returns it (``adc_bits``; unchanged if None)."""
+        if self.adc_bits is None:
+            return reading
+        lo = self.offset_um - 0.5 * SENSOR_SPAN_UM
+        return lo + _quantise(reading - lo, SENSOR_SPAN_UM, self.adc_bits)
+
+    def _dac(self, command: np.ndarray) -> np.ndarray:
+        """The command (V before the amplifier) as the DAC writes it (``adc_bits``)."""
+        if self.adc_bits is None:
+            return command
+        span = 2.0 * DAC_RANGE_V
+        return _quantise(command + DAC_RANGE_V, span, self.adc_bits) - DAC_RANGE_V
 
     def _limit(self, v: np.ndarray) -> np.ndarray:
         """Control-patch voltage ``v`` (V after the amplifier) clipped to the voltage limit."""
@@ -690,11 +725,13 @@ class Rig:
 
     def _reading(self, v: np.ndarray) -> np.ndarray:
         """Averaged sensor reading (µm) of held patch voltages ``v`` (V), shape ``(n, m)``."""
-        if self.anti_alias_hz is not None:
-            raise ValueError(
-                "anti_alias_hz is modelled by plant() and run_closed_loop() only; "
-                "run() and simulate() need anti_alias_hz=None"
-            )
+        if self.anti_alias_hz is not None:  # the exact chain with the filter's states
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # warned by the caller
+                plant = self.plant()
+            cmd = np.zeros((v.shape[0], 2))
+            cmd[:, : v.shape[1]] = v / self.amplifier_gain
+            return simulate(plant, cmd)[:, 0]
         mm = self.beam.modal_model(self.n_modes)
         taus = np.arange(self.moving_average) / self.internal_rate_hz
         # modal forces, one column per mode, scaled by the output gain (a single BLAS call)
@@ -970,7 +1007,7 @@ class Rig:
                 rng=gen,
             )
         trend = self.offset_um + self.drift_um_per_s * t
-        y_raw = trend + y_clean + y_dist + noise
+        y_raw = self._adc(trend + y_clean + y_dist + noise)
 
         def _detrend(x: np.ndarray) -> np.ndarray:
             if self.detrend == "none" or n < 2:
@@ -991,6 +1028,12 @@ class Rig:
             "drift_um_per_s": self.drift_um_per_s,
             "detrend": self.detrend,
             "disturbance_std_v": self.disturbance_std_v,
+            **({"adc_bits": self.adc_bits} if self.adc_bits is not None else {}),
+            **(
+                {"anti_alias_hz": self.anti_alias_hz, "anti_alias_order": self.anti_alias_order}
+                if self.anti_alias_hz is not None
+                else {}
+            ),
             **(
                 {"voltage_limit_v": self.voltage_limit_v}
                 if self.voltage_limit_v is not None
@@ -1023,41 +1066,53 @@ class Rig:
         u: np.ndarray,
         *,
         delay_samples: int | None = None,
+        reading: str = "raw",
         rng: np.random.Generator | int | None = None,
     ) -> ClosedLoopRecord:
         """Close a discrete controller around the control patch and run it, sample by sample.
 
         The loop of a real-time controller on the rig: at ``t_k`` the DAQ reads the
-        averaged sensor ``y_k`` (µm: the displacement with the sensor noise, taken from a
-        zeroed reading, so without offset or drift), the controller computes the command
-        ``c_k`` (V before the amplifier), and the command computed ``delay_samples``
-        samples earlier is written and held; the amplifier puts
-        ``v = clip(amplifier_gain · c, ±voltage_limit_v)`` on the control patch, while the
-        exciter is driven by ``u`` (unlimited: it stands for the disturbance). The beam
-        and the sensor are the exact sampled chain of :meth:`plant`, so without a limit
-        this is the linear loop ``control.feedback(plant()[0, 1], controller)``. With an
-        anti-alias filter (``anti_alias_hz``) the sensor noise is added after it (the
-        filter's smoothing of the noise is not modelled).
+        sensor (µm: the averaged displacement with the sensor noise, through the
+        anti-alias filter if there is one; by default the **raw** reading, the stand-off
+        ``offset_um`` and the drift included, through the ADC with ``adc_bits``), the
+        controller computes the command ``c_k`` (V before the amplifier), and the command
+        computed ``delay_samples`` samples earlier is written (through the DAC) and held;
+        the amplifier puts ``v = clip(amplifier_gain · c, ±voltage_limit_v)`` on the
+        control patch, while the exciter is driven by ``u`` (unlimited: it stands for the
+        disturbance). The beam and the sensor are the exact sampled chain of
+        :meth:`plant`, so without a limit, quantisation or offset this is the linear loop
+        ``control.feedback(plant()[0, 1], controller)``.
 
-        A saturating amplifier breaks the loop: the controller's internal model still
-        sees its own command ``c``, not the voltage applied, so a controller with
-        undamped poles (an integrator, or the oscillator of a disturbance model) can wind
-        up, its state and its command growing while the plant's input stays clipped.
-        :attr:`ClosedLoopRecord.controller_state_norm` shows it.
+        **A design runs as exported.** An :class:`~cvib.lqg.LQGDesign` is run as
+        :class:`cvib.export.ExportedController` runs its export: clipped to the
+        amplifier's limit (``voltage_limit_v / amplifier_gain``) with the clipped command
+        fed to its Kalman filter (anti-windup), started at rest on the first reading, and
+        with its washout (:attr:`~cvib.lqg.LQGDesign.washout_hz`) ignoring the raw
+        reading's stand-off and drift. A bare ``control.StateSpace`` is run as given: its
+        state sees its own command, not the voltage applied (a controller with undamped
+        poles can then wind up, :attr:`ClosedLoopRecord.controller_state_norm`), and on
+        the raw reading it acts on the stand-off unless it blocks 0 Hz: pass
+        ``reading="zeroed"`` for it. Any object with ``reset()`` and ``step(y) -> u``
+        (e.g. a compiled controller loaded with :mod:`ctypes`) is run as it is.
 
         Parameters
         ----------
-        controller : control.StateSpace or cvib.lqg.LQGDesign
-            SISO discrete controller with the rig's sample time ``1 / fs``, in the
-            negative-feedback convention of :mod:`cvib.lqg`: ``c = -C(z) y`` (an
-            :class:`~cvib.lqg.LQGDesign` gives its ``controller``). Input µm, output V
-            before the amplifier.
+        controller : cvib.lqg.LQGDesign, control.StateSpace or controller object
+            SISO discrete controller with the rig's sample time ``1 / fs``: a design, a
+            ``StateSpace`` in the negative-feedback convention of :mod:`cvib.lqg`
+            (``c = -C(z) y``), or an object with ``reset()`` and ``step(y)`` returning
+            ``c`` (the exported sign: the command to apply). Input µm, output V before
+            the amplifier.
         u : array_like
             Exciter command in V before the amplifier, one value per DAQ sample.
         delay_samples : int, optional
             Computation delay in samples (>= 0): ``c_k`` is written at ``t_{k + delay}``.
-            Default: the delay an :class:`~cvib.lqg.LQGDesign` was made for
-            (:attr:`~cvib.lqg.LQGDesign.delay_samples`), 0 for a bare controller.
+            Default: the delay a design (or a controller object's ``delay_samples``) was
+            made for, 0 for a bare ``StateSpace``.
+        reading : {"raw", "zeroed"}, default "raw"
+            What the controller reads: the absolute reading (stand-off, drift, noise,
+            ADC) or the displacement alone with its noise (a reading zeroed by magic, as
+            a detrended record is).
         rng : numpy.random.Generator or int or None
             Source of the sensor noise and the exciter's ``disturbance_std_v`` (as
             :meth:`run`).
@@ -1073,59 +1128,42 @@ class Rig:
 
         Examples
         --------
-        Without a limit the run is the linear loop; a limit clips the patch voltage:
+        Without a limit the run on a zeroed reading is the linear loop; a limit clips the
+        patch voltage:
 
         >>> import numpy as np, control
         >>> bench = Rig(1000.0, noise_std_um=0.0)
         >>> c = control.ss([[0.5]], [[1.0]], [[0.002]], [[0.001]], 0.001)  # V per µm
         >>> u = np.sin(2 * np.pi * 35.0 * np.arange(2000) / 1000.0)
-        >>> run = bench.run_closed_loop(c, u, rng=0)
+        >>> run = bench.run_closed_loop(c, u, reading="zeroed", rng=0)
         >>> p = bench.plant()
         >>> s = control.feedback(1, control.series(c, p[0, 1]))  # S = 1 / (1 + P C)
         >>> y = control.forced_response(control.series(p[0, 0], s), U=u).outputs
         >>> bool(np.allclose(run.y_true, y, atol=1e-9 * np.abs(y).max()))
         True
         >>> limited = Rig(1000.0, noise_std_um=0.0, voltage_limit_v=1.0)
-        >>> run2 = limited.run_closed_loop(c, 100 * u, rng=0)
+        >>> run2 = limited.run_closed_loop(c, 100 * u, reading="zeroed", rng=0)
         >>> float(np.max(np.abs(run2.v_control))), bool(run2.saturated.any())
         (1.0, True)
         """
-        from ..lqg import LQGDesign  # the core, imported where it is needed
+        from ..export import ExportedController  # the core, imported where it is needed
+        from ..lqg import LQGDesign
 
-        if isinstance(controller, LQGDesign):
-            if delay_samples is None:
-                delay_samples = controller.delay_samples
-            controller = controller.controller
+        step = _stepper(controller, self, ExportedController, LQGDesign)
         if delay_samples is None:
-            delay_samples = 0
-        if isinstance(controller, control.TransferFunction):
-            controller = control.ss(controller)
-        if not isinstance(controller, control.StateSpace):
-            raise TypeError(
-                "controller must be a control.StateSpace or an LQGDesign, "
-                f"got {type(controller).__name__}"
-            )
-        if controller.ninputs != 1 or controller.noutputs != 1:
-            raise ValueError(
-                f"controller must be single-input single-output, got {controller.ninputs} "
-                f"input(s) and {controller.noutputs} output(s)"
-            )
-        dt = 1.0 / self.fs
-        c_dt = controller.dt
-        if c_dt in (None, True) or not np.isclose(float(c_dt), dt, rtol=1e-9):
-            raise ValueError(f"controller must have the rig's sample time {dt:g} s, got {c_dt}")
+            delay_samples = int(getattr(step, "delay_samples", 0))
         u = check_signal("u", u)
         delay = check_integer("delay_samples", delay_samples, minimum=0)
+        reading = check_choice("reading", reading, ("raw", "zeroed"))
         gen, rng_note = _rng_and_note(rng)
         self._warn_aliasing(self.beam.natural_frequencies(self.n_modes), stacklevel=2)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # warned once, above
             plant = self.plant()
         A, B, C, D = (np.asarray(m, dtype=float) for m in control.ssdata(plant))
-        Ac, Bc, Cc, Dc = (np.asarray(m, dtype=float) for m in control.ssdata(controller))
         n = u.size
         gain = self.amplifier_gain
-        u_exc = u.copy()
+        u_exc = self._dac(u)
         if self.disturbance_std_v > 0:
             u_exc = u_exc + self.disturbance_std_v * gen.standard_normal(n) / gain
         noise = np.zeros(n)
@@ -1137,39 +1175,44 @@ class Rig:
                 oversampling=self.oversampling,
                 rng=gen,
             )
+        t = np.arange(n) / self.fs
+        trend = self.offset_um + self.drift_um_per_s * t if reading == "raw" else np.zeros(n)
         b_exc, b_ctl = B[:, 0], B[:, 1]
         c_row, d_exc = C[0], D[0, 0]  # D[0, 1] = 0: the window ends at t_k (plant())
-        ac, bc, cc, dc = Ac, Bc[:, 0], Cc[0], float(Dc[0, 0])
         x = np.zeros(A.shape[0])
-        xc = np.zeros(Ac.shape[0])
-        y_true = np.empty(n)
-        cmd = np.empty(n)
-        xc_norm = np.empty(n)
+        y_true, y_read, cmd, xc_norm = (np.empty(n) for _ in range(4))
+        step.reset()
         for k in range(n):
             y_true[k] = c_row @ x + d_exc * u_exc[k]
-            yk = y_true[k] + noise[k]
-            cmd[k] = -(cc @ xc + dc * yk)
-            xc = ac @ xc + bc * yk
-            xc_norm[k] = float(np.sqrt(xc @ xc))
+            y_read[k] = y_true[k] + noise[k] + trend[k]
+            if reading == "raw":
+                y_read[k] = float(self._adc(np.array(y_read[k])))
+            cmd[k] = step.step(y_read[k])
+            state = getattr(step, "state", None)
+            xc_norm[k] = math.nan if state is None else float(np.linalg.norm(state))
             applied = cmd[k - delay] if k >= delay else 0.0
-            v = float(self._limit(np.array(gain * applied)))
+            v = float(self._limit(np.array(gain * float(self._dac(np.array(applied))))))
             x = A @ x + b_exc * u_exc[k] + b_ctl * (v / gain)
-        written = np.concatenate([np.zeros(min(delay, n)), cmd[: n - delay]])
+        written = self._dac(np.concatenate([np.zeros(min(delay, n)), cmd[: n - delay]]))
         settings = {
             "fs_hz": self.fs,
             "n_samples": int(n),
             "amplifier_gain": gain,
             "voltage_limit_v": self.voltage_limit_v,
             "delay_samples": delay,
+            "reading": reading,
+            "offset_um": self.offset_um if reading == "raw" else 0.0,
+            "adc_bits": self.adc_bits,
+            "anti_alias_hz": self.anti_alias_hz,
             "noise_std_um": self.noise_std_um,
             "disturbance_std_v": self.disturbance_std_v,
-            "controller_states": int(Ac.shape[0]),
+            "controller": repr(step),
             **rng_note,
         }
         return ClosedLoopRecord(
-            t=np.arange(n) / self.fs,
+            t=t,
             u=u,
-            y=y_true + noise,
+            y=y_read,
             y_true=y_true,
             u_control=cmd,
             v_control=self._limit(gain * written),
@@ -1177,6 +1220,59 @@ class Rig:
             fs=self.fs,
             settings=settings,
         )
+
+
+class _LinearStep:
+    """A bare ``StateSpace`` controller ``c = -C(z) y`` run one sample at a time."""
+
+    def __init__(self, controller: control.StateSpace):
+        self.A, self.B, self.C, self.D = (
+            np.asarray(m, dtype=float) for m in control.ssdata(controller)
+        )
+        self.state = np.zeros(self.A.shape[0])
+
+    def __repr__(self) -> str:
+        return f"StateSpace controller ({self.A.shape[0]} states, no anti-windup)"
+
+    def reset(self) -> None:
+        self.state = np.zeros(self.A.shape[0])
+
+    def step(self, y: float) -> float:
+        c = -(float(self.C[0] @ self.state) + float(self.D[0, 0]) * y)
+        self.state = self.A @ self.state + self.B[:, 0] * y
+        return c
+
+
+def _stepper(controller: Any, bench: Rig, exported: type, design_type: type) -> Any:
+    """The object :meth:`Rig.run_closed_loop` steps: checked, with the rig's sample time."""
+    dt = 1.0 / bench.fs
+    if isinstance(controller, design_type):
+        limit = bench.voltage_limit_v
+        step = exported(controller, u_max=None if limit is None else limit / bench.amplifier_gain)
+    elif isinstance(controller, control.TransferFunction | control.StateSpace):
+        controller = control.ss(controller)
+        if controller.ninputs != 1 or controller.noutputs != 1:
+            raise ValueError(
+                f"controller must be single-input single-output, got {controller.ninputs} "
+                f"input(s) and {controller.noutputs} output(s)"
+            )
+        c_dt = controller.dt
+        if c_dt in (None, True) or not np.isclose(float(c_dt), dt, rtol=1e-9):
+            raise ValueError(f"controller must have the rig's sample time {dt:g} s, got {c_dt}")
+        return _LinearStep(controller)
+    elif callable(getattr(controller, "step", None)) and callable(
+        getattr(controller, "reset", None)
+    ):
+        step = controller
+    else:
+        raise TypeError(
+            "controller must be an LQGDesign, a control.StateSpace or an object with reset() "
+            f"and step(y), got {type(controller).__name__}"
+        )
+    c_dt = getattr(step, "dt", None)
+    if c_dt is not None and not np.isclose(float(c_dt), dt, rtol=1e-9):
+        raise ValueError(f"controller must have the rig's sample time {dt:g} s, got {c_dt}")
+    return step
 
 
 @dataclass(frozen=True)
@@ -1190,8 +1286,9 @@ class ClosedLoopRecord:
     u : numpy.ndarray
         Exciter command (the disturbance's drive) in V before the amplifier.
     y : numpy.ndarray
-        The sensor reading the controller saw, µm (averaged displacement plus sensor
-        noise; a zeroed reading, no offset or drift).
+        The sensor reading the controller saw, µm: with ``reading="raw"`` the absolute
+        reading (stand-off, drift, noise, through the ADC), else the averaged
+        displacement plus sensor noise.
     y_true : numpy.ndarray
         The same without sensor noise, µm.
     u_control : numpy.ndarray
@@ -1200,8 +1297,9 @@ class ClosedLoopRecord:
         The voltage on the control patch, V after the amplifier: the command written (after
         the computation delay) ×``amplifier_gain``, clipped to the voltage limit.
     controller_state_norm : numpy.ndarray
-        Euclidean norm of the controller's state after each sample (its own units): it
-        grows without bound when the controller winds up.
+        Euclidean norm of the controller's state after each sample (its own units; NaN
+        for a controller object without a ``state``): it grows without bound when the
+        controller winds up.
     fs : float
         Sample rate in Hz.
     settings : dict
@@ -1229,6 +1327,12 @@ class ClosedLoopRecord:
         n = self.t.size
         written = np.concatenate([np.zeros(min(delay, n)), self.u_control[: n - delay]])
         return np.abs(gain * written) > limit
+
+
+def _quantise(x: np.ndarray, span: float, bits: int) -> np.ndarray:
+    """``x`` in ``[0, span)`` rounded to ``2**bits`` steps, clipped to the range's ends."""
+    step = span / 2.0**bits
+    return np.clip(np.round(np.asarray(x, dtype=float) / step), 0, 2.0**bits - 1) * step
 
 
 def _rng_and_note(rng: Any) -> tuple[np.random.Generator, dict[str, Any]]:
