@@ -597,7 +597,8 @@ class ExportedController:
     ----------
     source : str or dict or LQGDesign
         The JSON text of ``export_controller(design, "json")``, its parsed dict, or a
-        design (exported here in the modal form, unchecked).
+        design (exported here in the modal form, unchecked, for the design's own
+        computation delay).
     u_max : float, optional
         The actuator's limit in command units (> 0; the C's ``CVIB_U_MAX``). None: no
         clipping.
@@ -637,7 +638,7 @@ class ExportedController:
             sys, _, b_aw = _realized(source, "modal")
             A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
             k = {"A": A, "B": B, "C": C, "D": D, "B_aw": b_aw, "X0": _steady_start(A, B)}
-            k |= {"dt": float(sys.dt), "delay_samples": _check_delay(source, None)}
+            k |= {"dt": float(sys.dt), "delay_samples": int(source.delay_samples)}
             k["washout_hz"] = source.washout_hz
         else:
             k = json.loads(source) if isinstance(source, str) else dict(source)

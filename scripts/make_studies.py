@@ -123,6 +123,11 @@ def chain_settings() -> list[tuple[dict, range]]:
     return [(sets[0], range(CHAIN_SEEDS_BASE))] + [(s, range(CHAIN_SEEDS_OTHER)) for s in sets[1:]]
 
 
+def implemented_settings() -> list[tuple[dict, range]]:
+    """The chain study's settings, 299 chains each, with the implementation in the loop."""
+    return [(s, range(CHAIN_SEEDS_OTHER)) for s, _ in chain_settings()]
+
+
 def chain_control_settings() -> list[tuple[dict, range]]:
     """The chain study's settings and seeds, identified on the control patch's channel."""
     return [({**s, **CONTROL_CHANNEL}, seeds) for s, seeds in chain_settings()]
@@ -184,6 +189,12 @@ STUDIES = {
         chain_control_settings,
         CHAIN_SEED_KEYS,
         "chain_control",
+    ),
+    "implemented": (
+        studies.implemented_chain_run,
+        implemented_settings,
+        CHAIN_SEED_KEYS,
+        "implemented_chain_study",
     ),
     "accuracy": (studies.accuracy_run, accuracy_settings, ACC_SEED_KEYS, "subspace_accuracy"),
     "horizon": (studies.accuracy_run, horizon_settings, ACC_SEED_KEYS, "subspace_horizon"),
@@ -314,6 +325,25 @@ def main(argv: list[str] | None = None) -> None:
         "blas_kernels": kernels,
         "versions": versions(),
     }
+    if args.study == "implemented":
+        sidecar |= {
+            "implementation": studies.IMPLEMENTATION,
+            "delay_samples": studies.IMPLEMENTATION["delay_samples"],
+            "anti_alias": studies.IMPLEMENTATION["anti_alias"],
+            "voltage_limit_v": studies.IMPLEMENTATION["voltage_limit_v"],
+            "adc_bits": studies.IMPLEMENTATION["adc_bits"],
+            "closed_loop_run_s": studies.IMPLEMENTED_RUN_S,
+            "procedures": {
+                "dm-robust": (
+                    "cvib.design_for_budget(fit, u_peak=VOLTAGE_LIMIT_V / AMPLIFIER_GAIN, "
+                    "disturbance_hz=35, disturbance_amplitude=20, noise_variance=fit.RN, "
+                    "modes=[32.8], disturbance_model=True) with every other argument at its "
+                    "default (delay_samples=1, washout_hz='auto', stable_controller=True, "
+                    "max_sensitivity=2), on cvib.book.studies.robust_model's stable "
+                    "identification (cvib.book.studies.robust_design)"
+                )
+            },
+        }
     (out / f"{stem}.json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(f"{stem}: {len(frame)} rows in {elapsed:.0f} s", file=sys.stderr)
 

@@ -50,6 +50,7 @@ import scipy.signal
 
 from .. import certificate, loop, lqg, signals, validation
 from .._validate import check_choice, check_integer, check_positive, check_real, check_rng
+from ..analysis import frequency_response
 from ..budgets import BudgetDesign, design_for_budget
 from ..sim import rig
 from ..sim.beam import CantileverBeam
@@ -296,7 +297,7 @@ def robust_model(u, y, fit, **options):
     return _robust_fit(u, y, fit, **options)
 
 
-def robust_design(fit) -> BudgetDesign:
+def robust_design(fit, *, washout_hz: float | str | None = None) -> BudgetDesign:
     """The controller of the robust procedure (``"dm-robust"``): one call of the core.
 
     :func:`cvib.design_for_budget` with its defaults (one sample of computation delay in
@@ -308,11 +309,16 @@ def robust_design(fit) -> BudgetDesign:
     rig's amplifier budget (``u_peak = VOLTAGE_LIMIT_V / AMPLIFIER_GAIN`` of
     :mod:`cvib.sim.rig`, V before the amplifier) and the identified innovation variance
     (``fit.RN``) as the sensor noise. Nothing in it is tuned to the chain's outcome.
+    The ideal chain reads a zeroed (detrended) sensor, so it needs no washout
+    (``washout_hz=None``); the implemented chain (:func:`implemented_chain_run`) reads the
+    raw sensor and uses the core's default washout (``"auto"``).
 
     Parameters
     ----------
     fit : IdentifiedModel
         A stable identification of the exciter channel (:func:`robust_model`).
+    washout_hz : float, "auto" or None, default None
+        :func:`cvib.design_for_budget`'s washout on the reading.
 
     Returns
     -------
@@ -335,6 +341,7 @@ def robust_design(fit) -> BudgetDesign:
             noise_variance=float(np.asarray(fit.RN).item()),
             modes=[float(claims["first_natural_frequency"])],
             disturbance_model=True,
+            washout_hz=washout_hz,
         )
 
 
@@ -566,6 +573,131 @@ def identify_design_run(
                 "error": "",
             }
         row |= {f"{v}:{k}": val for k, val in res.items()}
+    return row
+
+
+#: The implementation of the implemented chain study (:func:`implemented_chain_run`): one
+#: sample of computation delay (the design's), a 2nd-order analog Butterworth anti-alias
+#: filter at 0.4 of the sample rate, the amplifier's ±200 V, a 16-bit ADC and DAC, and the
+#: raw reading (stand-off and drift).
+IMPLEMENTATION = {
+    "delay_samples": 1,
+    "anti_alias": "analog Butterworth, order 2, cutoff 0.4 fs",
+    "anti_alias_order": 2,
+    "anti_alias_fraction": 0.4,
+    "voltage_limit_v": rig.VOLTAGE_LIMIT_V,
+    "adc_bits": 16,
+    "reading": "raw (offset_um and drift_um_per_s of cvib.sim.rig)",
+}
+#: Length (s) of each implemented chain's closed-loop run, and of its measured end.
+IMPLEMENTED_RUN_S = 6.0
+IMPLEMENTED_MEASURED_S = 3.0
+
+
+def implemented_rig(fs: float, noise_std_um: float) -> rig.Rig:
+    """The rig of :data:`IMPLEMENTATION` at ``fs`` (Hz) with the sensor noise given (µm)."""
+    return rig.Rig(
+        fs,
+        noise_std_um=noise_std_um,
+        anti_alias_hz=IMPLEMENTATION["anti_alias_fraction"] * fs,
+        anti_alias_order=IMPLEMENTATION["anti_alias_order"],
+        adc_bits=IMPLEMENTATION["adc_bits"],
+        voltage_limit_v=IMPLEMENTATION["voltage_limit_v"],
+    )
+
+
+def lock_in_amplitude(y: np.ndarray, t: np.ndarray, f_hz: float) -> float:
+    """Amplitude of the ``f_hz`` component of ``y`` (least squares on a sine and a cosine
+    and a constant), in the unit of ``y``."""
+    wt = 2 * np.pi * f_hz * np.asarray(t)
+    X = np.column_stack([np.sin(wt), np.cos(wt), np.ones_like(wt)])
+    coef, *_ = np.linalg.lstsq(X, np.asarray(y, dtype=float), rcond=None)
+    return float(np.hypot(coef[0], coef[1]))
+
+
+def implemented_chain_run(
+    fs: float,
+    duration: float,
+    noise_std_um: float,
+    *,
+    rng: np.random.Generator | int | None,
+    order: int = 4,
+    identify_channel: str = "exciter",
+) -> dict[str, Any]:
+    """One chain of :func:`identify_design_run` with the implementation in the loop.
+
+    The record is made on :func:`implemented_rig` (the anti-alias filter and the ADC in
+    it), the controller by the core alone, :func:`robust_design` with the core's default
+    washout (``cvib.design_for_budget``: one sample of computation delay, a stable
+    controller, the washout for the raw reading), on :func:`robust_model`'s stable
+    identification. The loop is then analysed on the true control channel with the
+    filter (``v:rho``, ``v:unstable``, ``v:s35``, ... as in :func:`identify_design_run`,
+    ``v = "dm-robust"``) and run, for :data:`IMPLEMENTED_RUN_S` s, on the rig as a target
+    runs the export (:meth:`cvib.sim.rig.Rig.run_closed_loop`: raw reading, ADC, DAC,
+    ±200 V with anti-windup, the delay) against the paper's 35 Hz disturbance at its
+    open-loop amplitude through the exciter: ``v:s35_run`` is the residual 35 Hz amplitude
+    over the last :data:`IMPLEMENTED_MEASURED_S` s (the disturbance's and the sensor
+    noise's fed back: at the chain study's 300 µm per internal sample it is mostly the
+    noise's) over the open-loop amplitude (NaN if the loop is unstable),
+    ``v:clipped_pct`` the share of clipped samples.
+
+    Examples
+    --------
+    >>> row = implemented_chain_run(200.0, 20.0, 1.0, rng=0)
+    >>> row["dm-robust:unstable"], bool(row["dm-robust:s35_run"] < 0.05)
+    (False, True)
+    """
+    fs = check_positive("fs", fs)
+    f_true, zeta_true = true_first_mode()
+    f_dist = disturbance_hz()
+    bench = implemented_rig(fs, noise_std_um)
+    rec, true_ctrl, options, fit, _, _ = _chain(
+        fs, duration, noise_std_um, rng, order, None, "moesp", "output-error",
+        (0.0, 100.0), 1.0, identify_channel, bench=bench,
+    )  # fmt: skip
+    nan = math.nan
+    row: dict[str, Any] = {"identified": fit is not None}
+    if fit is None:
+        row |= {"f1_hz": nan, "zeta1": nan, "f1_err_pct": nan, "zeta1_err_pct": nan}
+    else:
+        row |= _first_mode(fit, 1.0 / fs, (f_true, zeta_true))
+    v = "dm-robust"
+    try:
+        try:
+            model = robust_model(rec.u, rec.y, fit, **options)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise _NoModel(f"no model: {type(exc).__name__}: {exc}"[:160]) from exc
+        dsg = robust_design(model, washout_hz="auto").design
+    except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
+        res = {"rho": nan, "unstable": True, "rho_late": nan, "s35": nan, "edge_hz": nan}
+        res |= {"rho_moved": nan, "s35_model": nan, "alpha_model": nan}
+        res |= {"s35_run": nan, "clipped_pct": nan, "washout_hz": nan}
+        res["error"] = (
+            str(exc) if isinstance(exc, _NoModel) else f"{type(exc).__name__}: {exc}"[:160]
+        )
+    else:
+        res = _true_loop(dsg, true_ctrl, f_dist)
+        res["rho_moved"] = loop_poles(dsg, true_ctrl).rho_moved
+        res["s35_model"] = float(abs(loop.sensitivity(dsg, [f_dist])[0]))
+        res["alpha_model"] = _model_disk_margin(dsg)
+        res["washout_hz"] = float(dsg.washout_hz)
+        amplitude = float(paper.claims()["disturbance_35hz_open_loop_amplitude"])
+        t = np.arange(round(IMPLEMENTED_RUN_S * fs)) / fs
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            g_exc = abs(complex(frequency_response(bench.plant()[0, 0], f_dist)))
+            run = bench.run_closed_loop(
+                dsg, amplitude / g_exc * np.sin(2 * np.pi * f_dist * t), rng=rng
+            )
+        last = slice(-round(IMPLEMENTED_MEASURED_S * fs), None)
+        res["clipped_pct"] = 100.0 * float(run.saturated.mean())
+        res["s35_run"] = (
+            nan
+            if res["unstable"]
+            else lock_in_amplitude(run.y_true[last], run.t[last], f_dist) / amplitude
+        )
+        res["error"] = ""
+    row |= {f"{v}:{k}": val for k, val in res.items()}
     return row
 
 
@@ -946,6 +1078,7 @@ def _chain(
     chirp_hz,
     rms,
     identify_channel="exciter",
+    bench=None,
 ) -> _Chain:
     """Steps 1 and 2 of :func:`identify_design_run`: record and identification.
 
@@ -960,13 +1093,15 @@ def _chain(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the higher modes: intended
         u = signals.chirp(duration, fs, f0_hz=f0, f1_hz=min(f1, 0.5 * fs), amplitude=rms * 2**0.5)
-        bench = rig.Rig(fs, noise_std_um=noise_std_um)
+        implemented = bench is not None
+        if not implemented:
+            bench = rig.Rig(fs, noise_std_um=noise_std_um)
         if identify_channel == "exciter":
             rec = _Signals(u, bench.run(u, rng=rng).y)
         else:
             run = bench.run(np.zeros_like(u), u_control=u, rng=rng)
             rec = _Signals(run.u_control, run.y)
-        true_ctrl = rig.Rig(fs).plant()[0, 1]
+        true_ctrl = (bench if implemented else rig.Rig(fs)).plant()[0, 1]
     chosen = horizon is None  # report the horizon only when this run chose it
     if chosen:
         horizon = suggest_horizon(true_first_mode()[0], dt)
