@@ -102,6 +102,11 @@ _PBH_RTOL = 1e-9
 def _uncontrollable_modes(A, B, threshold=1.0):
     """Eigenvalues with ``|λ| >= threshold`` that fail the PBH rank test ``[A - λI, B]``."""
     n = A.shape[0]
+    # a diagonal similarity (powers of two, exact) first: in a badly scaled basis (a
+    # sampled transfer function's states can differ by 10⁷) the rank test's tolerance
+    # would flag modes that are well controllable
+    _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    A, B = A * scale[None, :] / scale[:, None], B / scale[:, None]
     bad = []
     for lam in np.linalg.eigvals(A):
         if abs(lam) < threshold - 1e-12:

@@ -7,6 +7,8 @@ uses; the plant is a two-mode structure built with python-control.
 
 from __future__ import annotations
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -355,3 +357,33 @@ def test_record_and_mode_errors():
         design_for_budget(
             plant, disturbance_hz=30.0, disturbance_amplitude=1.0, check_models=[slow], **kw
         )
+
+
+def test_the_default_washout_and_disturbance_model():
+    plant = two_modes()
+    kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": 1e-4}
+    b = design_for_budget(plant, u_rms=0.5, **kw)
+    assert b.design.washout_hz == pytest.approx(cvib.budgets.auto_washout_hz(plant, None, F_D))
+    assert 0 < b.design.washout_hz <= cvib.budgets.MAX_WASHOUT_HZ
+    assert abs(cvib.analysis.frequency_response(b.design.controller, 0.0)) < 1e-9
+    none = design_for_budget(plant, u_rms=0.5, washout_hz=None, **kw)
+    assert none.design.washout_hz is None
+    with pytest.raises(ValueError, match='washout_hz must be a number, "auto" or None'):
+        design_for_budget(plant, u_rms=0.5, washout_hz="fast", **kw)
+
+
+def test_the_disturbance_model_by_default_or_a_warning_naming_why_not():
+    plant = two_modes()
+    kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": 1e-4}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        b = design_for_budget(plant, u_rms=10.0, **kw)
+    if b.design.disturbance_hz:
+        assert b.s_at_disturbance < 1e-9
+        assert not [w for w in caught if "without a disturbance model" in str(w.message)]
+    else:
+        assert any("without a disturbance model" in str(w.message) for w in caught)
+    # a budget too small for the cancellation's command: designed without it, said so
+    with pytest.warns(UserWarning, match="designed without a disturbance model"):
+        small = design_for_budget(plant, u_rms=1e-4, max_sensitivity=None, **kw)
+    assert not small.design.disturbance_hz

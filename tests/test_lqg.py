@@ -543,3 +543,60 @@ def test_the_former_disturbance_variance_rule_was_not_basis_invariant():
         new.append(d.disturbance_variance)
     assert np.ptp(old) / np.mean(old) > 0.05
     assert np.ptp(new) / np.mean(new) < 1e-10
+
+
+# ---------------------------------------------------------------- washout and anti-windup
+def _one_mode(dt=0.002):
+    wn = 2 * np.pi * 30.0
+    return control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(dt)
+
+
+def test_a_washout_blocks_0_hz_and_leaves_the_band_alone():
+    m = _one_mode()
+    Q, R, QN, RN = cvib.lqg.output_weighting(m, 1.0, 1e4)
+    plain = cvib.design(m, Q, R, QN, RN)
+    washed = cvib.design(m, Q, R, QN, RN, washout_hz=0.5)
+    assert washed.washout_hz == 0.5 and washed.controller.nstates == plain.controller.nstates + 1
+    assert abs(cvib.analysis.frequency_response(washed.controller, 0.0)) < 1e-12
+    f = np.array([30.0, 60.0, 200.0])
+    s0, s1 = (np.abs(cvib.loop.sensitivity(d, f)) for d in (plain, washed))
+    np.testing.assert_allclose(s1, s0, rtol=0.02)  # a corner 60× below the mode
+    assert abs(cvib.loop.sensitivity(washed, [0.0])[0]) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_washout_arguments_are_checked():
+    m = _one_mode()
+    Q, R, QN, RN = cvib.lqg.output_weighting(m, 1.0, 1e4)
+    with pytest.raises(ValueError, match="washout_hz must be > 0"):
+        cvib.design(m, Q, R, QN, RN, washout_hz=0.0)
+    with pytest.raises(ValueError, match="below the Nyquist frequency"):
+        cvib.design(m, Q, R, QN, RN, washout_hz=300.0)
+    Qi = np.eye(3)
+    with pytest.raises(ValueError, match="washout_hz with integral=True"):
+        cvib.design(m, Qi, R, QN, RN, integral=True, washout_hz=1.0)
+
+
+@pytest.mark.parametrize("estimator", ["current", "predictor"])
+def test_the_anti_windup_column_is_the_estimators_command_input(estimator):
+    # with u_a = u the anti-windup form is the controller; with any u_a the estimator
+    # states follow x+ = (A - L C) x + L y + (B - L D) u_a
+    m = _one_mode()
+    Q, R, QN, RN = cvib.lqg.output_weighting(m, 1.0, 1e4)
+    d = cvib.design(m, Q, R, QN, RN, estimator=estimator, delay_samples=1, washout_hz=1.0,
+                    disturbance_hz=20.0)  # fmt: skip
+    b_aw = d.anti_windup_input
+    n_c = d.controller.nstates
+    assert b_aw.shape == (n_c, 1) and b_aw[-1, 0] == 0.0  # the washout state: no input
+    em = d.estimator_model
+    n_e = em.nstates
+    np.testing.assert_allclose(b_aw[:n_e], np.asarray(em.B) - d.L @ np.asarray(em.D))
+    # clipped to zero command: the estimator's own dynamics A - L C drive its states
+    A = np.asarray(d.controller.A)
+    C, D = np.asarray(d.controller.C), np.asarray(d.controller.D)
+    x = np.random.default_rng(0).standard_normal(n_c)
+    u = -(C @ x)  # the command (negative convention), y = 0
+    x_next = A @ x + b_aw[:, 0] * (0.0 - u[0])
+    Ae = np.asarray(em.A) - d.L @ np.asarray(em.C)
+    np.testing.assert_allclose(x_next[:n_e], Ae @ x[:n_e] + (A[:n_e, n_e:] @ x[n_e:]),
+                               atol=1e-12)  # fmt: skip
+    assert not np.any(D) or estimator == "current"

@@ -1574,3 +1574,180 @@ def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPole
             float(np.max(dist[dist < tol])) if kept.size else nan,
         ),
     )
+
+
+# --------------------------------------------------------------------------------------
+# Hardware in the loop (chapter 11)
+# --------------------------------------------------------------------------------------
+#: The hardware-in-the-loop run of chapter 11: the rig's rate, the PRBS identification
+#: record (s, V before the amplifier), the runs' lengths (s), the saturating burst
+#: (multiple of the steady onset of saturation, s) and the recovery threshold (µm).
+HIL = {
+    "fs": 200.0,
+    "prbs_s": 60.0,
+    "prbs_v": 1.0,
+    "run_s": 20.0,
+    "burst_x_onset": 3.0,
+    "burst_s": 3.0,
+    "burst_start_s": 5.0,
+    "recovered_um": 1.0,
+    "window_s": 0.5,
+}
+
+
+class HILResult(NamedTuple):
+    """What :func:`hardware_in_the_loop` measured (amplitudes in µm, times in s)."""
+
+    fit: Any  # the identified control channel
+    budget: BudgetDesign  # the design, with the core's defaults
+    source: str  # the exported C
+    runner: str  # "compiled C (gcc)" or "float64 reference (no gcc)"
+    steady: Any  # ClosedLoopRecord: the 35 Hz disturbance, the exported code in the loop
+    linear: Any  # the same on an ideal implementation: the linear loop
+    open_amplitude: float  # the disturbance's 35 Hz amplitude at the sensor, open loop
+    steady_amplitude: float  # its residual with the controller, last quarter
+    rms_db: float  # 20 log10 of the RMS of the HIL response over the linear one's
+    burst: Any  # ClosedLoopRecord with the saturating burst, anti-windup
+    burst_blind: Any  # the same controller with its state blind to the clip
+    recovery_s: float  # time from the burst's end until <= recovered_um (anti-windup)
+    recovery_blind_s: float  # the same without anti-windup (inf: not within the run)
+    onset_um: float  # open-loop amplitude at which the steady command reaches the limit
+    burst_um: float  # the burst's open-loop amplitude
+
+
+def sliding_amplitude(y: np.ndarray, t: np.ndarray, f_hz: float, window_s: float):
+    """The ``f_hz`` amplitude of ``y`` in consecutive windows of ``window_s`` s: (end times,
+    amplitudes)."""
+    n = max(4, round(window_s / (t[1] - t[0])))
+    ends, amps = [], []
+    for k in range(n, t.size + 1, n):
+        ends.append(float(t[k - 1]))
+        amps.append(lock_in_amplitude(y[k - n : k], t[k - n : k], f_hz))
+    return np.array(ends), np.array(amps)
+
+
+def recovery_time(run, after_s: float, f_hz: float, threshold: float, window_s: float):
+    """Seconds after ``after_s`` until the ``f_hz`` amplitude of ``run.y_true`` stays at
+    or below ``threshold`` to the end (inf if it never does)."""
+    ends, amps = sliding_amplitude(run.y_true, run.t, f_hz, window_s)
+    later = ends > after_s
+    bad = np.flatnonzero(later & (amps > threshold))
+    if bad.size == 0:
+        return float(max(window_s, 0.0))
+    if bad[-1] == ends.size - 1:
+        return math.inf
+    return float(ends[bad[-1] + 1] - after_s)
+
+
+def hardware_in_the_loop(*, seed: int = 0, compiled: bool = True) -> HILResult:
+    """Chapter 11's user path, with the exported C compiled and run against the rig.
+
+    1. A PRBS of :data:`HIL` drives the control patch of :func:`implemented_rig` (the
+       rig's own sensor noise, the anti-alias filter, the 16-bit ADC): the record the
+       lab takes.
+    2. :func:`cvib.n4sid` with its defaults identifies the control channel;
+       :func:`cvib.design_for_budget` with its defaults designs for the paper's 35 Hz,
+       20 µm disturbance, the identified innovation variance and the ±200 V / ×30 budget.
+    3. :func:`cvib.export_controller` writes the C; :func:`cvib.sim.hil.compile_controller`
+       compiles it with ``CVIB_U_MAX`` = 200 V / 30 (``compiled=False``, or no gcc: the
+       float64 reference :class:`cvib.export.ExportedController` instead, said in
+       ``runner``).
+    4. :meth:`cvib.sim.rig.Rig.run_closed_loop` runs it on the raw reading against the
+       disturbance through the exciter; the same loop with an ideal implementation
+       (no limit, ADC or offset; the float64 reference) is the linear prediction.
+    5. A burst of :data:`HIL` ``burst_x_onset`` times the steady onset of saturation,
+       ``burst_s`` long, saturates the amplifier; the recovery time is measured with
+       anti-windup (the export) and with the same controller blind to the clip.
+
+    Parameters
+    ----------
+    seed : int, default 0
+        Seed of the PRBS and the sensor noise.
+    compiled : bool, default True
+        Run the compiled C (needs gcc).
+
+    Returns
+    -------
+    HILResult
+    """
+    from ..export import ExportedController, export_controller
+    from ..sim import hil
+    from ..subspace import n4sid as identify
+
+    p = HIL
+    fs = p["fs"]
+    bench = implemented_rig(fs, rig.NOISE_STD_UM)
+    rng = np.random.default_rng(seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the 205 Hz mode aliases at 200 Hz
+        u_id = signals.prbs(p["prbs_s"], fs, amplitude=p["prbs_v"], rng=rng)
+        rec = bench.run(np.zeros_like(u_id), u_control=u_id, rng=rng)
+        fit = identify(rec.u_control, rec.y, dt=1.0 / fs)
+        plant = bench.plant()
+    claims = paper.claims()
+    amplitude = float(claims["disturbance_35hz_open_loop_amplitude"])
+    f_d = disturbance_hz()
+    u_max = rig.VOLTAGE_LIMIT_V / rig.AMPLIFIER_GAIN
+    budget = design_for_budget(
+        fit,
+        u_peak=u_max,
+        disturbance_hz=f_d,
+        disturbance_amplitude=amplitude,
+        noise_variance=float(np.asarray(fit.RN).item()),
+    )
+    source = export_controller(budget.design, "c")
+    runner = "float64 reference (no gcc)"
+    step = ExportedController(export_controller(budget.design, "json"), u_max=u_max)
+    if compiled:
+        step = hil.compile_controller(source, dt=1.0 / fs, u_max=u_max)
+        runner = "compiled C (gcc)"
+    g_exc = abs(complex(frequency_response(plant[0, 0], f_d)))
+    g_ctl = abs(complex(frequency_response(plant[0, 1], f_d)))
+    t = np.arange(round(p["run_s"] * fs)) / fs
+    drive = amplitude / g_exc * np.sin(2 * np.pi * f_d * t)
+    quarter = slice(-t.size // 4, None)
+    noise_seed = int(rng.integers(2**31))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        steady = bench.run_closed_loop(step, drive, rng=noise_seed)
+        ideal = rig.Rig(fs, noise_std_um=rig.NOISE_STD_UM, anti_alias_hz=bench.anti_alias_hz)
+        linear = ideal.run_closed_loop(
+            ExportedController(budget.design), drive, reading="zeroed", rng=noise_seed
+        )
+        open_loop = bench.run(drive, rng=noise_seed)
+    open_amplitude = lock_in_amplitude(open_loop.y_true[quarter], t[quarter], f_d)
+    steady_amplitude = lock_in_amplitude(steady.y_true[quarter], t[quarter], f_d)
+    rms = lambda y: float(np.sqrt(np.mean(np.square(y))))  # noqa: E731
+    rms_db = 20.0 * math.log10(rms(steady.y_true) / rms(linear.y_true))
+    # the burst: the steady command at the limit is reached at onset_um of disturbance
+    onset_um = rig.VOLTAGE_LIMIT_V / rig.AMPLIFIER_GAIN * g_ctl
+    burst_um = p["burst_x_onset"] * onset_um
+    envelope = np.full(t.size, amplitude)
+    start, stop = p["burst_start_s"], p["burst_start_s"] + p["burst_s"]
+    envelope[(t >= start) & (t < stop)] = burst_um
+    burst_drive = envelope / g_exc * np.sin(2 * np.pi * f_d * t)
+    blind = ExportedController(
+        export_controller(budget.design, "json"), u_max=u_max, anti_windup=False
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        burst = bench.run_closed_loop(step, burst_drive, rng=noise_seed)
+        burst_blind = bench.run_closed_loop(blind, burst_drive, rng=noise_seed)
+    args = (stop, f_d, p["recovered_um"], p["window_s"])
+    return HILResult(
+        fit=fit,
+        budget=budget,
+        source=source,
+        runner=runner,
+        steady=steady,
+        linear=linear,
+        open_amplitude=open_amplitude,
+        steady_amplitude=steady_amplitude,
+        rms_db=rms_db,
+        burst=burst,
+        burst_blind=burst_blind,
+        recovery_s=recovery_time(burst, *args),
+        recovery_blind_s=recovery_time(burst_blind, *args),
+        onset_um=onset_um,
+        burst_um=burst_um,
+    )

@@ -1326,7 +1326,9 @@ class ClosedLoopRecord:
         delay = self.settings["delay_samples"]
         n = self.t.size
         written = np.concatenate([np.zeros(min(delay, n)), self.u_control[: n - delay]])
-        return np.abs(gain * written) > limit
+        # at the limit counts: a controller that clips its own command (the export's
+        # CVIB_U_MAX) writes exactly the limit
+        return np.abs(gain * written) >= limit * (1.0 - 1e-9)
 
 
 def _quantise(x: np.ndarray, span: float, bits: int) -> np.ndarray:

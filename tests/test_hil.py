@@ -1,0 +1,67 @@
+"""Hardware in the loop: the exported C, compiled with strict flags and loaded with ctypes,
+in closed loop against the virtual rig (delay, ±200 V, anti-alias filter, ADC, sensor
+noise, raw reading), for the design made by the core's defaults on the identified control
+channel (chapter 11's user path, :func:`cvib.book.studies.hardware_in_the_loop`)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from _chromium import in_ci
+
+from cvib.book import studies
+from cvib.export import ExportedController, export_controller
+from cvib.sim import hil
+
+
+@pytest.fixture(scope="module")
+def run():
+    if shutil.which("gcc") is None:
+        if in_ci():
+            pytest.fail("gcc not found on PATH: in CI the exported C must run in the loop")
+        pytest.skip("gcc not found on PATH (apt-get install gcc)")
+    return studies.hardware_in_the_loop(seed=0)
+
+
+def test_the_compiled_controller_runs(run):
+    assert run.runner == "compiled C (gcc)"
+    assert "#ifdef CVIB_U_MAX" in run.source and "cvib_Baw" in run.source
+
+
+def test_the_35_hz_response_falls_by_95_percent(run):
+    assert run.open_amplitude == pytest.approx(20.0, rel=0.02)
+    assert run.steady_amplitude <= 0.05 * run.open_amplitude  # 20 -> <= 1 µm
+
+
+def test_it_equals_the_linear_prediction_to_half_a_db(run):
+    assert abs(run.rms_db) <= 0.5
+
+
+def test_after_a_saturating_burst_it_recovers_within_3_s(run):
+    assert run.burst.saturated.any()  # the burst does saturate the amplifier
+    assert run.recovery_s <= 3.0
+    # the same controller blind to the clip takes longer: anti-windup is what helps
+    assert run.recovery_blind_s > run.recovery_s
+
+
+def test_the_c_equals_the_float64_reference_sample_by_sample(run, tmp_path):
+    dt = run.budget.design.dt
+    u_max = 200.0 / 30.0
+    k = hil.compile_controller(run.source, dt=dt, u_max=u_max, workdir=tmp_path)
+    ref = ExportedController(export_controller(run.budget.design, "json"), u_max=u_max)
+    y = run.burst.y  # the raw readings of the burst run: offset, clipping and all
+    u_c, u_py = k.run(y), ref.run(y)
+    assert np.max(np.abs(u_c - u_py)) <= 1e-9 * u_max
+    assert np.mean(np.abs(u_c) >= u_max * (1 - 1e-12)) > 0.0  # it clipped
+
+
+def test_strict_compile_errors_are_reported(tmp_path):
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    with pytest.raises(RuntimeError, match="does not compile cleanly"):
+        hil.compile_controller("int f(void) { int unused; return 0; }", dt=0.005,
+                               workdir=tmp_path)  # fmt: skip
+    with pytest.raises(ValueError, match="u_max must be > 0"):
+        hil.compile_controller("", dt=0.005, u_max=0.0, workdir=tmp_path)
