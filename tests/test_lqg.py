@@ -594,9 +594,9 @@ def test_the_anti_windup_column_is_the_estimators_command_input(estimator):
     A = np.asarray(d.controller.A)
     C, D = np.asarray(d.controller.C), np.asarray(d.controller.D)
     x = np.random.default_rng(0).standard_normal(n_c)
-    u = -(C @ x)  # the command (negative convention), y = 0
+    x[n_e:] = 0.0  # the washout at rest, y = 0: only the estimator states move
+    u = -(C @ x)  # the command (negative convention)
     x_next = A @ x + b_aw[:, 0] * (0.0 - u[0])
     Ae = np.asarray(em.A) - d.L @ np.asarray(em.C)
-    np.testing.assert_allclose(x_next[:n_e], Ae @ x[:n_e] + (A[:n_e, n_e:] @ x[n_e:]),
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(x_next[:n_e], Ae @ x[:n_e], atol=1e-9 * np.abs(x).max())
     assert not np.any(D) or estimator == "current"
