@@ -369,33 +369,62 @@ def h1_matrix(
         )
     keep = slice(1, None) if detrend != "none" else slice(None)  # detrending empties DC
     f, s_uu, s_yu, s_yy = spec.f_hz[keep], spec.s_uu[keep], spec.s_yu[keep], spec.s_yy[keep]
-    sv = np.linalg.svd(s_uu, compute_uv=False)  # (n_f, m), descending
+    h, coherence = _solve_h1(f, s_uu, s_yu, s_yy, stacklevel=3)
+    return MultiH1(
+        f_hz=f,
+        response=h,
+        coherence=coherence,
+        nperseg=spec.nperseg,
+        n_segments=spec.n_segments,
+    )
+
+
+def _dependent_inputs(vector: np.ndarray) -> str:
+    """The inputs that make up a null direction of ``S_uu``: ``u[:, 0] and u[:, 1]``."""
+    weight = np.abs(vector)
+    names = [f"u[:, {k}]" for k in np.flatnonzero(weight >= 0.1 * weight.max())]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _solve_h1(
+    f: np.ndarray,
+    s_uu: np.ndarray,
+    s_yu: np.ndarray,
+    s_yy: np.ndarray,
+    *,
+    stacklevel: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``H = S_yu S_uu⁻¹`` by a solve at each frequency, and the multiple coherences.
+
+    Raises a ValueError where ``S_uu`` is singular and warns where it is ill-conditioned
+    (:data:`H1_CONDITION_WARN`), naming the inputs of the offending direction (the right
+    singular vector of the smallest singular value at the worst frequency).
+    """
+    _, sv, vh = np.linalg.svd(s_uu)  # sv (n_f, m), descending
     cond = np.divide(sv[:, 0], sv[:, -1], out=np.full(len(f), np.inf), where=sv[:, -1] > 0)
-    if not np.all(sv[:, 0] > 0) or np.max(cond) * np.finfo(float).eps >= 1:
-        bad = float(f[np.argmax(cond)])
+    worst = int(np.argmax(cond))
+    if not np.all(sv[:, 0] > 0) or cond[worst] * np.finfo(float).eps >= 1:
+        worst = int(np.argmin(sv[:, 0])) if not np.all(sv[:, 0] > 0) else worst
+        which = "u" if not sv[worst, 0] > 0 else _dependent_inputs(vh[worst, -1])
         raise ValueError(
-            f"u has no power in some direction at {bad:.4g} Hz (S_uu is singular there): the "
-            "inputs are linearly dependent or silent; the H1 estimate is undefined"
+            f"u has no power in some direction at {float(f[worst]):.4g} Hz (S_uu is "
+            f"singular there): the inputs {which} are linearly dependent or silent; the H1 "
+            "estimate is undefined"
         )
-    if np.max(cond) > H1_CONDITION_WARN:
+    if cond[worst] > H1_CONDITION_WARN:
         warnings.warn(
             f"the input spectral matrix S_uu is ill-conditioned (condition number "
-            f"{np.max(cond):.2g} at {float(f[np.argmax(cond)]):.4g} Hz): the inputs are "
-            "nearly linearly dependent there and H is dominated by noise",
-            stacklevel=2,
+            f"{cond[worst]:.2g} at {float(f[worst]):.4g} Hz): the inputs "
+            f"{_dependent_inputs(vh[worst, -1])} are nearly linearly dependent there and H "
+            "is dominated by noise",
+            stacklevel=stacklevel,
         )
     # H S_uu = S_yu  <=>  S_uu H^H = S_yu^H (S_uu is Hermitian)
     h = np.linalg.solve(s_uu, np.conj(np.swapaxes(s_yu, 1, 2))).conj().swapaxes(1, 2)
     explained = np.einsum("fos,fos->fo", h, s_yu.conj()).real  # (H S_uy)_oo
     with np.errstate(divide="ignore", invalid="ignore"):
         coherence = np.where(s_yy > 0, explained / s_yy, 0.0)
-    return MultiH1(
-        f_hz=f,
-        response=h,
-        coherence=np.clip(coherence, 0.0, 1.0),
-        nperseg=spec.nperseg,
-        n_segments=spec.n_segments,
-    )
+    return h, np.clip(coherence, 0.0, 1.0)
 
 
 def resonance_peaks_hz(

@@ -22,8 +22,9 @@ Examples
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import control
@@ -33,11 +34,11 @@ import scipy.optimize
 import scipy.signal
 
 from ._lti import _is_discrete, check_system, frequency_response
-from ._spectra import cross_spectra
+from ._spectra import _dependent_inputs, _solve_h1, _window, cross_spectra
 from ._validate import (
     check_array,
     check_positive,
-    check_signal,
+    counted,
 )
 
 __all__ = [
@@ -622,23 +623,47 @@ def compare_models(
     )
 
 
+#: An input whose spectrum the other inputs explain to more than ``1 − 1 / INPUT_VIF_WARN``
+#: (multiple coherence of that input with the others above 0.99) at some frequency makes
+#: :func:`h1_estimate` warn: its FRF column's variance is inflated by that factor.
+INPUT_VIF_WARN = 100.0
+
+
 @dataclass(frozen=True)
 class FRFEstimate:
     """A non-parametric frequency-response estimate (see :func:`h1_estimate`).
 
+    Shapes: with 1-D ``u`` and ``y`` (one input, one output) the arrays are 1-D,
+    ``(n_f,)``; otherwise ``response``, ``coherence`` and ``response_std`` are
+    ``(n_f, p, m)`` (output ``o``, input ``s``) and ``multiple_coherence`` ``(n_f, p)``.
+
     Attributes
     ----------
-    f_hz : numpy.ndarray
+    f_hz : numpy.ndarray, shape (n_f,)
         Frequencies in Hz, ``1 / (nperseg · dt)`` to the Nyquist frequency ``1 / (2 dt)``
         (0 included only when ``detrend="none"``: detrending empties the DC bin).
     response : numpy.ndarray of complex
-        H1 estimate ``S_uy / S_uu`` (output units per input unit).
+        H1 estimate ``S_yu S_uu⁻¹`` (``S_uy / S_uu`` for one input): output units per
+        input unit.
     coherence : numpy.ndarray
-        Magnitude-squared coherence ``|S_uy|² / (S_uu S_yy)`` in [0, 1].
+        Ordinary magnitude-squared coherence of each input–output pair,
+        ``|S_yu|² / (S_uu S_yy)`` in [0, 1]. With several (even independent) inputs each
+        pair's coherence is below 1 because the other inputs also drive the output: read
+        ``multiple_coherence`` instead.
     nperseg : int
         Samples per Welch segment; the frequency resolution is ``1 / (nperseg · dt)`` Hz.
     n_segments : int
         Number of (overlapping) segments averaged.
+    multiple_coherence : numpy.ndarray
+        Multiple coherence of each output with all inputs together,
+        ``(H S_uy)_oo / S_yy,oo`` in [0, 1]: the share of the output's power the inputs
+        explain linearly (equal to ``coherence`` for one input).
+    response_std : numpy.ndarray
+        Standard deviation of ``response`` from noise on the outputs (same units),
+        ``sqrt((1 − γ²_o) S_yy,o [S_uu⁻¹]_ss / (K − m))`` with ``γ²_o`` the multiple
+        coherence and ``K`` the number of independent averages equivalent to the
+        overlapping segments (Welch's correction; ``K = n_segments`` without overlap);
+        ``inf`` where ``K <= m``. Leakage bias is not included.
     """
 
     f_hz: np.ndarray
@@ -646,6 +671,72 @@ class FRFEstimate:
     coherence: np.ndarray
     nperseg: int
     n_segments: int
+    multiple_coherence: np.ndarray | None = field(default=None, repr=False)
+    response_std: np.ndarray | None = field(default=None, repr=False)
+
+
+def _welch_averages(n_segments: int, nperseg: int, step: int, window: Any) -> float:
+    """Independent averages equivalent to ``n_segments`` overlapping windowed segments.
+
+    ``K / (1 + 2 Σ_j (1 − j / K) c_j²)`` with ``c_j`` the window's overlap correlation at a
+    shift of ``j`` steps (Welch 1967): 0.167 for Hann at 50 %, so ``K / 1.06``.
+    """
+    win = _window(window, nperseg)
+    energy = float(np.sum(win**2))
+    total = 1.0
+    for j in range(1, min(n_segments, -(-nperseg // step))):
+        c = float(np.dot(win[: nperseg - j * step], win[j * step :])) / energy
+        total += 2 * (1 - j / n_segments) * c * c
+    return n_segments / total
+
+
+def _warn_dead_outputs(y: np.ndarray, nperseg: int, step: int, one: bool) -> None:
+    """Warn for each output column constant over the record or over a Welch segment."""
+    spread = np.ptp(y, axis=0)
+    frames = np.lib.stride_tricks.sliding_window_view(y, nperseg, axis=0)[::step]
+    seg = frames.max(axis=-1) - frames.min(axis=-1)  # (n_seg, p)
+    for o in range(y.shape[1]):
+        name = "y" if one else f"y[:, {o}]"
+        if not spread[o] > 0:
+            warnings.warn(
+                f"{name} is constant over the whole record (a dead sensor?): its response "
+                "and coherence are 0",
+                stacklevel=3,
+            )
+            continue
+        dead = np.flatnonzero(seg[:, o] <= 1e-12 * spread[o])
+        if dead.size:
+            first, last = int(dead[0]) * step, int(dead[-1]) * step + nperseg - 1
+            warnings.warn(
+                f"{name} is constant in {counted(dead.size, 'Welch segment')} of "
+                f"{len(seg)} (samples {first} to {last}): a dead or saturated sensor there "
+                "biases its response towards 0 and lowers its coherence",
+                stacklevel=3,
+            )
+
+
+def _inverse_diagonal(s_uu: np.ndarray) -> np.ndarray:
+    """The real diagonal of ``S_uu⁻¹`` at each frequency, by a solve: ``(n_f, m)``."""
+    eye = np.broadcast_to(np.eye(s_uu.shape[1]), s_uu.shape)
+    return np.real(np.einsum("faa->fa", np.linalg.solve(s_uu, eye)))
+
+
+def _warn_correlated_inputs(f: np.ndarray, s_uu: np.ndarray) -> None:
+    """Warn when an input is nearly a linear combination of the others at some frequency."""
+    auto = np.real(np.einsum("faa->fa", s_uu))
+    inv_diag = _inverse_diagonal(s_uu)
+    vif = auto * inv_diag  # 1 / (1 − multiple coherence of input s with the others)
+    k, s = np.unravel_index(int(np.argmax(vif)), vif.shape)
+    if vif[k, s] > INPUT_VIF_WARN:
+        scale = 1.0 / np.sqrt(auto[k])
+        _, vec = np.linalg.eigh(s_uu[k] * np.outer(scale, scale))
+        warnings.warn(
+            f"the inputs {_dependent_inputs(vec[:, 0])} are correlated: "
+            f"at {float(f[k]):.4g} Hz the others explain {100 * (1 - 1 / vif[k, s]):.2f} % "
+            f"of u[:, {s}]'s power, which inflates the variance of its response column "
+            f"{vif[k, s]:.3g}-fold; drive the shakers with independent signals",
+            stacklevel=3,
+        )
 
 
 def h1_estimate(
@@ -654,29 +745,31 @@ def h1_estimate(
     *,
     dt: float,
     nperseg: int | None = None,
-    window: str = "hann",
+    window: str | tuple = "hann",
     overlap: float = 0.5,
     detrend: str = "constant",
 ) -> FRFEstimate:
-    r"""H1 frequency-response estimate with Welch averaging, and its coherence.
+    r"""H1 frequency-response estimate with Welch averaging, and its coherences.
 
     .. math::
 
-        \hat G_1(f) = \frac{\hat S_{uy}(f)}{\hat S_{uu}(f)}, \qquad
-        \gamma^2(f) = \frac{|\hat S_{uy}(f)|^2}{\hat S_{uu}(f)\,\hat S_{yy}(f)}
+        \hat H(f) = \hat S_{yu}(f)\,\hat S_{uu}(f)^{-1}, \qquad
+        \gamma^2_o(f) = \frac{(\hat H \hat S_{uy})_{oo}}{\hat S_{y_o y_o}(f)}
 
-    with the cross- and auto-spectra averaged over windowed, overlapping segments (the same
-    numbers as :func:`scipy.signal.csd`, :func:`scipy.signal.welch` and
-    :func:`scipy.signal.coherence`, to rounding).
-    H1 is unbiased when the noise is on the output only; a coherence well below 1 flags
-    frequencies where noise, nonlinearity or leakage dominate.
+    with the cross- and auto-spectra averaged over windowed, overlapping segments
+    (:func:`scipy.signal.csd`'s numbers, to rounding; the matrix ``S_uu`` is solved for,
+    never inverted). For one input this is ``Ŝ_uy / Ŝ_uu`` and ``γ²`` the ordinary
+    coherence ``|Ŝ_uy|² / (Ŝ_uu Ŝ_yy)``. H1 is unbiased when the noise is on the outputs
+    only; a multiple coherence well below 1 flags frequencies where noise, nonlinearity,
+    leakage or an unmeasured input dominate.
 
     Parameters
     ----------
-    u : array_like, shape (N,)
-        Input record (e.g. V before the ×30 amplifier).
-    y : array_like, shape (N,)
-        Output record (e.g. µm), same length as ``u``.
+    u : array_like, shape (N,) or (N, m)
+        Input record, one column per input (e.g. V before the ×30 amplifier, one column per
+        shaker).
+    y : array_like, shape (N,) or (N, p)
+        Output record, one column per sensor (e.g. µm), same length as ``u``.
     dt : float
         Sample time in s (``> 0``), as in :func:`cvib.n4sid`.
     nperseg : int, optional
@@ -685,8 +778,8 @@ def h1_estimate(
         segments once ``N >= 64``, fewer below. (The exponent used to be rounded rather than
         floored: where ``log2(N / 8)`` has a fractional part of 0.5 or more that gave
         segments twice as long, half as many, and twice the frequency resolution.)
-    window : str, default "hann"
-        Window name understood by :func:`scipy.signal.get_window`.
+    window : str or tuple, default "hann"
+        Window understood by :func:`scipy.signal.get_window`.
     overlap : float, default 0.5
         Fraction of a segment shared with the next, in [0, 1).
     detrend : {"constant", "linear", "none"}, default "constant"
@@ -695,6 +788,24 @@ def h1_estimate(
     Returns
     -------
     FRFEstimate
+        1-D arrays when ``u`` and ``y`` are both 1-D; otherwise ``response``
+        ``(n_f, p, m)``, ``multiple_coherence`` ``(n_f, p)`` and the ordinary
+        ``coherence`` ``(n_f, p, m)``.
+
+    Raises
+    ------
+    ValueError
+        ``u`` and ``y`` of different lengths (the message gives both shapes); fewer
+        segments than inputs; inputs that are linearly dependent or silent at some
+        frequency (``S_uu`` singular; the message names them).
+
+    Warns
+    -----
+    UserWarning
+        An input that the others nearly explain at some frequency (correlated shaker
+        signals, :data:`INPUT_VIF_WARN`) or an ill-conditioned ``S_uu``, naming the
+        inputs; an output column that is constant over the record or over a segment (a
+        dead sensor), naming the column.
 
     Examples
     --------
@@ -704,26 +815,77 @@ def h1_estimate(
     >>> est = h1_estimate(u, 3.0 * u, dt=0.001)
     >>> bool(np.allclose(est.response, 3.0))
     True
+
+    Two shakers driven by independent noise, three sensors (``y = u Gᵀ``, a static
+    3 × 2 system): every column of the FRF matrix comes back, and the multiple coherence
+    is 1 while each single input explains only part of an output.
+
+    >>> G = np.array([[1.0, 0.5], [-2.0, 0.0], [0.3, 0.3]])
+    >>> u2 = rng.standard_normal((8192, 2))
+    >>> est = h1_estimate(u2, u2 @ G.T, dt=0.001)
+    >>> est.response.shape, est.multiple_coherence.shape, est.coherence.shape
+    ((512, 3, 2), (512, 3), (512, 3, 2))
+    >>> bool(np.allclose(est.response, G)), bool(np.allclose(est.multiple_coherence, 1.0))
+    (True, True)
+    >>> round(float(np.median(est.coherence[:, 0, 0])), 1)  # u0's share of y0's power
+    0.8
     """
-    u = check_signal("u", u, min_length=8)
-    y = check_signal("y", y, min_length=8)
-    if u.shape != y.shape:
-        raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
+    u_arr = check_array("u", u, ndim=(1, 2), min_length=8)
+    y_arr = check_array("y", y, ndim=(1, 2), min_length=8)
+    if u_arr.shape[0] != y_arr.shape[0]:
+        raise ValueError(
+            f"u and y must have the same length (samples along axis 0), got u of shape "
+            f"{u_arr.shape} and y of shape {y_arr.shape}"
+        )
+    one = u_arr.ndim == 1 and y_arr.ndim == 1
     spec = cross_spectra(
-        u, y, dt=dt, nperseg=nperseg, window=window, overlap=overlap, detrend=detrend
+        u_arr, y_arr, dt=dt, nperseg=nperseg, window=window, overlap=overlap, detrend=detrend
     )
-    f, s_uy, s_uu, s_yy = spec.f_hz, spec.s_yu[:, 0, 0], spec.s_uu[:, 0, 0].real, spec.s_yy[:, 0]
-    if detrend.lower() != "none":
-        # Detrending empties the DC bin: drop it rather than divide noise by noise.
-        f, s_uy, s_uu, s_yy = f[1:], s_uy[1:], s_uu[1:], s_yy[1:]
-    if np.any(s_uu <= 0):
-        raise ValueError("u has no power at some frequencies: the H1 estimate is undefined")
+    step = spec.nperseg - spec.noverlap
+    _warn_dead_outputs(y_arr.reshape(len(y_arr), -1), spec.nperseg, step, y_arr.ndim == 1)
+    keep = slice(1, None) if detrend.lower() != "none" else slice(None)  # DC emptied
+    f, s_uu, s_yu, s_yy = spec.f_hz[keep], spec.s_uu[keep], spec.s_yu[keep], spec.s_yy[keep]
+    m = s_uu.shape[1]
+    averages = _welch_averages(spec.n_segments, spec.nperseg, step, window)
+    if one:
+        s_uy, s_u, s_y = s_yu[:, 0, 0], s_uu[:, 0, 0].real, s_yy[:, 0]
+        if np.any(s_u <= 0):
+            raise ValueError("u has no power at some frequencies: the H1 estimate is undefined")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            coh = np.where(s_y > 0, np.abs(s_uy) ** 2 / (s_u * s_y), 0.0)
+        var = (1 - np.minimum(coh, 1.0)) * s_y / s_u
+        std = np.sqrt(var / (averages - 1)) if averages > 1 else np.full(len(f), np.inf)
+        return FRFEstimate(
+            f_hz=f,
+            response=s_uy / s_u,
+            coherence=coh,
+            nperseg=spec.nperseg,
+            n_segments=spec.n_segments,
+            multiple_coherence=coh,
+            response_std=std,
+        )
+    if spec.n_segments < m:
+        raise ValueError(
+            f"u has {counted(m, 'input')} but only {counted(spec.n_segments, 'segment')} are "
+            "averaged: S_uu is singular; use a shorter nperseg or a longer record"
+        )
+    h, multiple = _solve_h1(f, s_uu, s_yu, s_yy, stacklevel=3)
+    if m > 1:
+        _warn_correlated_inputs(f, s_uu)
+    s_u = np.real(np.einsum("faa->fa", s_uu))  # (n_f, m)
     with np.errstate(divide="ignore", invalid="ignore"):
-        coh = np.where(s_yy > 0, np.abs(s_uy) ** 2 / (s_uu * s_yy), 0.0)
+        coh = np.where(
+            s_yy[:, :, None] > 0, np.abs(s_yu) ** 2 / (s_u[:, None, :] * s_yy[:, :, None]), 0.0
+        )
+    inv_diag = _inverse_diagonal(s_uu)
+    var = (1 - multiple)[:, :, None] * s_yy[:, :, None] * inv_diag[:, None, :]
+    std = np.sqrt(var / (averages - m)) if averages > m else np.full(h.shape, np.inf)
     return FRFEstimate(
         f_hz=f,
-        response=s_uy / s_uu,
-        coherence=coh,
+        response=h,
+        coherence=np.clip(coh, 0.0, 1.0),
         nperseg=spec.nperseg,
         n_segments=spec.n_segments,
+        multiple_coherence=multiple,
+        response_std=std,
     )

@@ -283,6 +283,142 @@ def test_h1_estimate_errors(kwargs, error, match):
         h1_estimate(**args)
 
 
+# --------------------------------------------------------------------------------------
+# H1 with several inputs and outputs
+# --------------------------------------------------------------------------------------
+FS_MIMO = 1000.0
+
+
+def _resonator(f0, zeta):
+    """A discrete second-order resonance at f0 Hz (damping zeta), unit DC gain."""
+    w = 2 * np.pi * f0 / FS_MIMO
+    r = np.exp(-zeta * w)
+    a = [1.0, -2 * r * np.cos(w * np.sqrt(1 - zeta**2)), r * r]
+    return [sum(a)], a
+
+
+#: A known 2 × 2 system: G[o, s] = (b, a), two resonances and an FIR cross path.
+G_MIMO = {
+    (0, 0): _resonator(50.0, 0.05),
+    (0, 1): ([0.5, 0.2], [1.0]),
+    (1, 0): _resonator(120.0, 0.08),
+    (1, 1): _resonator(50.0, 0.05),
+}
+
+
+def _mimo_record(rng, n, noise):
+    u = rng.standard_normal((n, 2))  # two independent shakers
+    y = np.zeros((n, 2))
+    for (o, s), (b, a) in G_MIMO.items():
+        y[:, o] += scipy.signal.lfilter(b, a, u[:, s])
+    return u, y + noise * rng.standard_normal(y.shape)
+
+
+def _true_response(f_hz):
+    return {
+        key: scipy.signal.freqz(b, a, worN=f_hz, fs=FS_MIMO)[1] for key, (b, a) in G_MIMO.items()
+    }
+
+
+def test_h1_estimate_recovers_both_columns_of_a_two_by_two_system_within_its_std():
+    u, y = _mimo_record(np.random.default_rng(21), 2**18, noise=0.1)
+    est = h1_estimate(u, y, dt=1 / FS_MIMO, nperseg=4096)
+    assert est.response.shape == est.response_std.shape == est.coherence.shape == (2048, 2, 2)
+    assert est.multiple_coherence.shape == (2048, 2)
+    truth = _true_response(est.f_hz)
+    z = np.stack(
+        [
+            np.abs(est.response[:, o, s] - h) / est.response_std[:, o, s]
+            for (o, s), h in truth.items()
+        ]
+    )
+    # complex Gaussian error: |e|² / σ² is Exp(1), P(|e| > 4.5 σ) = exp(-20) per bin, so
+    # no bin of the 8192 exceeds it; its mean is 1 (the std is right) to a few per cent
+    # (leakage bias, 0.01 noise-free against σ = 0.009, is inside)
+    assert np.max(z) < 4.5
+    assert np.mean(z**2) == pytest.approx(1.0, abs=0.12)
+    assert np.all((est.multiple_coherence >= 0) & (est.multiple_coherence <= 1))
+    assert np.all((est.coherence >= 0) & (est.coherence <= 1))
+
+
+def test_h1_estimate_multiple_coherence_is_one_without_noise_and_bounds_the_ordinary():
+    u, y = _mimo_record(np.random.default_rng(22), 2**18, noise=0.0)
+    est = h1_estimate(u, y, dt=1 / FS_MIMO, nperseg=4096)
+    # noise-free: only leakage is unexplained, 0.3 % of the power at worst (observed)
+    assert np.min(est.multiple_coherence) > 0.99
+    assert np.max(est.multiple_coherence) <= 1.0
+    # all inputs explain at least what any one does; two share each output here, so one
+    # alone explains only part of it
+    assert np.all(est.coherence <= est.multiple_coherence[:, :, None] + 1e-12)
+    assert np.median(est.coherence[:, 0, 0]) < 0.9
+    for (o, s), h in _true_response(est.f_hz).items():
+        # leakage (1.4 % at the 50 Hz peak) is unexplained power, so response_std covers it
+        # (|e| / σ is 3.3 at most over three seeds)
+        assert np.max(np.abs(est.response[:, o, s] - h) / est.response_std[:, o, s]) < 4.5
+
+
+def test_h1_estimate_siso_std_is_the_scatter_and_columns_match_the_1d_call():
+    rng = np.random.default_rng(23)
+    u = rng.standard_normal(2**16)
+    b, a = _resonator(80.0, 0.1)
+    y = scipy.signal.lfilter(b, a, u) + 0.3 * rng.standard_normal(u.size)
+    est = h1_estimate(u, y, dt=1 / FS_MIMO, nperseg=1024)
+    _, h = scipy.signal.freqz(b, a, worN=est.f_hz, fs=FS_MIMO)
+    assert np.mean((np.abs(est.response - h) / est.response_std) ** 2) == pytest.approx(
+        1.0, abs=0.15
+    )
+    assert est.multiple_coherence is est.coherence
+    cols = h1_estimate(u[:, None], y[:, None], dt=1 / FS_MIMO, nperseg=1024)
+    assert cols.response.shape == (512, 1, 1) and cols.multiple_coherence.shape == (512, 1)
+    np.testing.assert_allclose(cols.response[:, 0, 0], est.response, rtol=1e-12)
+    np.testing.assert_allclose(cols.multiple_coherence[:, 0], est.coherence, rtol=1e-10)
+    np.testing.assert_allclose(cols.response_std[:, 0, 0], est.response_std, rtol=1e-8)
+
+
+def test_h1_estimate_flags_correlated_and_identical_inputs_by_name():
+    rng = np.random.default_rng(24)
+    u, y = _mimo_record(rng, 2**14, noise=0.1)
+    u3 = np.column_stack([u, rng.standard_normal(len(u))])
+    u3[:, 2] = u3[:, 0] + 0.05 * rng.standard_normal(len(u))  # the third copies the first
+    with pytest.warns(UserWarning, match=r"inputs u\[:, 0\] and u\[:, 2\] are correlated"):
+        h1_estimate(u3, y, dt=1 / FS_MIMO)
+    with pytest.raises(ValueError, match=r"inputs u\[:, 0\] and u\[:, 1\] are linearly dep"):
+        h1_estimate(np.column_stack([u[:, 0], u[:, 0]]), y, dt=1 / FS_MIMO)
+    with pytest.raises(ValueError, match=r"inputs u\[:, 1\] are linearly dependent or silent"):
+        h1_estimate(np.column_stack([u[:, 0], np.zeros(len(u))]), y, dt=1 / FS_MIMO)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # independent inputs: no warning
+        h1_estimate(u, y, dt=1 / FS_MIMO)
+
+
+def test_h1_estimate_warns_for_a_dead_sensor_by_column():
+    u, y = _mimo_record(np.random.default_rng(25), 2**14, noise=0.1)
+    dead = np.column_stack([y, np.zeros(len(y))])
+    dead[3000:6000, 1] = 0.0  # sensor 1 drops out for 3000 samples
+    with pytest.warns(UserWarning) as seen:
+        est = h1_estimate(u, dead, dt=1 / FS_MIMO, nperseg=1024)
+    messages = [str(w.message) for w in seen]
+    assert any(
+        m.startswith("y[:, 1] is constant in 4 Welch segments of 31 (samples 3072 to 5631)")
+        for m in messages
+    )
+    assert any(m.startswith("y[:, 2] is constant over the whole record") for m in messages)
+    assert not any("y[:, 0]" in m for m in messages)
+    np.testing.assert_array_equal(est.multiple_coherence[:, 2], 0.0)
+    with pytest.warns(UserWarning, match="^y is constant over the whole record"):
+        h1_estimate(u[:, 0], np.zeros(len(u)), dt=1 / FS_MIMO)
+
+
+def test_h1_estimate_mismatched_lengths_name_both_shapes():
+    u, y = _mimo_record(np.random.default_rng(26), 1000, noise=0.1)
+    with pytest.raises(ValueError, match=r"u of shape \(1000, 2\) and y of shape \(990, 2\)"):
+        h1_estimate(u, y[:990], dt=1 / FS_MIMO)
+    with pytest.raises(ValueError, match=r"^u must have 1 or 2 dimensions"):
+        h1_estimate(u[:, :, None], y, dt=1 / FS_MIMO)
+
+
 def test_output_error_bd_recovers_b_d_and_ignores_x0_with_band_limited_input():
     true = control.c2d(oscillator(32.8, 0.013) * oscillator(205.0, 0.01), 0.001)
     true = control.ss(true.A, true.B, true.C, [[0.3]], 0.001)
