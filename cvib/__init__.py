@@ -4,7 +4,8 @@ The package has three layers, and imports point down the list, never up:
 
 - ``cvib`` (this package), the core a user with measured data calls: measured records
   (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
-  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`), the
+  :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`;
+  a model saved with :meth:`IdentifiedModel.save` reads back with :func:`load_model`), the
   stabilization diagram (:func:`stabilization_diagram`, :mod:`~cvib.stabilization`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
   :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
@@ -60,7 +61,7 @@ from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
 from .records import Record, load_record
 from .stabilization import stabilization_diagram
-from .subspace import IdentifiedModel, n4sid
+from .subspace import IdentifiedModel, load_model, n4sid
 from .validation import ResidualTest, residual_test
 
 __version__ = "0.1.0"
@@ -79,6 +80,7 @@ __all__ = [
     "export",
     "export_controller",
     "h1_estimate",
+    "load_model",
     "load_record",
     "loop",
     "lqg",

@@ -113,7 +113,7 @@ from ._estimate import (
     _system_matrices,
     output_error_bd,
 )
-from ._model import IdentifiedModel
+from ._model import IdentifiedModel, load_model
 from ._order import (
     HORIZON_PERIODS,  # noqa: F401  (the defaults a user may read, re-exported)
     HORIZON_SAMPLES_PER_ROW,
@@ -137,6 +137,7 @@ from ._projections import _Subspace, _subspace
 __all__ = [
     "IdentifiedModel",
     "default_horizon",
+    "load_model",
     "n4sid",
     "output_error_bd",
     "select_order",

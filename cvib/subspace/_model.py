@@ -1,8 +1,40 @@
-"""The result of :func:`cvib.subspace.n4sid`: :class:`IdentifiedModel`."""
+"""The result of :func:`cvib.subspace.n4sid`: :class:`IdentifiedModel`, and its file.
+
+A model pickles (:mod:`pickle`, :func:`copy.deepcopy`) and saves to a NumPy ``.npz`` file
+(:meth:`IdentifiedModel.save`, :func:`load_model`) that holds no Python objects: it loads
+with ``allow_pickle=False``, in any NumPy, on any machine. The file's keys (format version
+:data:`FORMAT_VERSION`):
+
+===========================  ======================================================
+key                          content
+===========================  ======================================================
+``format_version``           int, :data:`FORMAT_VERSION`; other versions are refused
+``kind``                     ``"cvib.IdentifiedModel"``
+``A``, ``B``, ``C``, ``D``   the matrices of :attr:`IdentifiedModel.model`, float64
+``dt``                       sample time in s
+``input_labels``,            python-control's signal names of the model, and its
+``output_labels``,           ``name``
+``state_labels``, ``name``
+``singular_values``,         as the attributes of the same names (float64, exact
+``L``, ``noise_covariance``, to the bit)
+``QN``, ``RN``, ``NN``
+``order``, ``horizon``,      int
+``n_columns``
+``weighting``,               str
+``estimator``
+``order_selection_columns``  the column names of :attr:`~IdentifiedModel.order_selection`
+                             (absent when it is None), its columns in
+                             ``order_selection_0``, ``order_selection_1``, … and its
+                             ``attrs`` as JSON in ``order_selection_attrs``
+===========================  ======================================================
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+import os
+import pathlib
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import control
@@ -14,7 +46,16 @@ from .._validate import check_array, check_integer, renamed
 from ._data import _as_columns, _matrices
 from ._estimate import _simulate
 
-__all__ = ["IdentifiedModel"]
+__all__ = ["FORMAT_VERSION", "IdentifiedModel", "load_model"]
+
+#: Version of the ``.npz`` layout that :meth:`IdentifiedModel.save` writes and
+#: :func:`load_model` reads (see the module's docstring). A change of the layout that an
+#: older :func:`load_model` cannot read raises it.
+FORMAT_VERSION = 1
+_KIND = "cvib.IdentifiedModel"
+_ARRAYS = ("singular_values", "L", "noise_covariance", "QN", "RN", "NN")
+_INTS = ("order", "horizon", "n_columns")
+_STRS = ("weighting", "estimator")
 
 #: Why the Kalman gain and the noise covariances were renamed (the warnings say it).
 _RENAMED = " (python-control's name; K, Q, R are kept for the regulator's gain and weights)"
@@ -105,6 +146,83 @@ class IdentifiedModel:
     def poles(self) -> np.ndarray:
         """Eigenvalues of ``A`` (discrete poles, dimensionless)."""
         return np.linalg.eigvals(self.model.A)
+
+    # ------------------------------------------------------------------ persistence
+    def __getstate__(self) -> dict[str, Any]:
+        # control.StateSpace holds lambdas (it does not pickle): keep its matrices and names
+        state = {f.name: getattr(self, f.name) for f in fields(self)}
+        state["model"] = _system_state(self.model)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        state["model"] = _system_from_state(state["model"])
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+
+    def save(self, path: str | os.PathLike) -> pathlib.Path:
+        """Write the model to a ``.npz`` file that :func:`load_model` reads back.
+
+        The layout (format version :data:`FORMAT_VERSION`) is in
+        :mod:`cvib.subspace._model`'s docstring: the matrices, ``dt``, the noise
+        covariances, the singular values, the settings and the order-selection table,
+        all as plain arrays (no pickled objects). The numbers are stored exactly, so the
+        loaded model simulates to the bit as this one does.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            File to write; ``.npz`` is appended when the name does not end in it
+            (:func:`numpy.savez_compressed`'s rule). An existing file is replaced.
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+
+        Examples
+        --------
+        >>> import pathlib, tempfile
+        >>> import numpy as np, control, cvib
+        >>> sys = control.ss([[0.8]], [[1.0]], [[2.0]], [[0.0]], 0.01)
+        >>> u = np.random.default_rng(5).standard_normal(400)
+        >>> y = control.forced_response(sys, U=u).outputs
+        >>> fit = cvib.n4sid(u, y, 1, dt=0.01, horizon=5, feedthrough=False)
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     path = fit.save(pathlib.Path(folder) / "beam")
+        ...     back = cvib.load_model(path)
+        >>> path.name, bool(np.array_equal(back.simulate(u), fit.simulate(u)))
+        ('beam.npz', True)
+        """
+        target = pathlib.Path(os.fspath(path))
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
+        A, B, C, D = _matrices(self.model)
+        data: dict[str, Any] = {
+            "format_version": np.int64(FORMAT_VERSION),
+            "kind": np.str_(_KIND),
+            "A": A,
+            "B": B,
+            "C": C,
+            "D": D,
+            "dt": np.float64(self.dt),
+            "input_labels": np.array(self.model.input_labels, dtype=str),
+            "output_labels": np.array(self.model.output_labels, dtype=str),
+            "state_labels": np.array(self.model.state_labels, dtype=str),
+            "name": np.str_(self.model.name),
+        }
+        data |= {name: np.asarray(getattr(self, name), dtype=float) for name in _ARRAYS}
+        data |= {name: np.int64(getattr(self, name)) for name in _INTS}
+        data |= {name: np.str_(getattr(self, name)) for name in _STRS}
+        table = self.order_selection
+        if table is not None:
+            data["order_selection_columns"] = np.array([str(c) for c in table.columns], dtype=str)
+            for k, column in enumerate(table.columns):
+                data[f"order_selection_{k}"] = table[column].to_numpy()
+            data["order_selection_attrs"] = np.str_(json.dumps(table.attrs, default=_jsonable))
+        with open(target, "wb") as handle:
+            np.savez_compressed(handle, **data)
+        return target
 
     def predictor(self) -> control.StateSpace:
         """The one-step predictor as a state-space system.
@@ -269,3 +387,123 @@ class IdentifiedModel:
         y_hat = self.simulate(u, y) if steps is None else self.predict(u, y, steps)
         y_arr = np.asarray(y, dtype=float)
         return nrmse_fit(y_arr.reshape(y_hat.shape), y_hat)
+
+
+def _jsonable(value: Any) -> Any:
+    """NumPy scalars and arrays in ``DataFrame.attrs`` as JSON numbers and lists."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    raise TypeError(f"order_selection.attrs holds a {type(value).__name__}, not JSON-able")
+
+
+def _system_state(sys: control.StateSpace) -> dict[str, Any]:
+    A, B, C, D = _matrices(sys)
+    return {
+        "A": A,
+        "B": B,
+        "C": C,
+        "D": D,
+        "dt": sys.dt,
+        "inputs": list(sys.input_labels),
+        "outputs": list(sys.output_labels),
+        "states": list(sys.state_labels),
+        "name": sys.name,
+    }
+
+
+def _system_from_state(state: dict[str, Any]) -> control.StateSpace:
+    return control.ss(
+        state["A"],
+        state["B"],
+        state["C"],
+        state["D"],
+        state["dt"],
+        inputs=list(state["inputs"]),
+        outputs=list(state["outputs"]),
+        states=list(state["states"]),
+        name=state["name"],
+    )
+
+
+def load_model(path: str | os.PathLike) -> IdentifiedModel:
+    """Read a model written by :meth:`IdentifiedModel.save`.
+
+    The file is a NumPy ``.npz`` read with ``allow_pickle=False`` (it runs no code); its
+    layout is in :mod:`cvib.subspace._model`'s docstring.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.npz`` file.
+
+    Returns
+    -------
+    IdentifiedModel
+        The saved model: the same matrices, ``dt``, noise covariances, settings,
+        order-selection table and :func:`repr`, so the same simulation and prediction, to
+        the bit.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        A file that is not a saved cvib model, or one of a ``format_version`` this cvib
+        does not read.
+
+    Examples
+    --------
+    See :meth:`IdentifiedModel.save`.
+    """
+    source = pathlib.Path(os.fspath(path))
+    try:
+        archive = np.load(source, allow_pickle=False)
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{source} is not a saved cvib model (.npz): {err}") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise ValueError(f"{source} is not a saved cvib model: a .npy array, not an .npz")
+    with archive as data:
+        keys = set(data.files)
+        if "format_version" not in keys or "kind" not in keys or str(data["kind"]) != _KIND:
+            raise ValueError(
+                f"{source} is not a saved cvib model: it has no format_version and kind "
+                f"{_KIND!r} (keys: {sorted(keys)[:8]})"
+            )
+        version = int(data["format_version"])
+        if version != FORMAT_VERSION:
+            raise ValueError(
+                f"{source} has format_version {version}; this cvib reads format_version "
+                f"{FORMAT_VERSION} only (a file of a newer cvib needs that cvib)"
+            )
+        missing = sorted({"A", "B", "C", "D", "dt", *_ARRAYS, *_INTS, *_STRS} - keys)
+        if missing:
+            raise ValueError(f"{source} is an incomplete cvib model file: no {missing}")
+        model = _system_from_state(
+            {
+                "A": data["A"],
+                "B": data["B"],
+                "C": data["C"],
+                "D": data["D"],
+                "dt": float(data["dt"]),
+                "inputs": data["input_labels"].tolist(),
+                "outputs": data["output_labels"].tolist(),
+                "states": data["state_labels"].tolist(),
+                "name": str(data["name"]),
+            }
+        )
+        table = None
+        if "order_selection_columns" in keys:
+            names = data["order_selection_columns"].tolist()
+            table = pd.DataFrame(
+                {name: data[f"order_selection_{k}"] for k, name in enumerate(names)}
+            )
+            table.attrs.update(json.loads(str(data["order_selection_attrs"])))
+        return IdentifiedModel(
+            model=model,
+            order_selection=table,
+            **{name: np.array(data[name]) for name in _ARRAYS},
+            **{name: int(data[name]) for name in _INTS},
+            **{name: str(data[name]) for name in _STRS},
+        )
