@@ -103,13 +103,19 @@ def pole_frequencies(poles: Sequence[complex] | np.ndarray, dt: float | None = N
     return freq, damping
 
 
-def modal_table(sys: control.StateSpace) -> pd.DataFrame:
-    """One row per pole (one per complex pair, upper half plane): Hz, damping, shape, share.
+def modal_table(sys: control.StateSpace, *, include_real: bool = False) -> pd.DataFrame:
+    """One row per mode (one per complex pole pair, upper half plane): Hz, damping, shape, share.
+
+    A real pole (on the real axis of the s-plane, or of the z-plane for a discrete system:
+    ``0 < z < 1`` a drift or a decay without oscillation, ``z < 0`` a sign alternation at
+    the Nyquist frequency) is no vibration mode: it is left out unless ``include_real``.
 
     Parameters
     ----------
     sys : control.StateSpace
         Continuous or discrete system, any number of inputs and outputs.
+    include_real : bool, default False
+        Keep the real poles too, as rows flagged by an added boolean column ``real``.
 
     Returns
     -------
@@ -123,9 +129,13 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
           residues ``R_k = (C v_k)(w_k B)`` (``v_k`` the eigenvector, ``w_k`` the row of
           ``V⁻¹``); NaN for an unstable mode, 0 for one that ``B`` or ``C`` do not reach;
         - ``shape_0 … shape_{l-1}``: the mode shape ``C v_k`` at each output (complex,
-          scaled so that its largest entry is 1).
+          scaled so that its largest entry is 1);
+        - with ``include_real=True`` only: ``real``, True for a real pole.
 
-        Compare two models' modes with :func:`mode_mac`.
+        The contributions are shares of all stable poles' energy, real ones included,
+        whether or not their rows are shown (so a row's share does not depend on
+        ``include_real``, and the shown shares sum to less than 1 when real poles carry
+        energy). Compare two models' modes with :func:`mode_mac`.
 
     Examples
     --------
@@ -142,10 +152,24 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
     (33.3, 0.0128)
     >>> bool(table.loc[i, "contribution"] > 0.5)  # it carries most of the response
     True
+
+    The model's two real poles are no modes; asked for, they are listed and flagged (the
+    mode's share is the same either way):
+
+    >>> full = modal_table(m, include_real=True)
+    >>> len(table), len(full), full.loc[full["real"], "pole"].to_numpy().real.round(3).tolist()
+    (1, 3, [0.913, 0.344])
+    >>> bool(full.loc[~full["real"], "contribution"].item() == table["contribution"].item())
+    True
     """
     sys = check_system("sys", sys)
+    if not isinstance(include_real, (bool, np.bool_)):
+        raise TypeError(f"include_real must be True or False, got {include_real!r}")
     poles = np.asarray(sys.poles(), dtype=complex)
-    poles = poles[poles.imag >= -1e-12 * np.maximum(1.0, np.abs(poles))]
+    tol = 1e-12 * np.maximum(1.0, np.abs(poles))
+    real = np.abs(poles.imag) <= tol
+    keep = (poles.imag > tol) | (real & include_real)
+    poles, real = poles[keep], real[keep]
     dt = sys.dt if _is_discrete(sys) else None
     freq, damping = pole_frequencies(poles, dt)
     frame = pd.DataFrame(
@@ -158,6 +182,8 @@ def modal_table(sys: control.StateSpace) -> pd.DataFrame:
         }
     )
     frame = _with_modes(frame, sys, dt)
+    if include_real:
+        frame["real"] = real
     return frame.sort_values("frequency_hz", kind="stable").reset_index(drop=True)
 
 
@@ -590,7 +616,7 @@ def compare_models(
     gb = frequency_response(b, f_hz)
 
     def modes(sys):
-        t = modal_table(sys)
+        t = modal_table(sys, include_real=True).drop(columns="real")
         return t[np.isfinite(t["frequency_hz"])].reset_index(drop=True)
 
     ma, mb = modes(a), modes(b)

@@ -513,6 +513,27 @@ def test_modal_table_shapes_and_contributions_of_a_modal_model():
     np.testing.assert_allclose(td["contribution"], table["contribution"], rtol=0.05)
 
 
+def test_modal_table_leaves_out_real_poles_unless_asked_and_then_flags_them():
+    modes = _modal_system([5.0, 12.0], [0.02, 0.02], [1.0, 1.0], [[1.0, 0, 1.0, 0]])
+    drift = control.ss([[-0.5]], [[1.0]], [[2.0]], 0)  # a slow real pole, 0.08 Hz
+    for sys in (control.parallel(modes, drift), control.parallel(modes, drift).sample(0.002)):
+        table = modal_table(sys)
+        np.testing.assert_allclose(table["frequency_hz"], [5.0, 12.0], rtol=1e-3)
+        assert "real" not in table.columns
+        full = modal_table(sys, include_real=True)
+        assert full["real"].tolist() == [True, False, False]  # sorted by frequency
+        assert full["frequency_hz"].iloc[0] == pytest.approx(0.5 / (2 * np.pi), rel=1e-9)
+        assert full["damping"].iloc[0] == pytest.approx(1.0)
+        # a row's share does not depend on include_real: shares of all stable poles
+        np.testing.assert_allclose(
+            full.loc[~full["real"], "contribution"].to_numpy(), table["contribution"], rtol=1e-12
+        )
+        assert full["contribution"].sum() == pytest.approx(1.0)
+        assert table["contribution"].sum() < 1.0
+    with pytest.raises(TypeError, match=r"^include_real must be True or False"):
+        modal_table(modes, include_real="yes")
+
+
 def test_modal_contribution_is_zero_for_an_unexcited_mode():
     sys = _modal_system([5.0, 12.0], [0.02, 0.02], [1.0, 0.0], [[1.0, 0, 1.0, 0]])
     table = modal_table(sys)
