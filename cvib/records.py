@@ -97,6 +97,9 @@ MIN_SAMPLES_PER_PERIOD = 4.0
 #: recommendation for the IIR filter); :meth:`Record.decimate` splits larger factors.
 MAX_DECIMATION_STAGE = 13
 
+#: A record's repr names at most this many channels of ``u`` or of ``y``; beyond, it counts
+#: them and names the first two and the last.
+_REPR_CHANNELS = 4
 _INDEXED = re.compile(r"^(?P<name>.+)\[(?P<col>\d+)\]$")
 
 
@@ -289,8 +292,15 @@ class Record:
         return int(self.t.shape[0])
 
     def __repr__(self) -> str:
+        # one line whatever the record holds: no samples, and at most four channels named
         def channels(names: tuple[str, ...]) -> str:
-            return ", ".join(f"{n} ({self.units[n]})" if self.units[n] else n for n in names)
+            def one(n: str) -> str:
+                return f"{n} ({self.units[n]})" if self.units[n] else n
+
+            if len(names) <= _REPR_CHANNELS:
+                return ", ".join(one(n) for n in names)
+            shown = ", ".join(one(n) for n in names[: _REPR_CHANNELS - 2])
+            return f"{len(names)} channels ({shown}, …, {one(names[-1])})"
 
         return (
             f"Record({len(self)} samples at dt = {self.dt:g} s (fs = {self.fs:g} Hz), "

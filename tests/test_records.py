@@ -309,6 +309,20 @@ def test_record_repr_is_one_line_with_shape_dt_and_duration():
     assert repr(rec) == (
         "Record(1000 samples at dt = 0.001 s (fs = 1000 Hz), 1 s; u: u0 (V), u1; y: y0 (µm))"
     )
+    # a modal test: two shakers, 36 accelerometers; still one short line, no samples
+    many = Record.from_arrays(
+        np.ones((500, 2)),
+        np.zeros((500, 36)),
+        dt=0.002,
+        output_names=[f"a{k}" for k in range(1, 37)],
+        units={f"a{k}": "m/s²" for k in range(1, 37)},
+    )
+    assert repr(many) == (
+        "Record(500 samples at dt = 0.002 s (fs = 500 Hz), 1 s; u: u0, u1; "
+        "y: 36 channels (a1 (m/s²), a2 (m/s²), …, a36 (m/s²)))"
+    )
+    assert "\n" not in repr(many) and len(repr(many)) < 120
+    assert str(many) == repr(many)
 
 
 def test_as_record_passes_a_record_and_converts_what_can_convert_itself():
