@@ -181,7 +181,10 @@ class Record:
             raise ValueError(f"t must have at least 2 samples, got {n}")
         for name, arr in (("u", u), ("y", y)):
             if arr.shape[0] != n:
-                raise ValueError(f"{name} must have {n} samples like t, got {arr.shape[0]}")
+                raise ValueError(
+                    f"{name} must have {n} samples like t, got {arr.shape[0]} (t of shape "
+                    f"{t.shape}, u of shape {u.shape}, y of shape {y.shape})"
+                )
         bad = _first_bad_step(t, dt)
         if bad is not None:
             raise ValueError(

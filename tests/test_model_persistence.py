@@ -108,3 +108,25 @@ def test_load_model_refuses_other_versions_and_other_files(fit, tmp_path):
     with pytest.raises(ValueError, match=r"incomplete cvib model file: no \['RN'\]"):
         cvib.load_model(tmp_path / "cut.npz")
     assert zipfile.is_zipfile(path)
+
+
+def test_a_record_that_does_not_fit_the_model_names_both_shapes(fit, record):
+    u, y = record
+    with pytest.raises(
+        ValueError,
+        match=r"^u must have 2 channels like the model's inputs "
+        r"\(B of shape \(\d+, 2\)\), got shape \(6000, 3\)",
+    ):
+        fit.simulate(np.zeros((6000, 3)))
+    with pytest.raises(
+        ValueError,
+        match=r"^y must have 3 channels like the model's outputs "
+        r"\(C of shape \(3, \d+\)\), got shape \(6000, 2\)",
+    ):
+        fit.predict(u, y[:, :2])
+    with pytest.raises(
+        ValueError,
+        match=r"^y must have 6000 samples like u \(shape "
+        r"\(6000, 2\)\), got shape \(5999, 3\)",
+    ):
+        fit.simulate(u, y[:-1])

@@ -290,6 +290,10 @@ def test_a_sample_rate_too_low_for_a_resonance_warns(tmp_path):
 def test_record_checks_its_arguments():
     with pytest.raises(ValueError, match="y must have 3 samples like t, got 2"):
         Record(t=[0.0, 1.0, 2.0], u=[1.0, 2.0, 3.0], y=[1.0, 2.0], dt=1.0)
+    with pytest.raises(
+        ValueError, match=r"got 4 \(t of shape \(5,\), u of shape \(5, 2\), y of shape \(4, 3\)\)"
+    ):
+        Record.from_arrays(np.ones((5, 2)), np.ones((4, 3)), dt=1.0)
     with pytest.raises(ValueError, match=r"t must be spaced by dt = 1 s: the step to sample 2"):
         Record(t=[0.0, 1.0, 3.0], u=[1.0, 2.0, 3.0], y=[1.0, 2.0, 3.0], dt=1.0)
     with pytest.raises(ValueError, match=r"input_names must hold 2 non-empty names"):

@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from .._lti import state_trajectory
-from .._validate import check_array, check_integer, renamed
+from .._validate import check_array, check_integer, counted, renamed
 from ._data import _as_columns, _matrices
 from ._estimate import _simulate
 
@@ -285,8 +285,7 @@ class IdentifiedModel:
         True
         """
         A, B, C, D = _matrices(self.model)
-        u2 = _as_columns("u", u, B.shape[1])
-        target = None if y is None else _as_columns("y", y, C.shape[0], length=len(u2))
+        u2, target = _signals(B, C, u, y)
         if target is None and x0 is not None:
             x0 = check_array("x0", x0, shape=(A.shape[0],))
         out, _ = _simulate(A, B, C, D, u2, target, x0)
@@ -331,8 +330,7 @@ class IdentifiedModel:
         """
         steps = check_integer("steps", steps, minimum=1)
         A, B, C, D = _matrices(self.model)
-        u2 = _as_columns("u", u, B.shape[1])
-        y2 = _as_columns("y", y, C.shape[0], length=len(u2))
+        u2, y2 = _signals(B, C, u, y)
         K = self.L
         # one-step predictor with estimated initial state: states x̂[t|t-1], t = 0..N-1
         Ap, Bp = A - K @ C, np.hstack([B - K @ D, K])
@@ -387,6 +385,31 @@ class IdentifiedModel:
         y_hat = self.simulate(u, y) if steps is None else self.predict(u, y, steps)
         y_arr = np.asarray(y, dtype=float)
         return nrmse_fit(y_arr.reshape(y_hat.shape), y_hat)
+
+
+def _signals(B: np.ndarray, C: np.ndarray, u: Any, y: Any) -> tuple[np.ndarray, Any]:
+    """``u`` (and ``y`` unless None) as columns that fit the model, else a ValueError that
+    gives the record's shape and the model's matrix it does not fit."""
+    u_arr = check_array("u", u, ndim=(1, 2), min_length=1)
+    if (1 if u_arr.ndim == 1 else u_arr.shape[1]) != B.shape[1]:
+        raise ValueError(
+            f"u must have {counted(B.shape[1], 'channel')} like the model's inputs (B of "
+            f"shape {B.shape}), got shape {u_arr.shape}"
+        )
+    if y is None:
+        return _as_columns("u", u_arr, B.shape[1]), None
+    y_arr = check_array("y", y, ndim=(1, 2), min_length=1)
+    if (1 if y_arr.ndim == 1 else y_arr.shape[1]) != C.shape[0]:
+        raise ValueError(
+            f"y must have {counted(C.shape[0], 'channel')} like the model's outputs (C of "
+            f"shape {C.shape}), got shape {y_arr.shape}"
+        )
+    if y_arr.shape[0] != u_arr.shape[0]:
+        raise ValueError(
+            f"y must have {u_arr.shape[0]} samples like u (shape {u_arr.shape}), got shape "
+            f"{y_arr.shape}"
+        )
+    return _as_columns("u", u_arr, B.shape[1]), _as_columns("y", y_arr, C.shape[0])
 
 
 def _jsonable(value: Any) -> Any:
