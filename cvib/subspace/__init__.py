@@ -113,7 +113,11 @@ from ._estimate import (
     _system_matrices,
     output_error_bd,
 )
-from ._model import IdentifiedModel, load_model
+from ._model import (
+    FORMAT_VERSION,  # noqa: F401  (the .npz layout's version, re-exported)
+    IdentifiedModel,
+    load_model,
+)
 from ._order import (
     HORIZON_PERIODS,  # noqa: F401  (the defaults a user may read, re-exported)
     HORIZON_SAMPLES_PER_ROW,

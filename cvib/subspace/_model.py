@@ -1,32 +1,9 @@
 """The result of :func:`cvib.subspace.n4sid`: :class:`IdentifiedModel`, and its file.
 
 A model pickles (:mod:`pickle`, :func:`copy.deepcopy`) and saves to a NumPy ``.npz`` file
-(:meth:`IdentifiedModel.save`, :func:`load_model`) that holds no Python objects: it loads
-with ``allow_pickle=False``, in any NumPy, on any machine. The file's keys (format version
-:data:`FORMAT_VERSION`):
-
-===========================  ======================================================
-key                          content
-===========================  ======================================================
-``format_version``           int, :data:`FORMAT_VERSION`; other versions are refused
-``kind``                     ``"cvib.IdentifiedModel"``
-``A``, ``B``, ``C``, ``D``   the matrices of :attr:`IdentifiedModel.model`, float64
-``dt``                       sample time in s
-``input_labels``,            python-control's signal names of the model, and its
-``output_labels``,           ``name``
-``state_labels``, ``name``
-``singular_values``,         as the attributes of the same names (float64, exact
-``L``, ``noise_covariance``, to the bit)
-``QN``, ``RN``, ``NN``
-``order``, ``horizon``,      int
-``n_columns``
-``weighting``,               str
-``estimator``
-``order_selection_columns``  the column names of :attr:`~IdentifiedModel.order_selection`
-                             (absent when it is None), its columns in
-                             ``order_selection_0``, ``order_selection_1``, … and its
-                             ``attrs`` as JSON in ``order_selection_attrs``
-===========================  ======================================================
+(:meth:`IdentifiedModel.save`, :func:`load_model`, whose docstring gives the layout) that
+holds no Python objects: it loads with ``allow_pickle=False``, in any NumPy, on any
+machine.
 """
 
 from __future__ import annotations
@@ -49,7 +26,7 @@ from ._estimate import _simulate
 __all__ = ["FORMAT_VERSION", "IdentifiedModel", "load_model"]
 
 #: Version of the ``.npz`` layout that :meth:`IdentifiedModel.save` writes and
-#: :func:`load_model` reads (see the module's docstring). A change of the layout that an
+#: :func:`load_model` reads (its notes give the layout). A change of the layout that an
 #: older :func:`load_model` cannot read raises it.
 FORMAT_VERSION = 1
 _KIND = "cvib.IdentifiedModel"
@@ -66,6 +43,8 @@ class IdentifiedModel:
     """A discrete state-space model identified by :func:`n4sid`, with its diagnostics.
 
     The model is the innovation form ``x[k+1] = A x + B u + K e``, ``y = C x + D u + e``.
+    It pickles, and :meth:`save` writes it to a ``.npz`` file that :func:`load_model`
+    (``cvib.load_model``) reads back.
 
     **Names** (python-control's, as in :func:`control.lqe`): ``L`` is the predictor *Kalman
     gain* and ``QN``, ``RN``, ``NN`` the process, measurement and cross *noise covariances*
@@ -163,11 +142,11 @@ class IdentifiedModel:
     def save(self, path: str | os.PathLike) -> pathlib.Path:
         """Write the model to a ``.npz`` file that :func:`load_model` reads back.
 
-        The layout (format version :data:`FORMAT_VERSION`) is in
-        :mod:`cvib.subspace._model`'s docstring: the matrices, ``dt``, the noise
-        covariances, the singular values, the settings and the order-selection table,
-        all as plain arrays (no pickled objects). The numbers are stored exactly, so the
-        loaded model simulates to the bit as this one does.
+        The layout (format version :data:`FORMAT_VERSION`) is in :func:`load_model`'s
+        notes: the matrices, ``dt``, the noise covariances, the singular values, the
+        settings and the order-selection table, all as plain arrays (no pickled objects).
+        The numbers are stored exactly, so the loaded model simulates to the bit as this
+        one does.
 
         Parameters
         ----------
@@ -451,8 +430,7 @@ def _system_from_state(state: dict[str, Any]) -> control.StateSpace:
 def load_model(path: str | os.PathLike) -> IdentifiedModel:
     """Read a model written by :meth:`IdentifiedModel.save`.
 
-    The file is a NumPy ``.npz`` read with ``allow_pickle=False`` (it runs no code); its
-    layout is in :mod:`cvib.subspace._model`'s docstring.
+    The file is a NumPy ``.npz`` read with ``allow_pickle=False`` (it runs no code).
 
     Parameters
     ----------
@@ -474,9 +452,38 @@ def load_model(path: str | os.PathLike) -> IdentifiedModel:
         A file that is not a saved cvib model, or one of a ``format_version`` this cvib
         does not read.
 
+    Notes
+    -----
+    The layout, format version 1 (:data:`FORMAT_VERSION`), one array per key:
+
+    - ``format_version`` (int, :data:`FORMAT_VERSION`; a file of another version is
+      refused) and ``kind`` (the string ``"cvib.IdentifiedModel"``);
+    - ``A``, ``B``, ``C``, ``D`` (float64) and ``dt`` (s): the matrices and sample time of
+      :attr:`IdentifiedModel.model`; ``input_labels``, ``output_labels``,
+      ``state_labels`` (strings) and ``name``: its python-control signal names;
+    - ``singular_values``, ``L``, ``noise_covariance``, ``QN``, ``RN``, ``NN`` (float64):
+      the attributes of the same names (the noise covariances and the Kalman gain);
+    - ``order``, ``horizon``, ``n_columns`` (int) and ``weighting``, ``estimator``
+      (strings): the identification's settings;
+    - only when :attr:`IdentifiedModel.order_selection` is not None:
+      ``order_selection_columns`` (its column names), ``order_selection_0``,
+      ``order_selection_1``, … (its columns, with their dtypes) and
+      ``order_selection_attrs`` (its ``attrs`` as JSON).
+
     Examples
     --------
-    See :meth:`IdentifiedModel.save`.
+    See :meth:`IdentifiedModel.save`; the file is a plain ``.npz``:
+
+    >>> import numpy as np, control, cvib
+    >>> sys = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+    >>> u = np.random.default_rng(6).standard_normal(300)
+    >>> fit = cvib.n4sid(u, control.forced_response(sys, U=u).outputs, 1, dt=1.0,
+    ...                  horizon=5, feedthrough=False)
+    >>> import tempfile, pathlib
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     with np.load(fit.save(pathlib.Path(folder) / "m.npz")) as data:
+    ...         int(data["format_version"]), str(data["kind"]), data["A"].shape
+    (1, 'cvib.IdentifiedModel', (1, 1))
     """
     source = pathlib.Path(os.fspath(path))
     try:
