@@ -127,7 +127,7 @@ def compile_controller(
     found = re.search(r"sample time\s*\n?\s*\*?\s*([0-9.eE+-]+) s", source)
     if found and not np.isclose(float(found.group(1)), dt, rtol=1e-9):
         raise ValueError(f"dt = {dt:g} s is not the source's sample time {found.group(1)} s")
-    delay = re.search(r"(\d+) sample\(s\) of computation delay", source)
+    delay = re.search(r"(\d+) sample\(s\) of\s*\*?\s*computation delay", source)
     defines = []
     if u_max is not None:
         u_max = check_positive("u_max", u_max)
