@@ -3,7 +3,8 @@
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
 #   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-03, 03b, 04, 04b, 05),
 #   Your own structure (numbered: 05b_own_structure),
-#   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 07_uncertainty,
+#   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 06c_loop_as_it_runs,
+#   07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
 #   Appendices (not numbered: course map, theory, notation, glossary, api, references,
 #   changelog, status).
@@ -34,6 +35,7 @@ parts:
     chapters:
       - file: 06_disturbance_model
       - file: 06b_implementation
+      - file: 06c_loop_as_it_runs
       - file: 07_uncertainty
       - file: 07b_predicting_robustness
       - file: 08_subspace_accuracy
@@ -61,6 +63,7 @@ parts:
           - file: api/sweeps
           - file: api/sim/beam
           - file: api/sim/rig
+          - file: api/sim/hil
           - file: api/book/paper
           - file: api/book/protocol
           - file: api/book/studies

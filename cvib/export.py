@@ -683,7 +683,18 @@ class ExportedController:
         self._started = False
 
     def step(self, y: float) -> float:
-        """One tick: the command for the reading ``y`` (clipped), and the state update."""
+        """One tick: the command for the reading ``y`` (clipped), and the state update.
+
+        Parameters
+        ----------
+        y : float
+            The reading ``y[k]`` (the controller's input unit, e.g. µm).
+
+        Returns
+        -------
+        float
+            The command to apply (clipped to ``±u_max``).
+        """
         y = float(y)
         if not math.isfinite(y):
             self.reset()
@@ -697,7 +708,18 @@ class ExportedController:
         return u
 
     def run(self, y) -> np.ndarray:
-        """:meth:`step` over a record of readings from a reset state: the commands."""
+        """:meth:`step` over a record of readings from a reset state.
+
+        Parameters
+        ----------
+        y : array_like
+            The readings, one per tick.
+
+        Returns
+        -------
+        numpy.ndarray
+            The commands.
+        """
         y = np.asarray(y, dtype=float).ravel()
         self.reset()
         return np.array([self.step(v) for v in y])

@@ -63,24 +63,35 @@ __all__ = [
     "DESIGNS",
     "HAND_Q",
     "HAND_W",
+    "HIL",
     "IDENTIFY_CHANNELS",
+    "IMPLEMENTATION",
+    "IMPLEMENTED_MEASURED_S",
+    "IMPLEMENTED_RUN_S",
     "NOISE_MODELS",
     "ROBUST_FALLBACKS",
     "TWO_MODE_ZETA",
     "VARIANTS",
+    "HILResult",
     "LoopPoles",
     "accuracy_run",
     "blas_kernels",
     "certificate_run",
     "disturbance_hz",
+    "hardware_in_the_loop",
     "identify_design_run",
+    "implemented_chain_run",
+    "implemented_rig",
+    "lock_in_amplitude",
     "long_form",
     "loop_poles",
     "oscillatory_part",
+    "recovery_time",
     "rig_accuracy_run",
     "robust_design",
     "robust_model",
     "robustness_prediction_run",
+    "sliding_amplitude",
     "summarize",
     "true_first_mode",
     "two_mode_beam",
@@ -595,7 +606,25 @@ IMPLEMENTED_MEASURED_S = 3.0
 
 
 def implemented_rig(fs: float, noise_std_um: float) -> rig.Rig:
-    """The rig of :data:`IMPLEMENTATION` at ``fs`` (Hz) with the sensor noise given (µm)."""
+    """The rig of :data:`IMPLEMENTATION` at ``fs`` with the sensor noise given.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate, Hz.
+    noise_std_um : float
+        Sensor noise per internal sample, µm.
+
+    Returns
+    -------
+    cvib.sim.rig.Rig
+
+    Examples
+    --------
+    >>> bench = implemented_rig(200.0, 1.0)
+    >>> bench.anti_alias_hz, bench.adc_bits, bench.voltage_limit_v
+    (80.0, 16, 200.0)
+    """
     return rig.Rig(
         fs,
         noise_std_um=noise_std_um,
@@ -607,8 +636,29 @@ def implemented_rig(fs: float, noise_std_um: float) -> rig.Rig:
 
 
 def lock_in_amplitude(y: np.ndarray, t: np.ndarray, f_hz: float) -> float:
-    """Amplitude of the ``f_hz`` component of ``y`` (least squares on a sine and a cosine
-    and a constant), in the unit of ``y``."""
+    """Amplitude of the ``f_hz`` component of ``y`` (least squares on a sine, a cosine
+    and a constant).
+
+    Parameters
+    ----------
+    y : array_like
+        The signal.
+    t : array_like
+        Its sample times, s.
+    f_hz : float
+        The frequency, Hz.
+
+    Returns
+    -------
+    float
+        The amplitude, in the unit of ``y``.
+
+    Examples
+    --------
+    >>> t = np.arange(1000) / 200.0
+    >>> round(lock_in_amplitude(3.0 * np.sin(2 * np.pi * 35.0 * t + 1.0) + 5.0, t, 35.0), 9)
+    3.0
+    """
     wt = 2 * np.pi * f_hz * np.asarray(t)
     X = np.column_stack([np.sin(wt), np.cos(wt), np.ones_like(wt)])
     coef, *_ = np.linalg.lstsq(X, np.asarray(y, dtype=float), rcond=None)
@@ -640,6 +690,27 @@ def implemented_chain_run(
     noise's fed back: at the chain study's 300 µm per internal sample it is mostly the
     noise's) over the open-loop amplitude (NaN if the loop is unstable),
     ``v:clipped_pct`` the share of clipped samples.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate of identification and control, Hz.
+    duration : float
+        Identification record length, s.
+    noise_std_um : float
+        Sensor noise per internal sample, µm.
+    rng : numpy.random.Generator or int
+        Source of the sensor noise.
+    order : int, default 4
+        Order of the chain's identification.
+    identify_channel : {"exciter", "control"}, default "exciter"
+        The patch the chirp drives (as :func:`identify_design_run`).
+
+    Returns
+    -------
+    dict
+        The columns of :func:`identify_design_run` for ``"dm-robust"``, and
+        ``dm-robust:s35_run``, ``dm-robust:clipped_pct``, ``dm-robust:washout_hz``.
 
     Examples
     --------
@@ -1616,8 +1687,29 @@ class HILResult(NamedTuple):
 
 
 def sliding_amplitude(y: np.ndarray, t: np.ndarray, f_hz: float, window_s: float):
-    """The ``f_hz`` amplitude of ``y`` in consecutive windows of ``window_s`` s: (end times,
-    amplitudes)."""
+    """The ``f_hz`` amplitude of ``y`` in consecutive windows (:func:`lock_in_amplitude`).
+
+    Parameters
+    ----------
+    y, t : numpy.ndarray
+        The signal and its sample times (s, uniform).
+    f_hz : float
+        The frequency, Hz.
+    window_s : float
+        Window length, s.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The windows' end times (s) and the amplitudes.
+
+    Examples
+    --------
+    >>> t = np.arange(400) / 200.0
+    >>> ends, amps = sliding_amplitude(np.sin(2 * np.pi * 35.0 * t), t, 35.0, 0.5)
+    >>> ends.size, bool(np.allclose(amps, 1.0))
+    (4, True)
+    """
     n = max(4, round(window_s / (t[1] - t[0])))
     ends, amps = [], []
     for k in range(n, t.size + 1, n):
@@ -1627,8 +1719,36 @@ def sliding_amplitude(y: np.ndarray, t: np.ndarray, f_hz: float, window_s: float
 
 
 def recovery_time(run, after_s: float, f_hz: float, threshold: float, window_s: float):
-    """Seconds after ``after_s`` until the ``f_hz`` amplitude of ``run.y_true`` stays at
-    or below ``threshold`` to the end (inf if it never does)."""
+    """Seconds after ``after_s`` until the ``f_hz`` amplitude of ``run.y_true`` stays at or
+    below ``threshold`` to the end of the run.
+
+    Parameters
+    ----------
+    run : cvib.sim.rig.ClosedLoopRecord
+        The run.
+    after_s : float
+        From when, s (the end of a burst).
+    f_hz : float
+        The frequency, Hz.
+    threshold : float
+        The amplitude, in the unit of ``y_true``.
+    window_s : float
+        The windows of :func:`sliding_amplitude`, s.
+
+    Returns
+    -------
+    float
+        The time in s, to the end of the first window of a settled run (so up to one
+        window late; inf if it never settles).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> t = np.arange(2000) / 200.0
+    >>> y = np.where(t < 6.0, 5.0, 0.1) * np.sin(2 * np.pi * 35.0 * t)
+    >>> recovery_time(SimpleNamespace(t=t, y_true=y), 5.0, 35.0, 1.0, 0.5)  # window ends
+    1.495
+    """
     ends, amps = sliding_amplitude(run.y_true, run.t, f_hz, window_s)
     later = ends > after_s
     bad = np.flatnonzero(later & (amps > threshold))
@@ -1669,6 +1789,12 @@ def hardware_in_the_loop(*, seed: int = 0, compiled: bool = True) -> HILResult:
     Returns
     -------
     HILResult
+
+    Examples
+    --------
+    >>> r = hardware_in_the_loop(compiled=False)  # the float64 reference of the C
+    >>> r.runner, bool(r.steady_amplitude < 0.05 * r.open_amplitude)
+    ('float64 reference (no gcc)', True)
     """
     from ..export import ExportedController, export_controller
     from ..sim import hil

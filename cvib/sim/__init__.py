@@ -6,7 +6,9 @@
   sensor, noise), whose :meth:`~cvib.sim.rig.Rig.run` is the experiment (a
   :class:`~cvib.sim.rig.RigRecord`, whose :meth:`~cvib.sim.rig.RigRecord.to_record` is the
   :class:`cvib.Record` of the measured-data path) and :meth:`~cvib.sim.rig.Rig.plant` the
-  exact sampled model of that chain.
+  exact sampled model of that chain, :meth:`~cvib.sim.rig.Rig.run_closed_loop` a
+  controller run on it sample by sample;
+- :mod:`cvib.sim.hil`: the exported C compiled and loaded (hardware in the loop).
 
 The simulator takes the paper's values as its defaults (named constants, each saying where
 it comes from or that it is an assumption); it reads no file and imports nothing from
@@ -22,11 +24,11 @@ Examples
 import warnings
 from typing import Any
 
-from . import beam, rig
+from . import beam, hil, rig
 from .beam import CantileverBeam, PiezoPatch
 from .rig import Rig, RigRecord
 
-__all__ = ["CantileverBeam", "PiezoPatch", "Rig", "RigRecord", "beam", "rig"]
+__all__ = ["CantileverBeam", "PiezoPatch", "Rig", "RigRecord", "beam", "hil", "rig"]
 
 
 def __getattr__(name: str) -> Any:

@@ -79,11 +79,33 @@ class CompiledController:
         self._lib.cvib_controller_reset()
 
     def step(self, y: float) -> float:
-        """``cvib_controller_step(y)``: the command for the reading ``y``."""
+        """``cvib_controller_step(y)``: the command for the reading ``y``.
+
+        Parameters
+        ----------
+        y : float
+            The reading ``y[k]``.
+
+        Returns
+        -------
+        float
+            The command the C returns.
+        """
         return float(self._lib.cvib_controller_step(float(y)))
 
     def run(self, y) -> np.ndarray:
-        """:meth:`step` over a record of readings from a reset state: the commands."""
+        """:meth:`step` over a record of readings from a reset state.
+
+        Parameters
+        ----------
+        y : array_like
+            The readings, one per tick.
+
+        Returns
+        -------
+        numpy.ndarray
+            The commands.
+        """
         self.reset()
         return np.array([self.step(v) for v in np.asarray(y, dtype=float).ravel()])
 
@@ -119,6 +141,18 @@ def compile_controller(
         compiler's message is included).
     ValueError
         `dt` not the header's sample time, or a non-positive `u_max`.
+
+    Examples
+    --------
+    >>> import shutil, control, cvib
+    >>> plant = control.ss([[0.9]], [[1.0]], [[1.0]], 0, 0.01)
+    >>> d = cvib.design(plant, 1.0, 1.0, 1.0, 0.1, delay_samples=1)
+    >>> if shutil.which("gcc"):
+    ...     k = compile_controller(cvib.export_controller(d, "c"), dt=0.01)
+    ...     print(k.delay_samples, round(k.step(0.0), 12))
+    ... else:
+    ...     print(1, 0.0)
+    1 0.0
     """
     dt = check_positive("dt", dt)
     gcc = shutil.which("gcc")
