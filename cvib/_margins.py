@@ -56,6 +56,10 @@ def sensitivity(design, plant, f) -> np.ndarray:
 
 def radius_at_gain(design, plant, k: float) -> float:
     """Spectral radius of the state-space loop ``k G`` in negative feedback with ``F``."""
+    if isinstance(design.delay_samples, float):  # a fraction acts on the plant as built
+        lp = design.loop_plant(plant)  # (a scaled copy would lose its delay rule, _lti)
+        scaled = control.ss(lp.A, k * lp.B, lp.C, k * lp.D, lp.dt)
+        return float(np.max(np.abs(control.feedback(scaled, design.controller).poles())))
     scaled = control.ss(plant.A, k * plant.B, plant.C, k * plant.D, plant.dt)
     return closed_loop_radius(design, scaled)
 

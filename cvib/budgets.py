@@ -85,7 +85,7 @@ import pandas as pd
 import scipy.linalg
 import scipy.signal
 
-from ._lti import check_system, frequency_response, simulate
+from ._lti import check_delay, check_system, frequency_response, simulate
 from ._spectra import default_nperseg
 from ._validate import check_choice, check_integer, check_positive, renamed
 from .lqg import LQGDesign, design
@@ -573,7 +573,7 @@ def _check_budget_arguments(
     if not gain > 0:
         raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
     weighted, modes_hz = _weighted_output(plant, modes)
-    delay = check_integer("delay_samples", delay_samples, minimum=0)
+    delay = check_delay("delay_samples", delay_samples)
     if disturbance_model is not None and not isinstance(disturbance_model, bool):
         raise TypeError(
             f"disturbance_model must be a bool or None, got {type(disturbance_model).__name__}"

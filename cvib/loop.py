@@ -62,7 +62,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from . import _margins
+from . import _lti, _margins
 from ._docstrings import fill_doc
 from ._lti import _check_discrete, _connect, _nyquist, check_system, frequency_response, simulate
 from ._validate import check_choice, check_in_range, check_integer, check_positive
@@ -78,6 +78,7 @@ __all__ = [
     "band_edge",
     "bode_integral",
     "complementary_sensitivity",
+    "delay_in_samples",
     "delay_line",
     "implementation_effect",
     "implemented_plant",
@@ -88,6 +89,7 @@ __all__ = [
     "suppression_band",
 ]
 
+delay_in_samples = _lti.delay_in_samples  # a delay in s as samples (with the delays, in _lti)
 # Shared docstring paragraphs (see cvib._docstrings.fill_doc).
 _DOCS = {
     "design": """
@@ -986,7 +988,7 @@ def anti_alias_filter(cutoff_hz: float, dt: float, *, order: int = 2) -> control
     return control.ss(A, B, C, D, dt)
 
 
-def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> control.StateSpace:
+def implemented_plant(plant, *, delay_samples: float = 0, anti_alias=None) -> control.StateSpace:
     """The plant as the implemented controller meets it: ``F(z) z^-k P(z)``.
 
     In a single loop the order of linear blocks does not change the loop gain, so a
@@ -1003,8 +1005,9 @@ def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> cont
     plant : control.StateSpace
         SISO discrete plant from the control input to the sensor (the design model, or the
         true beam's control channel).
-    delay_samples : int, default 0
-        Computation delay in samples (>= 0).
+    delay_samples : int or float, default 0
+        Computation delay in samples (>= 0; in s: :func:`delay_in_samples`). A fraction is
+        exact for the held command, at the plant's input (:func:`cvib._lti.with_input_delay`).
     anti_alias : control.StateSpace, optional
         SISO discrete filter with the plant's sample time (default: none).
 
@@ -1030,10 +1033,11 @@ def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> cont
     True
     """
     plant = _check_discrete("plant", plant, siso=True)
-    dt = float(plant.dt)
-    blocks = [plant]
-    if check_integer("delay_samples", delay_samples, minimum=0) > 0:
-        blocks.append(delay_line(delay_samples, dt))
+    dt, delay = float(plant.dt), _lti.check_delay("delay_samples", delay_samples)
+    frac = isinstance(delay, float)
+    blocks = [_lti.with_input_delay(plant, delay, follow_rule=True) if frac else plant]
+    if not frac and delay > 0:
+        blocks.append(delay_line(delay, dt))
     if anti_alias is not None:
         anti_alias = check_system("anti_alias", anti_alias, discrete=True, siso=True)
         if not math.isclose(float(anti_alias.dt), dt, rel_tol=1e-9):
@@ -1043,9 +1047,11 @@ def implemented_plant(plant, *, delay_samples: int = 0, anti_alias=None) -> cont
             )
         blocks.append(anti_alias)
     if len(blocks) == 1:
-        return plant
-    out = control.series(*blocks)  # plant first, then the delay, then the filter
-    return control.ss(*control.ssdata(out), dt)
+        return blocks[0]
+    out = control.ss(*control.ssdata(control.series(*blocks)), dt)  # plant, delay, filter
+    return _lti.set_delay_rule(  # how it takes more delay: a fraction acts on `plant`
+        out, lambda t: implemented_plant(plant, delay_samples=t, anti_alias=anti_alias), delay
+    )
 
 
 @dataclass(frozen=True)
@@ -1056,7 +1062,7 @@ class ImplementationEffect:
 
     Attributes
     ----------
-    delay_samples : int
+    delay_samples : int or float
         Computation delay, samples.
     delay_s : float
         The same in s (``delay_samples · dt``).
@@ -1081,7 +1087,7 @@ class ImplementationEffect:
         unstable.
     """
 
-    delay_samples: int
+    delay_samples: int | float
     delay_s: float
     f_hz: tuple[float, ...]
     sensitivity: tuple[float, ...]
@@ -1100,7 +1106,7 @@ def implementation_effect(
     f_hz,
     *,
     plant=None,
-    delay_samples: int = 0,
+    delay_samples: float = 0,
     anti_alias=None,
     n_points: int = 8001,
 ) -> ImplementationEffect:
@@ -1117,9 +1123,9 @@ def implementation_effect(
     %(design)s
     %(f_hz)s
     %(plant)s
-    delay_samples : int, default 0
-        Computation delay in samples (>= 0): the command computed from ``y_k`` is applied
-        at ``t_{k + delay_samples}``.
+    delay_samples : int or float, default 0
+        Computation delay in samples (>= 0, whole or fractional; :func:`delay_in_samples`):
+        the command computed from ``y_k`` is applied at ``t_{k + delay_samples}``.
     anti_alias : control.StateSpace, optional
         A SISO discrete filter on the sensor signal with the design's sample time, e.g.
         :func:`anti_alias_filter` (default: none).
@@ -1152,7 +1158,7 @@ def implementation_effect(
     (True, True)
     """
     plant = _loop_plant(design, plant)
-    n = check_integer("delay_samples", delay_samples, minimum=0)
+    n = _lti.check_delay("delay_samples", delay_samples)
     if anti_alias is not None:
         anti_alias = check_system("anti_alias", anti_alias, discrete=True, siso=True)
         if not math.isclose(float(anti_alias.dt), design.dt, rel_tol=1e-9):

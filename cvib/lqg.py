@@ -76,11 +76,10 @@ import control
 import numpy as np
 import scipy.linalg
 
-from ._lti import _check_discrete, _connect, check_system, with_input_delay
+from ._lti import _check_discrete, _connect, check_delay, check_system, with_input_delay
 from ._validate import (
     check_choice,
     check_in_range,
-    check_integer,
     check_positive,
     check_square,
     check_symmetric_psd,
@@ -142,9 +141,10 @@ class LQGDesign:
     model : control.StateSpace
         The plant the controller was designed for (inputs ``u``, outputs ``y``), without
         the computation delay.
-    delay_samples : int
+    delay_samples : int or float
         The computation delay, in samples, the controller was designed for: the command
-        it computes from ``y[k]`` reaches the plant at ``t[k + delay_samples]``. The
+        it computes from ``y[k]`` reaches the plant at ``t[k + delay_samples]`` (a float
+        for a fractional delay, :func:`cvib._lti.with_input_delay`). The
         regulator and the Kalman filter act on :attr:`design_model`, the plant preceded
         by this delay (its shift-register states after the plant's), and every loop
         function of :mod:`cvib.loop` closes the loop through it
@@ -249,7 +249,7 @@ class LQGDesign:
     disturbance_variance: float
     regulator_poles: np.ndarray = field(repr=False)
     estimator_poles: np.ndarray = field(repr=False)
-    delay_samples: int = 0
+    delay_samples: int | float = 0
     washout_hz: float | None = None
     controller: control.StateSpace = field(init=False, repr=False)
     anti_windup_input: np.ndarray = field(init=False, repr=False)
@@ -299,7 +299,8 @@ class LQGDesign:
         >>> d.model.nstates, d.loop_plant().nstates, d.controller.nstates
         (1, 2, 2)
         """
-        return with_input_delay(self.model if plant is None else plant, self.delay_samples)
+        p = self.model if plant is None else plant  # (a built plant's own rule for a fraction)
+        return with_input_delay(p, self.delay_samples, follow_rule=True)
 
     @property
     def dt(self) -> float:
@@ -608,7 +609,7 @@ def design(
     disturbance_hz: float | Sequence[float] = (),
     disturbance_damping: float = 0.0,
     disturbance_variance: float | None = None,
-    delay_samples: int = 0,
+    delay_samples: float = 0,
     washout_hz: float | None = None,
     **old_names,
 ) -> LQGDesign:
@@ -691,9 +692,13 @@ def design(
         averaged over ``disturbance_hz`` (that is ``w`` for ``QN = w BBᵀ``). Being a ratio
         of output quantities it does not change with the state basis, as no default of
         this function does (``bᵀ QN b / (bᵀb)²``, an earlier rule, did).
-    delay_samples : int, optional
-        Computation delay to design for, in samples (>= 0, default 0). With ``k > 0`` the
-        controller computes from ``y[k]`` the command the target writes ``k`` ticks later:
+    delay_samples : int or float, optional
+        Computation delay to design for, in samples (>= 0, default 0), whole or
+        fractional: the computation takes 3 ms at 200 Hz,
+        ``delay_samples=cvib.loop.delay_in_samples(0.003, 1 / 200)`` (0.6; exact for the
+        held command, :func:`cvib._lti.with_input_delay`; a fraction needs a model with no
+        pole at ``z = 0`` or on the negative real axis). With ``k > 0`` the controller
+        computes from ``y[k]`` the command that reaches the plant ``k`` samples later:
         regulator and Kalman filter act on the plant preceded by ``k`` samples of delay
         (:attr:`LQGDesign.design_model`; the weights `Q`, `QN`, `NN` and `noise` are
         given for `model` and padded with zeros for the delay states, which are known
@@ -752,7 +757,7 @@ def design(
     R = check_symmetric_psd("R", R, m, definite=True)
     QN, RN, NN = _noise_covariances(model, QN, RN, noise)
     freqs, damping = _check_disturbance(disturbance_hz, disturbance_damping, float(model.dt))
-    delay_samples = check_integer("delay_samples", delay_samples, minimum=0)
+    delay_samples = check_delay("delay_samples", delay_samples)
     if washout_hz is not None:
         washout_hz = check_positive("washout_hz", washout_hz)
         if washout_hz >= 0.5 / float(model.dt):

@@ -499,3 +499,131 @@ def test_implementation_argument_errors():
         loop.implemented_plant(d.model, anti_alias=loop.anti_alias_filter(80.0, 0.001))
     with pytest.raises(ValueError, match="f_hz"):
         loop.implementation_effect(d, [])
+
+
+# ----------------------------------------------------------------------------- fractional delay
+def two_modes_continuous():
+    """Two lightly damped modes (30 and 80 Hz), a beam-like continuous plant."""
+    A = np.zeros((4, 4))
+    for i, (f, z) in enumerate(((30.0, 0.02), (80.0, 0.03))):
+        w = 2 * np.pi * f
+        A[2 * i, 2 * i + 1], A[2 * i + 1, 2 * i], A[2 * i + 1, 2 * i + 1] = 1, -(w**2), -2 * z * w
+    B = np.array([[0.0], [(2 * np.pi * 30) ** 2], [0.0], [0.4 * (2 * np.pi * 80) ** 2]])
+    return control.ss(A, B, [[1.0, 0.0, 1.0, 0.0]], 0)
+
+
+def lifted(cont, delay, N=20):
+    """``cont`` sampled at DT with its command ``delay`` samples late, built from its fine
+    ZOH model (python-control at DT/N) by lifting one sample into N steps, the command
+    switching at step ``round(N f)``: independent of cvib's expm and logm."""
+    fine = control.c2d(cont, DT / N)
+    Af, Bf, C = (np.asarray(x, float) for x in (fine.A, fine.B, fine.C))
+    d, s = divmod(round(delay * N), N)
+    powers = [np.linalg.matrix_power(Af, N - 1 - j) @ Bf for j in range(N)]
+    G1, G0 = sum(powers[:s], 0 * Bf), sum(powers[s:], 0 * Bf)
+    two = control.ss(np.linalg.matrix_power(Af, N), np.hstack([G0, G1]), C, [[0.0, 0.0]], DT)
+    split = control.ss([[0.0]], [[1.0]], [[0.0], [1.0]], [[1.0], [0.0]], DT)  # u, z^-1 u
+    p = control.series(split, two)
+    for _ in range(d):
+        p = control.series(control.ss(control.tf([1.0], [1.0, 0.0], DT)), p)
+    return p
+
+
+def test_implemented_plant_with_a_fractional_delay():
+    m = published()
+    f = np.linspace(0.0, 100.0, 41)
+    p = loop.implemented_plant(m, delay_samples=0.6)
+    np.testing.assert_array_equal(p.A, cvib._lti.with_input_delay(m, 0.6).A)
+    assert loop.implemented_plant(m, delay_samples=0.0) is m
+    whole = loop.implemented_plant(m, delay_samples=1.0)
+    np.testing.assert_array_equal(whole.A, loop.implemented_plant(m, delay_samples=1).A)
+    aaf = loop.anti_alias_filter(80.0, DT)
+    pf = loop.implemented_plant(m, delay_samples=0.6, anti_alias=aaf)
+    expect = frequency_response(p, f) * frequency_response(aaf, f)
+    np.testing.assert_allclose(frequency_response(pf, f), expect, rtol=1e-10, atol=1e-12)
+
+
+def test_fractional_delay_loop_agrees_with_an_independent_lifted_plant():
+    cont = two_modes_continuous()
+    m = control.c2d(cont, DT)
+    d = lqg.design(m, *weights(m, q=1e-2, w=1e2))
+    for delay in (0.25, 0.6, 1.45):
+        eff = loop.implementation_effect(d, [35.0, 60.0], delay_samples=delay)
+        ref = lifted(cont, delay)
+        rho = float(np.max(np.abs(control.feedback(ref, d.controller).poles())))
+        assert abs(eff.spectral_radius - rho) < 1e-8
+        if eff.stable:
+            lg = frequency_response(ref, [35.0, 60.0]) * frequency_response(
+                d.controller, [35.0, 60.0]
+            )
+            np.testing.assert_allclose(eff.sensitivity, np.abs(1 / (1 + lg)), rtol=1e-8)
+        assert eff.delay_s == pytest.approx(delay * DT)
+
+
+def test_margins_degrade_monotonically_with_the_delay():
+    m = published()
+    for d in (lqg.design(m, *weights(m)), ch4_design()):
+        mg = [loop.margins(d, plant=loop.implemented_plant(m, delay_samples=n)) for n in (0, 0.5)]
+        one = loop.implementation_effect(d, [35.0], delay_samples=1)
+        dm = [g.disk_margin for g in mg] + [one.disk_margin]
+        peaks = [g.peak_sensitivity for g in mg] + [one.peak_sensitivity]
+        assert dm[0] > dm[1] > dm[2]  # (ch4: 0.53 > 0.32 > 0, unstable at a whole sample)
+        if one.stable:
+            assert peaks[0] < peaks[1] < peaks[2]
+        assert mg[0].gain_margin > mg[1].gain_margin
+
+
+def test_a_delay_in_seconds_and_a_design_delay_add_up():
+    m = published()
+    dt_frac = loop.delay_in_samples(0.003, DT)  # the computation takes 3 ms at 200 Hz
+    assert dt_frac == 0.6
+    d = lqg.design(m, *weights(m), delay_samples=dt_frac)
+    f = np.linspace(1.0, 99.0, 30)
+    # a design for 0.6 of a sample met by 0.4 more: the plant one whole sample late
+    p = d.loop_plant(loop.implemented_plant(m, delay_samples=0.4))
+    expect = frequency_response(m, f) * np.exp(-2j * np.pi * f * DT)
+    np.testing.assert_allclose(frequency_response(p, f), expect, rtol=1e-9)
+    # behind a whole sample and a digital filter: the fraction acts on the plant
+    aaf = loop.anti_alias_filter(80.0, DT)
+    p = d.loop_plant(loop.implemented_plant(m, delay_samples=1, anti_alias=aaf))
+    expect = frequency_response(cvib._lti.with_input_delay(m, 1.6), f)
+    np.testing.assert_allclose(frequency_response(p, f), expect * frequency_response(aaf, f))
+    eff = loop.implementation_effect(d, [35.0], delay_samples=0.4)
+    assert eff.delay_s == pytest.approx(0.002) and eff.stable
+    with pytest.raises(ValueError, match="delay_samples must be >= 0"):
+        loop.implemented_plant(m, delay_samples=-0.5)
+
+
+def test_a_rig_plant_with_its_own_delay_rule():
+    """The rig's control channel read by its averaging sensor, rebuilt for each delay
+    (cvib._lti.sampled_average), carries its rule: the loop functions of a design for
+    0.6 of a sample then close the loop on the channel 0.6 of a sample late."""
+    import warnings
+
+    from cvib import _lti
+    from cvib.sim.rig import Rig
+
+    rig = Rig(1 / DT)
+    taps = np.arange(rig.moving_average) / rig.internal_rate_hz
+    channel = rig._continuous_chain()[0, 1]
+
+    def control_channel(delay):
+        p = _lti.sampled_average(channel, DT, taps, input_delays_s=[delay * DT])
+        p = control.ss(p.A, rig.amplifier_gain * p.B, p.C, rig.amplifier_gain * p.D, DT)
+        return _lti.set_delay_rule(p, control_channel, delay)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        exact = rig.plant()[0, 1]
+    f = np.linspace(0.0, 100.0, 41)
+    np.testing.assert_allclose(
+        frequency_response(control_channel(0), f), frequency_response(exact, f), rtol=1e-12
+    )
+    m = published()
+    d = lqg.design(m, *weights(m), delay_samples=0.6)
+    np.testing.assert_array_equal(d.loop_plant(control_channel(0)).A, control_channel(0.6).A)
+    with pytest.raises(ValueError, match="at z = 0"):  # without a rule: registers, no fraction
+        d.loop_plant(exact)
+    eff = loop.implementation_effect(d, [35.0], plant=control_channel(0), delay_samples=0.4)
+    rho = float(np.max(np.abs(control.feedback(control_channel(1.0), d.controller).poles())))
+    assert eff.spectral_radius == pytest.approx(rho, abs=1e-9)

@@ -600,3 +600,80 @@ def test_the_anti_windup_column_is_the_estimators_command_input(estimator):
     Ae = np.asarray(em.A) - d.L @ np.asarray(em.C)
     np.testing.assert_allclose(x_next[:n_e], Ae @ x[:n_e], atol=1e-9 * np.abs(x).max())
     assert not np.any(D) or estimator == "current"
+
+
+# ----------------------------------------------------------------------------- fractional delay
+def _same_design(a, b):
+    for name in ("K", "L", "M", "P", "X", "Q", "QN", "NN"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for x, y in zip(control.ssdata(a.controller), control.ssdata(b.controller), strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_a_whole_delay_given_as_a_float_is_the_integer_design_bit_for_bit():
+    m = published()
+    _same_design(lqg.design(m, *weights(m), delay_samples=0.0), lqg.design(m, *weights(m)))
+    one, one_f = (lqg.design(m, *weights(m), delay_samples=n) for n in (1, 1.0))
+    _same_design(one, one_f)
+    assert isinstance(one_f.delay_samples, int) and one_f.design_model.nstates == 5
+
+
+def test_a_design_for_a_fractional_delay():
+    from cvib import _lti
+
+    m = published()
+    d = lqg.design(m, *weights(m), delay_samples=0.6)  # 3 ms at 200 Hz
+    assert d.delay_samples == 0.6 and d.model is m
+    ref = _lti.with_input_delay(m, 0.6)
+    assert d.design_model.nstates == m.nstates + 1  # one register: u[k-1]
+    for x, y in zip(control.ssdata(d.design_model), control.ssdata(ref), strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(d.design_model.A[:4, :4], m.A)  # the model's own states
+    assert np.max(np.abs(d.closed_loop_poles)) < 1.0
+    assert d.Q.shape == (5, 5) and np.all(d.Q[4] == 0) and np.all(d.QN[4] == 0)
+    # the design made for the delay keeps more disk margin on the delayed loop than the
+    # design made without it (1.75 against 1.20 on this model)
+    blind = lqg.design(m, *weights(m))
+    late = loop.implementation_effect(blind, [35.0], delay_samples=0.6)
+    assert loop.margins(d).disk_margin > late.disk_margin + 0.3
+
+
+def test_a_fractional_design_makes_the_aggressive_loop_safe():
+    """Chapter 4's fast predictor loop: 0.6 of a sample costs it 0.31 of disk margin; made
+    for the delay it keeps 0.65."""
+    m = published()
+    W = lqg.output_weighting(m, 0.1, 1e8)
+    blind = lqg.design(m, *W, estimator="predictor")
+    made = lqg.design(m, *W, estimator="predictor", delay_samples=0.6)
+    late = loop.implementation_effect(blind, [35.0], delay_samples=0.6)
+    assert late.disk_margin < 0.25 < 0.6 < loop.margins(made).disk_margin
+
+
+def test_delay_samples_errors_name_the_argument():
+    m = published()
+    for bad in (-1, -0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="delay_samples must be"):
+            lqg.design(m, *weights(m), delay_samples=bad)
+    with pytest.raises(TypeError, match="delay_samples must be a number of samples"):
+        lqg.design(m, *weights(m), delay_samples="1")
+    neg = control.ss([[-0.5]], [[1.0]], [[1.0]], 0, DT)  # a pole on the negative real axis
+    with pytest.raises(ValueError, match=r"negative real axis.*whole number of samples"):
+        lqg.design(neg, 1.0, 1.0, 1.0, 1.0, delay_samples=0.5)
+    assert lqg.design(neg, 1.0, 1.0, 1.0, 1.0, delay_samples=1).delay_samples == 1
+
+
+def test_design_for_budget_passes_a_fractional_delay_through():
+    """(cvib.budgets checks the delay with the design's rule, then designs for it.)"""
+    wn = 2 * np.pi * 30.0
+    plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
+    kw = dict(u_rms=0.1, disturbance_hz=30.0, disturbance_amplitude=1.0, noise_variance=1e-4)
+    s = {}
+    for n in (0, 0.6, 1.0):
+        b = cvib.design_for_budget(plant, delay_samples=n, **kw)
+        assert b.delay_samples == n == b.design.delay_samples
+        s[n] = b.s_at_disturbance
+    assert isinstance(b.delay_samples, int)
+    assert s[0] < s[0.6] < s[1.0]  # 0.025 < 0.034 < 0.049: the later, the less suppression
+    for bad in (-0.5, float("nan")):
+        with pytest.raises(ValueError, match="delay_samples must be"):
+            cvib.design_for_budget(plant, delay_samples=bad, **kw)
