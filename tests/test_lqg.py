@@ -667,6 +667,7 @@ def test_design_for_budget_passes_a_fractional_delay_through():
     wn = 2 * np.pi * 30.0
     plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
     kw = dict(u_rms=0.1, disturbance_hz=30.0, disturbance_amplitude=1.0, noise_variance=1e-4)
+    kw |= dict(disturbance_model=False, washout_hz=None)  # the delay's effect alone
     s = {}
     for n in (0, 0.6, 1.0):
         b = cvib.design_for_budget(plant, delay_samples=n, **kw)
