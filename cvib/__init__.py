@@ -6,7 +6,8 @@ The package has three layers, and imports point down the list, never up:
   (:func:`load_record`, :class:`Record`, :mod:`~cvib.records`), excitation
   :mod:`~cvib.signals`, subspace identification (:func:`n4sid`, :mod:`~cvib.subspace`;
   a model saved with :meth:`IdentifiedModel.save` reads back with :func:`load_model`), the
-  stabilization diagram (:func:`stabilization_diagram`, :mod:`~cvib.stabilization`),
+  stabilization diagram (``cvib.stabilization(u, y, ...)``, :class:`Stabilization`,
+  :func:`stabilization_diagram`, :mod:`~cvib.stabilization`),
   goodness of fit (:mod:`~cvib.metrics`), model analysis (:func:`h1_estimate`,
   :func:`modal_table`, :mod:`~cvib.analysis`), the residual test of a model
   (:func:`residual_test`, :mod:`~cvib.validation`), LQG design (:func:`design`,
@@ -60,7 +61,7 @@ from .export import export_controller
 from .loop import margins, sensitivity
 from .lqg import LQGDesign, design
 from .records import Record, load_record
-from .stabilization import stabilization_diagram
+from .stabilization import Stabilization, stabilization_diagram
 from .subspace import IdentifiedModel, load_model, n4sid
 from .validation import ResidualTest, residual_test
 
@@ -71,6 +72,7 @@ __all__ = [
     "LQGDesign",
     "Record",
     "ResidualTest",
+    "Stabilization",
     "__version__",
     "analysis",
     "budgets",

@@ -1,17 +1,23 @@
 """The stabilization diagram: poles of every model order from one subspace factorization.
 
 The vibration engineer's own order tool (MATLAB's ``modalsd``, the stabilization charts of
-strid and pyOMA): identify models of many orders, plot their poles' frequencies against the
+strid and pyOMA2): identify models of many orders, plot their poles' frequencies against the
 order, and read the physical modes as the vertical lines of poles that persist from one
 order to the next. Here all orders come from one triangular factor of the Hankel data and
-one SVD (:func:`cvib.n4sid`'s steps 1–3 at one horizon); each order then costs its
-shift-invariance ``A, C`` and an output-error ``B`` (:func:`cvib.subspace.output_error_bd`).
+one SVD (:func:`cvib.n4sid`'s steps 1–3 at one horizon, the largest order's).
 
-Persistence alone marks spurious poles stable: noise modes of a high-order model often
-repeat from order to order. A pole is therefore marked ``stable`` only when it also carries
-a significant part of the response: its *modal contribution* (the share of the mode pair in
-the summed impulse-response energies of all modes, :func:`cvib.analysis.modal_table`) is
-at least `min_contribution`.
+Two entry points:
+
+- ``cvib.stabilization(u, y, dt=..., orders=...)`` (the module is callable; the function is
+  :func:`stabilization`) returns a :class:`Stabilization`: ``.poles`` marked stable by the
+  modal-analysis criteria (frequency, damping and MAC tolerances between neighbouring
+  orders, as strid; hard criteria on damping, MPC and stability, as pyOMA2), ``.modes``
+  (the stable poles clustered into physical modes, in :func:`cvib.analysis.modal_table`'s
+  columns) and ``.plot()``. Each order costs a triangular solve and an eigen-decomposition.
+- :func:`stabilization_diagram`, the older table: persistence and a modal-contribution
+  significance (at least `min_contribution`, 1 %), with an output-error ``B`` per order.
+  Kept for the book's chapters that use it; the contribution cut-off can drop a real,
+  weakly excited mode, which :func:`stabilization` does not have.
 
 Examples
 --------
@@ -21,7 +27,10 @@ Examples
 >>> plant = control.ss(modes[0] + modes[1]).sample(0.01)
 >>> u = np.random.default_rng(0).standard_normal(3000)
 >>> y = control.forced_response(plant, U=u).outputs
->>> table = cvib.stabilization_diagram(u, y, dt=0.01, orders=range(2, 13))
+>>> result = cvib.stabilization(u, y, dt=0.01, orders=range(2, 21))
+>>> result.modes["frequency_hz"].round(1).tolist()
+[5.0, 12.0]
+>>> table = cvib.stabilization_diagram(u, y, dt=0.01, orders=range(2, 13))  # the older table
 >>> stable = table[table["stable"]]
 >>> sorted(set(np.round(stable["frequency_hz"], 1)))
 [5.0, 12.0]
@@ -32,15 +41,19 @@ from __future__ import annotations
 import sys
 import types
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy.cluster.hierarchy
+import scipy.linalg
+import scipy.spatial.distance
 
 from ._spectra import cross_spectra
 from ._validate import check_choice, check_in_range, check_integer, check_positive
-from .analysis import _modes
+from .analysis import _modes, pole_frequencies
 from .subspace import METHODS, WEIGHTINGS
 from .subspace._data import _as_columns, _lstsq_cols
 from .subspace._diagnostics import _check_not_constant
@@ -48,7 +61,21 @@ from .subspace._estimate import _output_error_factor, _output_error_solve
 from .subspace._order import SELECTION_SAMPLES, _default_horizon, _longest_horizon
 from .subspace._projections import _subspace
 
-__all__ = ["DEFAULT_MAX_ORDER", "STATUSES", "plot_stabilization", "stabilization_diagram"]
+__all__ = [
+    "CLUSTER_DISTANCE",
+    "DAMPING_TOL",
+    "DEFAULT_MAX_ORDER",
+    "FREQ_TOL",
+    "MAC_MIN",
+    "MAX_DAMPING",
+    "MIN_MPC",
+    "MIN_ORDERS_SHARE",
+    "STATUSES",
+    "Stabilization",
+    "plot_stabilization",
+    "stabilization",
+    "stabilization_diagram",
+]
 
 #: Largest order of the default grid (``orders=None``), also capped by ``horizon · l − 1``.
 DEFAULT_MAX_ORDER = 40
@@ -413,27 +440,482 @@ def plot_stabilization(
     return ax
 
 
-# The function was called ``stabilization``, the module's own name, which hid the module
-# (``cvib.stabilization`` was the function). Until the next release the old calls still
-# work, with a DeprecationWarning: ``cvib.stabilization(u, y, ...)`` and
-# ``from cvib.stabilization import stabilization``.
-_RENAMED = (
-    "cvib.stabilization(...) is now cvib.stabilization_diagram(...); "
-    "cvib.stabilization is the module"
-)
+# ---------------------------------------------------------------------------------------
+# cvib.stabilization(u, y, ...): poles, stability as the modal-analysis tools mark it, and
+# the stable poles clustered into modes
+# ---------------------------------------------------------------------------------------
+
+#: Default tolerances between neighbouring orders, as strid's ``check_mode_stability``
+#: (``|Δf|/f < 1 %``, ``|Δζ|/ζ < 5 %``, ``1 − MAC < 2 %``; Gunnstein/strid, stabdiag.py).
+FREQ_TOL, DAMPING_TOL, MAC_MIN = 0.01, 0.05, 0.98
+
+#: Hard criteria of a physical pole, pyOMA2's SSI defaults (``hc``: ``xi_max`` 0.2,
+#: ``mpc_lim`` 0.5; dagghe/pyOMA2, algorithms/data/run_params.py): damping ratio in
+#: ``(0, 0.2]`` and, with several outputs, MPC ≥ 0.5.
+MAX_DAMPING, MIN_MPC = 0.2, 0.5
+
+#: Clustering of the stable poles (Magalhães, Cunha & Caetano 2009; pyOMA2's "Magalhaes"
+#: preset): single linkage on ``|Δf|/max(f) + (1 − MAC)``, cut at 0.02; a cluster is a
+#: mode when its poles come from at least ``MIN_ORDERS_SHARE`` (30 %, pyOMA2's
+#: ``min_pctg``) of the orders of the largest cluster, and from at least 3 orders.
+CLUSTER_DISTANCE, MIN_ORDERS_SHARE = 0.02, 0.3
 
 
-def __getattr__(name: str) -> Any:
-    if name == "stabilization":
-        warnings.warn(_RENAMED, DeprecationWarning, stacklevel=2)
-        return stabilization_diagram
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+@dataclass(frozen=True)
+class Stabilization:
+    """Result of :func:`stabilization`: the poles of every order and the modes they make.
+
+    Attributes
+    ----------
+    poles : pandas.DataFrame
+        One row per pole of every order (one per complex pair, upper half plane, and one
+        per real pole): ``order``; ``pole`` (complex ``z``), ``magnitude`` (``|z|``),
+        ``frequency_hz`` (Hz), ``damping`` (ratio); ``mpc`` (modal phase collinearity,
+        0–1; with several outputs only); ``real`` (a real pole: drift, not a mode),
+        ``admissible`` (inside the unit circle, complex, damping in ``(0, max_damping]``,
+        MPC ≥ `min_mpc`); the marks against the previous order ``freq_stable``,
+        ``damping_stable``, ``shape_stable`` (True with one output); ``stable`` (all four);
+        ``status`` (one of :data:`STATUSES`, as :func:`plot_stabilization` draws it);
+        ``mode`` (the row of :attr:`modes` the pole belongs to, −1 for none) and the shape
+        ``shape_0 … shape_{l-1}`` (``C v``, complex, largest entry 1). ``attrs`` hold
+        ``dt``, ``horizon`` and the criteria (scalars: tables concatenate).
+    modes : pandas.DataFrame
+        One row per physical mode, sorted by frequency, with :func:`cvib.analysis.
+        modal_table`'s columns ``pole``, ``magnitude``, ``angle_deg``, ``frequency_hz``,
+        ``damping``, ``contribution``, ``shape_0 …`` (those of the cluster's representative
+        pole: the one nearest the cluster's median frequency and damping), and
+        ``n_orders`` (orders in the cluster), ``mpc``, ``order`` (the representative's),
+        ``frequency_std_hz`` and ``damping_std`` (spread over the cluster).
+        ``contribution`` is that of :func:`cvib.analysis.modal_table` in the model of
+        :attr:`reference_order` (NaN for a mode without a pole there); no cut-off is
+        applied to it.
+    horizon : int
+        Block rows of the one factorization.
+    singular_values : tuple of float
+        Its singular values.
+    reference_order : int or None
+        The lowest order of the grid with a pole of every mode (else the one with most).
+    dt : float
+        Sample time (s).
+    """
+
+    poles: pd.DataFrame
+    modes: pd.DataFrame
+    horizon: int
+    singular_values: tuple[float, ...]
+    reference_order: int | None
+    dt: float
+
+    def plot(self, y: Any = None, *, ax: Any = None, nperseg: int | None = None):
+        """The stabilization diagram, with a dashed line at each clustered mode.
+
+        Parameters
+        ----------
+        y : array_like, optional
+            The output record: its spectrum is drawn behind (see :func:`plot_stabilization`).
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw on; default a new figure.
+        nperseg : int, optional
+            Welch segment length of the background spectrum.
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The diagram's axes (``ax.figure`` is the figure).
+        """
+        ax = plot_stabilization(self.poles, y, ax=ax, nperseg=nperseg)
+        for f in self.modes["frequency_hz"]:
+            ax.axvline(f, color="tab:red", lw=0.8, ls="--", alpha=0.6, zorder=0)
+        return ax
+
+    def __repr__(self) -> str:
+        f = ", ".join(f"{v:.4g}" for v in self.modes["frequency_hz"])
+        orders = self.poles["order"]
+        return (
+            f"Stabilization({len(self.modes)} modes at [{f}] Hz from orders "
+            f"{int(orders.min())}–{int(orders.max())}, horizon {self.horizon})"
+        )
+
+
+def stabilization(
+    u: Any,
+    y: Any,
+    *,
+    dt: float,
+    orders: Iterable[int] | None = None,
+    horizon: int | None = None,
+    freq_tol: float = FREQ_TOL,
+    damping_tol: float = DAMPING_TOL,
+    mac_min: float = MAC_MIN,
+    max_damping: float = MAX_DAMPING,
+    min_mpc: float = MIN_MPC,
+    cluster_distance: float = CLUSTER_DISTANCE,
+    min_orders: int | None = None,
+    weighting: str = "moesp",
+    method: str = "auto",
+) -> Stabilization:
+    """Stabilization diagram as modal analysts read it: stable poles clustered into modes.
+
+    All orders come from one triangular factor of the Hankel data and one SVD at the
+    horizon of the largest order; the shift-invariance ``A`` of every order then comes from
+    one QR of the extended observability matrix (its columns are nested: order ``n`` uses
+    the first ``n``), so each order costs a triangular solve and an eigen-decomposition.
+    No input matrix ``B`` is estimated per order: frequency, damping and shape need only
+    ``A, C``.
+
+    A pole is ``stable`` when it is *admissible* (inside the unit circle, complex, damping
+    ratio in ``(0, max_damping]`` and, with several outputs, MPC ≥ `min_mpc`: pyOMA2's
+    hard criteria) and the pole of the previous order nearest in frequency lies within
+    `freq_tol` in frequency, `damping_tol` in damping and, with several outputs, has a MAC
+    of at least `mac_min` with it (strid's soft criteria). An unstable or real pole is
+    just not admissible; it changes nothing else. There is no cut-off on the modal
+    contribution, so a weakly excited mode that repeats is kept.
+
+    The stable poles are clustered (single linkage on ``|Δf|/max(f) + (1 − MAC)``, cut
+    at `cluster_distance`: Magalhães et al. 2009), one pole per order kept per cluster
+    (the nearest the cluster's median frequency), and a cluster with poles from at least
+    `min_orders` orders is a mode.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,) or (n_samples, n_inputs)
+        Input record (e.g. V), means removed.
+    y : array_like, shape (n_samples,) or (n_samples, n_outputs)
+        Output record (e.g. µm), same length.
+    dt : float
+        Sample time in s (``> 0``).
+    orders : iterable of int, optional
+        Model orders, positive integers (sorted, duplicates dropped). Default
+        ``1 … min(40, horizon · n_outputs − 1)``. Orders above what the record allows are
+        dropped with a warning.
+    horizon : int, optional
+        Block rows. Default :func:`cvib.subspace.default_horizon`, raised to
+        ``max(orders) // n_outputs + 1`` where the orders need it, within the record.
+    freq_tol : float, default 0.01
+        Relative frequency tolerance between neighbouring orders (1 %).
+    damping_tol : float, default 0.05
+        Relative damping tolerance (5 %).
+    mac_min : float, default 0.98
+        Smallest MAC between the shapes of neighbouring orders (several outputs only).
+    max_damping : float, default 0.2
+        Largest damping ratio of an admissible pole.
+    min_mpc : float, default 0.5
+        Smallest MPC of an admissible pole (several outputs only; 0 switches it off).
+    cluster_distance : float, default 0.02
+        Cut of the single-linkage clustering.
+    min_orders : int, optional
+        Orders a cluster needs to be a mode. Default: 30 % of the orders of the largest
+        cluster, and at least 3.
+    weighting : {"moesp", "n4sid", "cva"}, default "moesp"
+        Weighting of the SVD, as in :func:`cvib.n4sid`.
+    method : {"auto", "qr", "correlation"}, default "auto"
+        Triangular factor of the Hankel data, as in :func:`cvib.n4sid`.
+
+    Returns
+    -------
+    Stabilization
+        ``.poles``, ``.modes`` and ``.plot()``.
+
+    Raises
+    ------
+    TypeError
+        `orders` not an iterable of integers, `horizon` or `min_orders` not an integer.
+    ValueError
+        `u` and `y` of different lengths (naming both shapes); `orders` not positive,
+        empty or too large for the horizon; a record too short; NaN/inf or constant
+        channels; a tolerance out of range; an unknown `weighting` or `method`.
+
+    Warns
+    -----
+    UserWarning
+        Orders dropped because the record is too short for them.
+
+    See Also
+    --------
+    stabilization_diagram : the older table, with a modal-contribution criterion.
+
+    Examples
+    --------
+    >>> import numpy as np, control, cvib
+    >>> wn, zeta = 2 * np.pi * np.array([5.0, 12.0]), 0.02
+    >>> modes = [control.tf([w**2], [1, 2 * zeta * w, w**2]) for w in wn]
+    >>> plant = control.ss(modes[0] + modes[1]).sample(0.01)
+    >>> u = np.random.default_rng(0).standard_normal(3000)
+    >>> y = control.forced_response(plant, U=u).outputs
+    >>> result = cvib.stabilization(u, y, dt=0.01, orders=range(2, 21))
+    >>> result.modes[["frequency_hz", "damping"]].round(3).to_numpy().tolist()
+    [[5.0, 0.02], [12.0, 0.02]]
+    >>> bool(result.modes["n_orders"].min() >= 10)
+    True
+    """
+    dt = check_positive("dt", dt)
+    freq_tol = check_positive("freq_tol", freq_tol)
+    damping_tol = check_positive("damping_tol", damping_tol)
+    mac_min = check_in_range("mac_min", mac_min, 0.0, 1.0)
+    max_damping = check_in_range("max_damping", max_damping, 0.0, 1.0, low_open=True)
+    min_mpc = check_in_range("min_mpc", min_mpc, 0.0, 1.0)
+    cluster_distance = check_positive("cluster_distance", cluster_distance)
+    if min_orders is not None:
+        min_orders = check_integer("min_orders", min_orders, minimum=1)
+    weighting = check_choice("weighting", weighting, WEIGHTINGS)
+    method = check_choice("method", method, METHODS)
+    u2 = _as_columns("u", u)
+    y2 = _as_columns("y", y)
+    if len(u2) != len(y2):
+        raise ValueError(
+            f"u and y must have the same number of samples: u has shape "
+            f"{np.shape(u)}, y has shape {np.shape(y)}"
+        )
+    _check_not_constant("u", u2)
+    _check_not_constant("y", y2)
+    grid = None if orders is None else _check_orders(orders)
+    i = _diagram_horizon(u2, y2, dt, grid, horizon)
+    grid = _order_grid(grid, i, *u2.shape, y2.shape[1])
+    sub = _subspace(u2, y2, i, weighting, method, warn=False)
+    criteria = dict(
+        freq_tol=freq_tol,
+        damping_tol=damping_tol,
+        mac_min=mac_min,
+        max_damping=max_damping,
+        min_mpc=min_mpc,
+        cluster_distance=cluster_distance,
+    )
+    poles = _pole_table(sub, grid, dt, criteria)
+    modes, reference = _cluster(poles, grid, cluster_distance, min_orders, y2.shape[1])
+    if len(modes) and reference is not None:
+        modes["contribution"] = _contributions(sub, reference, poles, modes, u2, y2, dt)
+    poles.attrs.update(dt=dt, horizon=i, **criteria)
+    return Stabilization(
+        poles=poles,
+        modes=modes,
+        horizon=i,
+        singular_values=tuple(float(v) for v in sub.sv),
+        reference_order=reference,
+        dt=dt,
+    )
+
+
+def _nested_ac(sub, grid) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """``(n, A_n, C_n)`` of every order from one QR of the observability matrix.
+
+    ``Γ`` of order ``n`` is the first ``n`` columns of the largest order's, so with
+    ``Γ_up = Q R`` the least-squares ``A_n = Γ_up[:, :n]⁺ Γ_down[:, :n]`` is
+    ``R[:n, :n]⁻¹ (Qᵀ Γ_down)[:n, :n]`` (as pyOMA2's "FAST" SSI). Orders whose ``R[:n, :n]``
+    is not of full rank fall back to a least-squares solve.
+    """
+    l, i, n_max = sub.rows.l, sub.rows.i, grid[-1]  # noqa: E741
+    U1 = sub.Us[:, :n_max] * np.sqrt(sub.sv[:n_max])
+    Gam = U1 if sub.W1inv is None else sub.W1inv @ U1
+    up, down = Gam[: (i - 1) * l], Gam[l:]
+    Q, R = scipy.linalg.qr(up, mode="economic", check_finite=False)
+    S = Q.T @ down
+    diag = np.abs(np.diag(R))
+    tiny = 1e-12 * (diag.max() if diag.size else 1.0)
+    for n in grid:
+        if n <= len(diag) and np.all(diag[:n] > tiny):
+            A = scipy.linalg.solve_triangular(R[:n, :n], S[:n, :n], check_finite=False)
+        else:
+            A = _lstsq_cols(up[:, :n], down[:, :n])
+        yield n, A, Gam[:l, :n]
+
+
+def _mpc(shapes: np.ndarray) -> np.ndarray:
+    """Modal phase collinearity of each column (Pappa et al. 1993): 1 for a real shape."""
+    re, im = shapes.real, shapes.imag
+    sxx, syy, sxy = np.sum(re * re, 0), np.sum(im * im, 0), np.sum(re * im, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        value = ((sxx - syy) ** 2 + 4 * sxy**2) / (sxx + syy) ** 2
+    return np.where(np.isfinite(value), value, 0.0)
+
+
+def _order_poles(n: int, A: np.ndarray, C: np.ndarray, dt: float) -> pd.DataFrame:
+    """Poles (upper half plane and real), frequency, damping, shape and MPC of one order."""
+    try:
+        lam, V = np.linalg.eig(A)
+    except np.linalg.LinAlgError:  # non-finite A: no poles at this order
+        lam, V = np.zeros(0, complex), np.zeros((n, 0), complex)
+    scale = np.maximum(1.0, np.abs(lam))
+    keep = lam.imag >= -1e-12 * scale
+    lam, V = lam[keep], V[:, keep]
+    shapes = C @ V
+    big = shapes[np.argmax(np.abs(shapes), axis=0), np.arange(shapes.shape[1])]
+    shapes = shapes / np.where(np.abs(big) > 0, big, 1.0)
+    freq, damping = pole_frequencies(lam, dt)
+    frame = pd.DataFrame(
+        {
+            "order": n,
+            "pole": lam,
+            "magnitude": np.abs(lam),
+            "frequency_hz": freq,
+            "damping": damping,
+            "mpc": _mpc(shapes),
+            "real": np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam)),
+        }
+    )
+    for o in range(C.shape[0]):
+        frame[f"shape_{o}"] = shapes[o]
+    return frame.sort_values("frequency_hz", kind="stable")
+
+
+def _pole_table(sub, grid, dt, criteria) -> pd.DataFrame:
+    """Every order's poles, with admissibility and the marks against the order before."""
+    l = sub.rows.l  # noqa: E741
+    shape_cols = [f"shape_{o}" for o in range(l)]
+    frames, previous = [], None
+    for n, A, C in _nested_ac(sub, grid):
+        frame = _order_poles(n, A, C, dt)
+        frame["admissible"] = (
+            (frame["magnitude"] < 1.0)
+            & ~frame["real"]
+            & (frame["damping"] > 0)
+            & (frame["damping"] <= criteria["max_damping"])
+            & ((frame["mpc"] >= criteria["min_mpc"]) if l > 1 else True)
+        )
+        _neighbour_marks(frame, previous, shape_cols, criteria, l)
+        frames.append(frame)
+        previous = frame[frame["admissible"]]
+    table = pd.concat(frames, ignore_index=True)
+    table["stable"] = (
+        table["admissible"]
+        & table["freq_stable"]
+        & table["damping_stable"]
+        & table["shape_stable"]
+    )
+    status = np.where(table["freq_stable"], "frequency", "new")
+    status = np.where(table["freq_stable"] & table["damping_stable"], STATUSES[2], status)
+    table["status"] = np.where(table["stable"], "stable", status)
+    table["mode"] = -1
+    if l == 1:
+        table["mpc"] = np.nan  # one output: the MPC of a scalar says nothing
+    cols = [c for c in table.columns if c not in shape_cols] + shape_cols
+    return table[cols]
+
+
+def _neighbour_marks(frame, previous, shape_cols, criteria, l) -> None:  # noqa: E741
+    """``freq_stable``, ``damping_stable``, ``shape_stable`` against the nearest pole."""
+    k = len(frame)
+    freq_ok, damp_ok = np.zeros(k, bool), np.zeros(k, bool)
+    shape_ok = np.zeros(k, bool) if l > 1 else np.ones(k, bool)
+    if previous is not None and len(previous) and k:
+        f, f0 = frame["frequency_hz"].to_numpy(), previous["frequency_hz"].to_numpy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            df = np.abs(f[:, None] - f0[None, :]) / f0[None, :]
+        df = np.where(np.isfinite(df), df, np.inf)
+        near = np.argmin(df, axis=1)
+        freq_ok = df[np.arange(k), near] <= criteria["freq_tol"]
+        z, z0 = frame["damping"].to_numpy(), previous["damping"].to_numpy()[near]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            damp_ok = freq_ok & (np.abs(z - z0) / np.abs(z0) <= criteria["damping_tol"])
+        if l > 1:
+            a = frame[shape_cols].to_numpy(complex).T
+            b = previous[shape_cols].to_numpy(complex)[near].T
+            num = np.abs(np.sum(a.conj() * b, axis=0)) ** 2
+            den = np.sum(np.abs(a) ** 2, 0) * np.sum(np.abs(b) ** 2, 0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                shape_ok = freq_ok & (num / den >= criteria["mac_min"])
+    frame["freq_stable"] = freq_ok
+    frame["damping_stable"] = damp_ok
+    frame["shape_stable"] = shape_ok
+
+
+def _cluster(poles, grid, cut, min_orders, l):  # noqa: E741
+    """Cluster the stable poles into modes; set ``poles["mode"]``; the modes and the
+    reference order."""
+    columns = list(_MODE_COLUMNS) + [f"shape_{o}" for o in range(l)] + list(_CLUSTER_COLUMNS)
+    stable = poles.index[poles["stable"]].to_numpy()
+    empty = pd.DataFrame(
+        {c: pd.Series(dtype=complex if c.startswith("shape") else float) for c in columns}
+    )
+    if len(stable) < 2:
+        return empty, None
+    shape_cols = [f"shape_{o}" for o in range(l)]
+    f = poles.loc[stable, "frequency_hz"].to_numpy()
+    dist = np.abs(f[:, None] - f[None, :]) / np.maximum(f[:, None], f[None, :])
+    if l > 1:
+        phi = poles.loc[stable, shape_cols].to_numpy(complex)
+        phi = phi / np.linalg.norm(phi, axis=1, keepdims=True)
+        dist = dist + (1.0 - np.abs(phi.conj() @ phi.T) ** 2)
+    np.fill_diagonal(dist, 0.0)
+    link = scipy.cluster.hierarchy.linkage(
+        scipy.spatial.distance.squareform(np.maximum(dist, 0.0), checks=False), "single"
+    )
+    labels = scipy.cluster.hierarchy.fcluster(link, t=cut, criterion="distance")
+    members = []
+    for label in np.unique(labels):
+        idx = stable[labels == label]
+        rows = poles.loc[idx]
+        med = rows["frequency_hz"].median()
+        # one pole per order: the nearest the cluster's median frequency
+        best = (rows["frequency_hz"] - med).abs().groupby(rows["order"]).idxmin()
+        members.append(best.to_numpy())
+    largest = max(len(m) for m in members)
+    need = max(3, int(np.ceil(MIN_ORDERS_SHARE * largest))) if min_orders is None else min_orders
+    members = [m for m in members if len(m) >= need]
+    if not members:
+        return empty, None
+    rows_out = []
+    for m in members:
+        rows = poles.loc[m]
+        f_med, z_med = rows["frequency_hz"].median(), rows["damping"].median()
+        score = (rows["frequency_hz"] - f_med).abs() / f_med + (
+            rows["damping"] - z_med
+        ).abs() / z_med
+        rep = rows.loc[score.idxmin()]
+        row = {
+            "pole": rep["pole"],
+            "magnitude": rep["magnitude"],
+            "angle_deg": float(np.degrees(np.angle(rep["pole"]))),
+            "frequency_hz": rep["frequency_hz"],
+            "damping": rep["damping"],
+            "contribution": np.nan,
+            **{c: rep[c] for c in shape_cols},
+            "n_orders": len(m),
+            "mpc": rep["mpc"],
+            "order": int(rep["order"]),
+            "frequency_std_hz": float(rows["frequency_hz"].std(ddof=0)),
+            "damping_std": float(rows["damping"].std(ddof=0)),
+        }
+        rows_out.append((row, m))
+    rows_out.sort(key=lambda t: t[0]["frequency_hz"])
+    for k, (_, m) in enumerate(rows_out):
+        poles.loc[m, "mode"] = k
+    modes = pd.DataFrame([r for r, _ in rows_out], columns=columns)
+    modes["n_orders"] = modes["n_orders"].astype(int)
+    modes["order"] = modes["order"].astype(int)
+    # the reference order: the lowest with a pole of every mode, else the one with most
+    held = poles[poles["mode"] >= 0].groupby("order")["mode"].nunique()
+    reference = int(held.index[held == held.max()].min())
+    return modes, reference
+
+
+_MODE_COLUMNS = ("pole", "magnitude", "angle_deg", "frequency_hz", "damping", "contribution")
+_CLUSTER_COLUMNS = ("n_orders", "mpc", "order", "frequency_std_hz", "damping_std")
+
+
+def _contributions(sub, reference, poles, modes, u2, y2, dt) -> np.ndarray:
+    """Each mode's modal contribution in the model of the reference order (NaN if none)."""
+    n_samples = len(u2)
+    tail = slice(max(0, n_samples - SELECTION_SAMPLES), n_samples)
+    ((_, A, C),) = _nested_ac(sub, [reference])
+    B = _output_error_b(A, C, u2[tail], y2[tail])
+    out = np.full(len(modes), np.nan)
+    if B is None:
+        return out
+    found = _modes(A, B, C, dt)
+    at_ref = poles[(poles["order"] == reference) & (poles["mode"] >= 0)]
+    for _, row in at_ref.iterrows():
+        k = int(np.argmin(np.abs(found["pole"] - row["pole"])))
+        out[int(row["mode"])] = found["contribution"][k]
+    return out
 
 
 class _CallableModule(types.ModuleType):
-    def __call__(self, *args: Any, **kwargs: Any) -> pd.DataFrame:
-        warnings.warn(_RENAMED, DeprecationWarning, stacklevel=2)
-        return stabilization_diagram(*args, **kwargs)
+    """``cvib.stabilization`` is this module, and ``cvib.stabilization(u, y, ...)`` calls
+    :func:`stabilization` (the module keeps its name: ``cvib.stabilization.plot_stabilization``
+    and ``from cvib.stabilization import ...`` work)."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Stabilization:
+        return stabilization(*args, **kwargs)
 
 
 sys.modules[__name__].__class__ = _CallableModule
