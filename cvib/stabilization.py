@@ -49,9 +49,11 @@ import numpy as np
 import pandas as pd
 import scipy.cluster.hierarchy
 import scipy.linalg
+import scipy.signal
 import scipy.spatial.distance
 
-from ._spectra import cross_spectra
+from ._lti import state_trajectory
+from ._spectra import cross_spectra, default_nperseg
 from ._validate import check_choice, check_in_range, check_integer, check_positive
 from .analysis import _modes, pole_frequencies
 from .subspace import METHODS, WEIGHTINGS
@@ -70,6 +72,7 @@ __all__ = [
     "MAX_DAMPING",
     "MIN_MPC",
     "MIN_ORDERS_SHARE",
+    "MIN_SNR",
     "STATUSES",
     "Stabilization",
     "plot_stabilization",
@@ -460,6 +463,12 @@ MAX_DAMPING, MIN_MPC = 0.2, 0.5
 #: ``min_pctg``) of the orders of the largest cluster, and from at least 3 orders.
 CLUSTER_DISTANCE, MIN_ORDERS_SHARE = 0.02, 0.3
 
+#: A cluster is a mode when its response stands above the residual noise at its own
+#: frequency: signal-to-noise ratio ``|H_k(f_k)|² S_uu(f_k) / S_ee(f_k)`` at least 1 (0 dB).
+#: A relative rule, not a share of the response: a weakly excited, lightly damped mode has
+#: a tall, narrow peak; a persistent noise pole has almost no input-to-output residue.
+MIN_SNR = 1.0
+
 
 @dataclass(frozen=True)
 class Stabilization:
@@ -480,21 +489,24 @@ class Stabilization:
         ``shape_0 … shape_{l-1}`` (``C v``, complex, largest entry 1). ``attrs`` hold
         ``dt``, ``horizon`` and the criteria (scalars: tables concatenate).
     modes : pandas.DataFrame
-        One row per physical mode, sorted by frequency, with :func:`cvib.analysis.
-        modal_table`'s columns ``pole``, ``magnitude``, ``angle_deg``, ``frequency_hz``,
-        ``damping``, ``contribution``, ``shape_0 …`` (those of the cluster's representative
-        pole: the one nearest the cluster's median frequency and damping), and
-        ``n_orders`` (orders in the cluster), ``mpc``, ``order`` (the representative's),
-        ``frequency_std_hz`` and ``damping_std`` (spread over the cluster).
-        ``contribution`` is that of :func:`cvib.analysis.modal_table` in the model of
-        :attr:`reference_order` (NaN for a mode without a pole there); no cut-off is
-        applied to it.
+        One row per physical mode, sorted by frequency, with
+        :func:`cvib.analysis.modal_table`'s columns ``pole``, ``magnitude``,
+        ``angle_deg``, ``frequency_hz``, ``damping``, ``contribution`` and
+        ``shape_0 …`` (those of the cluster's representative pole: the one nearest the
+        cluster's median frequency and damping), and ``n_orders`` (orders in the cluster),
+        ``mpc`` (NaN with one output), ``order`` (the representative's),
+        ``frequency_std_hz`` and ``damping_std`` (spread over the cluster) and ``snr_db``
+        (the mode's peak over the residual noise at its frequency, dB). ``contribution``
+        and ``snr_db`` come from the model of :attr:`reference_order` (or of the
+        representative's order for a mode without a pole there); the contribution is
+        shown, never used as a cut-off.
     horizon : int
         Block rows of the one factorization.
     singular_values : tuple of float
         Its singular values.
     reference_order : int or None
-        The lowest order of the grid with a pole of every mode (else the one with most).
+        The lowest order of the grid with a pole of every candidate mode (else the one
+        with most); None without any.
     dt : float
         Sample time (s).
     """
@@ -551,6 +563,7 @@ def stabilization(
     min_mpc: float = MIN_MPC,
     cluster_distance: float = CLUSTER_DISTANCE,
     min_orders: int | None = None,
+    min_snr: float = MIN_SNR,
     weighting: str = "moesp",
     method: str = "auto",
 ) -> Stabilization:
@@ -573,8 +586,10 @@ def stabilization(
 
     The stable poles are clustered (single linkage on ``|Δf|/max(f) + (1 − MAC)``, cut
     at `cluster_distance`: Magalhães et al. 2009), one pole per order kept per cluster
-    (the nearest the cluster's median frequency), and a cluster with poles from at least
-    `min_orders` orders is a mode.
+    (the nearest the cluster's median frequency). A cluster with poles from at least
+    `min_orders` orders whose response stands above the residual noise at its frequency
+    (`min_snr`) is a mode: that removes the persistent noise poles, which carry almost no
+    input-to-output residue, without a share-of-response cut-off.
 
     Parameters
     ----------
@@ -606,6 +621,11 @@ def stabilization(
     min_orders : int, optional
         Orders a cluster needs to be a mode. Default: 30 % of the orders of the largest
         cluster, and at least 3.
+    min_snr : float, default 1.0
+        Smallest signal-to-noise ratio (power, 1 = 0 dB) of a mode at its own frequency:
+        the mode's peak ``|H_k(f_k)|² S_uu(f_k)`` over the residual spectrum
+        ``S_ee(f_k)`` of the model it is judged in (see :attr:`Stabilization.modes`).
+        0 keeps every cluster.
     weighting : {"moesp", "n4sid", "cva"}, default "moesp"
         Weighting of the SVD, as in :func:`cvib.n4sid`.
     method : {"auto", "qr", "correlation"}, default "auto"
@@ -657,6 +677,7 @@ def stabilization(
     cluster_distance = check_positive("cluster_distance", cluster_distance)
     if min_orders is not None:
         min_orders = check_integer("min_orders", min_orders, minimum=1)
+    min_snr = check_positive("min_snr", min_snr, strict=False)
     weighting = check_choice("weighting", weighting, WEIGHTINGS)
     method = check_choice("method", method, METHODS)
     u2 = _as_columns("u", u)
@@ -681,10 +702,10 @@ def stabilization(
         cluster_distance=cluster_distance,
     )
     poles = _pole_table(sub, grid, dt, criteria)
-    modes, reference = _cluster(poles, grid, cluster_distance, min_orders, y2.shape[1])
-    if len(modes) and reference is not None:
-        modes["contribution"] = _contributions(sub, reference, poles, modes, u2, y2, dt)
-    poles.attrs.update(dt=dt, horizon=i, **criteria)
+    candidates = _cluster(poles, cluster_distance, min_orders, y2.shape[1])
+    reference = _evidence(sub, poles, candidates, u2, y2, dt)
+    modes = _modes_table(poles, candidates, min_snr, y2.shape[1])
+    poles.attrs.update(dt=dt, horizon=i, min_snr=min_snr, **criteria)
     return Stabilization(
         poles=poles,
         modes=modes,
@@ -728,107 +749,95 @@ def _mpc(shapes: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(value), value, 0.0)
 
 
-def _order_poles(n: int, A: np.ndarray, C: np.ndarray, dt: float) -> pd.DataFrame:
+def _order_poles(n: int, A: np.ndarray, C: np.ndarray, dt: float) -> dict[str, np.ndarray]:
     """Poles (upper half plane and real), frequency, damping, shape and MPC of one order."""
     try:
         lam, V = np.linalg.eig(A)
     except np.linalg.LinAlgError:  # non-finite A: no poles at this order
         lam, V = np.zeros(0, complex), np.zeros((n, 0), complex)
-    scale = np.maximum(1.0, np.abs(lam))
-    keep = lam.imag >= -1e-12 * scale
+    keep = lam.imag >= -1e-12 * np.maximum(1.0, np.abs(lam))
     lam, V = lam[keep], V[:, keep]
+    freq, damping = pole_frequencies(lam, dt)
+    order = np.argsort(freq, kind="stable")
+    lam, V, freq, damping = lam[order], V[:, order], freq[order], damping[order]
     shapes = C @ V
     big = shapes[np.argmax(np.abs(shapes), axis=0), np.arange(shapes.shape[1])]
     shapes = shapes / np.where(np.abs(big) > 0, big, 1.0)
-    freq, damping = pole_frequencies(lam, dt)
-    frame = pd.DataFrame(
-        {
-            "order": n,
-            "pole": lam,
-            "magnitude": np.abs(lam),
-            "frequency_hz": freq,
-            "damping": damping,
-            "mpc": _mpc(shapes),
-            "real": np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam)),
-        }
-    )
-    for o in range(C.shape[0]):
-        frame[f"shape_{o}"] = shapes[o]
-    return frame.sort_values("frequency_hz", kind="stable")
+    return {
+        "order": np.full(len(lam), n),
+        "pole": lam,
+        "magnitude": np.abs(lam),
+        "frequency_hz": freq,
+        "damping": damping,
+        "mpc": _mpc(shapes),
+        "real": np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam)),
+        "shape": shapes.T,  # (poles, outputs)
+    }
 
 
 def _pole_table(sub, grid, dt, criteria) -> pd.DataFrame:
     """Every order's poles, with admissibility and the marks against the order before."""
     l = sub.rows.l  # noqa: E741
-    shape_cols = [f"shape_{o}" for o in range(l)]
-    frames, previous = [], None
+    parts, previous = [], None
     for n, A, C in _nested_ac(sub, grid):
-        frame = _order_poles(n, A, C, dt)
-        frame["admissible"] = (
-            (frame["magnitude"] < 1.0)
-            & ~frame["real"]
-            & (frame["damping"] > 0)
-            & (frame["damping"] <= criteria["max_damping"])
-            & ((frame["mpc"] >= criteria["min_mpc"]) if l > 1 else True)
+        part = _order_poles(n, A, C, dt)
+        part["admissible"] = (
+            (part["magnitude"] < 1.0)
+            & ~part["real"]
+            & (part["damping"] > 0)
+            & (part["damping"] <= criteria["max_damping"])
+            & ((part["mpc"] >= criteria["min_mpc"]) if l > 1 else True)
         )
-        _neighbour_marks(frame, previous, shape_cols, criteria, l)
-        frames.append(frame)
-        previous = frame[frame["admissible"]]
-    table = pd.concat(frames, ignore_index=True)
-    table["stable"] = (
-        table["admissible"]
-        & table["freq_stable"]
-        & table["damping_stable"]
-        & table["shape_stable"]
+        part.update(_neighbour_marks(part, previous, criteria, l))
+        parts.append(part)
+        ok = part["admissible"]
+        previous = {k: v[ok] for k, v in part.items()}
+    data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if k != "shape"}
+    shapes = np.vstack([p["shape"] for p in parts])
+    data["stable"] = (
+        data["admissible"] & data["freq_stable"] & data["damping_stable"] & data["shape_stable"]
     )
-    status = np.where(table["freq_stable"], "frequency", "new")
-    status = np.where(table["freq_stable"] & table["damping_stable"], STATUSES[2], status)
-    table["status"] = np.where(table["stable"], "stable", status)
-    table["mode"] = -1
+    status = np.where(data["freq_stable"], "frequency", "new")
+    status = np.where(data["freq_stable"] & data["damping_stable"], STATUSES[2], status)
+    data["status"] = np.where(data["stable"], "stable", status)
+    data["mode"] = np.full(len(status), -1)
     if l == 1:
-        table["mpc"] = np.nan  # one output: the MPC of a scalar says nothing
-    cols = [c for c in table.columns if c not in shape_cols] + shape_cols
-    return table[cols]
+        data["mpc"] = np.full(len(status), np.nan)  # one output: a scalar's MPC says nothing
+    for o in range(l):
+        data[f"shape_{o}"] = shapes[:, o]
+    return pd.DataFrame(data)
 
 
-def _neighbour_marks(frame, previous, shape_cols, criteria, l) -> None:  # noqa: E741
+def _neighbour_marks(part, previous, criteria, l) -> dict[str, np.ndarray]:  # noqa: E741
     """``freq_stable``, ``damping_stable``, ``shape_stable`` against the nearest pole."""
-    k = len(frame)
+    k = len(part["pole"])
     freq_ok, damp_ok = np.zeros(k, bool), np.zeros(k, bool)
     shape_ok = np.zeros(k, bool) if l > 1 else np.ones(k, bool)
-    if previous is not None and len(previous) and k:
-        f, f0 = frame["frequency_hz"].to_numpy(), previous["frequency_hz"].to_numpy()
+    if previous is not None and len(previous["pole"]) and k:
+        f, f0 = part["frequency_hz"], previous["frequency_hz"]
         with np.errstate(invalid="ignore", divide="ignore"):
             df = np.abs(f[:, None] - f0[None, :]) / f0[None, :]
         df = np.where(np.isfinite(df), df, np.inf)
         near = np.argmin(df, axis=1)
         freq_ok = df[np.arange(k), near] <= criteria["freq_tol"]
-        z, z0 = frame["damping"].to_numpy(), previous["damping"].to_numpy()[near]
+        z, z0 = part["damping"], previous["damping"][near]
         with np.errstate(invalid="ignore", divide="ignore"):
             damp_ok = freq_ok & (np.abs(z - z0) / np.abs(z0) <= criteria["damping_tol"])
         if l > 1:
-            a = frame[shape_cols].to_numpy(complex).T
-            b = previous[shape_cols].to_numpy(complex)[near].T
-            num = np.abs(np.sum(a.conj() * b, axis=0)) ** 2
-            den = np.sum(np.abs(a) ** 2, 0) * np.sum(np.abs(b) ** 2, 0)
+            a, b = part["shape"], previous["shape"][near]
+            num = np.abs(np.sum(a.conj() * b, axis=1)) ** 2
+            den = np.sum(np.abs(a) ** 2, 1) * np.sum(np.abs(b) ** 2, 1)
             with np.errstate(invalid="ignore", divide="ignore"):
                 shape_ok = freq_ok & (num / den >= criteria["mac_min"])
-    frame["freq_stable"] = freq_ok
-    frame["damping_stable"] = damp_ok
-    frame["shape_stable"] = shape_ok
+    return {"freq_stable": freq_ok, "damping_stable": damp_ok, "shape_stable": shape_ok}
 
 
-def _cluster(poles, grid, cut, min_orders, l):  # noqa: E741
-    """Cluster the stable poles into modes; set ``poles["mode"]``; the modes and the
-    reference order."""
-    columns = list(_MODE_COLUMNS) + [f"shape_{o}" for o in range(l)] + list(_CLUSTER_COLUMNS)
-    stable = poles.index[poles["stable"]].to_numpy()
-    empty = pd.DataFrame(
-        {c: pd.Series(dtype=complex if c.startswith("shape") else float) for c in columns}
-    )
-    if len(stable) < 2:
-        return empty, None
+def _cluster(poles, cut, min_orders, l) -> list[tuple[dict, np.ndarray]]:  # noqa: E741
+    """Clusters of stable poles with enough orders: (the representative's row, members)."""
     shape_cols = [f"shape_{o}" for o in range(l)]
+    stable = poles.index[poles["stable"]].to_numpy()
+    if len(stable) < 2:
+        return []
     f = poles.loc[stable, "frequency_hz"].to_numpy()
     dist = np.abs(f[:, None] - f[None, :]) / np.maximum(f[:, None], f[None, :])
     if l > 1:
@@ -836,30 +845,24 @@ def _cluster(poles, grid, cut, min_orders, l):  # noqa: E741
         phi = phi / np.linalg.norm(phi, axis=1, keepdims=True)
         dist = dist + (1.0 - np.abs(phi.conj() @ phi.T) ** 2)
     np.fill_diagonal(dist, 0.0)
-    link = scipy.cluster.hierarchy.linkage(
-        scipy.spatial.distance.squareform(np.maximum(dist, 0.0), checks=False), "single"
-    )
+    condensed = scipy.spatial.distance.squareform(np.maximum(dist, 0.0), checks=False)
+    link = scipy.cluster.hierarchy.linkage(condensed, "single")
     labels = scipy.cluster.hierarchy.fcluster(link, t=cut, criterion="distance")
     members = []
     for label in np.unique(labels):
-        idx = stable[labels == label]
-        rows = poles.loc[idx]
+        rows = poles.loc[stable[labels == label]]
         med = rows["frequency_hz"].median()
         # one pole per order: the nearest the cluster's median frequency
         best = (rows["frequency_hz"] - med).abs().groupby(rows["order"]).idxmin()
         members.append(best.to_numpy())
     largest = max(len(m) for m in members)
-    need = max(3, int(np.ceil(MIN_ORDERS_SHARE * largest))) if min_orders is None else min_orders
-    members = [m for m in members if len(m) >= need]
-    if not members:
-        return empty, None
-    rows_out = []
-    for m in members:
+    need = min_orders or max(3, int(np.ceil(MIN_ORDERS_SHARE * largest)))
+    out = []
+    for m in (m for m in members if len(m) >= need):
         rows = poles.loc[m]
         f_med, z_med = rows["frequency_hz"].median(), rows["damping"].median()
-        score = (rows["frequency_hz"] - f_med).abs() / f_med + (
-            rows["damping"] - z_med
-        ).abs() / z_med
+        score = (rows["frequency_hz"] - f_med).abs() / f_med
+        score = score + (rows["damping"] - z_med).abs() / z_med
         rep = rows.loc[score.idxmin()]
         row = {
             "pole": rep["pole"],
@@ -874,39 +877,117 @@ def _cluster(poles, grid, cut, min_orders, l):  # noqa: E741
             "order": int(rep["order"]),
             "frequency_std_hz": float(rows["frequency_hz"].std(ddof=0)),
             "damping_std": float(rows["damping"].std(ddof=0)),
+            "snr_db": np.nan,
         }
-        rows_out.append((row, m))
-    rows_out.sort(key=lambda t: t[0]["frequency_hz"])
-    for k, (_, m) in enumerate(rows_out):
-        poles.loc[m, "mode"] = k
-    modes = pd.DataFrame([r for r, _ in rows_out], columns=columns)
-    modes["n_orders"] = modes["n_orders"].astype(int)
-    modes["order"] = modes["order"].astype(int)
-    # the reference order: the lowest with a pole of every mode, else the one with most
-    held = poles[poles["mode"] >= 0].groupby("order")["mode"].nunique()
-    reference = int(held.index[held == held.max()].min())
-    return modes, reference
+        out.append((row, m))
+    return sorted(out, key=lambda t: t[0]["frequency_hz"])
 
 
 _MODE_COLUMNS = ("pole", "magnitude", "angle_deg", "frequency_hz", "damping", "contribution")
-_CLUSTER_COLUMNS = ("n_orders", "mpc", "order", "frequency_std_hz", "damping_std")
+_CLUSTER_COLUMNS = ("n_orders", "mpc", "order", "frequency_std_hz", "damping_std", "snr_db")
 
 
-def _contributions(sub, reference, poles, modes, u2, y2, dt) -> np.ndarray:
-    """Each mode's modal contribution in the model of the reference order (NaN if none)."""
+def _evidence(sub, poles, candidates, u2, y2, dt) -> int | None:
+    """Fill each candidate's ``contribution`` and ``snr_db``; return the reference order.
+
+    Each mode is judged in the model of the reference order (the lowest order of the grid
+    with a pole of every mode, else the one with most), or of its representative's order
+    where it has no pole there: ``B`` and ``x₀`` by output error (``D = 0``) on at most the
+    last ``SELECTION_SAMPLES`` samples, the residual ``e = y − ŷ``, and the mode's
+    signal-to-noise ratio at its own frequency ``f_k``: ``Σ |H_k(f_k)|² S_uu(f_k) /
+    Σ S_ee(f_k)`` (``H_k`` the mode's term of the frequency response, ``S`` Welch spectra).
+    """
+    if not candidates:
+        return None
+    by_order: dict[int, set[int]] = {}
+    for k, (_, m) in enumerate(candidates):
+        for o in poles.loc[m, "order"]:
+            by_order.setdefault(int(o), set()).add(k)
+    most = max(len(v) for v in by_order.values())
+    reference = min(o for o, v in by_order.items() if len(v) == most)
+    todo: dict[int, list[int]] = {reference: sorted(by_order[reference])}
+    for k, (row, _) in enumerate(candidates):
+        if k not in by_order[reference]:
+            todo.setdefault(row["order"], []).append(k)
     n_samples = len(u2)
     tail = slice(max(0, n_samples - SELECTION_SAMPLES), n_samples)
-    ((_, A, C),) = _nested_ac(sub, [reference])
-    B = _output_error_b(A, C, u2[tail], y2[tail])
-    out = np.full(len(modes), np.nan)
-    if B is None:
-        return out
-    found = _modes(A, B, C, dt)
-    at_ref = poles[(poles["order"] == reference) & (poles["mode"] >= 0)]
-    for _, row in at_ref.iterrows():
-        k = int(np.argmin(np.abs(found["pole"] - row["pole"])))
-        out[int(row["mode"])] = found["contribution"][k]
-    return out
+    ut, yt = u2[tail], y2[tail]
+    for order, ks in todo.items():
+        ((_, A, C),) = _nested_ac(sub, [order])
+        fit = _output_error_bx0(A, C, ut, yt)
+        if fit is None:
+            continue
+        B, x0 = fit
+        with np.errstate(all="ignore"):
+            resid = yt - state_trajectory(A, B, ut, x0) @ C.T
+        if not np.all(np.isfinite(resid)):
+            continue
+        found = _modes(A, B, C, dt)
+        lam, V = np.linalg.eig(A)
+        try:
+            W = np.linalg.solve(V, B)
+        except np.linalg.LinAlgError:
+            continue
+        seg = default_nperseg(len(ut), minimum=64)
+        f_u, s_u = scipy.signal.welch(ut, fs=1 / dt, nperseg=seg, axis=0)
+        _, s_e = scipy.signal.welch(resid, fs=1 / dt, nperseg=seg, axis=0)
+        at = poles[(poles["order"] == order)]
+        for k in ks:
+            row, m = candidates[k]
+            pole = at.loc[at.index.intersection(m), "pole"]
+            if not len(pole):
+                continue
+            p = complex(pole.iloc[0])
+            j = int(np.argmin(np.abs(found["pole"] - p)))
+            row["contribution"] = float(found["contribution"][j])
+            i = int(np.argmin(np.abs(lam - p)))
+            R = np.outer(C @ V[:, i], W[i])  # (l, m)
+            z = np.exp(1j * np.angle(p))
+            H = R / (z - lam[i]) + R.conj() / (z - lam[i].conj())
+            f_k = row["frequency_hz"]
+            su = np.array([np.interp(f_k, f_u, s_u[:, c]) for c in range(ut.shape[1])])
+            se = sum(np.interp(f_k, f_u, s_e[:, c]) for c in range(yt.shape[1]))
+            signal = float(np.sum(np.abs(H) ** 2 * su[None, :]))
+            if se > 0 and signal > 0:
+                row["snr_db"] = 10 * np.log10(signal / se)
+    return reference
+
+
+def _output_error_bx0(A, C, u2, y2):
+    """Output-error ``B`` and ``x₀`` (``D = 0``) for fixed ``A, C``; None where it fails."""
+    n, m = A.shape[0], u2.shape[1]
+    with np.errstate(all="ignore"):
+        R = _output_error_factor(A, C, u2, y2, False)
+    if R is None:
+        return None
+    G, rhs = R[:, : n * m + n], R[:, -1]
+    scale = np.linalg.norm(G, axis=0)
+    scale[~(scale > 0)] = 1.0
+    try:
+        theta, *_ = np.linalg.lstsq(G / scale, rhs, rcond=None)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    theta = theta / scale
+    if not np.all(np.isfinite(theta)):
+        return None
+    return theta[: n * m].reshape(n, m), theta[n * m :]
+
+
+def _modes_table(poles, candidates, min_snr, l) -> pd.DataFrame:  # noqa: E741
+    """The modes: the candidates above `min_snr` (or not judged); label their poles."""
+    columns = list(_MODE_COLUMNS) + [f"shape_{o}" for o in range(l)] + list(_CLUSTER_COLUMNS)
+    kept = [
+        (row, m)
+        for row, m in candidates
+        if not np.isfinite(row["snr_db"]) or row["snr_db"] >= 10 * np.log10(min_snr)
+    ]
+    for k, (_, m) in enumerate(kept):
+        poles.loc[m, "mode"] = k
+    if not kept:
+        dtypes = {c: complex if c.startswith("shape") or c == "pole" else float for c in columns}
+        return pd.DataFrame({c: pd.Series(dtype=t) for c, t in dtypes.items()})
+    modes = pd.DataFrame([r for r, _ in kept], columns=columns)
+    return modes.astype({"n_orders": int, "order": int})
 
 
 class _CallableModule(types.ModuleType):
