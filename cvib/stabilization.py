@@ -979,7 +979,7 @@ def _modes_table(poles, candidates, min_snr, l) -> pd.DataFrame:  # noqa: E741
     kept = [
         (row, m)
         for row, m in candidates
-        if not np.isfinite(row["snr_db"]) or row["snr_db"] >= 10 * np.log10(min_snr)
+        if not np.isfinite(row["snr_db"]) or 10 ** (row["snr_db"] / 10) >= min_snr
     ]
     for k, (_, m) in enumerate(kept):
         poles.loc[m, "mode"] = k

@@ -115,18 +115,22 @@ def test_arguments_are_checked_as_n4sid_checks_them(kwargs, error, match):
             cvib.n4sid(u, y, 2, dt=DT, **kwargs)
 
 
-def test_the_module_is_the_module_and_the_old_call_is_deprecated():
+def test_the_module_is_the_module_and_calling_it_is_the_new_diagram():
     import cvib.stabilization as module
 
-    assert module.plot_stabilization is plot_stabilization
+    assert module.plot_stabilization is plot_stabilization  # the reported AttributeError
+    assert cvib.stabilization.plot_stabilization is plot_stabilization
     assert module.stabilization_diagram is cvib.stabilization_diagram
+    from cvib.stabilization import stabilization
+
     u, y = three_modes(0, n_samples=1000)
-    new = cvib.stabilization_diagram(u, y, dt=DT, orders=[2, 4])
-    with pytest.warns(DeprecationWarning, match="stabilization_diagram"):
-        old = cvib.stabilization(u, y, dt=DT, orders=[2, 4])
-    pd.testing.assert_frame_equal(old, new)
-    with pytest.warns(DeprecationWarning, match="stabilization_diagram"):
-        from cvib.stabilization import stabilization  # noqa: F401
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no deprecation any more: the call is the new API
+        by_module = cvib.stabilization(u, y, dt=DT, orders=range(2, 13))
+    assert isinstance(by_module, cvib.Stabilization)
+    pd.testing.assert_frame_equal(
+        by_module.poles, stabilization(u, y, dt=DT, orders=range(2, 13)).poles
+    )
 
 
 def test_tables_of_two_records_concatenate():
@@ -195,3 +199,193 @@ def test_plot_draws_every_status():
     (back,) = [other for other in ax.figure.axes if other is not ax]
     assert len(back.get_lines()) == 1 and len(back.get_lines()[0].get_xdata()) > 10
     assert ax.get_xlim() == (0.0, 100.0)
+
+
+# --- cvib.stabilization(u, y, ...): the diagram as modal analysts read it ---------------
+
+F4 = np.array([8.0, 21.0, 47.0, 70.0])
+ZETA4 = np.array([0.02, 0.015, 0.01, 0.005])
+GAIN4 = np.array([1.0, 0.7, 0.5, 0.025])  # the 70 Hz mode: lightly damped, ~0.3 % share
+SHAPES4 = np.array([[1.0, 0.8, 0.5], [0.6, -0.9, 1.0], [0.3, -0.5, -0.9], [1.0, -1.0, 0.7]])
+
+
+def four_modes(seed, n_samples=4000, snr_db=20.0, outputs=1):
+    """Four modes at 200 Hz sampling, the fourth weak; white-noise input, output noise."""
+    rng = np.random.default_rng(seed)
+    wn = 2 * np.pi * F4
+    A = np.zeros((8, 8))
+    B = np.zeros((8, 1))
+    C = np.zeros((outputs, 8))
+    for k in range(4):
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0, 1], [-(wn[k] ** 2), -2 * ZETA4[k] * wn[k]]]
+        B[2 * k + 1, 0] = wn[k] ** 2 * GAIN4[k]
+        C[:, 2 * k] = SHAPES4[k, :outputs] if outputs > 1 else 1.0
+    plant = control.ss(A, B, C, 0).sample(DT)
+    u = rng.standard_normal(n_samples)
+    y = np.atleast_2d(control.forced_response(plant, U=u).outputs).T
+    y = y + 10 ** (-snr_db / 20) * y.std(axis=0) * rng.standard_normal(y.shape)
+    return u, y, plant
+
+
+#: Tolerances of the recovered modes against the truth at 20 dB, 4 000 samples: frequency
+#: within 0.2 % (the poles' scatter over orders is ~0.05 %), damping within 15 % relative
+#: (its scatter ~5 %: damping is the worst-conditioned modal parameter).
+F_RTOL, ZETA_RTOL = 0.002, 0.15
+
+
+def test_the_weak_mode_is_below_the_old_one_percent_rule():
+    # the premise of the next test: the 70 Hz mode carries well under 1 % of the response
+    truth = cvib.modal_table(four_modes(0)[2])
+    share = truth.loc[np.argmin(np.abs(truth["frequency_hz"] - 70.0)), "contribution"]
+    assert 0.001 < share < 0.01
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("outputs", [1, 3])
+def test_modes_recover_every_true_mode_and_no_other(seed, outputs):
+    u, y, _ = four_modes(seed, outputs=outputs)
+    result = cvib.stabilization(u, y, dt=DT, orders=range(1, 31))
+    modes = result.modes
+    assert len(modes) == len(F4), modes[["frequency_hz", "damping", "n_orders", "snr_db"]]
+    np.testing.assert_allclose(modes["frequency_hz"], F4, rtol=F_RTOL)
+    np.testing.assert_allclose(modes["damping"], ZETA4, rtol=ZETA_RTOL)
+    assert modes["n_orders"].min() >= 15  # each mode repeats over most orders above 8
+    if outputs > 1:
+        # the shapes are those of the truth (MAC) and nearly real (MPC)
+        shapes = modes[[f"shape_{o}" for o in range(outputs)]].to_numpy(complex)
+        for k in range(4):
+            phi, true = shapes[k], SHAPES4[k, :outputs]
+            mac = np.abs(phi.conj() @ true) ** 2 / (np.vdot(phi, phi).real * true @ true)
+            assert mac > 0.99, (k, mac)
+        assert modes["mpc"].min() > 0.95
+    else:
+        assert modes["mpc"].isna().all()
+
+
+def test_the_modes_table_has_the_modal_table_columns():
+    u, y, plant = four_modes(0, outputs=3)
+    result = cvib.stabilization(u, y, dt=DT, orders=range(1, 31))
+    truth = cvib.modal_table(plant)
+    assert list(result.modes.columns[: len(truth.columns)]) == list(truth.columns)
+    for column in ("n_orders", "mpc", "order", "snr_db"):
+        assert column in result.modes
+    # the contribution is reported, not used as a cut-off: the weak mode is there with it
+    np.testing.assert_allclose(
+        result.modes["contribution"], truth["contribution"], rtol=0.5, atol=0.002
+    )
+    assert result.modes["contribution"].iloc[3] < 0.01
+    # every pole of a mode is stable and within the cluster's spread
+    members = result.poles[result.poles["mode"] >= 0]
+    assert members["stable"].all()
+    for k, mode in result.modes.iterrows():
+        f = members.loc[members["mode"] == k, "frequency_hz"]
+        assert len(f) == mode["n_orders"] and f.nunique() == len(f)
+        assert np.all(np.abs(f - mode["frequency_hz"]) <= 0.02 * mode["frequency_hz"])
+
+
+def test_the_snr_criterion_removes_a_persistent_noise_pole():
+    # seed 1 with one output has a noise pole near 50 Hz stable over 15 orders (no MAC
+    # to reject it); its residue is ~1e-6 of the response, far below the noise floor
+    u, y, _ = four_modes(1)
+    everything = cvib.stabilization(u, y, dt=DT, orders=range(1, 31), min_snr=0.0)
+    judged = cvib.stabilization(u, y, dt=DT, orders=range(1, 31))
+    extra = everything.modes[~_near(everything.modes["frequency_hz"], F4)]
+    assert len(extra) >= 1 and extra["snr_db"].max() < 0.0
+    assert len(judged.modes) == len(F4)
+    assert (judged.modes["snr_db"] > 10.0).all()
+
+
+def _near(f_hz, truth, tol=0.02):
+    return np.min(np.abs(np.asarray(f_hz)[:, None] - truth) / truth, axis=1) <= tol
+
+
+def test_an_unstable_pole_is_not_a_mode_and_breaks_nothing():
+    # a slowly growing drift on the output: the models get a real pole outside the unit
+    # circle at every order; it is marked not admissible, the rest is unchanged
+    u, y, _ = four_modes(0, outputs=3)
+    k = np.arange(len(u))
+    drifting = y + 0.5 * y.std() * np.exp(k / len(u) * 3.0)[:, None] * [1.0, 0.5, -0.3]
+    result = cvib.stabilization(u, drifting, dt=DT, orders=range(1, 31))
+    poles = result.poles
+    outside = poles[poles["magnitude"] >= 1.0]
+    assert len(outside) > 0, "the drift gives no unstable pole: the test shows nothing"
+    assert not outside["admissible"].any() and not outside["stable"].any()
+    assert (outside["mode"] == -1).all()
+    assert np.all(np.isfinite(poles["frequency_hz"]))
+    assert len(result.modes) == len(F4)
+    np.testing.assert_allclose(result.modes["frequency_hz"], F4, rtol=F_RTOL)
+    assert np.all(np.isfinite(result.modes[["frequency_hz", "damping", "snr_db"]]))
+
+
+def test_real_poles_are_flagged_and_never_modes():
+    u, y, _ = four_modes(0)
+    poles = cvib.stabilization(
+        u, np.cumsum(y, axis=0) * 0.01 + y, dt=DT, orders=range(1, 21)
+    ).poles
+    real = poles[poles["real"]]
+    assert len(real) > 0
+    assert not real["admissible"].any() and (real["mode"] == -1).all()
+
+
+def test_the_poles_of_every_order_come_from_one_factorization():
+    # order n's A is the shift-invariance least squares of the first n columns of the
+    # largest order's observability matrix: the same poles as n4sid's "shift" estimator
+    # would give at that horizon, within rounding
+    u, y, _ = four_modes(0)
+    result = cvib.stabilization(u, y, dt=DT, orders=[8, 12, 20], horizon=30)
+    fit = cvib.n4sid(u, y, 8, dt=DT, horizon=30, estimator="shift", feedthrough=False)
+    ours = np.sort_complex(result.poles.loc[result.poles["order"] == 8, "pole"].to_numpy())
+    theirs = np.linalg.eigvals(fit.model.A)
+    theirs = np.sort_complex(theirs[theirs.imag >= -1e-12])
+    np.testing.assert_allclose(ours, theirs, rtol=1e-8, atol=1e-10)
+
+
+def test_poles_tables_of_two_records_concatenate():
+    results = [
+        cvib.stabilization(*three_modes(seed, n_samples=1000), dt=DT, orders=range(2, 13))
+        for seed in (0, 1)
+    ]
+    both = pd.concat([r.poles for r in results], ignore_index=True)
+    assert len(both) == sum(len(r.poles) for r in results)
+    assert all(np.isscalar(v) for v in results[0].poles.attrs.values())
+
+
+def test_bad_input_is_a_value_error_naming_the_argument_and_shapes():
+    u, y = three_modes(0, n_samples=1000, outputs=3)
+    with pytest.raises(ValueError, match=r"u and y .*\(1000,\).*\(999, 3\)"):
+        cvib.stabilization(u, y[:999], dt=DT, orders=[2, 4])
+    for orders in ([0, 2], [-3], []):
+        with pytest.raises(ValueError, match="orders"):
+            cvib.stabilization(u, y, dt=DT, orders=orders)
+    for orders in ([2.5, 4], "abc", [True]):
+        with pytest.raises(TypeError, match="orders"):
+            cvib.stabilization(u, y, dt=DT, orders=orders)
+    for kwargs, match in (
+        ({"freq_tol": 0.0}, "freq_tol"),
+        ({"mac_min": 2.0}, "mac_min"),
+        ({"max_damping": 0.0}, "max_damping"),
+        ({"min_snr": -1.0}, "min_snr"),
+        ({"cluster_distance": 0.0}, "cluster_distance"),
+        ({"min_orders": 0}, "min_orders"),
+        ({"dt": -1.0}, "dt"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            cvib.stabilization(u, y, **{"dt": DT, "orders": [2, 4], **kwargs})
+
+
+def test_plot_draws_the_poles_and_a_line_at_each_mode():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    u, y, _ = four_modes(0, n_samples=2000)
+    result = cvib.stabilization(u, y, dt=DT, orders=range(1, 21))
+    ax = result.plot(y)
+    markers = [line for line in ax.get_lines() if line.get_label() in STATUSES]
+    assert sum(len(line.get_xdata()) for line in markers) == len(result.poles)
+    stable_line = next(line for line in markers if line.get_label() == "stable")
+    assert len(stable_line.get_xdata()) == int(result.poles["stable"].sum())
+    vertical = [line for line in ax.get_lines() if line.get_label() not in STATUSES]
+    np.testing.assert_allclose(
+        sorted(line.get_xdata()[0] for line in vertical), result.modes["frequency_hz"]
+    )
+    assert "4 modes" in repr(result)
