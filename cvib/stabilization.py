@@ -654,6 +654,27 @@ def stabilization(
     --------
     stabilization_diagram : the older table, with a modal-contribution criterion.
 
+    Notes
+    -----
+    With one output there is no MAC: two modes closer than `cluster_distance` (2 %) in
+    frequency fall into one cluster (the one nearer the median represents it); pass a
+    smaller `cluster_distance` for such pairs, or use several outputs.
+
+    The defaults follow the peers: strid's ``StabilizationDiagram.check_mode_stability``
+    (1 %, 5 %, 1 − MAC < 2 %), pyOMA2's SSI hard criteria (damping ≤ 0.2, MPC ≥ 0.5) and
+    its "Magalhaes" clustering preset (single linkage on frequency and MAC distance, cut at
+    0.02) and minimum cluster size (30 % of the largest).
+
+    References
+    ----------
+    F. Magalhães, Á. Cunha and E. Caetano, "Online automatic identification of the modal
+    parameters of a long span arch bridge", Mechanical Systems and Signal Processing 23(2),
+    316–329, 2009.
+
+    R. S. Pappa, K. B. Elliott and A. Schenk, "Consistent-mode indicator for the
+    eigensystem realization algorithm", Journal of Guidance, Control, and Dynamics 16(5),
+    852–858, 1993 (the MPC).
+
     Examples
     --------
     >>> import numpy as np, control, cvib

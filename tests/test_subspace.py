@@ -1005,6 +1005,29 @@ def test_automatic_order_goes_beyond_12_states_when_the_fit_still_improves():
     assert 12 < fit.order <= 24
 
 
+def test_an_explicit_order_uses_the_defaults_horizon_with_many_outputs():
+    # issue 28: the lower bound is 2·order block rows *in all*, ⌈2·order / l⌉ each (as the
+    # automatic order's own grid, orders up to horizon·l / 2); it was 2·order each, so an
+    # explicit order with many outputs got a horizon several times the defaults' one
+    rng = np.random.default_rng(12)
+    u = rng.standard_normal(500)
+    y1 = np.convolve(u, [0.0, 1.0, 0.5])[:500]  # FIR: no resonance, the bound decides
+    y4 = np.column_stack([y1, 0.5 * y1, -y1, np.roll(y1, 1)]) + 0.01 * rng.standard_normal(
+        (500, 4)
+    )
+    assert default_horizon(u, y1, dt=1.0, order=8) == 16  # one output: unchanged
+    assert default_horizon(u, y4, dt=1.0, order=8) == 10  # 4 outputs: 10 (was 16)
+    assert default_horizon(u, y4, dt=1.0, order=30) == 15  # ⌈60 / 4⌉ (was 60)
+    u, y = many_mode_record(6000)
+    y8 = np.column_stack([np.roll(y, k) for k in range(8)])  # eight outputs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        auto = n4sid(u, y8, dt=1 / 200.0)
+        explicit = n4sid(u, y8, auto.order, dt=1 / 200.0)
+    assert 2 * auto.order > auto.horizon  # the old bound would have lengthened it
+    assert explicit.horizon == auto.horizon
+
+
 def test_default_horizon_grows_when_the_order_needs_it():
     u, y = many_mode_record(lowest_hz=20.0)  # 2.5 periods of 20 Hz: 25 block rows
     with warnings.catch_warnings():

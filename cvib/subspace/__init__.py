@@ -220,8 +220,9 @@ def n4sid(
     horizon : int, optional
         Number of block rows ``i`` of the past and the future (the "block rows" of SLICOT,
         ``i`` of Van Overschee & De Moor). Default :func:`default_horizon`: 2.5 periods of
-        the slowest resonance in the data, between ``max(10, 2 · order)`` and 100. A
-        horizon too long for the record is shortened, with a warning.
+        the slowest resonance in the data, between ``max(10, ⌈2 · order / n_outputs⌉)``
+        and 100 (the same horizon with a given order as with ``order=None``, wherever the
+        order fits it). A horizon too long for the record is shortened, with a warning.
     weighting : {"moesp", "n4sid", "cva"}, default "moesp"
         Weighting matrices of the SVD (module docstring, step 3).
     feedthrough : bool or "auto", default "auto"

@@ -168,9 +168,12 @@ def default_horizon(u: Any, y: Any, *, dt: float, order: int | None = None) -> i
 
     ``suggest_horizon(f, dt, periods=2.5)`` for the slowest resonance ``f`` of
     :func:`slowest_resonance` (so that the horizon spans 2.5 of its periods), bounded below
-    by ``max(10, 2 · order)`` and above by 100 and by ``n_samples / (20 · (m + l))``, and in
-    any case by the record length (``n_samples − 2 i + 1 >= 2 i (m + l)`` Hankel columns);
-    ``max(10, 2 · order)`` when the data show no resonance.
+    by ``max(10, ⌈2 · order / l⌉)`` (``l`` outputs: the block rows ``i · l`` are at least
+    twice the order, the rule the automatic order applies to its own grid) and above by 100
+    and by ``n_samples / (20 · (m + l))``, and in any case by the record length
+    (``n_samples − 2 i + 1 >= 2 i (m + l)`` Hankel columns); ``max(10, ⌈2 · order / l⌉)``
+    when the data show no resonance. With an explicit order, :func:`n4sid` uses this same
+    horizon as with ``order=None`` wherever the order fits it.
 
     Parameters
     ----------
@@ -210,7 +213,9 @@ def default_horizon(u: Any, y: Any, *, dt: float, order: int | None = None) -> i
 def _default_horizon(u2: np.ndarray, y2: np.ndarray, dt: float, order: int | None) -> int:
     n_samples, m = u2.shape
     l = y2.shape[1]  # noqa: E741
-    low = max(MIN_HORIZON, 2 * order if order is not None else 0)
+    # a given order needs i·l >= 2·order block rows in all (the rule the automatic order
+    # applies to its own grid, orders up to horizon·l / 2): 2·order / l block rows each
+    low = max(MIN_HORIZON, -(-2 * order // l) if order is not None else 0)
     f_res = slowest_resonance(u2, y2, dt=dt)
     i = low if f_res is None else suggest_horizon(f_res, dt, periods=HORIZON_PERIODS)
     i = max(low, min(i, MAX_HORIZON, n_samples // (HORIZON_SAMPLES_PER_ROW * (m + l))))
