@@ -935,7 +935,8 @@ def _evidence(sub, poles, candidates, u2, y2, dt) -> int | None:
     ut, yt = u2[tail], y2[tail]
     for order, ks in todo.items():
         ((_, A, C),) = _nested_ac(sub, [order])
-        fit = _output_error_bx0(A, C, ut, yt)
+        A, C = _stable_part(A, C)  # an unstable pole is no mode, and would overflow
+        fit = _output_error_bx0(A, C, ut, yt) if len(A) else None
         if fit is None:
             continue
         B, x0 = fit
@@ -972,6 +973,19 @@ def _evidence(sub, poles, candidates, u2, y2, dt) -> int | None:
             if se > 0 and signal > 0:
                 row["snr_db"] = 10 * np.log10(signal / se)
     return reference
+
+
+def _stable_part(A: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A, C`` restricted to the invariant subspace of the poles inside the unit circle.
+
+    The ordered real Schur form ``A = Z T Zᵀ`` with those poles first: ``T[:k, :k]`` and
+    ``C Z[:, :k]``. An unstable pole (|z| ≥ 1) would make the output-error regressors grow
+    without bound over a long record, and the fit fail for every mode.
+    """
+    if not np.all(np.isfinite(A)):
+        return np.zeros((0, 0)), np.zeros((C.shape[0], 0))
+    T, Z, k = scipy.linalg.schur(A, output="real", sort="iuc")
+    return T[:k, :k], C @ Z[:, :k]
 
 
 def _output_error_bx0(A, C, u2, y2):

@@ -389,3 +389,29 @@ def test_plot_draws_the_poles_and_a_line_at_each_mode():
         sorted(line.get_xdata()[0] for line in vertical), result.modes["frequency_hz"]
     )
     assert "4 modes" in repr(result)
+
+
+def test_a_strongly_unstable_pole_does_not_stop_the_modes_evidence():
+    # the modes' contribution and SNR come from an output-error fit over the record: with
+    # a pole at z = 1.2 its regressors overflow (the fit fails for every mode, the old
+    # table's all-NaN contributions); the stable part of the model fits as it should
+    import scipy.linalg
+
+    from cvib._lti import frequency_response
+    from cvib.stabilization import _output_error_bx0, _stable_part
+
+    u, y, plant = four_modes(0)
+    A = scipy.linalg.block_diag(plant.A, [[1.2]])
+    C = np.hstack([plant.C, [[1.0]]])
+    assert _output_error_bx0(A, C, u[:, None], y) is None
+    A1, C1 = _stable_part(A, C)
+    assert A1.shape == (8, 8)
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(A1)), np.sort_complex(plant.poles()), rtol=1e-10
+    )
+    B1, _ = _output_error_bx0(A1, C1, u[:, None], y)
+    fitted = control.ss(A1, B1, C1, 0, DT)
+    # at the four resonances the fitted response is the true one (20 dB noise, 4000 samples)
+    np.testing.assert_allclose(
+        np.abs(frequency_response(fitted, F4)), np.abs(frequency_response(plant, F4)), rtol=0.05
+    )
