@@ -266,13 +266,31 @@ def _poles_of_every_order(sub, grid, u2, y2, dt, freq_tol, damping_tol, mac_min)
     previous = None
     for n in grid:
         A, C = _shift_ac(sub, n)
-        B = _output_error_b(A, C, u2[tail], y2[tail])
-        modes = _modes(A, B, C, dt)
+        modes = _weighed_modes(A, C, u2[tail], y2[tail], dt)
         frame = _persistence(modes, previous, freq_tol, damping_tol, mac_min, l)
         frame.insert(0, "order", n)
         frames.append(frame)
         previous = modes
     return pd.concat(frames, ignore_index=True).drop(columns=["shape"])
+
+
+def _weighed_modes(A, C, u2, y2, dt) -> dict:
+    """:func:`cvib.analysis._modes` with an output-error ``B``, or with the ``B`` of the
+    model's stable part where the fit fails (an unstable pole whose regressors overflow):
+    the stable poles keep their contributions, the unstable ones get NaN."""
+    B = _output_error_b(A, C, u2, y2)
+    if B is not None:
+        return _modes(A, B, C, dt)
+    modes = _modes(A, None, C, dt)
+    A1, C1 = _stable_part(A, C)
+    B1 = _output_error_b(A1, C1, u2, y2) if 0 < len(A1) < len(A) else None
+    if B1 is not None:
+        part = _modes(A1, B1, C1, dt)
+        for k, pole in enumerate(modes["pole"]):
+            if abs(pole) < 1.0 and len(part["pole"]):
+                j = int(np.argmin(np.abs(part["pole"] - pole)))
+                modes["contribution"][k] = part["contribution"][j]
+    return modes
 
 
 def _mark(table: pd.DataFrame, min_contribution: float) -> None:

@@ -415,3 +415,39 @@ def test_a_strongly_unstable_pole_does_not_stop_the_modes_evidence():
     np.testing.assert_allclose(
         np.abs(frequency_response(fitted, F4)), np.abs(frequency_response(plant, F4)), rtol=0.05
     )
+
+
+def test_the_older_table_keeps_the_contributions_beside_a_strongly_unstable_pole(
+    monkeypatch,
+):
+    # the report: one unstable pole turned every contribution into NaN (its output-error
+    # regressors overflow, so the fit of B failed for the whole order); now the stable
+    # part of that order's model is weighed and only the unstable pole gets NaN
+    import scipy.linalg
+
+    import cvib.stabilization as module
+
+    real_shift_ac = module._shift_ac
+
+    def with_unstable_pole(sub, n):
+        A, C = real_shift_ac(sub, n)
+        if n != 10:
+            return A, C
+        return scipy.linalg.block_diag(A, [[1.2]]), np.hstack([C, np.ones((C.shape[0], 1))])
+
+    u, y = three_modes(0)
+    reference = cvib.stabilization_diagram(u, y, dt=DT, orders=[9, 10, 11])
+    monkeypatch.setattr(module, "_shift_ac", with_unstable_pole)
+    table = cvib.stabilization_diagram(u, y, dt=DT, orders=[9, 10, 11])
+    at10 = table[table["order"] == 10]
+    assert at10["magnitude"].max() == pytest.approx(1.2)
+    unstable = at10["magnitude"] >= 1.0
+    assert at10.loc[unstable, "contribution"].isna().all()
+    assert at10.loc[~unstable, "contribution"].notna().all()
+    # the true modes keep their marks: the same stable frequencies as without the pole
+    stable = np.sort(at10.loc[at10["stable"], "frequency_hz"].to_numpy())
+    before = reference[reference["order"] == 10]
+    np.testing.assert_allclose(
+        stable, np.sort(before.loc[before["stable"], "frequency_hz"].to_numpy())
+    )
+    assert len(stable) == 3
