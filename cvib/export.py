@@ -60,7 +60,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ._lti import check_system, frequency_response
+from ._lti import check_delay, check_system, frequency_response
 from ._validate import check_choice, check_integer, check_positive, counted
 from .lqg import LQGDesign
 
@@ -314,7 +314,7 @@ def export_controller(
     >>> [line for line in source.splitlines() if line.startswith(("double", "void"))]
     ['void cvib_controller_reset(void)', 'double cvib_controller_step(double y)']
     >>> [line for line in source.splitlines() if "next tick" in line]
-    [' * and write the returned u at the next tick, t[k+1]: 1 sample(s) of']
+    [' * and write the returned u at the next tick, t[k+1]:']
     """
     fmt = check_choice("fmt", fmt, FORMATS)
     sys, form, b_aw = _realized(design, realization)
@@ -383,32 +383,39 @@ def _steady_start(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 MIN_DISK_MARGIN = 0.3
 
 
-def _check_delay(design: LQGDesign, delay_samples) -> int:
+def _check_delay(design: LQGDesign, delay_samples) -> int | float:
     if not isinstance(design, LQGDesign):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
-    own = int(design.delay_samples)
-    if delay_samples is None:
-        return max(own, 1)
-    delay = check_integer("delay_samples", delay_samples, minimum=0)
+    own = design.delay_samples
+    if delay_samples is None:  # a delay-free design is checked with one sample
+        return own if own else 1
+    delay = check_delay("delay_samples", delay_samples)
     if delay < own:
         raise ValueError(
-            f"delay_samples = {delay} is below the {own} sample(s) of computation delay the "
-            f"design was made for: export with delay_samples >= {own}, or redesign with "
-            f"delay_samples={delay}"
+            f"delay_samples = {delay:g} is below the {own:g} sample(s) of computation delay "
+            f"the design was made for: export with delay_samples >= {own:g}, or redesign "
+            f"with delay_samples={delay:g}"
         )
     return delay
 
 
-def _timing(delay: int) -> str:
+def _when(delay: int | float) -> str:
+    """When the target writes the command computed from ``y[k]``."""
+    if isinstance(delay, float):
+        return f"as soon as it is computed, {delay:g} of a sample after t[k]"
+    return "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
+
+
+def _timing(delay: int | float) -> str:
     if delay == 0:
         return (
             "at each tick t[k] read y[k], call step(y[k]) and write the returned u at once, "
             "within the same tick (no computation delay)"
         )
-    when = "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
     return (
-        f"at each tick t[k] read y[k], call step(y[k]) and write the returned u at {when} "
-        f"({delay} sample{'s' if delay > 1 else ''} of computation delay, as checked)"
+        f"at each tick t[k] read y[k], call step(y[k]) and write the returned u "
+        f"{'' if isinstance(delay, float) else 'at '}{_when(delay)} ({delay:g} sample"
+        f"{'' if delay == 1 else 's'} of computation delay, as checked)"
     )
 
 
@@ -418,7 +425,7 @@ def _unsafe(design: LQGDesign, delay: int) -> str:
 
     if design.controller.ninputs != 1 or design.controller.noutputs != 1:
         return ""  # (the loop analysis is SISO; a MIMO design is exported unchecked)
-    extra = delay - int(design.delay_samples)
+    extra = delay - design.delay_samples
     plant = implemented_plant(design.model, delay_samples=extra)
     fix = (
         "redesign with delay_samples="
@@ -460,10 +467,10 @@ def _c_source(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
             " * computation delay: the loop was checked without one).",
         ]
     else:
-        at = "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
+        at = _when(delay)
         when = [
-            f" * and write the returned u at {at}: {delay} sample(s) of",
-            " * computation delay, the delay the exported loop was checked with.",
+            f" * and write the returned u {'' if isinstance(delay, float) else 'at '}{at}:",
+            f" * {delay:g} sample(s) of computation delay, as the loop was checked.",
         ]
     if washout_hz is None:
         reading = [
@@ -638,7 +645,7 @@ class ExportedController:
             sys, _, b_aw = _realized(source, "modal")
             A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
             k = {"A": A, "B": B, "C": C, "D": D, "B_aw": b_aw, "X0": _steady_start(A, B)}
-            k |= {"dt": float(sys.dt), "delay_samples": int(source.delay_samples)}
+            k |= {"dt": float(sys.dt), "delay_samples": source.delay_samples}
             k["washout_hz"] = source.washout_hz
         else:
             k = json.loads(source) if isinstance(source, str) else dict(source)
@@ -658,7 +665,7 @@ class ExportedController:
             ) from None
         if self.B.shape[1] != 1 or self.C.shape[0] != 1:
             raise ValueError("ExportedController runs single-input single-output controllers")
-        self.delay_samples = int(k.get("delay_samples", 0))
+        self.delay_samples = check_delay("delay_samples", k.get("delay_samples", 0))
         self.washout_hz = k.get("washout_hz")
         self.u_max = None if u_max is None else check_positive("u_max", u_max)
         if not isinstance(anti_windup, bool):

@@ -361,3 +361,20 @@ def test_export_refuses_a_small_disk_margin():
     assert 0.2 < alpha < cvib.export.MIN_DISK_MARGIN
     with pytest.raises(ValueError, match=r"disk margin of 0\.2\d\d < 0\.3"):
         export_controller(d, "json", delay_samples=0)
+
+
+def test_a_fractional_computation_delay_is_exported_and_stated():
+    plant = modes([32.8, 195.0], 0.005)
+    tau = cvib.loop.delay_in_samples(0.003, 0.005)  # 3 ms at 200 Hz
+    d = lqg(plant, delay_samples=tau)
+    k = json.loads(export_controller(d, "json"))
+    assert k["delay_samples"] == pytest.approx(0.6)
+    assert "0.6 of a sample after t[k]" in k["timing"]
+    assert ExportedController(k).delay_samples == pytest.approx(0.6)
+    with pytest.raises(ValueError, match="below the 0.6 sample"):
+        export_controller(d, "json", delay_samples=0)
+    # the rig runs whole samples only: a fractional delay is refused with the fix
+    from cvib.sim.rig import Rig
+
+    with pytest.raises(ValueError, match="the rig runs whole samples"):
+        Rig(200.0).run_closed_loop(d, np.zeros(10), delay_samples=0.6)

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._lti import check_delay
 from .._validate import check_positive
 
 __all__ = ["GCC_FLAGS", "CompiledController", "compile_controller"]
@@ -60,14 +61,14 @@ class CompiledController:
         The ``CVIB_U_MAX`` it was compiled with.
     """
 
-    def __init__(self, path: Path, dt: float, delay_samples: int, u_max: float | None):
+    def __init__(self, path: Path, dt: float, delay_samples: int | float, u_max: float | None):
         self.path = Path(path)
         self._lib = ctypes.CDLL(str(self.path))
         self._lib.cvib_controller_step.restype = ctypes.c_double
         self._lib.cvib_controller_step.argtypes = [ctypes.c_double]
         self._lib.cvib_controller_reset.restype = None
         self.dt = float(dt)
-        self.delay_samples = int(delay_samples)
+        self.delay_samples = delay_samples
         self.u_max = u_max
 
     def __repr__(self) -> str:
@@ -161,7 +162,7 @@ def compile_controller(
     found = re.search(r"sample time\s*\n?\s*\*?\s*([0-9.eE+-]+) s", source)
     if found and not np.isclose(float(found.group(1)), dt, rtol=1e-9):
         raise ValueError(f"dt = {dt:g} s is not the source's sample time {found.group(1)} s")
-    delay = re.search(r"(\d+) sample\(s\) of\s*\*?\s*computation delay", source)
+    delay = re.search(r"([0-9.]+) sample\(s\) of computation delay", source)
     defines = []
     if u_max is not None:
         u_max = check_positive("u_max", u_max)
@@ -178,4 +179,5 @@ def compile_controller(
     )
     if done.returncode != 0:
         raise RuntimeError(f"the exported C does not compile cleanly:\n{done.stderr}")
-    return CompiledController(lib, dt, int(delay.group(1)) if delay else 0, u_max)
+    steps = check_delay("delay_samples", float(delay.group(1))) if delay else 0
+    return CompiledController(lib, dt, steps, u_max)

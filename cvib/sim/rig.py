@@ -71,7 +71,7 @@ import scipy.linalg
 import scipy.signal
 
 from .. import records
-from .._lti import simulate
+from .._lti import check_delay, simulate
 from .._validate import (
     check_choice,
     check_integer,
@@ -1153,7 +1153,13 @@ class Rig:
         if delay_samples is None:
             delay_samples = int(getattr(step, "delay_samples", 0))
         u = check_signal("u", u)
-        delay = check_integer("delay_samples", delay_samples, minimum=0)
+        delay = check_delay("delay_samples", delay_samples)
+        if isinstance(delay, float):
+            raise ValueError(
+                f"delay_samples = {delay:g}: the rig runs whole samples of computation delay; "
+                "analyse a fractional one with cvib.loop.implemented_plant (exact for a "
+                "held command), or round it up here"
+            )
         reading = check_choice("reading", reading, ("raw", "zeroed"))
         gen, rng_note = _rng_and_note(rng)
         self._warn_aliasing(self.beam.natural_frequencies(self.n_modes), stacklevel=2)
