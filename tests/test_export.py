@@ -371,7 +371,7 @@ def test_a_fractional_computation_delay_is_exported_and_stated():
     assert k["delay_samples"] == pytest.approx(0.6)
     assert "0.6 of a sample after t[k]" in k["timing"]
     assert ExportedController(k).delay_samples == pytest.approx(0.6)
-    with pytest.raises(ValueError, match="below the 0.6 sample"):
+    with pytest.raises(ValueError, match=r"below the 0\.6 sample"):
         export_controller(d, "json", delay_samples=0)
     # the rig runs whole samples only: a fractional delay is refused with the fix
     from cvib.sim.rig import Rig
