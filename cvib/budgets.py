@@ -41,7 +41,7 @@ itself. :func:`design_for_budget` turns those into weights by a stated rule:
    modulus margin) far above 1 (above 100 for the measured robot arm of
    ``data/external``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
    :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB).
-5. **Implementation.** What survives the book's chain study (chapter 12), by default:
+5. **Implementation.** What survives the book's chain study (chapter 13), by default:
    the design is made for one sample of **computation delay** (``delay_samples=1``: the
    target writes the command computed from ``y[k]`` at ``t[k+1]``,
    :attr:`cvib.lqg.LQGDesign.delay_samples`), the **controller is stable**

@@ -68,7 +68,7 @@ CHAIN_SEED_KEYS = ("fs", "duration", "noise_std_um")
 PRED_SEEDS = 20
 PRED_MODELS = 20
 PRED_SEED_KEYS = ("fs", "duration", "noise_std_um")
-#: ν-gap certificate (chapter 13): the same chains and bootstrap sets as the robustness
+#: ν-gap certificate (chapter 14): the same chains and bootstrap sets as the robustness
 #: prediction, plus the asymptotic sets and the wide set (CERT_RECORDS other records).
 CERT_SEEDS = 20
 CERT_RECORDS = 2

@@ -70,7 +70,7 @@ SYLLABUS: tuple[tuple[int, str, tuple[str, ...]], ...] = (
     (
         8,
         "Disturbance models and implementation",
-        ("06_disturbance_model.ipynb", "06b_implementation.ipynb"),
+        ("06_disturbance_model.ipynb", "06b_implementation.ipynb", "06c_loop_as_it_runs.ipynb"),
     ),
     (
         9,
@@ -93,6 +93,7 @@ NUMBERED = (
     "05b_own_structure",
     "06_disturbance_model",
     "06b_implementation",
+    "06c_loop_as_it_runs",
     "07_uncertainty",
     "07b_predicting_robustness",
     "08_subspace_accuracy",

@@ -1,7 +1,8 @@
 """Hardware in the loop: the exported C, compiled with strict flags and loaded with ctypes,
 in closed loop against the virtual rig (delay, ±200 V, anti-alias filter, ADC, sensor
 noise, raw reading), for the design made by the core's defaults on the identified control
-channel (chapter 11's user path, :func:`cvib.book.studies.hardware_in_the_loop`)."""
+channel: the user path of chapter 12, "The loop as it runs"
+(:func:`cvib.book.studies.hardware_in_the_loop`)."""
 
 from __future__ import annotations
 

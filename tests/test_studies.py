@@ -571,6 +571,34 @@ def _compare_certificate(c: _Compare):
                 c.close(f"{v}:{s}_{col}", RTOL)
 
 
+def _compare_implemented(c: _Compare):
+    """A row of the implemented chain study: the chain's columns for dm-robust, and its
+    closed-loop run (``s35_run``, ``clipped_pct``) and washout."""
+    for col in ("identified", "dm-robust:error"):
+        c.exact(col)
+    ill = float(c.stored["fs"]) > 200.0
+    v = "dm-robust"
+    if not ill or c.same_build:
+        for col in ("f1_hz", "zeta1"):
+            c.close(col, RTOL)
+        c.exact(f"{v}:unstable")
+        for col in ("rho", "edge_hz", "alpha_model", "rho_moved", "rho_late", "washout_hz"):
+            c.close(f"{v}:{col}", RTOL)
+        for col in ("s35", "s35_model", "s35_run", "clipped_pct"):
+            c.null_or_close(f"{v}:{col}", 1e-6)  # a 6 s nonlinear run: rounding grows
+        return
+    # another kernel set on an ill-conditioned identification (as _compare_chain): the
+    # loop's radius within the measured spread; the run's residual, mostly the sensor
+    # noise fed back through a slightly different controller, is not compared
+    for col in ("f1_hz", "zeta1"):
+        c.close(col, MARGIN * ILL_SPREAD[col])
+    band = MARGIN * ILL_SPREAD[f"{v}:rho"]
+    rho_old, _ = c.values(f"{v}:rho")
+    c.close(f"{v}:rho", band)
+    if abs(rho_old - 1.0) > band:
+        c.exact(f"{v}:unstable")
+
+
 def _certificate_rows():
     """The first row of the first setting and of the fourth (200 Hz, a 15 s record)."""
     path = GENERATED / "certificate_study.csv"
@@ -617,6 +645,12 @@ CHAIN_ROWS = [
         ("rig_horizon", studies.rig_accuracy_run, _compare_rig, [0, 25, 145]),
         ("chain_study", studies.identify_design_run, _compare_chain, CHAIN_ROWS),
         ("chain_control", studies.identify_design_run, _compare_chain, CHAIN_ROWS),
+        (
+            "implemented_chain_study",
+            studies.implemented_chain_run,
+            _compare_implemented,
+            CHAIN_ROWS,
+        ),
     ],
 )
 def test_stored_rows_are_reproduced(stem, func, compare, rows):
@@ -674,7 +708,7 @@ def test_stored_row_comparison_can_fail():
     assert checked >= 2, "fewer than two rows with a controller clear of the stability edge"
 
 
-@pytest.mark.parametrize("stem", ["chain_study", "chain_control"])
+@pytest.mark.parametrize("stem", ["chain_study", "chain_control", "implemented_chain_study"])
 def test_chain_studies_bound_every_rate(stem):
     """≥ 299 chains per setting: 0 unstable loops then bound the rate by 1 % (95 %)."""
     frame, meta = _stored(stem)
@@ -737,3 +771,17 @@ def test_certificate_study_is_the_predictions_chains():
         # and a certificate whose set holds the truth holds on the beam
         truth = ok & cert[f"{v}:cert_true"].astype(bool)
         assert not cert.loc[truth, f"{v}:unstable"].astype(bool).any(), v
+
+
+def test_the_implemented_study_states_its_implementation_and_procedure():
+    frame, meta = _stored("implemented_chain_study")
+    assert meta["delay_samples"] == 1 and meta["adc_bits"] == 16
+    assert meta["voltage_limit_v"] == 200.0 and "order 2" in meta["anti_alias"]
+    assert meta["procedures"]["dm-robust"].startswith("cvib.design_for_budget(")
+    assert meta["implementation"] == json.loads(json.dumps(studies.IMPLEMENTATION))
+    # the columns of the chain study for its controller, and the run's
+    chain, _ = _stored("chain_study")
+    shared = {c for c in chain.columns if c.split(":")[0] not in studies.VARIANTS[:4]}
+    missing = shared - set(frame.columns) - {"horizon"}
+    assert not missing, missing
+    assert {"dm-robust:s35_run", "dm-robust:clipped_pct"} <= set(frame.columns)

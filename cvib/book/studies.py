@@ -1648,10 +1648,10 @@ def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPole
 
 
 # --------------------------------------------------------------------------------------
-# Hardware in the loop (chapter 11)
+# Hardware in the loop (chapter 12, "The loop as it runs")
 # --------------------------------------------------------------------------------------
-#: The hardware-in-the-loop run of chapter 11: the rig's rate, the PRBS identification
-#: record (s, V before the amplifier), the runs' lengths (s), the saturating burst
+#: The hardware-in-the-loop run of chapter 12 ("The loop as it runs"): the rig's rate,
+#: the PRBS identification record (s, V before the amplifier), the runs' lengths (s), the saturating burst
 #: (multiple of the steady onset of saturation, s) and the recovery threshold (µm).
 HIL = {
     "fs": 200.0,
@@ -1760,7 +1760,7 @@ def recovery_time(run, after_s: float, f_hz: float, threshold: float, window_s: 
 
 
 def hardware_in_the_loop(*, seed: int = 0, compiled: bool = True) -> HILResult:
-    """Chapter 11's user path, with the exported C compiled and run against the rig.
+    """The user path of chapter 12 ("The loop as it runs"): the exported C against the rig.
 
     1. A PRBS of :data:`HIL` drives the control patch of :func:`implemented_rig` (the
        rig's own sensor noise, the anti-alias filter, the 16-bit ADC): the record the
