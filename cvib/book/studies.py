@@ -1651,8 +1651,9 @@ def loop_poles(dsg, plant: control.StateSpace, *, tol: float = 1e-3) -> LoopPole
 # Hardware in the loop (chapter 12, "The loop as it runs")
 # --------------------------------------------------------------------------------------
 #: The hardware-in-the-loop run of chapter 12 ("The loop as it runs"): the rig's rate,
-#: the PRBS identification record (s, V before the amplifier), the runs' lengths (s), the saturating burst
-#: (multiple of the steady onset of saturation, s) and the recovery threshold (µm).
+#: the PRBS identification record (s, V before the amplifier), the runs' lengths (s),
+#: the saturating burst (multiple of the steady onset of saturation, s) and the recovery
+#: threshold (µm).
 HIL = {
     "fs": 200.0,
     "prbs_s": 60.0,
