@@ -613,3 +613,38 @@ def test_anti_alias_filter_in_the_plant_is_the_zoh_model_of_beam_and_filter():
     np.testing.assert_allclose(y, ref_y, atol=1e-9 * np.abs(ref_y).max())
     with pytest.raises(ValueError, match="anti_alias_order"):
         rig.Rig(fs, anti_alias_hz=100.0, anti_alias_order=0)
+
+
+def test_the_adc_and_dac_round_to_their_steps():
+    fs = 200.0
+    coarse = rig.Rig(fs, adc_bits=8, noise_std_um=0.0)
+    u = 0.5 * np.sin(2 * np.pi * 5.0 * np.arange(400) / fs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        rec = coarse.run(u, rng=0)
+        exact = rig.Rig(fs, noise_std_um=0.0).run(u, rng=0)
+    step = rig.SENSOR_SPAN_UM / 2**8
+    lo = coarse.offset_um - 0.5 * rig.SENSOR_SPAN_UM
+    k = (rec.y_raw - lo) / step
+    np.testing.assert_allclose(k, np.round(k), atol=1e-6)  # on the ADC's grid
+    assert np.max(np.abs(rec.y_raw - exact.y_raw)) <= step  # within a step (and the DAC's)
+    assert rec.settings["adc_bits"] == 8 and "adc_bits" not in exact.settings
+    with pytest.raises(ValueError, match="adc_bits must be >= 2"):
+        rig.Rig(fs, adc_bits=1)
+
+
+def test_a_design_runs_as_exported_on_the_raw_reading():
+    # the design's washout and steady start: a 25 mm stand-off and drift give no command
+    fs = 200.0
+    bench = rig.Rig(fs, noise_std_um=0.0, voltage_limit_v=200.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        p = bench.plant()[0, 1]
+    Q, R, QN, RN = cvib.lqg.output_weighting(p, 1e-4, 1e2)
+    d = cvib.design(p, Q, R, QN, RN, delay_samples=1, washout_hz=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        run = bench.run_closed_loop(d, np.zeros(2000), rng=0)
+    assert run.settings["reading"] == "raw" and run.y[0] == pytest.approx(25_000.0)
+    assert np.max(np.abs(run.u_control)) < 1e-3  # volts, from 0.2 µm/s of drift only
+    assert "ExportedController" in run.settings["controller"]
