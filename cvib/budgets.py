@@ -787,16 +787,20 @@ def _evaluate(args: _BudgetArguments, Q, QN, RN, f, rho: float) -> _Trial:
         u = simulate(_command_system(looped, d), args.record)[:, 0]
         u_rms, u_peak = float(np.sqrt(np.mean(u**2))), float(np.max(np.abs(u)))
     value = u_rms if args.kind == "rms" else u_peak
-    p_f = frequency_response(looped, f)
-    s = np.abs(1.0 / (1.0 + p_f * frequency_response(d.controller, f)))
+    with np.errstate(all="ignore"):  # the internal model's pole on the grid: |C| = inf
+        c_f = frequency_response(d.controller, f)
+        s = _sensitivity_magnitude(frequency_response(looped, f), c_f, f, d.disturbance_hz)
     check_radii, check_peaks = [], []
-    c_f = frequency_response(d.controller, f)
     for p in args.check_models:
         lp = d.loop_plant(p)
         check_radii.append(_radius(lp, d))
         with np.errstate(all="ignore"):
             check_peaks.append(
-                float(np.max(np.abs(1.0 / (1.0 + frequency_response(lp, f) * c_f))))
+                float(
+                    np.max(
+                        _sensitivity_magnitude(frequency_response(lp, f), c_f, f, d.disturbance_hz)
+                    )
+                )
             )
     check_radii = tuple(check_radii)
     trial |= dict(amp=amp, noise_rms=noise_rms, value=value, u_rms=u_rms, u_peak=u_peak, s=s)
@@ -847,6 +851,17 @@ class _Trial:
     check_radii: tuple[float, ...]
     failed: str
     failure: str
+
+
+def _sensitivity_magnitude(p_f, c_f, f, notch_hz) -> np.ndarray:
+    """``|1 / (1 + P C)|`` on the grid ``f`` (Hz): 0 where the controller is not finite at
+    a frequency of its disturbance model (``notch_hz``: its pole on the unit circle, where
+    the internal model nulls ``S``), and ``inf`` (a failed constraint, never a skipped
+    one) wherever else it is not finite."""
+    s = np.abs(1.0 / (1.0 + p_f * c_f))
+    at_notch = np.isin(f, np.asarray(notch_hz, dtype=float)) & ~np.isfinite(c_f)
+    s = np.where(at_notch, 0.0, s)
+    return np.where(np.isfinite(s), s, np.inf)
 
 
 def _controller_radius(d: LQGDesign) -> float:

@@ -337,8 +337,9 @@ def main(argv: list[str] | None = None) -> None:
                 "dm-robust": (
                     "cvib.design_for_budget(fit, u_peak=VOLTAGE_LIMIT_V / AMPLIFIER_GAIN, "
                     "disturbance_hz=35, disturbance_amplitude=20, noise_variance=fit.RN, "
-                    "modes=[32.8], disturbance_model=True) with every other argument at its "
-                    "default (delay_samples=1, washout_hz='auto', stable_controller=True, "
+                    "modes=[32.8]) with every other argument at its default "
+                    "(delay_samples=1, washout_hz='auto', disturbance_model=None: tried, "
+                    "dropped with a warning if infeasible, stable_controller=True, "
                     "max_sensitivity=2), on cvib.book.studies.robust_model's stable "
                     "identification (cvib.book.studies.robust_design)"
                 )

@@ -387,3 +387,25 @@ def test_the_disturbance_model_by_default_or_a_warning_naming_why_not():
     with pytest.warns(UserWarning, match="designed without a disturbance model"):
         small = design_for_budget(plant, u_rms=1e-4, max_sensitivity=None, **kw)
     assert not small.design.disturbance_hz
+
+
+def test_the_notch_on_the_grid_does_not_skip_the_bound_on_s():
+    # the disturbance model's pole sits on the grid at f_d, where the controller's
+    # response is not finite: |S| is 0 there (the notch), and the bound on the peak of
+    # |S| still holds everywhere else (a NaN there once skipped the check)
+    from cvib.budgets import _sensitivity_magnitude
+
+    f = np.array([10.0, 35.0, 60.0])
+    c_f = np.array([1.0 + 0j, np.nan + 1j * np.nan, 2.0 + 0j])
+    p_f = np.array([0.5 + 0j, 1.0 + 0j, -0.9 + 0j])
+    s = _sensitivity_magnitude(p_f, c_f, f, (35.0,))
+    assert s[1] == 0.0 and np.isfinite(s).all() and s[2] == pytest.approx(1 / abs(1 - 1.8))
+    assert np.isinf(_sensitivity_magnitude(p_f, c_f, f, ()))[1]  # elsewhere: a failure
+    wn = 2 * np.pi * 30.0
+    plant = control.ss(control.tf([wn**2], [1, 0.04 * wn, wn**2])).sample(0.002)
+    b = design_for_budget(
+        plant, u_rms=1.0, disturbance_hz=20.0, disturbance_amplitude=1.0,
+        noise_variance=1e-4, disturbance_model=True, max_sensitivity=2.5,
+    )  # fmt: skip
+    assert np.isfinite(b.s_peak) and b.s_peak <= 2.5 and b.s_at_disturbance < 1e-9
+    assert b.limited_by == "sensitivity"  # the bound binds: it was checked

@@ -308,7 +308,9 @@ def robust_model(u, y, fit, **options):
     return _robust_fit(u, y, fit, **options)
 
 
-def robust_design(fit, *, washout_hz: float | str | None = None) -> BudgetDesign:
+def robust_design(
+    fit, *, washout_hz: float | str | None = None, disturbance_model: bool | None = True
+) -> BudgetDesign:
     """The controller of the robust procedure (``"dm-robust"``): one call of the core.
 
     :func:`cvib.design_for_budget` with its defaults (one sample of computation delay in
@@ -330,6 +332,9 @@ def robust_design(fit, *, washout_hz: float | str | None = None) -> BudgetDesign
         A stable identification of the exciter channel (:func:`robust_model`).
     washout_hz : float, "auto" or None, default None
         :func:`cvib.design_for_budget`'s washout on the reading.
+    disturbance_model : bool or None, default True
+        Its disturbance model (None, the core's default: tried, and dropped with a
+        warning when no ρ then meets the constraints).
 
     Returns
     -------
@@ -351,7 +356,7 @@ def robust_design(fit, *, washout_hz: float | str | None = None) -> BudgetDesign
             disturbance_amplitude=float(claims["disturbance_35hz_open_loop_amplitude"]),
             noise_variance=float(np.asarray(fit.RN).item()),
             modes=[float(claims["first_natural_frequency"])],
-            disturbance_model=True,
+            disturbance_model=disturbance_model,
             washout_hz=washout_hz,
         )
 
@@ -677,9 +682,10 @@ def implemented_chain_run(
     """One chain of :func:`identify_design_run` with the implementation in the loop.
 
     The record is made on :func:`implemented_rig` (the anti-alias filter and the ADC in
-    it), the controller by the core alone, :func:`robust_design` with the core's default
-    washout (``cvib.design_for_budget``: one sample of computation delay, a stable
-    controller, the washout for the raw reading), on :func:`robust_model`'s stable
+    it), the controller by the core alone, :func:`robust_design` with the core's defaults
+    (``cvib.design_for_budget``: one sample of computation delay, a stable controller, the
+    washout for the raw reading, the disturbance model tried), on :func:`robust_model`'s
+    stable
     identification. The loop is then analysed on the true control channel with the
     filter (``v:rho``, ``v:unstable``, ``v:s35``, ... as in :func:`identify_design_run`,
     ``v = "dm-robust"``) and run, for :data:`IMPLEMENTED_RUN_S` s, on the rig as a target
@@ -738,7 +744,7 @@ def implemented_chain_run(
             model = robust_model(rec.u, rec.y, fit, **options)
         except (ValueError, np.linalg.LinAlgError) as exc:
             raise _NoModel(f"no model: {type(exc).__name__}: {exc}"[:160]) from exc
-        dsg = robust_design(model, washout_hz="auto").design
+        dsg = robust_design(model, washout_hz="auto", disturbance_model=None).design
     except (_NoModel, ValueError, np.linalg.LinAlgError) as exc:
         res = {"rho": nan, "unstable": True, "rho_late": nan, "s35": nan, "edge_hz": nan}
         res |= {"rho_moved": nan, "s35_model": nan, "alpha_model": nan}
