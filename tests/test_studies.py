@@ -374,6 +374,10 @@ ILL_SPREAD = {
     "dm-robust:rho_moved": 0.024,
     "dm-robust:alpha_model": 0.32,
 }
+# implemented_chain_study at 500 and 1000 Hz, seeds 0–9, rerun with one code under
+# OPENBLAS_CORETYPE=Haswell and Prescott (scripts/kernel_spread.py implemented --where
+# fs=500 --where fs=1000 --seeds 10 --coretypes Haswell,Prescott), rounded up
+IMPL_SPREAD = {"f1_hz": 0.00085, "zeta1": 0.042, "dm-robust:rho": 0.012}
 # rig_horizon, rows whose first mode is found: largest spread of f1 (relative) and of the
 # damping error (percentage points) over rows 25, 27, 63, 66, 105, 145 and 185; the longer
 # the horizon, the larger (0.005 points at 10 block rows, 3.8 at 40); measured again with
@@ -589,10 +593,11 @@ def _compare_implemented(c: _Compare):
         return
     # another kernel set on an ill-conditioned identification (as _compare_chain): the
     # loop's radius within the measured spread; the run's residual, mostly the sensor
-    # noise fed back through a slightly different controller, is not compared
+    # noise fed back through a slightly different controller (it moves by up to 0.89 of
+    # its value), is not compared
     for col in ("f1_hz", "zeta1"):
-        c.close(col, MARGIN * ILL_SPREAD[col])
-    band = MARGIN * ILL_SPREAD[f"{v}:rho"]
+        c.close(col, MARGIN * IMPL_SPREAD[col])
+    band = MARGIN * IMPL_SPREAD[f"{v}:rho"]
     rho_old, _ = c.values(f"{v}:rho")
     c.close(f"{v}:rho", band)
     if abs(rho_old - 1.0) > band:
