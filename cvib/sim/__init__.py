@@ -8,7 +8,10 @@
   :class:`cvib.Record` of the measured-data path) and :meth:`~cvib.sim.rig.Rig.plant` the
   exact sampled model of that chain, :meth:`~cvib.sim.rig.Rig.run_closed_loop` a
   controller run on it sample by sample;
-- :mod:`cvib.sim.hil`: the exported C compiled and loaded (hardware in the loop).
+- :mod:`cvib.sim.hil`: the exported C compiled and loaded (hardware in the loop);
+- :mod:`cvib.sim.mystery`: a seeded mystery rig for lab work (:func:`~cvib.sim.mystery.mystery_rig`
+  draws a beam, its patches, its noise and a disturbance from stated ranges;
+  :func:`~cvib.sim.mystery.mystery_truth` gives the instructor the seed's answers).
 
 The simulator takes the paper's values as its defaults (named constants, each saying where
 it comes from or that it is an assumption); it reads no file and imports nothing from
@@ -24,11 +27,25 @@ Examples
 import warnings
 from typing import Any
 
-from . import beam, hil, rig
+from . import beam, hil, mystery, rig
 from .beam import CantileverBeam, PiezoPatch
+from .mystery import MysteryRig, MysteryTruth, mystery_rig, mystery_truth
 from .rig import Rig, RigRecord
 
-__all__ = ["CantileverBeam", "PiezoPatch", "Rig", "RigRecord", "beam", "hil", "rig"]
+__all__ = [
+    "CantileverBeam",
+    "MysteryRig",
+    "MysteryTruth",
+    "PiezoPatch",
+    "Rig",
+    "RigRecord",
+    "beam",
+    "hil",
+    "mystery",
+    "mystery_rig",
+    "mystery_truth",
+    "rig",
+]
 
 
 def __getattr__(name: str) -> Any:
