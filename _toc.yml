@@ -6,8 +6,10 @@
 #   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 06c_loop_as_it_runs,
 #   07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
-#   Appendices (not numbered: course map, theory, notation, glossary, api, references,
-#   changelog, status).
+#   Labs (not numbered: the overview, five lab sheets on a seeded mystery rig in labs/, the
+#   capstone brief),
+#   Appendices (not numbered: course map, hardware, theory, notation, glossary, api,
+#   references, changelog, status).
 # A part needs at least one chapter: add a part's block when its first page exists.
 format: jb-book
 root: intro
@@ -39,9 +41,19 @@ parts:
       - file: 07_uncertainty
       - file: 07b_predicting_robustness
       - file: 08_subspace_accuracy
+  - caption: Labs
+    chapters:
+      - file: labs/overview
+      - file: labs/lab1_identify
+      - file: labs/lab2_validate
+      - file: labs/lab3_design
+      - file: labs/lab4_loop
+      - file: labs/lab5_report
+      - file: labs/capstone
   - caption: Appendices
     chapters:
       - file: course
+      - file: hardware
       - file: theory_lqr_kalman
       - file: theory_subspace
       - file: notation
@@ -64,6 +76,7 @@ parts:
           - file: api/sim/beam
           - file: api/sim/rig
           - file: api/sim/hil
+          - file: api/sim/mystery
           - file: api/book/paper
           - file: api/book/protocol
           - file: api/book/studies

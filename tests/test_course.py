@@ -40,7 +40,8 @@ def test_every_chapter_is_in_the_syllabus_once():
     files = [f for _, _, week in rt.SYLLABUS for f in week]
     assert len(files) == len(set(files))
     assert [w for w, _, _ in rt.SYLLABUS] == list(range(1, 11))
-    numbered = toc.split("caption: Appendices")[0]
+    # the numbered parts only (the Labs and the Appendices are not numbered)
+    numbered = "".join(p for p in toc.split("  - caption: ") if "numbered: true" in p)
     chapters = re.findall(r"file: (\S+)", numbered)
     assert tuple(chapters) == rt.NUMBERED  # the book's chapter numbers
     for stem in chapters:

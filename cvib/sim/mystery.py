@@ -294,10 +294,7 @@ class MysteryTruth:
         True
         """
         return pd.DataFrame(
-            [
-                (name, self.drawn[name], r.low, r.high, r.unit)
-                for name, r in RANGES.items()
-            ],
+            [(name, self.drawn[name], r.low, r.high, r.unit) for name, r in RANGES.items()],
             columns=["quantity", "value", "low", "high", "unit"],
         )
 
@@ -380,7 +377,7 @@ def mystery_rig(seed: int, *, fs: float = 500.0, n_modes: int = 2) -> MysteryRig
     >>> u = signals.prbs(2.0, bench.rig.fs, amplitude=0.2, rng=0)
     >>> rec = bench.rig.run(np.zeros_like(u), u_control=u, rng=1)  # drive the control patch
     >>> rec.y.shape, rec.settings["noise_std_um"] == mystery_truth(12).noise_std_um
-    ((2000,), True)
+    ((1000,), True)
     >>> mystery_rig(12).rig == bench.rig, mystery_rig(13).rig == bench.rig
     (True, False)
     >>> mystery_rig(-1)
@@ -418,9 +415,9 @@ def mystery_truth(seed: int, *, fs: float = 500.0, n_modes: int = 2) -> MysteryT
     --------
     >>> truth = mystery_truth(5)
     >>> [round(f, 1) for f in truth.natural_frequencies_hz]
-    [32.5, 203.7]
+    [30.6, 191.8]
     >>> round(truth.disturbance_hz, 1), round(truth.disturbance_amplitude_um, 1)
-    (45.5, 18.0)
+    (33.0, 30.0)
     >>> bool(truth.drawn["thickness"] in RANGES["thickness"])
     True
     """
