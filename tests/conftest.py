@@ -64,7 +64,7 @@ BUILD = Path(os.environ.get("CVIB_BOOK_HTML", BOOK / "_build" / "html"))  # as t
 def _book_sources() -> list[Path]:
     """What the built book is made from: configuration, pages, chapters, cvib's code."""
     fixed = [ROOT / "_config.yml", ROOT / "_toc.yml", BOOK / "references.bib"]
-    chapters = [*BOOK.glob("*.ipynb"), *BOOK.glob("*.md")]
+    chapters = [*BOOK.glob("*.ipynb"), *BOOK.glob("*.md"), *BOOK.glob("labs/*")]
     extras = [p for d in ("_static", "_ext") for p in (BOOK / d).rglob("*") if p.is_file()]
     return [*fixed, *chapters, *extras, *(ROOT / "cvib").rglob("*.py")]
 
