@@ -330,7 +330,8 @@ RTOL = 1e-9
 NULL = 1e-12
 MARGIN = 3.0
 # chain_study at 500 and 1000 Hz: largest relative spread over rows of seeds 0–19 of both
-# settings, rerun with one code (issue 26, after dm-robust became the core's procedure)
+# settings, rerun with one code (issue 27, after design_for_budget's bound on |S| was
+# made to hold at the internal model's frequency; dm-robust:edge_hz 0.026 -> 0.032)
 # under four kernel sets of one AMD EPYC: OPENBLAS_CORETYPE=Haswell (the kernels that made
 # the stored files), Prescott, Sandybridge and SkylakeX (what OpenBLAS picks on that CPU),
 # by scripts/kernel_spread.py (rounded up; nulls below NULL left out; at 200 Hz every
@@ -370,7 +371,7 @@ ILL_SPREAD = {
     "dm-fit:alpha_model": 0.21,
     "dm-robust:rho": 0.021,
     "dm-robust:rho_late": 0.013,
-    "dm-robust:edge_hz": 0.026,
+    "dm-robust:edge_hz": 0.032,
     "dm-robust:rho_moved": 0.024,
     "dm-robust:alpha_model": 0.32,
 }
