@@ -2,7 +2,7 @@
 
 :func:`compile_controller` compiles the C source of :func:`cvib.export_controller` with
 ``gcc -std=c99 -Wall -Wextra -pedantic -Werror`` into a shared library and loads it with
-:mod:`ctypes`; the :class:`CompiledController` it returns has the ``reset()`` and
+``ctypes``; the :class:`CompiledController` it returns has the ``reset()`` and
 ``step(y)`` of :class:`cvib.export.ExportedController`, so
 :meth:`cvib.sim.rig.Rig.run_closed_loop` runs the compiled code sample by sample against
 the rig's exact sampled beam: its computation delay, the amplifier's limit, the analog
@@ -47,7 +47,7 @@ GCC_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-fP
 
 
 class CompiledController:
-    """A compiled exported controller, loaded with :mod:`ctypes` (:func:`compile_controller`).
+    """A compiled exported controller, loaded with ``ctypes`` (:func:`compile_controller`).
 
     Attributes
     ----------

@@ -1093,7 +1093,7 @@ class Rig:
         poles can then wind up, :attr:`ClosedLoopRecord.controller_state_norm`), and on
         the raw reading it acts on the stand-off unless it blocks 0 Hz: pass
         ``reading="zeroed"`` for it. Any object with ``reset()`` and ``step(y) -> u``
-        (e.g. a compiled controller loaded with :mod:`ctypes`) is run as it is.
+        (e.g. a compiled controller loaded with ``ctypes``) is run as it is.
 
         Parameters
         ----------

@@ -441,7 +441,7 @@ def load_model(path: str | os.PathLike) -> IdentifiedModel:
     -------
     IdentifiedModel
         The saved model: the same matrices, ``dt``, noise covariances, settings,
-        order-selection table and :func:`repr`, so the same simulation and prediction, to
+        order-selection table and ``repr``, so the same simulation and prediction, to
         the bit.
 
     Raises
