@@ -183,7 +183,12 @@ def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray, n_scaled: int | None = N
     # one column per real pole, two (Re v, Im v) per pair with Im λ > 0; sorted by
     # frequency, then radius, so the order does not depend on LAPACK's
     picks = [k for k in range(n) if w[k].imag >= 0]
-    picks.sort(key=lambda k: (abs(np.angle(w[k])), abs(w[k]), w[k].real))
+    # (a pole at rounding level from 0, such as a delay's, counts as angle 0: its sign, and
+    # so its angle 0 or π, is the CPU's rounding)
+    tiny = 1e-9 * max(1.0, float(np.max(np.abs(w))))
+    picks.sort(
+        key=lambda k: (0.0 if abs(w[k]) < tiny else abs(np.angle(w[k])), abs(w[k]), w[k].real)
+    )
     cols, blocks = [], []
     for k in picks:
         if w[k].imag == 0:
