@@ -56,6 +56,7 @@ sphinx:
     - numpydoc
   local_extensions:
     cvib_apidoc: _ext
+    cvib_pages: _ext
   config:
     # no widget JavaScript (require.js, the widget manager) from a CDN: the static pages
     # have no kernel, so no live widget can run on them (cvib.static_explorers' operable

@@ -185,6 +185,11 @@ requestAnimationFrame(() => requestAnimationFrame(
 """
 
 
+# MyST that the build did not turn into a rendered element: a directive's fence or one of its
+# options left as text (e.g. a list-table indented under a list item becomes a code block)
+RAW_MYST = re.compile(r"```\{[a-z-]+\}|^:(?:label|header-rows|widths|class|name): ", re.MULTILINE)
+
+
 def _is_chapter(page: str) -> bool:
     return not page.startswith("api")
 
@@ -192,8 +197,10 @@ def _is_chapter(page: str) -> bool:
 @pytest.mark.parametrize("page", PAGES or ["(no build)"])
 def test_page_reads_well_offline(driver, page):
     driver.set_window_size(1366, 1000)
+    driver.get_log("browser")  # the previous page's messages
     driver.get((HTML / page).as_uri())
     info = driver.execute_async_script(INSPECT)
+    console_errors = [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
 
     shots = HTML.parent / "screenshots"
     shots.mkdir(exist_ok=True)
@@ -203,6 +210,11 @@ def test_page_reads_well_offline(driver, page):
     problems = []
     if info["external"]:
         problems.append(f"requested from outside the build: {info['external']}")
+    if console_errors:
+        problems.append(f"errors in the browser console: {console_errors[:3]}")
+    raw_myst = RAW_MYST.findall(info["proseText"])
+    if raw_myst:
+        problems.append(f"raw MyST in the visible text: {raw_myst[:3]}")
     if info["mathElements"]:
         if not info["mathJaxLoaded"]:
             problems.append("page has maths but MathJax did not load")
