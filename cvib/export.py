@@ -33,6 +33,13 @@ quasi-triangular ``A_K``) is exported instead, and the export says so.
 :func:`rounding_effect` measures what rounding the coefficients of a realisation to
 float32 does to the loop's ``|S|``.
 
+**Several sensors and actuators.** A design with ``p`` sensors and ``m`` actuators (one
+shaker and three accelerometers: ``m × p = 1 × 3``) exports the same way: ``B_K`` is
+``n × p``, ``C_K`` is ``m × n``, the modal form is the same (its scaling uses all the
+columns of a mode's rows of ``B_K`` and all the rows of its columns of ``C_K``), and the C
+has ``cvib_controller_step_n(y, u)`` on arrays of ``CVIB_NY = p`` readings and
+``CVIB_NU = m`` commands (:func:`export_controller`).
+
 Examples
 --------
 >>> import json, numpy as np, control, cvib
@@ -60,7 +67,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from ._lti import check_delay, check_system, frequency_response
+from ._lti import check_delay, check_system, frequency_response, with_input_delay
 from ._validate import check_choice, check_integer, check_positive, counted
 from .lqg import LQGDesign
 
@@ -137,6 +144,7 @@ def _realized(design: LQGDesign, realization: str):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
     realization = check_choice("realization", realization, REALIZATIONS)
     ctrl = check_system("design.controller", design.controller, discrete=True)
+    _check_shapes(design, ctrl)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(ctrl))
     B, C, D = B, -C, -D  # u = -F(z) y: the export is -F(z), the sign included
     b_aw = np.asarray(design.anti_windup_input, dtype=float)
@@ -164,6 +172,24 @@ def _realized(design: LQGDesign, realization: str):
     (A, Bx, C), form = _modal(A, np.hstack([B, b_aw]), C, n_scaled=B.shape[1])
     m = B.shape[1]
     return control.ss(A, Bx[:, :m], C, D, dt), form, Bx[:, m:]
+
+
+def _check_shapes(design: LQGDesign, ctrl: control.StateSpace) -> None:
+    """The controller reads the plant's outputs and drives its inputs, or ValueError."""
+    model = check_system("design.model", design.model, discrete=True)
+    plant = (model.noutputs, model.ninputs)
+    got = (ctrl.ninputs, ctrl.noutputs)
+    b_aw = np.shape(design.anti_windup_input)
+    if got != plant or b_aw != (ctrl.nstates, ctrl.noutputs):
+        raise ValueError(
+            f"design's shapes do not match: its plant (design.model) has "
+            f"{counted(model.noutputs, 'output')} and {counted(model.ninputs, 'input')} "
+            f"(shape {plant}), its controller reads {counted(ctrl.ninputs, 'output')} and "
+            f"drives {counted(ctrl.noutputs, 'input')} (expected {counted(plant[0], 'output')}"
+            f" and {counted(plant[1], 'input')}), and its anti_windup_input has shape {b_aw} "
+            f"(expected {(ctrl.nstates, ctrl.noutputs)}): rebuild it with cvib.design(model, "
+            "...)"
+        )
 
 
 def _modal(A: np.ndarray, B: np.ndarray, C: np.ndarray, n_scaled: int | None = None):
@@ -248,16 +274,24 @@ def export_controller(
     design's model behind `delay_samples` of delay, is tested; an unstable loop, or one
     whose balanced disk margin is below :data:`MIN_DISK_MARGIN`, raises ``ValueError``
     naming the radius or the margin and the fix. ``check=False`` exports anyway, with a
-    ``UserWarning`` saying what failed.
+    ``UserWarning`` saying what failed. With several sensors or actuators the radius is
+    that of the MIMO closed loop, and the balanced disk margin is taken at the actuator
+    inputs, ``1 / max_f μ(S_i - I/2)`` with ``S_i`` the input sensitivity on 2001
+    frequencies: for one actuator the loop broken there is SISO and this is its disk
+    margin; for several, ``μ`` (one complex perturbation per input, all at once) is
+    replaced by its upper bound ``σ̄(D (S_i - I/2) D⁻¹)`` (``D = I`` or the Perron
+    scaling, the smaller), so the margin checked is a lower bound.
 
-    ``"json"``: an object with ``"A"``, ``"B"``, ``"C"``, ``"D"`` (lists of rows),
-    ``"dt"`` (s), ``"B_aw"`` (the anti-windup column), ``"X0"`` (the state at rest per
-    unit of reading), ``"washout_hz"``, ``"delay_samples"``, and ``"realization"``,
-    ``"convention"`` (:data:`CONVENTION`) and ``"timing"`` saying what they are;
+    ``"json"``: an object with ``"A"``, ``"B"``, ``"C"``, ``"D"`` (lists of rows;
+    ``n × n``, ``n × p``, ``m × n``, ``m × p`` for ``p`` sensors and ``m`` actuators),
+    ``"dt"`` (s), ``"B_aw"`` (the anti-windup columns, ``n × m``), ``"X0"`` (the state at
+    rest per unit of reading, ``n × p``), ``"washout_hz"``, ``"delay_samples"``,
+    ``"realization"``, ``"convention"`` (:data:`CONVENTION`) and ``"timing"`` saying what
+    they are, and ``"ny"`` (``p``) and ``"nu"`` (``m``);
     :class:`ExportedController` runs it. Floats are written with Python's shortest
     round-trip representation, so reading them back gives the same doubles.
 
-    ``"c"`` (single-input single-output designs): a self-contained C99 translation unit
+    ``"c"``, single-input single-output designs: a self-contained C99 translation unit
     that includes only ``<string.h>`` and ``<math.h>`` and defines
     ``void cvib_controller_reset(void)`` (zero state) and
     ``double cvib_controller_step(double y)`` (one sample: returns ``u``, then advances
@@ -269,7 +303,21 @@ def export_controller(
     (``x = X0 y``): with a washout (:attr:`cvib.lqg.LQGDesign.washout_hz`, the default of
     :func:`cvib.design_for_budget`) the command is then 0 and the raw reading, its
     stand-off and drift included, needs no offset removed. A non-finite ``y`` resets the
-    state and returns 0 (no command). Coefficients are printed as doubles that round-trip exactly.
+    state and returns 0 (no command). Coefficients are printed as doubles that round-trip
+    exactly.
+
+    ``"c"``, designs with ``p`` sensors and ``m`` actuators (either above 1, e.g. one
+    shaker and three accelerometers, ``m × p = 1 × 3``): the same translation unit with
+    ``#define CVIB_NY p`` and ``#define CVIB_NU m`` and, instead of the scalar step,
+    ``void cvib_controller_step_n(const double *y, double *u)``: it reads the ``p``
+    readings of the tick from ``y`` (the design's output order) and writes the ``m``
+    commands to ``u`` (its input order; ``u`` may overlap ``y``). The steady start is
+    ``x = X0 y`` with ``X0 = (I - A)⁻¹ B`` (``n × p``), the anti-windup term
+    ``B_aw (u_clipped - u)`` (``n × m``), and a non-finite ``y[i]`` resets the state and
+    writes ``u = 0``. ``-DCVIB_U_MAX=10.0`` clips every command to the same limit;
+    ``-DCVIB_U_MAX_EACH="{10.0, 5.0}"`` gives one limit per actuator (a list of other
+    than ``m`` values does not compile). A SISO design keeps the scalar source above,
+    unchanged; its JSON has ``"ny" = "nu" = 1``.
 
     Parameters
     ----------
@@ -300,9 +348,9 @@ def export_controller(
     TypeError
         `design` not an ``LQGDesign``.
     ValueError
-        An unknown `fmt` or `realization`; ``"c"`` for a MIMO design; a `delay_samples`
-        below the design's; with `check`, a loop that is unstable or has a disk margin
-        below :data:`MIN_DISK_MARGIN` with that delay.
+        An unknown `fmt` or `realization`; a design whose plant and controller shapes
+        do not match; a `delay_samples` below the design's; with `check`, a loop that
+        is unstable or has a disk margin below :data:`MIN_DISK_MARGIN` with that delay.
 
     Warns
     -----
@@ -320,6 +368,19 @@ def export_controller(
     ['void cvib_controller_reset(void)', 'double cvib_controller_step(double y)']
     >>> [line for line in source.splitlines() if "next tick" in line]
     [' * and write the returned u at the next tick, t[k+1]:']
+
+    Three sensors, one actuator:
+
+    >>> import numpy as np
+    >>> p3 = control.ss(plant.A, plant.B, [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]], 0, 0.01)
+    >>> d3 = cvib.design(p3, p3.C.T @ p3.C, 1.0, p3.B @ p3.B.T, 0.1 * np.eye(3),
+    ...                  delay_samples=1)
+    >>> source = cvib.export_controller(d3, "c")
+    >>> [line for line in source.splitlines() if line.startswith(("#define CVIB_N", "void"))]
+    ... # doctest: +NORMALIZE_WHITESPACE
+    ['#define CVIB_NY 3', '#define CVIB_NU 1', '#define CVIB_N 3',
+     'void cvib_controller_reset(void)',
+     'void cvib_controller_step_n(const double *y, double *u)']
     """
     fmt = check_choice("fmt", fmt, FORMATS)
     sys, form, b_aw = _realized(design, realization)
@@ -347,17 +408,15 @@ def export_controller(
                 "washout_hz": design.washout_hz,
                 "realization": form,
                 "delay_samples": delay,
-                "timing": _timing(delay),
+                "timing": _timing(delay, siso=sys.ninputs == 1 and sys.noutputs == 1),
                 "convention": CONVENTION,
+                "ny": sys.ninputs,
+                "nu": sys.noutputs,
             },
             indent=1,
         )
     if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError(
-            f'fmt="c" is for single-input single-output designs, got '
-            f"{counted(sys.noutputs, 'output')} and {counted(sys.ninputs, 'input')}: "
-            'use fmt="json"'
-        )
+        return _c_source_n(A, B, C, D, dt, form, delay, b_aw, x0, design.washout_hz)
     return _c_source(
         A, B[:, 0], C[0], float(D[0, 0]), dt, form, delay, b_aw[:, 0], x0[:, 0], design.washout_hz
     )
@@ -411,14 +470,15 @@ def _when(delay: int | float) -> str:
     return "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
 
 
-def _timing(delay: int | float) -> str:
+def _timing(delay: int | float, siso: bool = True) -> str:
+    call = "step(y[k])" if siso else "step_n(y[k], u) (y[k] all the readings, u all the commands)"
     if delay == 0:
         return (
-            "at each tick t[k] read y[k], call step(y[k]) and write the returned u at once, "
+            f"at each tick t[k] read y[k], call {call} and write the returned u at once, "
             "within the same tick (no computation delay)"
         )
     return (
-        f"at each tick t[k] read y[k], call step(y[k]) and write the returned u "
+        f"at each tick t[k] read y[k], call {call} and write the returned u "
         f"{'' if isinstance(delay, float) else 'at '}{_when(delay)} ({delay:g} sample"
         f"{'' if delay == 1 else 's'} of computation delay, as checked)"
     )
@@ -428,31 +488,74 @@ def _unsafe(design: LQGDesign, delay: int) -> str:
     """Why the loop on the design's model with `delay` samples is unsafe ("" if it is not)."""
     from .loop import implemented_plant, margins  # (loop imports lqg, as export does)
 
-    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
-        return ""  # (the loop analysis is SISO; a MIMO design is exported unchecked)
     extra = delay - design.delay_samples
-    plant = implemented_plant(design.model, delay_samples=extra)
     fix = (
         "redesign with delay_samples="
         f"{delay} (cvib.design_for_budget does by default) or a lower gain"
         if extra
         else "redesign with more robustness (a larger rho, a lower max_sensitivity)"
     )
-    mg = margins(design, plant=plant, n_points=2001)
-    radius = _radius(design.loop_plant(plant), -design.controller)
+    siso = design.controller.ninputs == 1 and design.controller.noutputs == 1
+    if siso:
+        plant = implemented_plant(design.model, delay_samples=extra)
+    else:  # the delay at the actuators' inputs (cvib.loop's analysis is SISO)
+        plant = with_input_delay(design.model, extra, follow_rule=True) if extra else None
+    loop = design.loop_plant(plant)
+    radius = _radius(loop, -design.controller)
     if radius >= 1.0:
         return (
             f"the loop on the design's model with {delay} sample(s) of computation delay is "
             f"unstable (closed-loop radius {radius:.4f}): {fix}; or, if the target writes "
             "u[k] within the tick that read y[k], export with delay_samples=0"
         )
-    if mg.disk_margin < MIN_DISK_MARGIN:
+    m = design.controller.noutputs
+    if siso:
+        alpha = margins(design, plant=plant, n_points=2001).disk_margin
+        what = f"a disk margin of {alpha:.3f} < {MIN_DISK_MARGIN}"
+    else:
+        alpha = _input_disk_margin(loop, -design.controller)
+        what = (
+            f"a disk margin at the actuator input of {alpha:.3f} < {MIN_DISK_MARGIN}"
+            if m == 1
+            else f"a disk margin at the {m} actuator inputs (all varied at once) not shown "
+            f"above {MIN_DISK_MARGIN}: its lower bound 1 / max μ(S_i - I/2) is {alpha:.3f}"
+        )
+    if alpha < MIN_DISK_MARGIN:
         return (
             f"the loop on the design's model with {delay} sample(s) of computation delay has "
-            f"a disk margin of {mg.disk_margin:.3f} < {MIN_DISK_MARGIN} "
-            f"(closed-loop radius {radius:.4f}): {fix}"
+            f"{what} (closed-loop radius {radius:.4f}): {fix}"
         )
     return ""
+
+
+def _input_disk_margin(plant: control.StateSpace, k: control.StateSpace, n_points=2001):
+    """Balanced disk margin at the plant's inputs of the loop ``u = k y``, on a grid.
+
+    ``1 / max_f μ(S_i - I/2)`` with ``S_i = (I - k P)⁻¹`` the input sensitivity (from the
+    closed loop's state space, so a controller pole on the unit circle is no
+    singularity). For one actuator the loop broken there is SISO and this is its balanced
+    disk margin. For several, ``μ`` (diagonal complex perturbations, one per input) is
+    bounded from above by ``σ̄(M)`` and by ``σ̄(D M D⁻¹)`` with ``D`` the Perron scaling of
+    ``|M|``; the smaller bound makes this a lower bound on the margin for simultaneous
+    variations of all the inputs."""
+    m = plant.ninputs
+    h = _sensitivities(plant, k, np.linspace(0.0, 0.5 / float(plant.dt), n_points))[1]
+    M = h - 0.5 * np.eye(m)
+    if not np.all(np.isfinite(M)):
+        return 0.0
+    peak = np.linalg.norm(M, ord=2, axis=(1, 2))
+    if m > 1:  # the Perron scaling D = diag(sqrt(y / x)) of |M| (+ a floor: irreducible)
+        a = np.abs(M) + 1e-12 * np.max(np.abs(M), axis=(1, 2), keepdims=True)
+        scaled = np.empty_like(peak)
+        for i, ai in enumerate(a):
+            w, vr = np.linalg.eig(ai)
+            wl, vl = np.linalg.eig(ai.T)
+            x = np.abs(vr[:, np.argmax(w.real)].real)
+            y = np.abs(vl[:, np.argmax(wl.real)].real)
+            dd = np.sqrt(np.maximum(y, 1e-300) / np.maximum(x, 1e-300))
+            scaled[i] = np.linalg.norm(dd[:, None] * M[i] / dd[None, :], ord=2)
+        peak = np.minimum(peak, scaled)
+    return float(1.0 / np.max(peak))
 
 
 def _states(n: int) -> str:
@@ -595,6 +698,188 @@ def _c_source(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
     return "\n".join(head + body + tail)
 
 
+def _c_source_n(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
+    """The C of a controller from ``p = CVIB_NY`` readings to ``m = CVIB_NU`` commands."""
+    n, (m, p) = A.shape[0], D.shape
+    if delay == 0:
+        when = [
+            " * and write the returned u at once, within the same tick (no",
+            " * computation delay: the loop was checked without one).",
+        ]
+    else:
+        at = _when(delay)
+        when = [
+            f" * and write the returned u {'' if isinstance(delay, float) else 'at '}{at}:",
+            f" * {delay:g} sample(s) of computation delay, as the loop was checked.",
+        ]
+    if washout_hz is None:
+        reading = [
+            " * y holds the readings as the design expects them: zero them first",
+            " * (this design has no washout).",
+        ]
+    else:
+        reading = [
+            f" * y holds the raw readings: a washout (high-pass at {washout_hz:.3g} Hz) on",
+            " * each in the state ignores its static value and slow drift, and the",
+            " * first call starts the state at rest on the readings (u = 0): no",
+            " * offset needs subtracting.",
+        ]
+    head = [
+        f"/* cvib controller u = -F(z) y: {counted(p, 'reading')} to "
+        f"{counted(m, 'command')}, {_states(n)},",
+        f" * {form} realisation, sample time {_num(dt)} s ({1.0 / dt:.6g} Hz).",
+        " * Generated by cvib.export_controller. The feedback sign is included:",
+        " * apply u as returned. Call cvib_controller_reset() once, then at each",
+        " * tick t[k]:",
+        " *     cvib_controller_step_n(y, u);",
+        " * with y[CVIB_NY] the readings y[k] (in the design's output order) and",
+        " * u[CVIB_NU] the commands it writes (in the design's input order),",
+        *when,
+        *reading,
+        " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clip every u[j] to",
+        " * [-CVIB_U_MAX, CVIB_U_MAX] as the actuators do, or CVIB_U_MAX_EACH,",
+        ' * one limit per actuator (e.g. -DCVIB_U_MAX_EACH="{10.0, 5.0}"): the',
+        " * state update is then fed the clipped commands (anti-windup), so the",
+        " * estimator tracks what the plant received. A non-finite y[i] resets",
+        " * the state and sets every u[j] to 0.",
+        " */",
+        "#include <string.h>",
+        "#include <math.h>",
+        "",
+        f"#define CVIB_NY {p}",
+        f"#define CVIB_NU {m}",
+    ]
+
+    def matrix(name, M, rows, cols):
+        body = ",\n".join("    {" + ", ".join(_num(v) for v in row) + "}" for row in M)
+        return [f"static const double {name}[{rows}][{cols}] = {{", body, "};"]
+
+    limits = ", ".join(["(CVIB_U_MAX)"] * m)
+    clip = [
+        "#if defined(CVIB_U_MAX_EACH)",
+        "static const double cvib_u_max[] = CVIB_U_MAX_EACH;",
+        "/* CVIB_U_MAX_EACH must list CVIB_NU limits (a compile error otherwise) */",
+        "typedef char cvib_u_max_each_needs_cvib_nu_values",
+        "    [sizeof cvib_u_max == CVIB_NU * sizeof(double) ? 1 : -1];",
+        "#define CVIB_CLIP 1",
+        "#elif defined(CVIB_U_MAX)",
+        f"static const double cvib_u_max[CVIB_NU] = {{{limits}}};",
+        "#define CVIB_CLIP 1",
+        "#endif",
+    ]
+    apply_clip = [
+        "#ifdef CVIB_CLIP",
+        "        if (u[i] > cvib_u_max[i]) {",
+        "            u[i] = cvib_u_max[i];",
+        "        } else if (u[i] < -cvib_u_max[i]) {",
+        "            u[i] = -cvib_u_max[i];",
+        "        }",
+        "#endif",
+    ]
+    check = [
+        "    for (i = 0; i < CVIB_NY; ++i) {",
+        "        if (!isfinite(y[i])) {",
+        "            cvib_controller_reset();",
+        "            for (j = 0; j < CVIB_NU; ++j) {",
+        "                u[j] = 0.0;",
+        "            }",
+        "            return;",
+        "        }",
+        "        yk[i] = y[i];  /* a copy: u may overlap y */",
+        "    }",
+    ]
+    if n:
+        body = [
+            f"#define CVIB_N {n}",
+            "",
+            *matrix("cvib_A", A, "CVIB_N", "CVIB_N"),
+            *matrix("cvib_B", B, "CVIB_N", "CVIB_NY"),
+            *matrix("cvib_C", C, "CVIB_NU", "CVIB_N"),
+            *matrix("cvib_D", D, "CVIB_NU", "CVIB_NY"),
+            "/* anti-windup: the clipped commands' excess enters the state through cvib_Baw */",
+            *matrix("cvib_Baw", B_aw, "CVIB_N", "CVIB_NU"),
+            "/* the state at rest under constant readings y is cvib_X0 y */",
+            *matrix("cvib_X0", X0, "CVIB_N", "CVIB_NY"),
+            *clip,
+            "static double cvib_x[CVIB_N];",
+            "static int cvib_started;",
+            "",
+            "void cvib_controller_reset(void)",
+            "{",
+            "    memset(cvib_x, 0, sizeof cvib_x);",
+            "    cvib_started = 0;",
+            "}",
+            "",
+            "void cvib_controller_step_n(const double *y, double *u)",
+            "{",
+            "    double x_next[CVIB_N];",
+            "    double yk[CVIB_NY], v[CVIB_NU];",
+            "    int i, j;",
+            *check,
+            "    if (!cvib_started) {",
+            "        for (i = 0; i < CVIB_N; ++i) {",
+            "            double s = 0.0;",
+            "            for (j = 0; j < CVIB_NY; ++j) {",
+            "                s += cvib_X0[i][j] * yk[j];",
+            "            }",
+            "            cvib_x[i] = s;",
+            "        }",
+            "        cvib_started = 1;",
+            "    }",
+            "    for (i = 0; i < CVIB_NU; ++i) {",
+            "        double s = 0.0;",
+            "        for (j = 0; j < CVIB_NY; ++j) {",
+            "            s += cvib_D[i][j] * yk[j];",
+            "        }",
+            "        for (j = 0; j < CVIB_N; ++j) {",
+            "            s += cvib_C[i][j] * cvib_x[j];",
+            "        }",
+            "        v[i] = s;",
+            "        u[i] = s;",
+            *apply_clip,
+            "    }",
+            "    for (i = 0; i < CVIB_N; ++i) {",
+            "        double s = 0.0;",
+            "        for (j = 0; j < CVIB_N; ++j) {",
+            "            s += cvib_A[i][j] * cvib_x[j];",
+            "        }",
+            "        for (j = 0; j < CVIB_NY; ++j) {",
+            "            s += cvib_B[i][j] * yk[j];",
+            "        }",
+            "        for (j = 0; j < CVIB_NU; ++j) {",
+            "            s += cvib_Baw[i][j] * (u[j] - v[j]);",
+            "        }",
+            "        x_next[i] = s;",
+            "    }",
+            "    memcpy(cvib_x, x_next, sizeof cvib_x);",
+        ]
+    else:
+        body = [
+            "",
+            *matrix("cvib_D", D, "CVIB_NU", "CVIB_NY"),
+            *clip,
+            "",
+            "void cvib_controller_reset(void)",
+            "{",
+            "}",
+            "",
+            "void cvib_controller_step_n(const double *y, double *u)",
+            "{",
+            "    double yk[CVIB_NY];",
+            "    int i, j;",
+            *check,
+            "    for (i = 0; i < CVIB_NU; ++i) {",
+            "        double s = 0.0;",
+            "        for (j = 0; j < CVIB_NY; ++j) {",
+            "            s += cvib_D[i][j] * yk[j];",
+            "        }",
+            "        u[i] = s;",
+            *apply_clip,
+            "    }",
+        ]
+    return "\n".join(head + body + ["}", ""])
+
+
 class ExportedController:
     """The exported controller as a real-time target runs it: the C's step, in float64.
 
@@ -605,15 +890,21 @@ class ExportedController:
     :attr:`cvib.lqg.LQGDesign.anti_windup_input`); the first reading after
     :meth:`reset` starts the state at rest on it (``x = X0 y``).
 
+    A single-input single-output controller (``ny = nu = 1``) steps on floats, as the C's
+    ``double cvib_controller_step(double y)``; one with ``p = ny`` readings or
+    ``m = nu`` commands above 1 steps on arrays, as ``cvib_controller_step_n(y, u)``:
+    :meth:`step` takes the ``p`` readings of one tick and returns the ``m`` commands,
+    :meth:`run` takes an ``N × p`` record and returns ``N × m``.
+
     Parameters
     ----------
     source : str or dict or LQGDesign
         The JSON text of ``export_controller(design, "json")``, its parsed dict, or a
         design (exported here in the modal form, unchecked, for the design's own
         computation delay).
-    u_max : float, optional
-        The actuator's limit in command units (> 0; the C's ``CVIB_U_MAX``). None: no
-        clipping.
+    u_max : float or array_like, optional
+        The actuators' limit in command units (> 0; the C's ``CVIB_U_MAX``), or one per
+        actuator (``m`` values; the C's ``CVIB_U_MAX_EACH``). None: no clipping.
     anti_windup : bool, default True
         Feed the state the clipped command, as the C does; False runs the same
         controller with its state blind to the clip (to show what anti-windup does).
@@ -621,7 +912,10 @@ class ExportedController:
     Attributes
     ----------
     A, B, C, D, B_aw, X0 : numpy.ndarray
-        The exported matrices (module docstring, :data:`CONVENTION`).
+        The exported matrices (module docstring, :data:`CONVENTION`): ``n × n``,
+        ``n × p``, ``m × n``, ``m × p``, ``n × m``, ``n × p``.
+    ny, nu : int
+        Readings ``p`` and commands ``m`` per tick (the C's ``CVIB_NY``, ``CVIB_NU``).
     dt : float
         Sample time, s.
     delay_samples : int
@@ -630,6 +924,12 @@ class ExportedController:
         The design's washout corner, Hz.
     state : numpy.ndarray
         The controller's state after the last :meth:`step`.
+
+    Raises
+    ------
+    ValueError
+        `source` not an export's JSON, or its matrices' shapes disagree; a non-positive
+        `u_max`, or one with neither 1 nor ``m`` values.
 
     Examples
     --------
@@ -643,9 +943,18 @@ class ExportedController:
     0.0
     >>> k.step(25_010.0)  # a step of 10 in the reading: clipped to u_max
     -1.0
+
+    One actuator and two sensors: arrays in and out.
+
+    >>> p2 = control.ss(plant.A, plant.B, [[1.0, 0.0], [0.0, 1.0]], 0, 0.01)
+    >>> d2 = cvib.design(p2, p2.C.T @ p2.C, 1.0, p2.B @ p2.B.T, 0.1 * np.eye(2),
+    ...                  delay_samples=1)
+    >>> k2 = ExportedController(cvib.export_controller(d2, "json"))
+    >>> k2.ny, k2.nu, k2.step([0.0, 0.0]).shape, k2.run(np.zeros((5, 2))).shape
+    (2, 1, (1,), (5, 1))
     """
 
-    def __init__(self, source, *, u_max: float | None = None, anti_windup: bool = True):
+    def __init__(self, source, *, u_max=None, anti_windup: bool = True):
         if isinstance(source, LQGDesign):
             sys, _, b_aw = _realized(source, "modal")
             A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(sys))
@@ -655,24 +964,33 @@ class ExportedController:
         else:
             k = json.loads(source) if isinstance(source, str) else dict(source)
         try:
-            self.A, self.B, self.C, self.D = (
-                np.asarray(k[name], dtype=float).reshape(shape)
-                for name, shape in (("A", (-1, len(k["A"]))), ("B", (len(k["A"]), -1)),
-                                    ("C", (-1, len(k["A"]))), ("D", (1, -1)))
-            )  # fmt: skip
-            n = self.A.shape[0]
-            self.B_aw = np.asarray(k.get("B_aw", np.zeros((n, 1))), dtype=float).reshape(n, -1)
-            self.X0 = np.asarray(k.get("X0", np.zeros((n, 1))), dtype=float).reshape(n, -1)
+            D = np.asarray(k["D"], dtype=float)
+            D = D.reshape(1, 1) if D.ndim == 0 else D.reshape(D.shape[0], -1)
+            m, p = D.shape
+            n = len(k["A"])
+            self.A = np.asarray(k["A"], dtype=float).reshape(n, n)
+            self.B = np.asarray(k["B"], dtype=float).reshape(n, p)
+            self.C = np.asarray(k["C"], dtype=float).reshape(m, n)
+            self.D = D
+            self.B_aw = np.asarray(k.get("B_aw", np.zeros((n, m))), dtype=float).reshape(n, m)
+            self.X0 = np.asarray(k.get("X0", np.zeros((n, p))), dtype=float).reshape(n, p)
             self.dt = float(k["dt"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(
-                f"source must be an export_controller JSON (A, B, C, D, dt): {exc}"
+                f"source must be an export_controller JSON (A, B, C, D, dt) with matrices of "
+                f"matching shapes: {exc}"
             ) from None
-        if self.B.shape[1] != 1 or self.C.shape[0] != 1:
-            raise ValueError("ExportedController runs single-input single-output controllers")
+        for name, value in (("ny", p), ("nu", m)):
+            if name in k and k[name] != value:
+                raise ValueError(
+                    f'source\'s "{name}" = {k[name]} does not match its D, which is '
+                    f"{m} × {p} (commands × readings)"
+                )
+        self.ny, self.nu = p, m
+        self._siso = m == 1 and p == 1
         self.delay_samples = check_delay("delay_samples", k.get("delay_samples", 0))
         self.washout_hz = k.get("washout_hz")
-        self.u_max = None if u_max is None else check_positive("u_max", u_max)
+        self.u_max, self._limit = _check_u_max(u_max, m)
         if not isinstance(anti_windup, bool):
             raise TypeError(f"anti_windup must be a bool, got {type(anti_windup).__name__}")
         if not anti_windup:
@@ -681,11 +999,17 @@ class ExportedController:
         self.reset()
 
     def __repr__(self) -> str:
-        limit = "no limit" if self.u_max is None else f"u_max {self.u_max:g}"
+        if self.u_max is None:
+            limit = "no limit"
+        elif np.ndim(self.u_max) == 0:
+            limit = f"u_max {self.u_max:g}"
+        else:
+            limit = "u_max [" + ", ".join(f"{v:g}" for v in self.u_max) + "]"
         if self.u_max is not None and not self.anti_windup:
             limit += ", no anti-windup"
+        shape = "" if self._siso else f"{self.ny} readings to {counted(self.nu, 'command')}, "
         return (
-            f"ExportedController({_states(self.A.shape[0])}, dt {self.dt:g} s, "
+            f"ExportedController({shape}{_states(self.A.shape[0])}, dt {self.dt:g} s, "
             f"delay {self.delay_samples}, washout {self.washout_hz}, {limit})"
         )
 
@@ -694,29 +1018,53 @@ class ExportedController:
         self.state = np.zeros(self.A.shape[0])
         self._started = False
 
-    def step(self, y: float) -> float:
+    def step(self, y):
         """One tick: the command for the reading ``y`` (clipped), and the state update.
 
         Parameters
         ----------
-        y : float
-            The reading ``y[k]`` (the controller's input unit, e.g. µm).
+        y : float or array_like
+            The reading ``y[k]`` (the controller's input unit, e.g. µm); the ``ny``
+            readings of the tick for a controller with several.
 
         Returns
         -------
-        float
-            The command to apply (clipped to ``±u_max``).
+        float or numpy.ndarray
+            The command to apply (clipped to ``±u_max``); the ``nu`` commands as an array
+            for a controller with several readings or commands.
+
+        Raises
+        ------
+        ValueError
+            `y` with other than ``ny`` values.
         """
-        y = float(y)
-        if not math.isfinite(y):
+        if self._siso:
+            y = float(y)
+            if not math.isfinite(y):
+                self.reset()
+                return 0.0
+            if not self._started:
+                self.state = self.X0[:, 0] * y
+                self._started = True
+            v = float(self.C[0] @ self.state + self.D[0, 0] * y)
+            u = v if self.u_max is None else min(max(v, -self.u_max), self.u_max)
+            self.state = self.A @ self.state + self.B[:, 0] * y + self.B_aw[:, 0] * (u - v)
+            return u
+        y = np.asarray(y, dtype=float).ravel()
+        if y.size != self.ny:
+            raise ValueError(
+                f"y must hold the controller's {counted(self.ny, 'reading')} (ny, the C's "
+                f"CVIB_NY) of one tick, got {y.size} value{'' if y.size == 1 else 's'}"
+            )
+        if not np.all(np.isfinite(y)):
             self.reset()
-            return 0.0
+            return np.zeros(self.nu)
         if not self._started:
-            self.state = self.X0[:, 0] * y
+            self.state = self.X0 @ y
             self._started = True
-        v = float(self.C[0] @ self.state + self.D[0, 0] * y)
-        u = v if self.u_max is None else min(max(v, -self.u_max), self.u_max)
-        self.state = self.A @ self.state + self.B[:, 0] * y + self.B_aw[:, 0] * (u - v)
+        v = self.C @ self.state + self.D @ y
+        u = v if self._limit is None else np.clip(v, -self._limit, self._limit)
+        self.state = self.A @ self.state + self.B @ y + self.B_aw @ (u - v)
         return u
 
     def run(self, y) -> np.ndarray:
@@ -725,16 +1073,61 @@ class ExportedController:
         Parameters
         ----------
         y : array_like
-            The readings, one per tick.
+            The readings, one per tick (``N``); ``N × ny`` for a controller with several
+            readings or commands (``N`` for ``ny = 1``).
 
         Returns
         -------
         numpy.ndarray
-            The commands.
+            The commands: ``N``; ``N × nu`` for a controller with several readings or
+            commands.
+
+        Raises
+        ------
+        ValueError
+            `y` not ``N × ny``.
         """
-        y = np.asarray(y, dtype=float).ravel()
         self.reset()
-        return np.array([self.step(v) for v in y])
+        if self._siso:
+            y = np.asarray(y, dtype=float).ravel()
+            return np.array([self.step(v) for v in y])
+        y = _record(y, self.ny)
+        out = np.empty((y.shape[0], self.nu))
+        for i, row in enumerate(y):
+            out[i] = self.step(row)
+        return out
+
+
+def _record(y, ny: int) -> np.ndarray:
+    """Readings as ``N × ny`` (an ``N`` vector for one reading), or ValueError."""
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 1 and ny == 1:
+        y = y[:, None]
+    if y.ndim != 2 or y.shape[1] != ny:
+        raise ValueError(
+            f"y must have shape (N, {ny}), one row of {counted(ny, 'reading')} per tick "
+            f"(ny, the C's CVIB_NY), got shape {y.shape}"
+        )
+    return y
+
+
+def _check_u_max(u_max, m: int):
+    """``u_max`` as given (float or array of ``m``) and as an array of ``m`` (or None)."""
+    if u_max is None:
+        return None, None
+    if np.ndim(u_max) == 0:
+        value = check_positive("u_max", u_max)
+        return value, np.full(m, value)
+    limits = np.asarray(u_max, dtype=float).ravel()
+    if limits.size != m:
+        raise ValueError(
+            f"u_max must be one limit or {m} (one per actuator, nu), got {limits.size}"
+        )
+    for j, v in enumerate(limits):
+        check_positive(f"u_max[{j}]", v)
+    if m == 1:
+        return float(limits[0]), limits
+    return limits, limits
 
 
 # --------------------------------------------------------------------------------------
@@ -755,16 +1148,25 @@ class RoundingEffect:
         Frequencies, Hz, 0 to Nyquist.
     sensitivity : numpy.ndarray
         ``S = 1 / (1 + P C)`` of the design, complex (float64 controller); NaN if that
-        loop is unstable (no steady state).
+        loop is unstable (no steady state). With ``p`` sensors or ``m`` actuators: the
+        output sensitivity ``S_o = (I + P C)⁻¹`` (at the sensors, ``n_f × p × p``).
     sensitivity_rounded : numpy.ndarray
         The same with the rounded coefficients (NaN if the rounded loop is unstable).
     max_change_db : float
         ``max_f |20 log10 |S_rounded| − 20 log10 |S||`` in dB (inf if the rounded loop
-        is unstable: no threshold passes it; NaN if the float64 loop already is).
+        is unstable: no threshold passes it; NaN if the float64 loop already is). MIMO:
+        the largest change of any principal gain (singular value) of ``S_o`` or of
+        ``S_i``, which is the SISO number for ``m = p = 1``.
     peak, peak_rounded : float
-        ``max |S|`` before and after (NaN for an unstable loop).
+        ``max |S|`` before and after (NaN for an unstable loop); MIMO: ``max_f σ̄(S_o)``.
     closed_loop_radius, closed_loop_radius_rounded : float
         Largest closed-loop pole magnitude before and after (``< 1``: stable).
+    sensitivity_input, sensitivity_input_rounded : numpy.ndarray
+        The input sensitivity ``S_i = (I + C P)⁻¹`` (at the actuators, ``n_f × m × m``;
+        for one actuator the loop broken there is SISO and this is ``n_f``); for a SISO
+        design the same as ``sensitivity``, ``sensitivity_rounded``.
+    peak_input, peak_input_rounded : float
+        ``max_f σ̄(S_i)`` before and after (``peak``, ``peak_rounded`` for a SISO design).
     """
 
     realization: str
@@ -777,6 +1179,10 @@ class RoundingEffect:
     peak_rounded: float
     closed_loop_radius: float
     closed_loop_radius_rounded: float
+    sensitivity_input: np.ndarray | None = field(default=None, repr=False)
+    sensitivity_input_rounded: np.ndarray | None = field(default=None, repr=False)
+    peak_input: float = math.nan
+    peak_input_rounded: float = math.nan
 
     @property
     def stable(self) -> bool:
@@ -801,9 +1207,10 @@ def rounding_effect(
     Parameters
     ----------
     design : LQGDesign
-        A single-input single-output design.
+        The design, any number of sensors and actuators (``|S|`` then means the
+        principal gains of the output and input sensitivities, :class:`RoundingEffect`).
     realization : {"modal", "companion", "design"}, default "modal"
-        The state basis whose coefficients are rounded.
+        The state basis whose coefficients are rounded (``"companion"``: SISO only).
     dtype : {"float32", "float16"}, default "float32"
         Precision of the stored coefficients.
     n_points : int, default 2001
@@ -816,29 +1223,36 @@ def rounding_effect(
     Raises
     ------
     ValueError
-        A MIMO design, an unknown `realization` or `dtype`.
+        An unknown `realization` or `dtype`; ``"companion"`` for a MIMO design.
 
     Examples
     --------
-    >>> import control, cvib
+    >>> import numpy as np, control, cvib
     >>> from cvib.export import rounding_effect
     >>> plant = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0]], 0, 0.01)
     >>> d = cvib.design(plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1)
     >>> r = rounding_effect(d)
     >>> r.stable, bool(r.max_change_db < 1e-4)
     (True, True)
+
+    Two sensors, one actuator: ``S_o`` is 2 × 2, ``S_i`` a scalar per frequency.
+
+    >>> p2 = control.ss(plant.A, plant.B, np.eye(2), 0, 0.01)
+    >>> d2 = cvib.design(p2, p2.C.T @ p2.C, 1.0, p2.B @ p2.B.T, 0.1 * np.eye(2))
+    >>> r2 = rounding_effect(d2, n_points=101)
+    >>> r2.sensitivity.shape, r2.sensitivity_input.shape, bool(r2.max_change_db < 1e-4)
+    ((101, 2, 2), (101,), True)
     """
     dtype = check_choice("dtype", dtype, ("float32", "float16"))
     n_points = check_integer("n_points", n_points, minimum=16)
     sys, form = controller_realization(design, realization)
-    if sys.ninputs != 1 or sys.noutputs != 1:
-        raise ValueError("rounding_effect is for single-input single-output designs only")
-    check_system("design.model", design.model, discrete=True, siso=True)
     plant = design.loop_plant()  # behind the computation delay the design was made for
     mats = [np.asarray(x, dtype=float) for x in control.ssdata(sys)]
     rounded = control.ss(*[m.astype(dtype).astype(float) for m in mats], sys.dt)
     exact = control.ss(*mats, sys.dt)
     f = np.linspace(0.0, 0.5 / float(sys.dt), n_points)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        return _rounding_effect_mimo(plant, exact, rounded, f, form, dtype)
     p = frequency_response(plant, f)
     with np.errstate(all="ignore"):
         s = 1.0 / (1.0 - p * frequency_response(exact, f))
@@ -867,6 +1281,70 @@ def rounding_effect(
         peak_rounded=float(np.nanmax(np.abs(s_r))) if radius_r < 1.0 else math.nan,
         closed_loop_radius=radius,
         closed_loop_radius_rounded=radius_r,
+        sensitivity_input=s,
+        sensitivity_input_rounded=s_r,
+        peak_input=float(np.nanmax(np.abs(s))) if radius < 1.0 else math.nan,
+        peak_input_rounded=float(np.nanmax(np.abs(s_r))) if radius_r < 1.0 else math.nan,
+    )
+
+
+def _sensitivities(plant: control.StateSpace, k: control.StateSpace, f: np.ndarray):
+    """Output and input sensitivities ``(I - P k)⁻¹`` (``n_f × p × p``) and ``(I - k P)⁻¹``
+    (``n_f × m × m``) of the loop ``u = k y``, from the closed loop's state space."""
+    dt = float(plant.dt)
+    out = []
+    for first, second, size in ((k, plant, plant.noutputs), (plant, k, plant.ninputs)):
+        eye = control.ss([], [], [], np.eye(size), dt)
+        loop = control.feedback(eye, control.series(first, second), sign=1)
+        out.append(np.asarray(frequency_response(loop, f)).reshape(len(f), size, size))
+    return out
+
+
+def _rounding_effect_mimo(plant, exact, rounded, f, form, dtype) -> RoundingEffect:
+    """:func:`rounding_effect` for several sensors or actuators: principal gains."""
+    radius, radius_r = _radius(plant, exact), _radius(plant, rounded)
+    s_o, s_i = _sensitivities(plant, exact, f)
+    r_o, r_i = _sensitivities(plant, rounded, f)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        change = np.concatenate(
+            [
+                np.abs(
+                    20 * np.log10(np.linalg.svd(b, compute_uv=False))
+                    - 20 * np.log10(np.linalg.svd(a, compute_uv=False))
+                ).ravel()
+                for a, b in ((s_o, r_o), (s_i, r_i))
+            ]
+        )
+    finite = np.isfinite(change)
+    max_change = float(np.max(change[finite])) if np.any(finite) else math.inf
+
+    def peak(h, rho):
+        return float(np.max(np.linalg.norm(h, ord=2, axis=(1, 2)))) if rho < 1.0 else math.nan
+
+    peaks = [peak(s_o, radius), peak(r_o, radius_r), peak(s_i, radius), peak(r_i, radius_r)]
+    nan = complex(math.nan, math.nan)
+    if radius_r >= 1.0:
+        max_change = math.inf
+        r_o, r_i = np.full_like(r_o, nan), np.full_like(r_i, nan)
+    if radius >= 1.0:
+        max_change = math.nan
+        s_o, s_i = np.full_like(s_o, nan), np.full_like(s_i, nan)
+    one = s_i.shape[1] == 1  # one actuator: the loop broken at its input is SISO
+    return RoundingEffect(
+        realization=form,
+        dtype=dtype,
+        f_hz=f,
+        sensitivity=s_o,
+        sensitivity_rounded=r_o,
+        max_change_db=max_change,
+        peak=peaks[0],
+        peak_rounded=peaks[1],
+        closed_loop_radius=radius,
+        closed_loop_radius_rounded=radius_r,
+        sensitivity_input=s_i[:, 0, 0] if one else s_i,
+        sensitivity_input_rounded=r_i[:, 0, 0] if one else r_i,
+        peak_input=peaks[2],
+        peak_input_rounded=peaks[3],
     )
 
 

@@ -4,6 +4,7 @@ against a float64 simulation of the JSON one, the realisations and the float32 r
 
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import subprocess
@@ -22,6 +23,8 @@ from cvib.export import (
     export_controller,
     rounding_effect,
 )
+from cvib.sim import hil
+from cvib.sim.beam import CantileverBeam
 
 GCC = shutil.which("gcc")
 
@@ -153,18 +156,26 @@ def test_the_json_floats_round_trip(beam):
     assert list(k)[:5] == ["A", "B", "C", "D", "dt"]
 
 
-def test_mimo_json_and_its_frequency_response():
+def two_by_two(q: float = 1.0, delay_samples: int = 0):
+    """Two modes (20, 50 Hz at 500 Hz), two coupled actuators, two sensors."""
     plant = control.append(modes([20.0], 0.002), modes([50.0], 0.002))
     plant = control.ss(plant.A, plant.B @ [[1.0, 0.3], [0.2, 1.0]], plant.C, plant.D, 0.002)
-    d = cvib.design(plant, plant.C.T @ plant.C, np.eye(2), plant.B @ plant.B.T, 1e-3 * np.eye(2))
-    k = json.loads(export_controller(d, "json"))
+    W = q * plant.C.T @ plant.C
+    return cvib.design(
+        plant, W, np.eye(2), plant.B @ plant.B.T, 1e-3 * np.eye(2), delay_samples=delay_samples
+    )
+
+
+def test_mimo_json_and_its_frequency_response():
+    d = two_by_two()
+    k = json.loads(export_controller(d, "json", delay_samples=0))  # as designed: no delay
     K = control.ss(k["A"], k["B"], k["C"], k["D"], k["dt"])
     f = np.array([0.0, 10.0, 20.0, 50.0, 200.0])
     np.testing.assert_allclose(
         _lti.frequency_response(K, f), -_lti.frequency_response(d.controller, f), rtol=1e-9
     )
-    with pytest.raises(ValueError, match='fmt="c" is for single-input single-output'):
-        export_controller(d, "c")
+    assert (k["ny"], k["nu"]) == (2, 2) and np.shape(k["X0"]) == (d.controller.nstates, 2)
+    assert np.shape(k["B_aw"]) == (d.controller.nstates, 2) and "step_n" in k["timing"]
 
 
 # ------------------------------------------------------------------------ C
@@ -378,3 +389,212 @@ def test_a_fractional_computation_delay_is_exported_and_stated():
 
     with pytest.raises(ValueError, match="the rig runs whole samples"):
         Rig(200.0).run_closed_loop(d, np.zeros(10), delay_samples=0.6)
+
+
+# ------------------------------------------------------- several sensors and actuators
+def one_by_three() -> cvib.lqg.LQGDesign:
+    """One actuator, three sensors: the paper's beam's first two modes at 1 kHz, read at
+    50, 120 and 210 mm from the clamp (the cantilever's mode shapes there, so the second
+    mode changes sign along the beam), designed for one sample of computation delay,
+    with a washout (raw readings)."""
+    beam = CantileverBeam()
+    x = np.array([0.05, 0.12, 0.21])
+    shapes = np.column_stack([beam.mode_shape(k, x) for k in (1, 2)]) / 6.0
+    single = modes(beam.natural_frequencies(2), 0.001)  # the sum of the two modes
+    T = control.ss(single.A, single.B, np.eye(4), 0, 0.001)  # the modal states
+    C = np.zeros((3, 4))
+    C[:, 0::2] = shapes  # each mode's first state is its displacement
+    plant = control.ss(T.A, T.B, C, 0, 0.001)
+    return cvib.design(
+        plant, plant.C.T @ plant.C, 1.0, 0.1 * plant.B @ plant.B.T, 1e-3 * np.eye(3),
+        delay_samples=1, washout_hz=1.0,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def mimo_designs():
+    return {"1x3": one_by_three(), "2x2": two_by_two(delay_samples=1)}
+
+
+def readings(design, n=2000, seed=0) -> np.ndarray:
+    """Random readings, N × p, with a stand-off on each sensor if the design washes out."""
+    rng = np.random.default_rng(seed)
+    p = design.model.noutputs
+    offset = 50.0 * np.arange(1, p + 1) if design.washout_hz else np.zeros(p)
+    return offset + 10.0 * rng.standard_normal((n, p))
+
+
+@needs_gcc
+@pytest.mark.parametrize("shape", ["1x3", "2x2"])
+def test_the_mimo_c_equals_the_float64_reference(mimo_designs, shape, tmp_path):
+    d = mimo_designs[shape]
+    m, p = d.model.ninputs, d.model.noutputs
+    source = export_controller(d, "c")
+    assert f"#define CVIB_NY {p}" in source and f"#define CVIB_NU {m}" in source
+    assert "void cvib_controller_step_n(const double *y, double *u)" in source
+    assert "double cvib_controller_step(double y)" not in source
+    y = readings(d)
+    compiled = hil.compile_controller(source, dt=d.dt, workdir=tmp_path)
+    assert (compiled.ny, compiled.nu) == (p, m)
+    ref = ExportedController(export_controller(d, "json"))
+    u_c, u_py = compiled.run(y), ref.run(y)
+    assert u_c.shape == u_py.shape == (len(y), m)
+    # the same products summed in another order: rounding, well below 1e-9 of the range
+    assert np.max(np.abs(u_c - u_py)) <= 1e-9 * np.max(np.abs(u_py))
+    assert np.max(np.abs(u_py)) > 1.0  # (a test that cannot pass on zeros)
+
+
+@needs_gcc
+@pytest.mark.parametrize("shape", ["1x3", "2x2"])
+def test_the_mimo_clip_feeds_the_state_the_commands_applied(mimo_designs, shape, tmp_path):
+    d = mimo_designs[shape]
+    m = d.model.ninputs
+    source, text = export_controller(d, "c"), export_controller(d, "json")
+    y = readings(d, seed=1)
+    free = ExportedController(text).run(y)
+    top = 0.5 * np.max(np.abs(free), axis=0)  # half of each command's range
+    limits = [float(np.min(top))] + ([top] if m > 1 else [])  # one for all; one each
+    for k, u_max in enumerate(limits):
+        compiled = hil.compile_controller(source, dt=d.dt, u_max=u_max, workdir=tmp_path / str(k))
+        ref = ExportedController(text, u_max=u_max)
+        u_c, u_py = compiled.run(y), ref.run(y)
+        bound = np.broadcast_to(u_max, (m,))
+        assert np.max(np.abs(u_c - u_py)) <= 1e-9 * np.max(bound)
+        assert np.all(np.abs(u_c) <= bound * (1 + 1e-15)) and np.any(np.abs(free) > bound)
+        # anti-windup: the state saw the clipped commands, so after the first clip the
+        # commands differ from the free run's clipped (and from a blind state's)
+        blind = ExportedController(text, u_max=u_max, anti_windup=False).run(y)
+        first = int(np.argmax(np.any(np.abs(free) > bound, axis=1)))
+        later = slice(first + 1, None)
+        assert (
+            np.max(np.abs(u_py[later] - np.clip(free, -bound, bound)[later])) > 1e-6 * bound.max()
+        )
+        assert np.max(np.abs(u_py[later] - blind[later])) > 1e-6 * bound.max()
+
+
+@pytest.mark.parametrize("shape", ["1x3", "2x2"])
+def test_the_mimo_reference_equals_the_designs_controller(mimo_designs, shape):
+    """ExportedController (modal basis, sign folded in) against python-control's
+    simulation of the design's own -F(z), from its state at rest on the first readings."""
+    d = mimo_designs[shape]
+    y = readings(d, seed=2)
+    u = ExportedController(export_controller(d, "json")).run(y)
+    A, B = np.asarray(d.controller.A), np.asarray(d.controller.B)
+    x0 = np.linalg.solve(np.eye(A.shape[0]) - A, B @ y[0])
+    u_ref = -control.forced_response(d.controller, U=y.T, X0=x0).outputs
+    u_ref = np.atleast_2d(u_ref).T
+    assert u.shape == u_ref.shape
+    # modal basis against the design's: the state basis changes rounding only
+    assert np.max(np.abs(u - u_ref)) <= 1e-9 * np.max(np.abs(u_ref))
+    if d.washout_hz:  # raw readings at rest: no command
+        k = ExportedController(export_controller(d, "json"))
+        assert np.max(np.abs(k.run(np.tile(y[0], (50, 1))))) <= 1e-9 * np.max(np.abs(u_ref))
+
+
+@needs_gcc
+def test_a_non_finite_reading_resets_the_mimo_controller(mimo_designs, tmp_path):
+    d = mimo_designs["1x3"]
+    compiled = hil.compile_controller(export_controller(d, "c"), dt=d.dt, workdir=tmp_path)
+    ref = ExportedController(export_controller(d, "json"))
+    y = readings(d, n=300, seed=3)
+    bad = y.copy()
+    bad[100, 2] = np.inf
+    for k in (compiled, ref):
+        u = k.run(bad)
+        assert np.all(u[100] == 0.0)
+        np.testing.assert_allclose(u[101:], k.run(y[101:]), rtol=0, atol=1e-12)
+
+
+def test_the_siso_source_keeps_its_scalar_step(beam):
+    source = export_controller(beam, "c")
+    assert "double cvib_controller_step(double y)" in source
+    assert "CVIB_NY" not in source and "step_n" not in source
+    k = json.loads(export_controller(beam, "json"))
+    assert (k["ny"], k["nu"]) == (1, 1)
+    ref = ExportedController(k)
+    assert isinstance(ref.step(1.0), float) and ref.run(np.ones(5)).shape == (5,)
+
+
+def test_mimo_bad_input_names_both_sides(mimo_designs):
+    d = mimo_designs["1x3"]
+    k = ExportedController(export_controller(d, "json"))
+    with pytest.raises(ValueError, match=r"3 readings .* got 2 values"):
+        k.step([1.0, 2.0])
+    with pytest.raises(ValueError, match=r"shape \(N, 3\).* got shape \(10, 2\)"):
+        k.run(np.zeros((10, 2)))
+    with pytest.raises(ValueError, match=r"u_max must be one limit or 2 .* got 3"):
+        ExportedController(export_controller(mimo_designs["2x2"], "json"), u_max=[1, 2, 3])
+    with pytest.raises(ValueError, match=r"u_max\[1\] must be > 0"):
+        ExportedController(export_controller(mimo_designs["2x2"], "json"), u_max=[1, 0])
+    text = json.loads(export_controller(d, "json"))
+    with pytest.raises(ValueError, match=r'"ny" = 2 does not match its D, which is 1 × 3'):
+        ExportedController(text | {"ny": 2})
+    # a design whose plant is not the one its controller was built for
+    bad = copy.copy(d)
+    object.__setattr__(bad, "model", mimo_designs["2x2"].model)
+    with pytest.raises(ValueError, match=r"plant .* 2 outputs and 2 inputs .* reads 3 outputs"):
+        export_controller(bad, "c")
+    with pytest.raises(ValueError, match='realization="companion" is for SISO'):
+        rounding_effect(d, realization="companion")
+
+
+@needs_gcc
+def test_a_per_actuator_limit_list_of_the_wrong_length_does_not_compile(mimo_designs, tmp_path):
+    (tmp_path / "c.c").write_text(export_controller(mimo_designs["2x2"], "c"))
+    flags = [f for f in hil.GCC_FLAGS if f != "-shared"]
+    for values, ok in (("{1.0, 2.0}", True), ("{1.0}", False), ("{1.0, 2.0, 3.0}", False)):
+        done = subprocess.run(
+            [GCC, *flags, "-fsyntax-only", f"-DCVIB_U_MAX_EACH={values}", "c.c"],
+            cwd=tmp_path, capture_output=True, text=True,
+        )  # fmt: skip
+        assert (done.returncode == 0) is ok, done.stderr
+
+
+def test_the_export_refuses_an_unsafe_mimo_loop():
+    # designed without delay, checked with one sample: both actuators' loops are fragile
+    d = two_by_two()
+    late = cvib._lti.with_input_delay(d.model, 1)
+    # independently: loop at a time, the second input's sensitivity S_i[1, 1] with the
+    # first loop closed, from the frequency responses; a margin for all inputs at once
+    # is at most the margin of one loop at a time
+    f = np.linspace(0.0, 250.0, 4001)
+    P = _lti.frequency_response(late, f)
+    K = -_lti.frequency_response(d.controller, f)  # u = K y
+    S_i = np.linalg.inv(np.eye(2) - K @ P)
+    alpha_1 = 1.0 / np.max(np.abs(S_i[:, 1, 1] - 0.5))
+    assert alpha_1 < cvib.export.MIN_DISK_MARGIN
+    with pytest.raises(ValueError, match="disk margin at the 2 actuator inputs"):
+        export_controller(d, "c")
+    assert "step_n" in export_controller(d, "c", delay_samples=0)  # as it was designed
+    # a higher gain: the late loop is unstable, by its closed-loop poles
+    hot = two_by_two(q=10.0)
+    radius = float(np.max(np.abs(control.feedback(late, hot.controller).poles())))
+    assert radius > 1.0
+    with pytest.raises(ValueError, match=rf"unstable \(closed-loop radius {radius:.4f}\)"):
+        export_controller(hot, "json")
+    with pytest.warns(UserWarning, match="exported anyway"):
+        export_controller(hot, "json", check=False)
+
+
+def test_the_mimo_rounding_check(mimo_designs):
+    d = mimo_designs["1x3"]
+    r = rounding_effect(d, n_points=501)
+    assert r.stable and r.max_change_db < 1e-3
+    assert r.sensitivity.shape == (501, 3, 3) and r.sensitivity_input.shape == (501,)
+    # independently: one actuator, so at its input the loop is SISO, S_i = 1 / (1 - K P)
+    P = _lti.frequency_response(d.loop_plant(), r.f_hz)[:, :, 0]  # N × 3
+    K = -_lti.frequency_response(d.controller, r.f_hz)[:, 0, :]  # N × 3
+    s_i = 1.0 / (1.0 - np.sum(K * P, axis=1))
+    np.testing.assert_allclose(r.sensitivity_input, s_i, rtol=1e-8)
+    assert r.peak_input == pytest.approx(np.max(np.abs(s_i)), rel=1e-8)
+    # S_o = I + P K S_i (push-through) and its largest singular value
+    s_o = np.eye(3) + P[:, :, None] * K[:, None, :] * s_i[:, None, None]
+    np.testing.assert_allclose(r.sensitivity, s_o, rtol=1e-8, atol=1e-8)
+    assert r.peak == pytest.approx(np.max(np.linalg.norm(s_o, ord=2, axis=(1, 2))), rel=1e-8)
+    # the float64 and rounded loops' radii agree with python-control's closed loop
+    rho = np.max(np.abs(control.feedback(d.loop_plant(), d.controller).poles()))
+    assert r.closed_loop_radius == pytest.approx(rho, rel=1e-9)
+    r22 = rounding_effect(mimo_designs["2x2"], n_points=201)
+    assert r22.sensitivity_input.shape == (201, 2, 2) and r22.max_change_db < 1e-3
+    # float16 moves the principal gains by more than float32 does
+    assert rounding_effect(d, n_points=501, dtype="float16").max_change_db > r.max_change_db
