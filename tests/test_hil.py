@@ -66,3 +66,49 @@ def test_strict_compile_errors_are_reported(tmp_path):
                                workdir=tmp_path)  # fmt: skip
     with pytest.raises(ValueError, match="u_max must be > 0"):
         hil.compile_controller("", dt=0.005, u_max=0.0, workdir=tmp_path)
+
+
+def _one_by_two():
+    """One actuator, two sensors (a mode read at two places), one sample of delay."""
+    import control
+
+    import cvib
+
+    plant = control.ss(
+        [[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], [[1.0, 0.0], [0.4, 0.8]], 0, 0.01
+    )
+    return cvib.design(
+        plant, plant.C.T @ plant.C, 1.0, plant.B @ plant.B.T, 0.1 * np.eye(2), delay_samples=1
+    )
+
+
+def test_a_mimo_source_is_loaded_through_step_n(tmp_path):
+    if shutil.which("gcc") is None:
+        if in_ci():
+            pytest.fail("gcc not found on PATH: in CI the exported C must be compiled")
+        pytest.skip("no gcc")
+    d = _one_by_two()
+    source = export_controller(d, "c")
+    k = hil.compile_controller(source, dt=0.01, u_max=0.5, workdir=tmp_path)
+    assert (k.ny, k.nu) == (2, 1) and "2 readings to 1 command" in repr(k)
+    ref = ExportedController(export_controller(d, "json"), u_max=0.5)
+    y = np.random.default_rng(0).standard_normal((400, 2)) * 5.0
+    u_c, u_py = k.run(y), ref.run(y)
+    assert u_c.shape == (400, 1) and np.any(np.abs(u_py) >= 0.5)  # it clipped
+    assert np.max(np.abs(u_c - u_py)) <= 1e-9 * 0.5
+    # a second library in the same folder has a state of its own
+    free = hil.compile_controller(source, dt=0.01, workdir=tmp_path)
+    assert free.path != k.path
+    k.reset()
+    free.reset()
+    first = k.step(y[0])
+    free.step(y[0])
+    free.step(y[1])
+    np.testing.assert_allclose(k.step(y[1]), ref.run(y[:2])[1], rtol=0, atol=1e-12)
+    assert first.shape == (1,)
+    with pytest.raises(ValueError, match=r"2 readings \(CVIB_NY\) of one tick, got 3 values"):
+        k.step([1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"shape \(N, 2\).* got shape \(5,\)"):
+        k.run(np.zeros(5))
+    with pytest.raises(ValueError, match=r"u_max must be one limit or 1 .* got 2"):
+        hil.compile_controller(source, dt=0.01, u_max=[1.0, 2.0], workdir=tmp_path)
