@@ -703,13 +703,13 @@ def _c_source_n(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
     n, (m, p) = A.shape[0], D.shape
     if delay == 0:
         when = [
-            " * and write the returned u at once, within the same tick (no",
-            " * computation delay: the loop was checked without one).",
+            " * and write u at once, within the same tick (no computation",
+            " * delay: the loop was checked without one).",
         ]
     else:
         at = _when(delay)
         when = [
-            f" * and write the returned u {'' if isinstance(delay, float) else 'at '}{at}:",
+            f" * and write u {'' if isinstance(delay, float) else 'at '}{at}:",
             f" * {delay:g} sample(s) of computation delay, as the loop was checked.",
         ]
     if washout_hz is None:
@@ -733,7 +733,7 @@ def _c_source_n(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
         " * tick t[k]:",
         " *     cvib_controller_step_n(y, u);",
         " * with y[CVIB_NY] the readings y[k] (in the design's output order) and",
-        " * u[CVIB_NU] the commands it writes (in the design's input order),",
+        " * u[CVIB_NU] the commands (in the design's input order),",
         *when,
         *reading,
         " * Define CVIB_U_MAX (e.g. -DCVIB_U_MAX=10.0) to clip every u[j] to",

@@ -598,3 +598,19 @@ def test_the_mimo_rounding_check(mimo_designs):
     assert r22.sensitivity_input.shape == (201, 2, 2) and r22.max_change_db < 1e-3
     # float16 moves the principal gains by more than float32 does
     assert rounding_effect(d, n_points=501, dtype="float16").max_change_db > r.max_change_db
+
+
+def test_the_mimo_export_does_not_depend_on_the_plants_state_basis(mimo_designs):
+    d = mimo_designs["1x3"]
+    P = d.model
+    T = np.random.default_rng(4).standard_normal((P.nstates, P.nstates)) + 3 * np.eye(4)
+    Ti = np.linalg.inv(T)
+    moved = control.ss(Ti @ P.A @ T, Ti @ P.B, P.C @ T, P.D, P.dt)
+    d2 = cvib.design(
+        moved, T.T @ d.Q[:4, :4] @ T, d.R, Ti @ d.QN[:4, :4] @ Ti.T, d.RN,
+        delay_samples=1, washout_hz=1.0,
+    )  # fmt: skip
+    y = readings(d, seed=5)
+    u1 = ExportedController(export_controller(d, "json")).run(y)
+    u2 = ExportedController(export_controller(d2, "json")).run(y)
+    assert np.max(np.abs(u1 - u2)) <= 1e-8 * np.max(np.abs(u1))

@@ -2,8 +2,10 @@
 
 :func:`compile_controller` compiles the C source of :func:`cvib.export_controller` with
 ``gcc -std=c99 -Wall -Wextra -pedantic -Werror`` into a shared library and loads it with
-``ctypes``; the :class:`CompiledController` it returns has the ``reset()`` and
-``step(y)`` of :class:`cvib.export.ExportedController`, so
+``ctypes``; the :class:`CompiledController` it returns has the ``reset()``,
+``step(y)`` and ``run(y)`` of :class:`cvib.export.ExportedController` (on floats for a
+SISO source, on arrays through ``cvib_controller_step_n`` for one with ``CVIB_NY``
+readings and ``CVIB_NU`` commands), so
 :meth:`cvib.sim.rig.Rig.run_closed_loop` runs the compiled code sample by sample against
 the rig's exact sampled beam: its computation delay, the amplifier's limit, the analog
 anti-alias filter, the ADC and DAC, the sensor noise and the raw reading. That is the loop
