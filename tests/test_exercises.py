@@ -3,9 +3,10 @@
 An exercise should be attemptable from what the page shows: its set-up may use what the
 chapter defined before it, never what an earlier solution defined. For each notebook of the
 book, the cells from a ``{solution-start}`` markdown cell to its ``{solution-end}`` cell
-(both included; a cell that ends one solution and starts the next goes too) are dropped, and
-the rest is executed with nbclient in a fresh kernel, in the book's folder (where nbval runs
-the chapters), from a copy in ``tmp_path``. Slow: it executes the whole book once more.
+(both included; a cell that ends one solution and starts the next goes too) and the grader's
+check cells (tagged ``autograder``) are dropped, and the rest is executed with nbclient in a
+fresh kernel, in the book's folder (where nbval runs the chapters), from a copy in
+``tmp_path``. Slow: it executes the whole book once more.
 """
 
 import os
@@ -26,6 +27,8 @@ def without_solutions(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
     """A copy of ``nb`` without the cells of its exercises' solutions."""
     kept, inside = [], False
     for cell in nb.cells:
+        if "autograder" in cell.metadata.get("tags", []):
+            continue  # the grader's checks go with the solutions
         markers = MARKER.findall(cell.source) if cell.cell_type == "markdown" else []
         if not inside and not markers:
             kept.append(cell)
@@ -41,10 +44,11 @@ def test_the_solutions_are_found():
     stripped = without_solutions(nb)
     sources = "".join(c.source for c in stripped.cells)
     assert "{solution" not in sources
-    assert "{exercise} The scalar Riccati equation" not in sources  # shares a cell
-    assert "{exercise-start} The horizon at 2 kHz" not in sources  # ditto
+    assert "{exercise} The scalar Riccati equation" in sources  # a statement stays
+    assert "{exercise-start} The horizon at 2 kHz" in sources  # ditto
+    assert "# autograder:" not in sources  # the grader's checks go
     assert "FS_FAST = 2000.0" in sources  # an exercise's set-up stays
-    assert "solve_discrete_are" not in sources  # a solution's code goes
+    assert "k_gain = p / (1 + p)" not in sources  # a solution's code goes
     assert len(stripped.cells) < len(nb.cells)
 
 
