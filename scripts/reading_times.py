@@ -77,7 +77,7 @@ SYLLABUS: tuple[tuple[int, str, tuple[str, ...]], ...] = (
         "Uncertainty and robustness",
         ("07_uncertainty.ipynb", "07b_predicting_robustness.ipynb"),
     ),
-    (10, "Project: your own structure", ("05b_own_structure.ipynb",)),
+    (10, "Project: your own structure", ("05b_own_structure.ipynb", "05c_many_sensors.ipynb")),
 )
 
 # Chapter numbers as the book shows them (multitoc numbering over the numbered parts)
@@ -98,6 +98,9 @@ NUMBERED = (
     "07b_predicting_robustness",
     "08_subspace_accuracy",
 )
+# Pages that are numbered sections of a chapter (``sections:`` under it in _toc.yml), as the
+# book numbers them: the chapter's stem and the section's place in it
+SECTIONS = {"05c_many_sensors": ("05b_own_structure", 1)}
 
 _SOLUTION = re.compile(
     r"^(?P<f>`{3,}):?\{solution-start\}.*?^(?P=f)\{solution-end\}[^\n]*\n(?P=f)[ \t]*$"
@@ -218,15 +221,18 @@ class Chapter:
     run_s: float | None
 
     @property
-    def number(self) -> int | None:
-        """The chapter's number in the book, None for an unnumbered page."""
+    def number(self) -> str | None:
+        """The page's number in the book ("9", or "9.1" for a section), None if unnumbered."""
         stem = Path(self.file).stem
-        return NUMBERED.index(stem) + 1 if stem in NUMBERED else None
+        if stem in SECTIONS:
+            chapter, place = SECTIONS[stem]
+            return f"{NUMBERED.index(chapter) + 1}.{place}"
+        return str(NUMBERED.index(stem) + 1) if stem in NUMBERED else None
 
     @property
     def label(self) -> str:
         """The number of a chapter, a link to an unnumbered page (by its title)."""
-        return str(self.number) if self.number else f"{{doc}}`{Path(self.file).stem}`"
+        return self.number if self.number else f"{{doc}}`{Path(self.file).stem}`"
 
     @property
     def reading_min(self) -> int:

@@ -42,8 +42,11 @@ def test_every_chapter_is_in_the_syllabus_once():
     assert [w for w, _, _ in rt.SYLLABUS] == list(range(1, 11))
     # the numbered parts only (the Labs and the Appendices are not numbered)
     numbered = "".join(p for p in toc.split("  - caption: ") if "numbered: true" in p)
-    chapters = re.findall(r"file: (\S+)", numbered)
+    chapters = re.findall(r"^      - file: (\S+)", numbered, re.MULTILINE)
     assert tuple(chapters) == rt.NUMBERED  # the book's chapter numbers
+    sections = re.findall(r"^          - file: (\S+)", numbered, re.MULTILINE)
+    assert set(sections) == set(rt.SECTIONS)  # and its numbered sections
+    chapters += sections
     for stem in chapters:
         assert any(Path(f).stem == stem for f in files), stem
     for f in files:
