@@ -88,6 +88,7 @@ parts:
           - file: api/book/static_explorers
           - file: api/book/own_data
           - file: api/book/ac_estimators
+          - file: api/book/grading
       - file: references
       - file: changelog
       - file: status

@@ -1,65 +1,67 @@
-"""Every chapter runs top to bottom with every exercise's solution removed.
+"""Every chapter runs without its solutions, and its autograder fails on what is left.
 
 An exercise should be attemptable from what the page shows: its set-up may use what the
-chapter defined before it, never what an earlier solution defined. For each notebook of the
-book, the cells from a ``{solution-start}`` markdown cell to its ``{solution-end}`` cell
-(both included; a cell that ends one solution and starts the next goes too) are dropped, and
-the rest is executed with nbclient in a fresh kernel, in the book's folder (where nbval runs
-the chapters), from a copy in ``tmp_path``. Slow: it executes the whole book once more.
+chapter defined before it, never what an earlier solution defined. Each notebook of the book
+is stripped as the student edition strips it (:func:`cvib.book.grading.strip_solutions`: the
+solution regions and the autograder checks go, every statement stays) and graded with its
+own checks (:func:`cvib.book.grading.grade`, a fresh kernel in the book's folder): no cell
+of the stripped notebook may raise, and every check must fail, since the names it tests are
+defined by the solution only. Slow: it executes the whole book once more.
+
+The other half, that every check passes on the instructor's solutions, is nbval's run of the
+chapters (the checks execute in place, right after their solutions).
 """
 
 import os
-import re
 from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
+
+from cvib.book.grading import answer_key, exercise_labels, grade, strip_solutions
 
 ROOT = Path(__file__).resolve().parents[1]
 BOOK = ROOT / "book"
-CHAPTERS = sorted(p.name for p in BOOK.glob("*.ipynb"))
-MARKER = re.compile(r"\{solution-(start|end)\}")
-
-
-def without_solutions(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
-    """A copy of ``nb`` without the cells of its exercises' solutions."""
-    kept, inside = [], False
-    for cell in nb.cells:
-        markers = MARKER.findall(cell.source) if cell.cell_type == "markdown" else []
-        if not inside and not markers:
-            kept.append(cell)
-        if markers:
-            inside = markers[-1] == "start"
-    out = nbformat.from_dict(dict(nb))
-    out.cells = kept
-    return out
+NOTEBOOKS = sorted(p.relative_to(BOOK).as_posix() for p in BOOK.rglob("*.ipynb"))
+NOTEBOOKS = [n for n in NOTEBOOKS if not n.startswith("_build/")]
 
 
 def test_the_solutions_are_found():
     nb = nbformat.read(BOOK / "00_one_mode.ipynb", as_version=4)
-    stripped = without_solutions(nb)
+    stripped = strip_solutions(nb)
     sources = "".join(c.source for c in stripped.cells)
     assert "{solution" not in sources
-    assert "{exercise} The scalar Riccati equation" not in sources  # shares a cell
-    assert "{exercise-start} The horizon at 2 kHz" not in sources  # ditto
+    assert "{exercise} The scalar Riccati equation" in sources  # a statement of its own
+    assert "{exercise-start} The horizon at 2 kHz" in sources  # ditto
     assert "FS_FAST = 2000.0" in sources  # an exercise's set-up stays
-    assert "solve_discrete_are" not in sources  # a solution's code goes
+    assert "scipy.linalg.solve_discrete_are(one, one, one, one)" not in sources  # solution code
     assert len(stripped.cells) < len(nb.cells)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("chapter", CHAPTERS)
-def test_chapter_runs_without_its_solutions(chapter, tmp_path, monkeypatch):
-    nb = without_solutions(nbformat.read(BOOK / chapter, as_version=4))
-    copy = tmp_path / chapter
-    nbformat.write(nb, copy)
+@pytest.mark.parametrize("chapter", NOTEBOOKS)
+def test_chapter_runs_without_its_solutions(chapter, monkeypatch):
+    nb = nbformat.read(BOOK / chapter, as_version=4)
+    labels = exercise_labels(nb)
+    if not labels:
+        pytest.skip(f"{chapter} has no exercises")
+    try:
+        key, unchecked = answer_key(nb), None
+    except ValueError as error:
+        key, unchecked = [], str(error)  # still run it without its solutions
+    stripped = strip_solutions(nb)
+    assert exercise_labels(stripped) == labels, "a statement did not survive the strip"
+
     path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     monkeypatch.setenv("PYTHONPATH", path)  # the kernel imports this checkout's cvib
-    client = NotebookClient(
-        nbformat.read(copy, as_version=4),
-        timeout=900,
-        kernel_name="python3",
-        resources={"metadata": {"path": str(BOOK)}},
+    report = grade(stripped, key, workdir=(BOOK / chapter).parent)
+    assert not report.warnings, report.warnings
+    assert not report.errors, (
+        f"{chapter} without its solutions: cells that raised (index in the stripped "
+        f"notebook, exception): {report.errors}"
     )
-    client.execute()  # raises CellExecutionError, naming the cell, on the first error
+    passing = report.table.loc[report.table["passed"], "exercise"].tolist()
+    assert not passing, (
+        f"{chapter}: checks that pass without their solution (they must fail): {passing}"
+    )
+    assert unchecked is None, f"{chapter}: {unchecked} (see CONTRIBUTING, 'Exercises')"
