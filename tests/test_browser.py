@@ -253,3 +253,150 @@ def test_index_sends_the_reader_to_the_first_page():
     assert _is_redirect(index), "index.html is a page of its own: add it to the page checks"
     target = re.search(r'url=([^"]+)"', index.read_text(encoding="utf-8")).group(1)
     assert target in PAGES, f"index.html sends the reader to {target}, which is not a page"
+
+
+# The student edition (scripts/student_edition.py): the same book without the worked
+# solutions, in book/_build/student/html (or CVIB_STUDENT_HTML). Required, like the full
+# build, with CVIB_REQUIRE_BUILD=1 (.ci/run builds it after the full book).
+STUDENT = Path(os.environ.get("CVIB_STUDENT_HTML", ROOT / "book" / "_build" / "student" / "html"))
+# sphinx-exercise's solution admonition (<div class="solution dropdown admonition" ...>) and
+# its title ("Solution to Exercise 3")
+SOLUTION_CLASS = re.compile(r"""class=["'][^"']*\bsolution\b""")
+SOLUTION_TITLE = re.compile(r"Solution to\s*(<[^>]*>\s*)*Exercise")
+SOLUTION_MARKER = re.compile(r"\{solution(-start|-end)?\}")
+
+
+def _student_pages() -> list[str]:
+    if not (STUDENT / "index.html").exists():
+        return []
+    return sorted(
+        p.relative_to(STUDENT).as_posix()
+        for p in STUDENT.rglob("*.html")
+        if not p.relative_to(STUDENT).parts[0].startswith(("_", "reports"))
+        and p.name not in NOT_PAGES
+        and not _is_redirect(p)
+    )
+
+
+def _exercise_pages() -> dict[str, list[str]]:
+    """Each page of the book with exercises (``00_one_mode.html``) and their labels."""
+    from cvib.book.grading import exercise_labels
+
+    book = ROOT / "book"
+    pages: dict[str, list[str]] = {}
+    for source in sorted(book.rglob("*.ipynb")):
+        if "_build" not in source.parts and (labels := exercise_labels(source)):
+            pages[source.relative_to(book).with_suffix(".html").as_posix()] = labels
+    for source in sorted(book.rglob("*.md")):
+        if "_build" in source.parts:
+            continue
+        labels = re.findall(
+            r"^[`:]{3,}\{exercise(?:-start)?\}[^\n]*\n(?:[ \t]*:[\w-]+:[^\n]*\n)*?"
+            r"[ \t]*:label:[ \t]*(\S+)",
+            source.read_text(encoding="utf-8"),
+            re.M,
+        )
+        if labels:
+            pages[source.relative_to(book).with_suffix(".html").as_posix()] = labels
+    return pages
+
+
+def _student_built() -> list[str]:
+    pages = _student_pages()
+    if not pages:
+        _missing(f"no student edition in {STUDENT}: run `python scripts/student_edition.py`")
+    return pages
+
+
+def test_the_student_edition_shows_every_exercise_and_no_solution():
+    pages = _student_built()
+    problems = []
+    for page in pages:
+        text = (STUDENT / page).read_text(encoding="utf-8")
+        if SOLUTION_CLASS.search(text):
+            problems.append(f"{page}: a solution admonition")
+        if SOLUTION_TITLE.search(text) or SOLUTION_MARKER.search(text):
+            problems.append(f"{page}: a solution's title or marker")
+        if "Student edition" not in text:
+            problems.append(f"{page}: no student-edition banner")
+    exercises = _exercise_pages()
+    assert exercises, "no exercise found in the book's sources"
+    for page, labels in exercises.items():
+        if page not in pages:
+            problems.append(f"{page}: not in the student edition")
+            continue
+        text = (STUDENT / page).read_text(encoding="utf-8")
+        missing = [label for label in labels if f'id="{label}"' not in text]
+        if missing:
+            problems.append(f"{page}: exercise statements missing: {missing}")
+    assert not problems, "\n  ".join(["the student edition:", *problems])
+
+
+def test_the_student_edition_downloads_hold_no_solution():
+    import nbformat
+
+    pages = _student_built()
+    sources = STUDENT / "_sources"
+    notebooks = sorted(sources.rglob("*.ipynb"))
+    assert notebooks, f"no downloadable notebook in {sources}"
+    problems = []
+    for path in notebooks:
+        nb = nbformat.read(path, as_version=4)
+        name = path.relative_to(sources).as_posix()
+        for i, cell in enumerate(nb.cells):
+            if cell.cell_type == "markdown" and SOLUTION_MARKER.search(cell.source):
+                problems.append(f"{name}: cell {i} holds a solution marker")
+            tags = cell.get("metadata", {}).get("tags", [])
+            if "autograder" in tags or cell.source.lstrip().startswith("# autograder:"):
+                problems.append(f"{name}: cell {i} is an autograder check")
+    for path in sorted(sources.rglob("*.md")):
+        if SOLUTION_MARKER.search(path.read_text(encoding="utf-8")):
+            problems.append(f"{path.relative_to(sources)}: a solution directive")
+    # the download button of every page points into _sources (checked above)
+    linked = 0
+    for page in pages:
+        text = (STUDENT / page).read_text(encoding="utf-8")
+        for href in re.findall(r'href="([^"#?]*_sources/[^"#?]+)"', text):
+            target = ((STUDENT / page).parent / href).resolve()
+            linked += 1
+            if not target.is_file() or sources.resolve() not in target.parents:
+                problems.append(f"{page}: its download link {href} leads nowhere checked")
+    if not linked:
+        problems.append("no page links a downloadable source")
+    assert not problems, "\n  ".join(["the student edition's downloads:", *problems])
+
+
+@pytest.mark.parametrize("page", sorted(_exercise_pages()))
+def test_the_student_edition_in_the_browser(driver_student, page):
+    """As a reader sees it: each exercise is shown, no solution or its toggle is."""
+    driver_student.get((STUDENT / page).as_uri())
+    seen = driver_student.execute_script(
+        r"""
+const main = document.querySelector("main") || document.body;
+return {
+  exercises: [...main.querySelectorAll("div.exercise")].map(e => e.id),
+  solutions: main.querySelectorAll("div.solution, details.solution").length,
+  text: main.innerText,
+  banner: (document.querySelector(".bd-header-announcement") || {}).innerText || "",
+};"""
+    )
+    labels = _exercise_pages()[page]
+    assert set(labels) <= set(seen["exercises"]), f"{page}: exercises shown {seen['exercises']}"
+    assert seen["solutions"] == 0, f"{page}: {seen['solutions']} solution admonitions"
+    assert not SOLUTION_TITLE.search(seen["text"]), f"{page}: a solution's title shows"
+    assert "Student edition" in seen["banner"], f"{page}: banner {seen['banner']!r}"
+
+
+@pytest.fixture(scope="module")
+def driver_student(tmp_path_factory):
+    _student_built()
+    if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
+        _missing("Chromium or chromedriver missing: apt-get install chromium chromium-driver")
+    browser = chrome(
+        tmp_path_factory.mktemp("student-browser"),
+        width=1280,
+        extra=("--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE localhost",),
+    )
+    browser.set_page_load_timeout(60)
+    yield browser
+    browser.quit()
