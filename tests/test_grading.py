@@ -279,6 +279,7 @@ def test_a_check_is_a_frozen_record():
     assert check == Check("ex-a", "assert x", None, "abc")
 
 
+@pytest.mark.slow  # two kernels and a fresh interpreter
 def test_the_command_line_exit_status(tmp_path, capsys):
     """0 when every exercise passes (in this process), 1 otherwise (in a shell)."""
     nbformat.write(INSTRUCTOR, tmp_path / "key.ipynb")
