@@ -315,8 +315,11 @@ def test_the_student_edition_shows_every_exercise_and_no_solution():
         text = (STUDENT / page).read_text(encoding="utf-8")
         if SOLUTION_CLASS.search(text):
             problems.append(f"{page}: a solution admonition")
-        if SOLUTION_TITLE.search(text) or SOLUTION_MARKER.search(text):
-            problems.append(f"{page}: a solution's title or marker")
+        if SOLUTION_TITLE.search(text):
+            problems.append(f"{page}: a solution's title")
+        # (the API reference of cvib.book.grading names the markers it strips)
+        if SOLUTION_MARKER.search(text) and not page.startswith("api"):
+            problems.append(f"{page}: a solution's marker")
         if "Student edition" not in text:
             problems.append(f"{page}: no student-edition banner")
     exercises = _exercise_pages()

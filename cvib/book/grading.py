@@ -117,7 +117,7 @@ class Check:
     statement_id: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GradeReport:
     """What :func:`grade` found: one row per exercise, and the student's errors.
 
