@@ -13,6 +13,7 @@ chapters (the checks execute in place, right after their solutions).
 """
 
 import os
+import re
 from pathlib import Path
 
 import nbformat
@@ -65,3 +66,53 @@ def test_chapter_runs_without_its_solutions(chapter, monkeypatch):
         f"{chapter}: checks that pass without their solution (they must fail): {passing}"
     )
     assert unchecked is None, f"{chapter}: {unchecked} (see CONTRIBUTING, 'Exercises')"
+
+
+_SOLUTION_OF = re.compile(r"^[ \t]*(?:`{3,}|:{3,})\{solution(?:-start)?\}[ \t]+(\S+)", re.M)
+_SOLUTION_END = re.compile(r"^[ \t]*(?:`{3,}|:{3,})\{solution-end\}", re.M)
+
+
+def _solution_ends(nb) -> dict[str, int]:
+    """Each solution's exercise label and the index of the cell that ends it (the
+    ``{solution-end}`` of a gated one, the cell of a one-cell ``{solution}`` block)."""
+    ends, open_label = {}, None
+    for index, cell in enumerate(nb.cells):
+        if cell.cell_type != "markdown":
+            continue
+        if open_label is not None and _SOLUTION_END.search(cell.source):
+            ends[open_label], open_label = index, None
+        for m in _SOLUTION_OF.finditer(cell.source):
+            if "{solution-start}" in m.group(0):
+                open_label = m.group(1)
+            else:
+                ends[m.group(1)] = index
+    return ends
+
+
+@pytest.mark.parametrize("chapter", NOTEBOOKS)
+def test_every_exercise_has_one_check_right_after_its_solution(chapter):
+    nb = nbformat.read(BOOK / chapter, as_version=4)
+    labels = exercise_labels(nb)
+    if not labels:
+        pytest.skip(f"{chapter} has no exercises")
+    checks = {}
+    for index, cell in enumerate(nb.cells):
+        tags = cell.get("metadata", {}).get("tags", [])
+        if cell.cell_type == "code" and "autograder" in tags:
+            head = cell.source.split("\n", 1)[0]
+            checks.setdefault(head.removeprefix("# autograder:").strip(), []).append(index)
+            assert "remove-cell" in tags, f"{chapter}: the check in cell {index} is not hidden"
+    ends = _solution_ends(nb)
+    problems = []
+    for label in labels:
+        found = checks.get(label, [])
+        if len(found) != 1:
+            problems.append(f"{label}: {len(found)} checks (expected exactly one)")
+        elif label not in ends:
+            problems.append(f"{label}: no solution")
+        elif found[0] != ends[label] + 1:
+            problems.append(
+                f"{label}: the check is cell {found[0]}, not right after its solution's end "
+                f"(cell {ends[label]})"
+            )
+    assert not problems, f"{chapter} (see CONTRIBUTING, 'Exercises'):\n  " + "\n  ".join(problems)
