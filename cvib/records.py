@@ -11,7 +11,9 @@ header, a NumPy ``.npz`` file or a MATLAB ``.mat`` file, and checks it on the wa
   stamps, a ``dt`` that disagrees with the time column, an unknown file type;
 - warnings (:class:`UserWarning`, naming the column): a constant channel, a channel that
   sits at its own maximum or minimum for :data:`CLIP_RUN` samples or more in a row (clipped
-  by the amplifier or the converter), a resonance with fewer than
+  by the amplifier or the converter), an output that holds one value for
+  64 samples or more in a row elsewhere (``DEAD_RUN``: a dead sensor in that
+  segment), a resonance with fewer than
   :data:`MIN_SAMPLES_PER_PERIOD` samples per period (the sample rate is too low for it).
 
 Nothing is written next to the input file. The record's helpers return new records:
@@ -62,6 +64,7 @@ from ._spectra import (
     resonance_peaks_hz,
 )
 from ._validate import check_choice, check_integer, check_positive, check_real, counted, noun
+from .subspace._diagnostics import dead_stretches
 
 __all__ = ["Record", "as_record", "load_record"]
 
@@ -925,7 +928,7 @@ def _runs(mask: np.ndarray) -> np.ndarray:
 
 
 def _quality_warnings(record: Record) -> list[str]:
-    """The warnings :func:`load_record` gives: constant, clipped, under-sampled."""
+    """The warnings :func:`load_record` gives: constant, clipped, dead, under-sampled."""
     messages = []
     channels = [(n, record.u[:, k]) for k, n in enumerate(record.input_names)]
     channels += [(n, record.y[:, k]) for k, n in enumerate(record.output_names)]
@@ -950,6 +953,15 @@ def _quality_warnings(record: Record) -> list[str]:
                     "record nonlinear (a coarsely quantised, slowly varying signal can "
                     "look like this too)"
                 )
+        dead = dead_stretches(x[:, None], record.u) if name in record.output_names else []
+        if dead and not np.isin(dead[0][3], (x.max(), x.min())):
+            _, start, length, value = dead[0]
+            messages.append(
+                f"column {name!r} is dead in a segment: it holds {value:g} for {length} "
+                f"samples in a row from row {start}; a disconnected or dropped-out sensor "
+                "makes that stretch fit nothing (cut the record before or after it, or "
+                "leave the channel out)"
+            )
     slow = [f for f in record.resonances_hz() if f * MIN_SAMPLES_PER_PERIOD > record.fs]
     if slow:
         messages.append(

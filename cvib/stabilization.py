@@ -58,7 +58,7 @@ from ._validate import check_choice, check_in_range, check_integer, check_positi
 from .analysis import _modes, pole_frequencies
 from .subspace import METHODS, WEIGHTINGS
 from .subspace._data import _as_columns, _lstsq_cols
-from .subspace._diagnostics import _check_not_constant
+from .subspace._diagnostics import _check_not_constant, _warn_dead_outputs
 from .subspace._estimate import _output_error_factor, _output_error_solve
 from .subspace._order import SELECTION_SAMPLES, _default_horizon, _longest_horizon
 from .subspace._projections import _subspace
@@ -728,6 +728,7 @@ def stabilization(
         )
     _check_not_constant("u", u2)
     _check_not_constant("y", y2)
+    _warn_dead_outputs(u2, y2, stacklevel=3)
     grid = None if orders is None else _check_orders(orders)
     i = _diagram_horizon(u2, y2, dt, grid, horizon)
     grid = _order_grid(grid, i, *u2.shape, y2.shape[1])

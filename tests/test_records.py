@@ -269,6 +269,31 @@ def test_a_clipped_channel_warns_and_names_the_column(tmp_path):
         load_record(tmp_path / "r.npz", u="u", y="y", dt=0.001)
 
 
+def test_a_sensor_dead_in_one_segment_warns_and_names_it(tmp_path):
+    u, y = mode_record(3000)
+    dead = y.copy()
+    dead[1000:1400] = 0.0  # the sensor drops out for 400 samples, mid-record
+    np.savez(tmp_path / "r.npz", u=u, y=dead)
+    with pytest.warns(UserWarning, match=r"column 'y' is dead in a segment: it holds 0 for 400 "):
+        load_record(tmp_path / "r.npz", u="u", y="y", dt=0.001)
+    # n4sid and the stabilization diagram say the same of an array
+    with pytest.warns(UserWarning, match=r"y: 1 output is dead in a segment \(y\[:, 0\] holds 0 "):
+        cvib.n4sid(u, dead, 2, dt=0.001, horizon=10, feedthrough=False)
+    with pytest.warns(UserWarning, match=r"y\[:, 0\] holds 0 for 400 samples from sample 1000"):
+        cvib.stabilization(u, dead, dt=0.001, orders=range(2, 7))
+
+
+def test_a_structure_at_rest_is_not_a_dead_sensor(tmp_path):
+    u, _ = mode_record(3000)
+    u[:500] = 0.0  # the excitation starts late: the output is exactly 0 until then
+    y = scipy.signal.lfilter([0.0, 0.05], [1, -1.8, 0.9], u)
+    np.savez(tmp_path / "r.npz", u=u, y=y)
+    quiet_load(tmp_path / "r.npz", u="u", y="y", dt=0.001)  # no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cvib.n4sid(u, y, 2, dt=0.001, horizon=10, feedthrough=False)
+
+
 def test_a_prbs_sits_at_its_extremes_by_design(tmp_path):
     u = np.where(np.random.default_rng(2).random(3000) > 0.5, 1.0, -1.0)  # a random binary
     y = scipy.signal.lfilter([0.1], [1, -0.9], u)

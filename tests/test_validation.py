@@ -179,6 +179,103 @@ def test_the_plot_shows_the_verdicts(data):
     assert fig.axes[-1].get_xlabel().startswith("lag (s")
 
 
+# ------------------------------------------------------------------- per-output tests
+def three_sensors() -> control.StateSpace:
+    """5, 17 and 31 Hz (2 %); sensor 2 alone sees the 31 Hz mode (30 % of its gain)."""
+    A, B = np.zeros((6, 6)), np.zeros((6, 1))
+    for k, f in enumerate((5.0, 17.0, 31.0)):
+        w = 2 * np.pi * f
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[0, 1], [-(w**2), -0.04 * w]]
+        B[2 * k + 1, 0] = w**2
+    C = np.array([[1, 0, 1, 0, 0, 0], [0.8, 0, -0.6, 0, 0, 0], [0.5, 0, 0.4, 0, 0.3, 0]])
+    return control.ss(A, B, C, 0).sample(DT)
+
+
+def three_sensor_record(seed: int):
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(5000)
+    y0 = control.forced_response(three_sensors(), U=u).outputs.T
+    y = y0 + 0.1 * y0.std(axis=0) * rng.standard_normal(y0.shape)
+    return (u[:3750], y[:3750]), (u[3750:], y[3750:])
+
+
+def test_one_output_the_row_is_the_joint_test(data):
+    (u, y), (uv, yv) = data
+    for order, verdict in ((4, True), (2, False)):
+        r = residual_test(cvib.n4sid(u, y, order, dt=DT), uv, yv)
+        row = r.outputs.iloc[0]
+        assert len(r.outputs) == 1 and r.outputs.attrs["confidence_per_output"] == r.confidence
+        np.testing.assert_allclose(row["whiteness_statistic"], r.whiteness_statistic, rtol=1e-10)
+        np.testing.assert_allclose(
+            row["independence_statistic"], r.independence_statistic, rtol=1e-10
+        )
+        assert row["whiteness_threshold"] == pytest.approx(r.whiteness_threshold, rel=1e-12)
+        assert row["independence_threshold"] == pytest.approx(r.independence_threshold, rel=1e-12)
+        assert bool(row["passed"]) is r.passed is verdict
+    assert r.message.startswith("fails whiteness and independence")
+    assert "higher order (above 2)" in r.message
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_table_names_the_output_that_misses_a_mode(seed):
+    """Order 4 has the two modes every sensor sees; sensor 2's own mode is left out."""
+    (u, y), (uv, yv) = three_sensor_record(seed)
+    bad = residual_test(cvib.n4sid(u, y, 4, dt=DT), uv, yv)
+    assert bad.outputs["passed"].tolist() == [True, True, False]
+    assert not bad.outputs["independent"].iloc[2]
+    assert "output 2 not independent of the input" in bad.message
+    assert "higher order (above 4)" in bad.message
+    good = residual_test(cvib.n4sid(u, y, 6, dt=DT), uv, yv)
+    assert good.passed and bool(good.outputs["passed"].all())
+    assert good.message.startswith("passes at 99 %: the errors of all 3 outputs")
+
+
+def test_the_per_output_statistics_against_direct_formulas():
+    (u, y), (uv, yv) = three_sensor_record(0)
+    r = residual_test(cvib.n4sid(u, y, 4, dt=DT), uv, yv, max_lag=10)
+    e, n, M = r.residuals, len(r.residuals), 10
+    level = 1 - 0.01 / 3
+    phi = np.column_stack([uv[M - k : n - k] for k in range(M + 1)])
+    for i in range(3):
+        rho = np.array([e[k:, i] @ e[:-k, i] for k in range(1, M + 1)]) / (e[:, i] @ e[:, i])
+        q = n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, M + 1)))
+        ek = e[M:, i]
+        rvec = phi.T @ ek / len(ek)
+        zeta = len(ek) * rvec @ np.linalg.solve(phi.T @ phi / len(ek), rvec) / np.mean(ek**2)
+        row = r.outputs.iloc[i]
+        np.testing.assert_allclose(row["whiteness_statistic"], q, rtol=1e-9)
+        np.testing.assert_allclose(row["independence_statistic"], zeta, rtol=1e-9)
+        assert row["whiteness_threshold"] == pytest.approx(scipy.stats.chi2.ppf(level, M))
+        assert row["independence_threshold"] == pytest.approx(scipy.stats.chi2.ppf(level, M + 1))
+        explained = 1 - np.mean(e[:, i] ** 2) / np.var(yv[:, i])
+        assert row["explained"] == pytest.approx(explained, rel=1e-12)
+
+
+def test_a_dead_sensor_is_named_with_what_to_do():
+    (u, y), (uv, yv) = three_sensor_record(1)
+    fit = cvib.n4sid(u, y, 6, dt=DT)
+    yv = yv.copy()
+    yv[300:700, 1] = 0.0  # sensor 1 drops out for 400 samples
+    r = residual_test(fit, uv, yv)
+    assert r.outputs["constant_run"].tolist() == [0, 400, 0]
+    assert not r.outputs["passed"].iloc[1]
+    assert "output 1 holds one value over a stretch (a dead or saturated sensor)" in r.message
+
+
+def test_many_outputs_plot_as_a_grid_of_small_multiples():
+    (u, y), (uv, yv) = three_sensor_record(2)
+    r = residual_test(cvib.n4sid(u, y, 4, dt=DT), uv, yv)
+    fig = r.plot(dt=DT, layout="grid")
+    panels = [ax for ax in fig.axes if ax.axison]
+    assert len(panels) == 3
+    titles = [ax.get_title() for ax in panels]
+    assert titles[2].startswith("y2: Q ") and panels[2].title.get_color() == "tab:red"
+    assert panels[0].title.get_color() == "black"
+    assert len(r.plot(dt=DT).axes) == 3 + 3  # "auto" stacks 6 rows
+    with pytest.raises(ValueError, match="layout must be one of"):
+        r.plot(layout="table")
+
+
 def test_an_unstable_predictor_warns():
     sys = control.ss([[1.05]], [[1.0]], [[1.0]], [[0.0]], 1.0)
     u = np.random.default_rng(9).standard_normal(200)

@@ -104,6 +104,7 @@ from ._diagnostics import (
     _check_not_constant,
     _leads_input,
     _likely_causes,
+    _warn_dead_outputs,
     _warn_if_poor,
 )
 from ._estimate import (
@@ -342,6 +343,7 @@ def n4sid(
     opts = _Options(dt, weighting, estimator, feedthrough, stable, method)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        _warn_dead_outputs(u2, y2, stacklevel=2)
         fit = _n4sid(u2, y2, order, horizon, opts)
     for message in dict.fromkeys((w.category, str(w.message)) for w in caught):
         warnings.warn(message[1], message[0], stacklevel=3)  # at the caller of n4sid

@@ -11,6 +11,7 @@ import pandas as pd
 import scipy.signal
 
 from .._spectra import default_nperseg
+from .._validate import counted
 from ._model import IdentifiedModel
 from ._order import (
     HORIZON_PERIODS,
@@ -58,6 +59,71 @@ def _check_not_constant(name: str, arr: np.ndarray) -> None:
             "dynamics and no fit can be scored on it; remove the channel"
         )
     raise ValueError(f"{name}: {head}: {why}")
+
+
+#: A measured output that repeats exactly one value for at least this many samples in a
+#: row is called dead in that segment (a warning naming it): a working analogue sensor
+#: carries noise and repeats a converter code a few samples at most.
+DEAD_RUN = 64
+
+#: A channel with at most this many distinct values (a PRBS, a stepped or binary signal)
+#: holds its values by design and is not called dead.
+DESIGNED_LEVELS = 8
+
+
+def dead_stretches(
+    arr: np.ndarray, u: np.ndarray | None = None, min_run: int = DEAD_RUN
+) -> list[tuple[int, int, int, float]]:
+    """The longest stretch of one repeated value in each column, where it is ``>= min_run``.
+
+    Returns ``(column, first sample, length, value)`` for each such column of ``arr``
+    (2-D, samples in rows). Left out: columns with at most :data:`DESIGNED_LEVELS`
+    distinct values (they hold values by design), columns constant throughout (refused by
+    :func:`_check_not_constant`) and, given the inputs ``u`` (same rows), a stretch over
+    which every input is constant too but for its last ``min_run // 2`` samples (a
+    structure at rest, whose response may lag the input, not a dead sensor).
+    """
+    found = []
+    for k in range(arr.shape[1]):
+        x = arr[:, k]
+        same = np.diff(x) == 0.0  # x[j + 1] == x[j]
+        if not same.any() or same.all():
+            continue
+        edges = np.diff(np.concatenate(([0], same.astype(np.int8), [0])))
+        starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        lengths = stops - starts + 1  # samples, not steps
+        for j in np.argsort(-lengths, kind="stable"):
+            if lengths[j] < min_run:
+                break
+            start, length = int(starts[j]), int(lengths[j])
+            # the input rests too (allowing the response a delay of min_run / 2 samples)
+            moving = u[start : start + length - min_run // 2] if u is not None else None
+            if moving is not None and not np.any(np.ptp(moving, axis=0) > 0):
+                continue
+            if len(np.unique(x)) <= DESIGNED_LEVELS:
+                break
+            found.append((k, start, length, float(x[start])))
+            break
+    return found
+
+
+def _warn_dead_outputs(u2: np.ndarray, y2: np.ndarray, stacklevel: int) -> None:
+    """Warn, naming the columns, if an output is dead (constant while excited) in a segment."""
+    found = dead_stretches(y2, u2)
+    if not found:
+        return
+    where = "; ".join(
+        f"y[:, {k}] holds {value:g} for {length} samples from sample {start}"
+        for k, start, length, value in found
+    )
+    warnings.warn(
+        f"y: {counted(len(found), 'output')} {'is' if len(found) == 1 else 'are'} dead in "
+        f"a segment ({where}): a disconnected, "
+        "saturated or dropped-out sensor makes that stretch fit nothing; cut the record "
+        "before or after the stretch, or leave the channel out",
+        UserWarning,
+        stacklevel=stacklevel,
+    )
 
 
 #: :func:`_leads_input`: lags of the two-sided FIR regression, and the share of the output's
