@@ -64,7 +64,7 @@ from ._spectra import (
     resonance_peaks_hz,
 )
 from ._validate import check_choice, check_integer, check_positive, check_real, counted, noun
-from .subspace._diagnostics import dead_stretches
+from .subspace._diagnostics import _dead_stretches
 
 __all__ = ["Record", "as_record", "load_record"]
 
@@ -953,7 +953,7 @@ def _quality_warnings(record: Record) -> list[str]:
                     "record nonlinear (a coarsely quantised, slowly varying signal can "
                     "look like this too)"
                 )
-        dead = dead_stretches(x[:, None], record.u) if name in record.output_names else []
+        dead = _dead_stretches(x[:, None], record.u) if name in record.output_names else []
         if dead and not np.isin(dead[0][3], (x.max(), x.min())):
             _, start, length, value = dead[0]
             messages.append(

@@ -71,7 +71,7 @@ DEAD_RUN = 64
 DESIGNED_LEVELS = 8
 
 
-def dead_stretches(
+def _dead_stretches(
     arr: np.ndarray, u: np.ndarray | None = None, min_run: int = DEAD_RUN
 ) -> list[tuple[int, int, int, float]]:
     """The longest stretch of one repeated value in each column, where it is ``>= min_run``.
@@ -109,7 +109,7 @@ def dead_stretches(
 
 def _warn_dead_outputs(u2: np.ndarray, y2: np.ndarray, stacklevel: int) -> None:
     """Warn, naming the columns, if an output is dead (constant while excited) in a segment."""
-    found = dead_stretches(y2, u2)
+    found = _dead_stretches(y2, u2)
     if not found:
         return
     where = "; ".join(
