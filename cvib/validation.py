@@ -44,6 +44,14 @@ them: :math:`\pm z/\sqrt{N}` for the autocorrelation and, for the cross-correlat
 which widens the band for a coloured input), with :math:`z` the two-sided normal quantile
 of ``confidence``.
 
+**Many outputs** (a modal test with dozens of accelerometers): the joint verdict says
+*whether*, the table :attr:`ResidualTest.outputs` says *where*. It repeats both tests on
+each output's errors alone (``Q_i`` against ``χ²(M)``, ``ζ_i`` against ``χ²(m (M + 1))``)
+at the level ``1 − (1 − confidence) / l``, so that a model that describes the data passes
+on all ``l`` outputs together with probability at least ``confidence``;
+:attr:`ResidualTest.message` names the outputs that fail and what to try next, and
+:meth:`ResidualTest.plot` draws small multiples, one panel per output.
+
 The errors come from the model's innovation form, the Kalman predictor
 ``x̂[k+1] = A x̂[k] + B u[k] + L (y[k] − C x̂[k] − D u[k])`` (the Kalman gain ``L`` of the
 :class:`~cvib.subspace.IdentifiedModel`; a plain state-space model has no noise model and
@@ -353,7 +361,9 @@ def residual_test(
     -------
     ResidualTest
         ``white``, ``independent``, the statistics, the correlations and their bands, the
-        errors and their covariance; ``.plot()``.
+        errors and their covariance; ``.outputs`` (the two tests on each output alone, a
+        table for many sensors), ``.message`` (the outputs that fail and what to try
+        next); ``.plot()`` (small multiples for many outputs).
 
     Raises
     ------
@@ -387,6 +397,13 @@ def residual_test(
     ...     print(order, r.white, r.independent)
     4 True True
     2 False False
+
+    The table has one row per output (here one), the message says what to try next:
+
+    >>> r.outputs.loc[0, ["white", "independent", "passed"]].tolist()
+    [False, False, False]
+    >>> r.message.split(". Next: ")[1][:43]
+    'the input still explains part of the errors'
     """
     model, K = _predictor_gain(fit)
     initial = check_choice("initial", initial, INITIAL)
