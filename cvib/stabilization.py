@@ -666,7 +666,8 @@ def stabilization(
     Warns
     -----
     UserWarning
-        Orders dropped because the record is too short for them.
+        Orders dropped because the record is too short for them; an output dead in a
+        segment (one value held for 64 samples or more while the input moves), named.
 
     See Also
     --------

@@ -295,7 +295,8 @@ def n4sid(
         input) and the option that fixes it; the stable construction used in its place
         (``stable="auto"``), with the cause; with ``order=None``, a held-back fit still
         improving at the order cap (``horizon · n_outputs − 1``); a Riccati equation without a
-        stabilising solution (``K`` set to zero).
+        stabilising solution (``K`` set to zero); an output dead in a segment (one value
+        held for ``DEAD_RUN``, 64, samples or more while the input moves), named.
 
     Examples
     --------
