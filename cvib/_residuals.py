@@ -18,8 +18,9 @@ import numpy as np
 import pandas as pd
 import scipy.stats
 
+from .records import CLIP_RUN, _runs
 from .subspace import IdentifiedModel
-from .subspace._diagnostics import DEAD_RUN, _dead_stretches
+from .subspace._diagnostics import DEAD_RUN, DESIGNED_LEVELS, _dead_stretches
 
 __all__ = [
     "EXPLAINED_MIN",
@@ -116,6 +117,7 @@ def per_output(auto_n, n, max_lag, zeta_each, dof_each, confidence, e, y, u) -> 
     runs = np.zeros(l, dtype=int)
     for k, _, length, _ in _dead_stretches(y, u):
         runs[k] = length
+    clipped = np.array([_clipped_samples(y[:, i]) for i in range(l)], dtype=int)
     table = pd.DataFrame(
         {
             "output": np.arange(l),
@@ -130,8 +132,21 @@ def per_output(auto_n, n, max_lag, zeta_each, dof_each, confidence, e, y, u) -> 
     table["passed"] = table["white"] & table["independent"]
     table["explained"] = explained
     table["constant_run"] = runs
+    table["clipped"] = clipped
     table.attrs["confidence_per_output"] = level
     return table
+
+
+def _clipped_samples(x: np.ndarray) -> int:
+    """Samples of ``x`` in runs of at least ``CLIP_RUN`` at its own maximum or minimum (as
+    :func:`cvib.load_record` calls a channel clipped); 0 for a signal of few levels."""
+    if len(np.unique(x)) <= DESIGNED_LEVELS:
+        return 0
+    total = 0
+    for level in (x.max(), x.min()):
+        runs = _runs(x == level)
+        total += int(runs[runs >= CLIP_RUN].sum())
+    return total
 
 
 def _ratio(x: float) -> str:
@@ -188,6 +203,13 @@ def verdict_message(fit, white, independent, table, confidence) -> str:
     silent = table.loc[
         (table["explained"] < EXPLAINED_MIN) & (table["constant_run"] < DEAD_RUN), "output"
     ].tolist()
+    clipped = table.loc[(table["clipped"] > 0) & (table["constant_run"] < DEAD_RUN), "output"]
+    if len(clipped):
+        hints.append(
+            f"{_listed(clipped.tolist())} {'sits' if len(clipped) == 1 else 'sit'} at "
+            "its maximum or minimum for stretches (a saturated sensor or converter: the "
+            "record is nonlinear there): lower the excitation or the gain, or cut them"
+        )
     if dead:
         hints.append(
             f"{_listed(dead)} {'holds' if len(dead) == 1 else 'hold'} one value over a "

@@ -206,7 +206,9 @@ class ResidualTest:
         ``independent``; ``passed`` (both); ``explained`` (``1 − var(e_i) / var(y_i)``,
         the share of the output the predictor explains) and ``constant_run`` (the longest
         stretch, in samples, over which ``y_i`` repeats one value while the input moves,
-        when it reaches 64, ``DEAD_RUN``; else 0). Each output is tested at
+        when it reaches 64, ``DEAD_RUN``; else 0) and ``clipped`` (samples in runs of 3
+        or more at the output's own maximum or minimum, as :func:`cvib.load_record` calls
+        a channel clipped: a saturated sensor or converter). Each output is tested at
         the level ``1 − (1 − confidence) / l`` (Bonferroni), so that all ``l`` outputs
         of a model that describes the data pass together with probability at least
         ``confidence``; with one output the row is the joint test.

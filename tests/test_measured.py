@@ -171,7 +171,8 @@ def test_steel_subframe_residual_table_reads_sensor_by_sensor(flex_fit):
     assert table.attrs["confidence_per_output"] == pytest.approx(level)
     assert np.allclose(table["whiteness_threshold"], scipy.stats.chi2.ppf(level, 25))
     assert np.all(table["passed"] == (table["white"] & table["independent"]))
-    assert np.all(table["constant_run"] == 0) and np.all(table["explained"] > 0.8)
+    assert np.all(table["constant_run"] == 0) and np.all(table["clipped"] == 0)
+    assert np.all(table["explained"] > 0.8)
     # the message names exactly the sensors that fail each test
     for column, what in (("white", "not white"), ("independent", "not independent")):
         failing = table.loc[~table[column], "output"].tolist()

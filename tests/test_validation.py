@@ -260,6 +260,15 @@ def test_a_dead_sensor_is_named_with_what_to_do():
     assert r.outputs["constant_run"].tolist() == [0, 400, 0]
     assert not r.outputs["passed"].iloc[1]
     assert "output 1 holds one value over a stretch (a dead or saturated sensor)" in r.message
+    assert r.outputs["clipped"].tolist() == [0, 0, 0]
+    yv[:, 1] = y[-len(yv) :, 1]
+    limit = 0.3 * np.abs(yv[:, 2]).max()
+    yv[:, 2] = np.clip(yv[:, 2], -limit, limit)  # sensor 2 saturates at 30 % of its peak
+    r = residual_test(fit, uv, yv)
+    at_limits = np.abs(yv[:, 2]) == limit
+    assert 3 <= r.outputs["clipped"].iloc[2] <= at_limits.sum()
+    assert r.outputs["clipped"].iloc[0] == 0 and r.outputs["constant_run"].iloc[2] < 64
+    assert "output 2 sits at its maximum or minimum for stretches" in r.message
 
 
 def test_many_outputs_plot_as_a_grid_of_small_multiples():
