@@ -44,6 +44,14 @@ them: :math:`\pm z/\sqrt{N}` for the autocorrelation and, for the cross-correlat
 which widens the band for a coloured input), with :math:`z` the two-sided normal quantile
 of ``confidence``.
 
+**Many outputs** (a modal test with dozens of accelerometers): the joint verdict says
+*whether*, the table :attr:`ResidualTest.outputs` says *where*. It repeats both tests on
+each output's errors alone (``Q_i`` against ``χ²(M)``, ``ζ_i`` against ``χ²(m (M + 1))``)
+at the level ``1 − (1 − confidence) / l``, so that a model that describes the data passes
+on all ``l`` outputs together with probability at least ``confidence``;
+:attr:`ResidualTest.message` names the outputs that fail and what to try next, and
+:meth:`ResidualTest.plot` draws small multiples, one panel per output.
+
 The errors come from the model's innovation form, the Kalman predictor
 ``x̂[k+1] = A x̂[k] + B u[k] + L (y[k] − C x̂[k] − D u[k])`` (the Kalman gain ``L`` of the
 :class:`~cvib.subspace.IdentifiedModel`; a plain state-space model has no noise model and
@@ -87,10 +95,21 @@ from typing import Any
 
 import control
 import numpy as np
+import pandas as pd
 import scipy.signal
 import scipy.stats
 
 from ._lti import check_system, observability_rows, simulate, state_trajectory
+from ._residuals import (
+    EXPLAINED_MIN,  # noqa: F401  (re-exported: the message's threshold)
+    INPUT_RANK_RTOL,  # noqa: F401  (re-exported)
+    cross_correlation,
+    independence,
+    per_output,
+    plot_grid,
+    verdict_message,
+    whiteness,
+)
 from ._validate import (
     check_array,
     check_choice,
@@ -125,9 +144,11 @@ DISCARD_DECAY = 0.01
 #: mode has decayed to this fraction (the rest of the free response is below rounding).
 FIT_DECAY = 1e-12
 
-#: Relative eigenvalue threshold below which a direction of the input regressor
-#: covariance ``R_φ`` counts as not excited (it is left out, with its degrees of freedom).
-INPUT_RANK_RTOL = 1e-10
+#: :meth:`ResidualTest.plot` draws one panel per output (a grid of small multiples)
+#: instead of one row per correlation when there would be more rows than this.
+STACK_ROWS_MAX = 8
+
+PLOT_LAYOUTS = ("auto", "stack", "grid")
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,6 +197,24 @@ class ResidualTest:
         noise the controller will see (``V`` of an LQG design).
     x0 : numpy.ndarray or None
         The fitted initial state of the predictor (None with ``initial="discard"``).
+    outputs : pandas.DataFrame
+        One row per output (``output``: its column of ``y``, from 0), the two tests on
+        that output's errors alone: ``whiteness_statistic`` (the univariate Ljung–Box
+        ``Q_i``) against ``whiteness_threshold`` (``χ²(M)``), ``white``;
+        ``independence_statistic`` (``ζ_i``, Ljung's statistic of ``e_i`` against the
+        past inputs) against ``independence_threshold`` (``χ²(m (M + 1))``),
+        ``independent``; ``passed`` (both); ``explained`` (``1 − var(e_i) / var(y_i)``,
+        the share of the output the predictor explains) and ``constant_run`` (the longest
+        stretch, in samples, over which ``y_i`` repeats one value while the input moves,
+        when it reaches 64, ``DEAD_RUN``; else 0) and ``clipped`` (samples in runs of 3
+        or more at the output's own maximum or minimum, as :func:`cvib.load_record` calls
+        a channel clipped: a saturated sensor or converter). Each output is tested at
+        the level ``1 − (1 − confidence) / l`` (Bonferroni), so that all ``l`` outputs
+        of a model that describes the data pass together with probability at least
+        ``confidence``; with one output the row is the joint test.
+        ``attrs["confidence_per_output"]`` holds that level.
+    message : str
+        The verdict in words: the outputs that fail which test, and what to try next.
     """
 
     white: bool
@@ -198,23 +237,34 @@ class ResidualTest:
     residuals: np.ndarray = field(repr=False)
     residual_covariance: np.ndarray = field(repr=False)
     x0: np.ndarray | None = field(repr=False)
+    outputs: pd.DataFrame | None = field(default=None, repr=False)
+    message: str = field(default="", repr=False)
 
     @property
     def passed(self) -> bool:
         """Both tests passed: the model leaves nothing the data could still explain."""
         return bool(self.white and self.independent)
 
-    def plot(self, *, dt: float | None = None):
+    def plot(self, *, dt: float | None = None, layout: str = "auto"):
         """The correlations with their bands, as MATLAB's ``resid`` draws them.
 
-        One panel per output for the autocorrelation (lags 1 … M), then one per
-        output–input pair for the cross-correlation (lags 0 … M); the shaded band is the
-        per-lag ``confidence`` band, the title gives the two joint tests.
+        ``layout="stack"``: one panel per output for the autocorrelation (lags 1 … M),
+        then one per output–input pair for the cross-correlation (lags 0 … M); the shaded
+        band is the per-lag ``confidence`` band, the title gives the two joint tests.
+
+        ``layout="grid"``, for many outputs: small multiples, one panel per output, with
+        every correlation divided by its band (the band is ±1 in every panel): the
+        autocorrelation as stems, the cross-correlation with each input as a line. A
+        panel's title gives the output and its two statistics over their thresholds
+        (:attr:`outputs`), in red when the output fails.
 
         Parameters
         ----------
         dt : float, optional
             Sample time in s: the lag axis is then in s instead of samples.
+        layout : {"auto", "stack", "grid"}, default "auto"
+            ``"auto"`` stacks the panels when there are at most
+            :data:`STACK_ROWS_MAX` (8) of them (``l + l m``), else draws the grid.
 
         Returns
         -------
@@ -236,9 +286,12 @@ class ResidualTest:
         """
         from matplotlib.figure import Figure
 
-        scale, unit = (1.0, "samples") if dt is None else (float(dt), "s")
+        layout = check_choice("layout", layout, PLOT_LAYOUTS)
+        scale, unit = (1.0, "samples") if dt is None else (check_real("dt", dt), "s")
         l, m = self.cross_correlation.shape[1:]  # noqa: E741
         rows = l + l * m
+        if layout == "grid" or (layout == "auto" and rows > STACK_ROWS_MAX):
+            return plot_grid(self, scale, unit)
         fig = Figure(figsize=(7.5, 1.7 * rows + 0.9), layout="constrained")
         axes = fig.subplots(rows, 1, squeeze=False)[:, 0]
         lags = self.lags * scale
@@ -256,15 +309,17 @@ class ResidualTest:
                 ax.stem(lags, self.cross_correlation[:, i, j], basefmt="k-", markerfmt="C1.")
                 ax.set_ylabel(f"e{i}, u{j}" if l * m > 1 else "e, u")
         axes[-1].set_xlabel(f"lag ({unit}; input leads the error)")
+        fig.suptitle(self._title(), fontsize="medium")
+        return fig
+
+    def _title(self) -> str:
         verdict = {True: "passes", False: "fails"}
-        fig.suptitle(
+        return (
             f"whiteness {verdict[self.white]} (Q = {self.whiteness_statistic:.3g} vs "
             f"{self.whiteness_threshold:.3g}); independence {verdict[self.independent]} "
             f"(ζ = {self.independence_statistic:.3g} vs {self.independence_threshold:.3g}); "
-            f"{100 * self.confidence:g} %",
-            fontsize="medium",
+            f"{100 * self.confidence:g} %"
         )
-        return fig
 
 
 def residual_test(
@@ -308,7 +363,9 @@ def residual_test(
     -------
     ResidualTest
         ``white``, ``independent``, the statistics, the correlations and their bands, the
-        errors and their covariance; ``.plot()``.
+        errors and their covariance; ``.outputs`` (the two tests on each output alone, a
+        table for many sensors), ``.message`` (the outputs that fail and what to try
+        next); ``.plot()`` (small multiples for many outputs).
 
     Raises
     ------
@@ -342,6 +399,13 @@ def residual_test(
     ...     print(order, r.white, r.independent)
     4 True True
     2 False False
+
+    The table has one row per output (here one), the message says what to try next:
+
+    >>> r.outputs.loc[0, ["white", "independent", "passed"]].tolist()
+    [False, False, False]
+    >>> r.message.split(". Next: ")[1][:43]
+    'the input still explains part of the errors'
     """
     model, K = _predictor_gain(fit)
     initial = check_choice("initial", initial, INITIAL)
@@ -362,14 +426,26 @@ def residual_test(
     if np.any(np.diag(C0) <= 0):
         raise ValueError("the prediction errors are identically zero: nothing to test")
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
-    auto_n, q_stat, q_dof = _whiteness(e, C0, max_lag)
+    auto_n, q_stat, q_dof = whiteness(e, C0, max_lag)
     q_limit = float(scipy.stats.chi2.ppf(confidence, q_dof))
-    cross_n, cross_bound = _cross_correlation(e, u_used, C0, auto_n, max_lag, z)
-    zeta, zeta_dof = _independence(e, u_used, max_lag)
+    cross_n, cross_bound = cross_correlation(e, u_used, C0, auto_n, max_lag, z)
+    zeta, zeta_dof, zeta_each = independence(e, u_used, max_lag)
     zeta_limit = float(scipy.stats.chi2.ppf(confidence, zeta_dof))
+    outputs = per_output(
+        auto_n,
+        n,
+        max_lag,
+        zeta_each,
+        zeta_dof // e.shape[1],
+        confidence,
+        e,
+        y2[n_discarded:],
+        u_used,
+    )
+    white, independent = bool(q_stat <= q_limit), bool(zeta <= zeta_limit)
     return ResidualTest(
-        white=bool(q_stat <= q_limit),
-        independent=bool(zeta <= zeta_limit),
+        white=white,
+        independent=independent,
         confidence=confidence,
         max_lag=max_lag,
         lags=np.arange(max_lag + 1),
@@ -388,6 +464,8 @@ def residual_test(
         residuals=e,
         residual_covariance=C0,
         x0=x0,
+        outputs=outputs,
+        message=verdict_message(fit, white, independent, outputs, confidence),
     )
 
 
@@ -427,38 +505,6 @@ def _check_max_lag(max_lag: int, n: int, m: int, n_discarded: int) -> None:
             + (f" (after discarding {n_discarded})" if n_discarded else "")
             + f": use max_lag <= {max(1, n // 4 - 1)} or a longer record"
         )
-
-
-def _whiteness(e: np.ndarray, C0: np.ndarray, max_lag: int) -> tuple[np.ndarray, float, int]:
-    """Normalised autocorrelation of ``e``, the (multivariate) Ljung–Box ``Q`` and its dof."""
-    n = len(e)
-    auto = _correlations(e, e, max_lag, n)  # (M+1, l, l), unnormalised
-    sd_e = np.sqrt(np.diag(C0))
-    auto_n = auto / np.outer(sd_e, sd_e)
-    C0_inv = np.linalg.inv(C0)
-    terms = [
-        np.trace(auto[tau].T @ C0_inv @ auto[tau] @ C0_inv) / (n - tau)
-        for tau in range(1, max_lag + 1)
-    ]
-    l = e.shape[1]  # noqa: E741
-    return auto_n, float(n * (n + 2) * np.sum(terms)), l * l * max_lag
-
-
-def _cross_correlation(e, u, C0, auto_n, max_lag, z) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised cross-correlation ``e[k] u[k-τ]`` and its Bartlett bands, ``(M+1, l, m)``."""
-    n, l, m = len(e), e.shape[1], u.shape[1]  # noqa: E741
-    sd_e = np.sqrt(np.diag(C0))
-    cross = _correlations(e, u, max_lag, n)  # (M+1, l, m): e[k] u[k-τ]
-    sd_u = np.sqrt(np.mean(u**2, axis=0))
-    sd_u = np.where(sd_u > 0, sd_u, 1.0)
-    cross_n = cross / np.outer(sd_e, sd_u)
-    uu = _correlations(u, u, max_lag, n)
-    rho_uu = np.array([uu[:, j, j] / max(uu[0, j, j], np.finfo(float).tiny) for j in range(m)])
-    rho_ee = np.array([auto_n[:, i, i] for i in range(l)])
-    # Σ_{|k|<=M} ρ_ee(k) ρ_uu(k) = 1 + 2 Σ_{k>=1}
-    bartlett = 1 + 2 * np.einsum("ik,jk->ij", rho_ee[:, 1:], rho_uu[:, 1:])
-    cross_bound = z * np.sqrt(np.maximum(bartlett, 0.0) / n)
-    return cross_n, np.broadcast_to(cross_bound, (max_lag + 1, l, m)).copy()
 
 
 def _columns(name: str, value: Any, width: int) -> np.ndarray:
@@ -501,31 +547,6 @@ def _prediction_errors(Ap, B, C, D, K, u2, y2, initial, radius):
     e = e.copy()
     e[:k] -= (O @ x0).reshape(k, n_y)
     return e, x0, 0
-
-
-def _correlations(a: np.ndarray, b: np.ndarray, max_lag: int, n: int) -> np.ndarray:
-    """``R[τ] = (1/n) Σ_k a[k] b[k-τ]ᵀ`` for ``τ = 0 … max_lag``, shape (M+1, p, q)."""
-    out = np.empty((max_lag + 1, a.shape[1], b.shape[1]))
-    for tau in range(max_lag + 1):
-        out[tau] = a[tau:].T @ b[: len(b) - tau] / n
-    return out
-
-
-def _independence(e: np.ndarray, u: np.ndarray, max_lag: int) -> tuple[float, int]:
-    """Ljung's χ² statistic of the correlation of ``e[k]`` with ``u[k], …, u[k-M]``."""
-    N = u.shape[0]
-    rows = N - max_lag
-    # φ[k] = [u[k]; u[k-1]; …; u[k-M]] for k = M … N-1
-    phi = np.hstack([u[max_lag - tau : N - tau] for tau in range(max_lag + 1)])
-    ek = e[max_lag:]
-    r = phi.T @ ek / rows  # (m(M+1), l)
-    R_phi = phi.T @ phi / rows
-    S_e = ek.T @ ek / rows
-    w, V = np.linalg.eigh(R_phi)
-    keep = w > INPUT_RANK_RTOL * max(float(w.max()), np.finfo(float).tiny)
-    proj = V[:, keep].T @ r  # whitened coordinates of r
-    zeta = rows * float(np.trace(np.linalg.solve(S_e, (proj / w[keep, None]).T @ proj)))
-    return zeta, int(keep.sum()) * e.shape[1]
 
 
 # --------------------------------------------------------------------------------------

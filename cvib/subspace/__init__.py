@@ -104,6 +104,7 @@ from ._diagnostics import (
     _check_not_constant,
     _leads_input,
     _likely_causes,
+    _warn_dead_outputs,
     _warn_if_poor,
 )
 from ._estimate import (
@@ -294,7 +295,8 @@ def n4sid(
         input) and the option that fixes it; the stable construction used in its place
         (``stable="auto"``), with the cause; with ``order=None``, a held-back fit still
         improving at the order cap (``horizon · n_outputs − 1``); a Riccati equation without a
-        stabilising solution (``K`` set to zero).
+        stabilising solution (``K`` set to zero); an output dead in a segment (one value
+        held for ``DEAD_RUN``, 64, samples or more while the input moves), named.
 
     Examples
     --------
@@ -342,6 +344,7 @@ def n4sid(
     opts = _Options(dt, weighting, estimator, feedthrough, stable, method)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        _warn_dead_outputs(u2, y2, stacklevel=2)
         fit = _n4sid(u2, y2, order, horizon, opts)
     for message in dict.fromkeys((w.category, str(w.message)) for w in caught):
         warnings.warn(message[1], message[0], stacklevel=3)  # at the caller of n4sid
