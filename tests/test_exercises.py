@@ -3,7 +3,8 @@
 An exercise should be attemptable from what the page shows: its set-up may use what the
 chapter defined before it, never what an earlier solution defined. For each notebook of the
 book, the cells from a ``{solution-start}`` markdown cell to its ``{solution-end}`` cell
-(both included; a cell that ends one solution and starts the next goes too) are dropped, and
+(both included; a cell that ends one solution and starts the next goes too) and every
+autograder check (a code cell tagged ``autograder``) are dropped, and
 the rest is executed with nbclient in a fresh kernel, in the book's folder (where nbval runs
 the chapters), from a copy in ``tmp_path``. Slow: it executes the whole book once more.
 """
@@ -26,6 +27,8 @@ def without_solutions(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
     """A copy of ``nb`` without the cells of its exercises' solutions."""
     kept, inside = [], False
     for cell in nb.cells:
+        if "autograder" in cell.get("metadata", {}).get("tags", []):
+            continue  # a check reads what the solution defined: it goes with the solution
         markers = MARKER.findall(cell.source) if cell.cell_type == "markdown" else []
         if not inside and not markers:
             kept.append(cell)
