@@ -137,11 +137,20 @@ control.ss(A, B, C, D, 0.005), or dt=0 for a continuous system
     if siso and (sys.ninputs != 1 or sys.noutputs != 1):
         raise ValueError(
             f"{name} must be single-input single-output, got {counted(sys.ninputs, 'input')} "
-            f"and {counted(sys.noutputs, 'output')}: select one channel, e.g. {name}[0, 1]"
+            f"and {counted(sys.noutputs, 'output')}: {_channel_hint(name, sys)}"
         )
     if not all(np.all(np.isfinite(np.asarray(m, dtype=float))) for m in control.ssdata(sys)):
         raise ValueError(f"{name} has non-finite entries in its (A, B, C, D) matrices")
     return sys
+
+
+def _channel_hint(name: str, sys) -> str:
+    """How to select one channel of ``sys`` (indexing is ``[outputs, inputs]``)."""
+    if sys.ninputs == 1:
+        return f"select one sensor (output), e.g. {name}[0, :] or {name}[{sys.noutputs - 1}, :]"
+    if sys.noutputs == 1:
+        return f"select one actuator (input), e.g. {name}[:, 0] or {name}[:, {sys.ninputs - 1}]"
+    return f"select one channel, {name}[i, j] for output i and input j, e.g. {name}[0, 1]"
 
 
 def _is_discrete(sys: control.StateSpace) -> bool:

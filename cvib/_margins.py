@@ -10,6 +10,7 @@ the loop is ``plant``, behind the computation delay the design was made for
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -18,12 +19,15 @@ import scipy.optimize
 from ._lti import frequency_response
 
 __all__ = [
+    "Margins",
     "closed_loop_radius",
     "disk_margin",
     "freqs",
+    "loop_gain",
     "radius_at_gain",
     "roots",
     "sensitivity",
+    "siso_figures",
     "stable_gain_range",
     "summary",
 ]
@@ -120,6 +124,77 @@ def roots(fun, f, g) -> list[float]:
     return out
 
 
+def loop_gain(design, plant, f) -> np.ndarray:
+    """``G F`` of the SISO loop on the frequencies ``f`` (Hz), behind the design's delay."""
+    f = freqs(f)
+    return frequency_response(design.loop_plant(plant), f) * frequency_response(
+        design.controller, f
+    )
+
+
+def siso_figures(design, plant, f) -> dict:
+    """The fields of a :class:`cvib.loop.Margins` of the SISO loop on the grid ``f`` (Hz)."""
+    rho = closed_loop_radius(design, plant)
+    with np.errstate(invalid="ignore"):
+        lg = loop_gain(design, plant, f)
+
+    def at(x):
+        return complex(loop_gain(design, plant, [x])[0])
+
+    with np.errstate(invalid="ignore"):
+        f_gc = roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
+        if rho >= 1.0:  # no margins: only the loop gain's crossovers
+            nan = math.nan
+            return dict(
+                gain_margin=nan, phase_margin=nan, gain_crossover_hz=nan,
+                phase_crossover_hz=nan, peak_sensitivity=nan, peak_sensitivity_hz=nan,
+                gain_crossovers_hz=tuple(sorted(f_gc)),
+                phase_margins=(nan,) * len(f_gc),
+                spectral_radius=rho,
+            )  # fmt: skip
+        f_pc = roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
+    f_pc += [float(f[k]) for k in (0, -1) if lg[k].real < 0]  # L is real at 0 and Nyquist
+    f_pc = [x for x in f_pc if np.isfinite(at(x)) and at(x).real < 0]
+    f_pc = [x for x in f_pc if abs(at(x).imag) <= 1e-6 * abs(at(x))]  # not a pole of L
+    gm, f_gm = math.inf, math.nan
+    if f_pc:
+        with np.errstate(divide="ignore"):
+            gms = np.array([1.0 / abs(at(x)) for x in f_pc])
+        k = int(np.argmin(np.abs(np.log(gms))))
+        gm, f_gm = float(gms[k]), float(f_pc[k])
+    pm, f_pm = math.inf, math.nan
+    if f_gc:
+        pms = np.array([np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0 for x in f_gc])
+        k = int(np.argmin(np.abs(pms)))
+        pm, f_pm = float(pms[k]), float(f_gc[k])
+    pms_all = tuple(
+        float(np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0) for x in sorted(f_gc)
+    )
+    with np.errstate(divide="ignore"):
+        critical = [1.0 / abs(at(x)) for x in f_pc]
+    k_range = stable_gain_range(design, plant, critical)
+    mag = np.abs(sensitivity(design, plant, f))
+    i = int(np.argmax(mag))
+    dm, g_dm, dpm, f_dm = disk_margin(design, plant, f)
+    return dict(
+        gain_margin=gm,
+        phase_margin=pm,
+        gain_crossover_hz=f_pm,
+        phase_crossover_hz=f_gm,
+        peak_sensitivity=float(mag[i]),
+        peak_sensitivity_hz=float(f[i]),
+        gain_crossovers_hz=tuple(sorted(f_gc)),
+        phase_margins=pms_all,
+        stable_gain_range=k_range,
+        disk_margin=dm,
+        disk_gain_range=(1.0 / g_dm, g_dm),
+        disk_phase_margin=dpm,
+        disk_margin_hz=f_dm,
+        stable=True,
+        spectral_radius=rho,
+    )
+
+
 def _at(value: float, f_hz: float, unit: str = "") -> str:
     """``"1.72 at 41.3 Hz"``; ``"∞ (no crossover)"`` for an infinite margin."""
     if math.isinf(value):
@@ -134,8 +209,9 @@ def summary(m) -> str:
     a stable one gives its peak ``|S|`` (and modulus margin), disk margin, gain and phase
     margins and stable gain range, a conditionally stable one says so.
     """
+    where = "" if m.at == "SISO loop" else f" at the {m.at}"
     if not m.stable:
-        return f"Margins: unstable (closed-loop radius {m.spectral_radius:.5g}): no margins"
+        return f"Margins{where}: unstable (closed-loop radius {m.spectral_radius:.5g}): no margins"
     lo, hi = m.stable_gain_range
     if lo > 0:
         gains = f"conditionally stable: stable for gain factors {lo:.3g} < k < {hi:.3g}"
@@ -145,7 +221,7 @@ def summary(m) -> str:
         gains = f"stable for gain factors 0 < k < {hi:.3g}"
     g_lo, g_hi = m.disk_gain_range
     lines = [
-        f"Margins: stable (closed-loop radius {m.spectral_radius:.5g})",
+        f"Margins{where}: stable (closed-loop radius {m.spectral_radius:.5g})",
         f"  peak |S| {m.peak_sensitivity:.3g} at {m.peak_sensitivity_hz:.3g} Hz "
         f"(modulus margin {1.0 / m.peak_sensitivity:.3g})",
         f"  disk margin {m.disk_margin:.3g}: gain ×[{g_lo:.3g}, {g_hi:.3g}], "
@@ -155,3 +231,86 @@ def summary(m) -> str:
         f"  {gains}",
     ]
     return "\n".join(lines)
+
+
+@dataclass(frozen=True, repr=False)
+class Margins:
+    """Stability margins of the loop ``G F`` (negative feedback), for a loop that settles.
+
+    Stability comes first (:attr:`stable`, :attr:`spectral_radius`). An unstable loop has
+    no margins: its gain, phase and modulus figures are NaN, its disk margin 0, and its
+    ``str``/``repr`` reads ``"Margins: unstable (closed-loop radius 1.0078): no margins"``.
+    A stable loop prints a summary that names a conditionally stable loop and its stable
+    gain range.
+
+    Attributes
+    ----------
+    gain_margin : float
+        Factor (not dB) by which the loop gain may change before instability, at the phase
+        crossover where it is nearest 1: above 1 the gain may grow by it, below 1 it may
+        shrink by it (a gain-reduction margin, as at 0 Hz when ``L(1) < -1``); inf if there
+        is no phase crossover. One-sided: :attr:`stable_gain_range` gives both sides. NaN
+        if the loop is unstable (as :attr:`phase_margin`, the peak and their frequencies).
+    phase_margin : float
+        Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
+        the loop gain never crosses 1), the smallest in magnitude over the crossovers
+        (:attr:`phase_margins` has them all). Its magnitude is the phase change that brings
+        the Nyquist curve to -1; the sign says whether a lag (positive) or a lead
+        (negative) does. A negative value does not by itself mean an unstable loop when
+        the loop gain crosses 1 several times.
+    gain_crossover_hz, phase_crossover_hz : float
+        Frequencies of ``|GF| = 1`` (of :attr:`phase_margin`) and ``arg GF = -180°`` (of
+        :attr:`gain_margin`), Hz (NaN if absent or if the loop is unstable).
+    peak_sensitivity : float
+        ``max |S|``; its inverse is the modulus margin, the least distance of the Nyquist
+        curve from -1.
+    peak_sensitivity_hz : float
+        Frequency of ``max |S|``, Hz.
+    gain_crossovers_hz : tuple of float
+        Every gain crossover ``|GF| = 1``, Hz, ascending: a fact of the loop gain, kept for
+        an unstable loop too.
+    phase_margins : tuple of float
+        The phase margin (degrees, wrapped to ``[-180°, 180°)``) at each of
+        :attr:`gain_crossovers_hz`; NaN each if the loop is unstable.
+    stable_gain_range : tuple of float
+        ``(k_low, k_high)``: the loop ``k G F`` is stable for every gain factor
+        ``k_low < k < k_high`` (``k_low`` may be 0, ``k_high`` inf). A ``k_low > 0`` means a
+        conditionally stable loop: reducing the gain destabilises it. ``(nan, nan)`` if the
+        loop is unstable at ``k = 1``.
+    disk_margin : float
+        Balanced disk margin ``α = 1 / max |S - 1/2|`` (skew 0, as
+        :func:`control.disk_margins`): the loop stays stable for every simultaneous gain
+        and phase change ``f`` in the disk with diameter :attr:`disk_gain_range` on the
+        real axis. 0 if the loop is unstable.
+    disk_gain_range : tuple of float
+        ``((1 - α/2) / (1 + α/2), (1 + α/2) / (1 - α/2))``: gain factors (not dB) the disk
+        guarantees; ``(1, 1)`` if the loop is unstable.
+    disk_phase_margin : float
+        Degrees, the phase change (at unit gain) the disk guarantees; 0 if unstable.
+    disk_margin_hz : float
+        Frequency of ``max |S - 1/2|``, Hz (NaN if the loop is unstable).
+    stable : bool
+        Whether the closed loop is stable (``spectral_radius < 1``).
+    spectral_radius : float
+        The closed loop's largest pole modulus (eigenvalues of the state-space loop).
+    """
+
+    gain_margin: float
+    phase_margin: float
+    gain_crossover_hz: float
+    phase_crossover_hz: float
+    peak_sensitivity: float
+    peak_sensitivity_hz: float
+    gain_crossovers_hz: tuple[float, ...] = ()
+    phase_margins: tuple[float, ...] = ()
+    stable_gain_range: tuple[float, float] = (math.nan, math.nan)
+    disk_margin: float = 0.0
+    disk_gain_range: tuple[float, float] = (1.0, 1.0)
+    disk_phase_margin: float = 0.0
+    disk_margin_hz: float = math.nan
+    stable: bool = False
+    spectral_radius: float = math.nan
+    at: str = "SISO loop"
+
+    def __repr__(self) -> str:
+        return summary(self)

@@ -1,14 +1,21 @@
 r"""Loop analysis of a design, in Hz: sensitivity, margins, suppression band, Bode integral.
 
-Every function here takes an :class:`cvib.lqg.LQGDesign` (single input, single output) and,
-optionally, another ``plant`` with the design's sample time, so that a controller designed on
-an identified model can be analysed on the plant it will actually meet (the true beam's
-control channel, say). The convention is that of :mod:`cvib.lqg`, **negative feedback**
-``u = -F(z) y``:
+Every function here takes an :class:`cvib.lqg.LQGDesign` and, optionally, another
+``plant`` with the design's sample time, so that a controller designed on an identified
+model can be analysed on the plant it will actually meet (the true beam's control channel,
+say). The convention is that of :mod:`cvib.lqg`, **negative feedback** ``u = -F(z) y``:
 
 .. math::
 
     L = G F, \qquad S = \frac{1}{1 + G F}, \qquad T = \frac{G F}{1 + G F} = 1 - S.
+
+With ``p`` sensors and ``m`` actuators (``G`` is ``p × m``, ``F`` is ``m × p``),
+:func:`loop_gain`, :func:`sensitivity` and :func:`complementary_sensitivity` take
+``at="output"`` (``S_o = (I + G F)⁻¹``, ``p × p``) or ``at="input"``
+(``S_i = (I + F G)⁻¹``, ``m × m``), and :func:`margins` gives the SISO margins of the loop
+broken at a single actuator, or the loop-at-a-time and multi-loop disk margins
+(:class:`MultiLoopMargins`); the band, suppression, Bode-integral and implementation
+functions are for SISO designs.
 
 Frequency responses are evaluated on the state-space systems in Hz
 (:func:`cvib._lti.frequency_response`, no transfer-function polynomials); grids run from 0
@@ -62,9 +69,11 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from . import _lti, _margins
+from . import _lti, _margins, _mimo
 from ._docstrings import fill_doc
 from ._lti import _check_discrete, _connect, _nyquist, check_system, frequency_response, simulate
+from ._margins import Margins
+from ._mimo import MultiLoopMargins
 from ._validate import check_choice, check_in_range, check_integer, check_positive
 from .lqg import LQGDesign
 
@@ -72,6 +81,7 @@ __all__ = [
     "BodeIntegral",
     "ImplementationEffect",
     "Margins",
+    "MultiLoopMargins",
     "SuppressionResult",
     "UnstableLoopWarning",
     "anti_alias_filter",
@@ -89,17 +99,21 @@ __all__ = [
     "suppression_band",
 ]
 
+# the result classes live beside their numerics; the API names them here
+Margins.__module__ = MultiLoopMargins.__module__ = __name__
 delay_in_samples = _lti.delay_in_samples  # a delay in s as samples (with the delays, in _lti)
 # Shared docstring paragraphs (see cvib._docstrings.fill_doc).
 _DOCS = {
     "design": """
         design : LQGDesign
-            A single-input single-output design from :func:`cvib.lqg.design`.""",
+            A design from :func:`cvib.lqg.design`: SISO, or for ``p`` sensors and ``m``
+            actuators (then the figures are matrices, :func:`sensitivity`).""",
     "plant": """
         plant : control.StateSpace, optional
-            SISO discrete plant from the control input to the sensor with the design's sample
-            time; default the design model. Pass another plant (the true beam's control
-            channel, say) to see the controller on a plant it was not designed for. The
+            Discrete plant from the control input(s) to the sensor(s), the design model's
+            shape and sample time; default the design model. Pass another plant (the
+            true beam's control channel, say) to see the controller on a plant it was
+            not designed for. The
             loop is closed behind the computation delay the design was made for
             (:attr:`cvib.lqg.LQGDesign.delay_samples`, :meth:`~cvib.lqg.LQGDesign.loop_plant`):
             pass the physical plant.""",
@@ -111,7 +125,13 @@ _DOCS = {
             Number of frequencies in the grid from 0 to Nyquist (default %d).""",
     "complex_response": """
         numpy.ndarray
-            Complex, shape ``(len(f_hz),)``.""",
+            Complex, shape ``(len(f_hz),)`` for a SISO design; with several sensors or
+            actuators ``(len(f_hz), n, n)``, ``n`` the channels at `at`.""",
+    "at": """
+        at : {"output", "input"}, default "output"
+            Where the loop is broken, for a design with several channels: at the
+            sensors (``G F``, ``p × p``) or at the actuators (``F G``, ``m × m``). The
+            same for a SISO design.""",
 }
 
 
@@ -124,19 +144,36 @@ def _docs(**defaults: int):
 
 
 # --------------------------------------------------------------------------- frequency domain
-def _loop_plant(design: LQGDesign, plant):
+def _loop_plant(design: LQGDesign, plant, *, siso: bool = False):
+    """The checked plant: discrete, the design's sample time and channel counts."""
     if not isinstance(design, LQGDesign):
         raise TypeError(f"design must be an LQGDesign, got {type(design).__name__}")
-    if plant is None:
-        plant = design.model
-    plant = _check_discrete("plant", plant, siso=True)
-    if design.controller.ninputs != 1 or design.controller.noutputs != 1:
-        raise ValueError("the loop analysis is for single-input single-output designs only")
+    plant = _check_discrete("plant", design.model if plant is None else plant)
     if not math.isclose(float(plant.dt), design.dt, rel_tol=1e-9):
         raise ValueError(
             f"plant must have the design's sample time {design.dt:g} s, got {float(plant.dt):g} s"
         )
+    if _is_siso(design) and (plant.ninputs, plant.noutputs) != (1, 1):
+        raise ValueError(
+            "plant must be single-input single-output, as the design's model, got shape "
+            f"({plant.noutputs}, {plant.ninputs}) (outputs × inputs)"
+        )
+    _mimo.check_shapes(design, plant)
+    if siso and not _is_siso(design):
+        raise ValueError(
+            "this analysis is for single-input single-output designs only, got a controller "
+            f"for {design.model.noutputs} sensors and {design.model.ninputs} actuators: use "
+            "sensitivity(..., at=) and margins(..., at=) for it"
+        )
     return plant
+
+
+def _is_siso(design) -> bool:
+    return design.controller.ninputs == 1 and design.controller.noutputs == 1
+
+
+def _check_at(at: str) -> str:
+    return check_choice("at", at, ("output", "input"))
 
 
 class UnstableLoopWarning(UserWarning):
@@ -165,7 +202,7 @@ def _settles(design, plant, what: str, stacklevel: int = 3) -> bool:
 
 
 @_docs()
-def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+def loop_gain(design: LQGDesign, f_hz, *, plant=None, at: str = "output") -> np.ndarray:
     """Loop gain ``G(z) F(z)`` (negative feedback ``u = -F y``) at the frequencies ``f_hz``.
 
     Parameters
@@ -173,10 +210,13 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     %(design)s
     %(f_hz)s
     %(plant)s
+    %(at)s
 
     Returns
     -------
     %(complex_response)s
+        With several sensors or actuators ``G F`` (``at="output"``, ``p × p``) or
+        ``F G`` (``at="input"``, ``m × m``); infinite at a pole on the unit circle.
 
     Examples
     --------
@@ -189,7 +229,10 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     True
     """
     plant = _loop_plant(design, plant)
+    at = _check_at(at)
     f = _margins.freqs(f_hz)
+    if not _is_siso(design):
+        return _mimo.loop_gain(design, plant, f, at)
     # behind the computation delay the design was made for (LQGDesign.loop_plant)
     return frequency_response(design.loop_plant(plant), f) * frequency_response(
         design.controller, f
@@ -197,7 +240,7 @@ def loop_gain(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
 
 
 @_docs()
-def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+def sensitivity(design: LQGDesign, f_hz, *, plant=None, at: str = "output") -> np.ndarray:
     """Sensitivity ``S = 1 / (1 + G F)`` at the frequencies ``f_hz``.
 
     ``|S(f)|`` is the ratio of closed- to open-loop steady amplitude of a sinusoidal
@@ -205,11 +248,18 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     (plant input, output, or a separate exciter). Only a stable loop has a steady state: for
     an unstable one ``S`` is NaN, with an :class:`UnstableLoopWarning`.
 
+    With ``p`` sensors and ``m`` actuators, ``S_o = (I + G F)⁻¹`` (``p × p``) takes a
+    disturbance at the sensors to the sensors, ``S_i = (I + F G)⁻¹`` (``m × m``) one at
+    the actuators to the actuators, and ``G S_i = S_o G``: a disturbance that enters
+    with one actuator (the structure's own vibration) is reduced by the scalar ``|S_i|``
+    at every sensor. Both are frequency responses of the state-space closed loop.
+
     Parameters
     ----------
     %(design)s
     %(f_hz)s
     %(plant)s
+    %(at)s
 
     Returns
     -------
@@ -236,25 +286,47 @@ def sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
     ...     s = cvib.loop.sensitivity(d, [35.0], plant=late)
     >>> s, w[0].category.__name__
     (array([nan+nanj]), 'UnstableLoopWarning')
+
+    One actuator and two sensors: ``S_o`` is ``2 × 2``, ``S_i`` a scalar per frequency.
+
+    >>> P = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], np.eye(2), 0, 0.01)
+    >>> d2 = cvib.design(P, np.eye(2), 1.0, np.eye(2), 0.1 * np.eye(2))
+    >>> So = cvib.loop.sensitivity(d2, [1.0, 5.0])
+    >>> Si = cvib.loop.sensitivity(d2, [1.0, 5.0], at="input")
+    >>> So.shape, Si.shape
+    ((2, 2, 2), (2, 1, 1))
+    >>> G = cvib._lti.frequency_response(P, [1.0, 5.0])
+    >>> bool(np.allclose(G @ Si, So @ G))
+    True
     """
     plant = _loop_plant(design, plant)
+    at = _check_at(at)
     f = _margins.freqs(f_hz)
+    if _is_siso(design):
+        if not _settles(design, plant, "|S|"):
+            return np.full(f.shape, complex(math.nan, math.nan))
+        return _margins.sensitivity(design, plant, f)
     if not _settles(design, plant, "|S|"):
-        return np.full(f.shape, complex(math.nan, math.nan))
-    return _margins.sensitivity(design, plant, f)
+        n = plant.noutputs if at == "output" else plant.ninputs
+        return np.full((f.size, n, n), complex(math.nan, math.nan))
+    return _mimo.sensitivity(design, plant, f, at)
 
 
 @_docs()
-def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndarray:
+def complementary_sensitivity(
+    design: LQGDesign, f_hz, *, plant=None, at: str = "output"
+) -> np.ndarray:
     """Complementary sensitivity ``T = G F / (1 + G F)`` at ``f_hz``; ``S + T = 1``.
 
-    NaN, with an :class:`UnstableLoopWarning`, if the closed loop is unstable.
+    NaN, with an :class:`UnstableLoopWarning`, if the closed loop is unstable. With several
+    channels ``T = I - S`` at the outputs or at the inputs (:func:`sensitivity`).
 
     Parameters
     ----------
     %(design)s
     %(f_hz)s
     %(plant)s
+    %(at)s
 
     Returns
     -------
@@ -272,10 +344,18 @@ def complementary_sensitivity(design: LQGDesign, f_hz, *, plant=None) -> np.ndar
     True
     """
     plant = _loop_plant(design, plant)
+    at = _check_at(at)
     f = _margins.freqs(f_hz)
-    if not _settles(design, plant, "T"):
-        return np.full(f.shape, complex(math.nan, math.nan))
-    return 1.0 - _margins.sensitivity(design, plant, f)
+    if _is_siso(design):
+        if not _settles(design, plant, "T"):
+            return np.full(f.shape, complex(math.nan, math.nan))
+        return 1.0 - _margins.sensitivity(design, plant, f)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnstableLoopWarning)
+        s = sensitivity(design, f, plant=plant, at=at)
+    if np.isnan(s).any():
+        _settles(design, plant, "T")
+    return np.eye(s.shape[-1]) - s
 
 
 def _grid(design, n_points):
@@ -333,7 +413,7 @@ def suppression_band(
 
 def _band(design, plant, f_ref_hz, n_points, what) -> tuple[float, float]:
     """:func:`suppression_band`, its warnings addressed to the caller's caller."""
-    plant = _loop_plant(design, plant)
+    plant = _loop_plant(design, plant, siso=True)
     f = _grid(design, n_points)
     if f_ref_hz is not None:
         f_ref_hz = check_in_range("f_ref_hz", f_ref_hz, 0.0, _nyquist(design.model))
@@ -395,90 +475,10 @@ def band_edge(
     return _band(design, plant, f_ref_hz, n_points, "the band edge")[1]
 
 
-@dataclass(frozen=True, repr=False)
-class Margins:
-    """Stability margins of the loop ``G F`` (negative feedback), for a loop that settles.
-
-    Stability comes first (:attr:`stable`, :attr:`spectral_radius`). An unstable loop has
-    no margins: its gain, phase and modulus figures are NaN, its disk margin 0, and its
-    ``str``/``repr`` reads ``"Margins: unstable (closed-loop radius 1.0078): no margins"``.
-    A stable loop prints a summary that names a conditionally stable loop and its stable
-    gain range.
-
-    Attributes
-    ----------
-    gain_margin : float
-        Factor (not dB) by which the loop gain may change before instability, at the phase
-        crossover where it is nearest 1: above 1 the gain may grow by it, below 1 it may
-        shrink by it (a gain-reduction margin, as at 0 Hz when ``L(1) < -1``); inf if there
-        is no phase crossover. One-sided: :attr:`stable_gain_range` gives both sides. NaN
-        if the loop is unstable (as :attr:`phase_margin`, the peak and their frequencies).
-    phase_margin : float
-        Degrees: ``arg L + 180°`` at the gain crossover, wrapped to ``[-180°, 180°)`` (inf if
-        the loop gain never crosses 1), the smallest in magnitude over the crossovers
-        (:attr:`phase_margins` has them all). Its magnitude is the phase change that brings
-        the Nyquist curve to -1; the sign says whether a lag (positive) or a lead
-        (negative) does. A negative value does not by itself mean an unstable loop when
-        the loop gain crosses 1 several times.
-    gain_crossover_hz, phase_crossover_hz : float
-        Frequencies of ``|GF| = 1`` (of :attr:`phase_margin`) and ``arg GF = -180°`` (of
-        :attr:`gain_margin`), Hz (NaN if absent or if the loop is unstable).
-    peak_sensitivity : float
-        ``max |S|``; its inverse is the modulus margin, the least distance of the Nyquist
-        curve from -1.
-    peak_sensitivity_hz : float
-        Frequency of ``max |S|``, Hz.
-    gain_crossovers_hz : tuple of float
-        Every gain crossover ``|GF| = 1``, Hz, ascending: a fact of the loop gain, kept for
-        an unstable loop too.
-    phase_margins : tuple of float
-        The phase margin (degrees, wrapped to ``[-180°, 180°)``) at each of
-        :attr:`gain_crossovers_hz`; NaN each if the loop is unstable.
-    stable_gain_range : tuple of float
-        ``(k_low, k_high)``: the loop ``k G F`` is stable for every gain factor
-        ``k_low < k < k_high`` (``k_low`` may be 0, ``k_high`` inf). A ``k_low > 0`` means a
-        conditionally stable loop: reducing the gain destabilises it. ``(nan, nan)`` if the
-        loop is unstable at ``k = 1``.
-    disk_margin : float
-        Balanced disk margin ``α = 1 / max |S - 1/2|`` (skew 0, as
-        :func:`control.disk_margins`): the loop stays stable for every simultaneous gain
-        and phase change ``f`` in the disk with diameter :attr:`disk_gain_range` on the
-        real axis. 0 if the loop is unstable.
-    disk_gain_range : tuple of float
-        ``((1 - α/2) / (1 + α/2), (1 + α/2) / (1 - α/2))``: gain factors (not dB) the disk
-        guarantees; ``(1, 1)`` if the loop is unstable.
-    disk_phase_margin : float
-        Degrees, the phase change (at unit gain) the disk guarantees; 0 if unstable.
-    disk_margin_hz : float
-        Frequency of ``max |S - 1/2|``, Hz (NaN if the loop is unstable).
-    stable : bool
-        Whether the closed loop is stable (``spectral_radius < 1``).
-    spectral_radius : float
-        The closed loop's largest pole modulus (eigenvalues of the state-space loop).
-    """
-
-    gain_margin: float
-    phase_margin: float
-    gain_crossover_hz: float
-    phase_crossover_hz: float
-    peak_sensitivity: float
-    peak_sensitivity_hz: float
-    gain_crossovers_hz: tuple[float, ...] = ()
-    phase_margins: tuple[float, ...] = ()
-    stable_gain_range: tuple[float, float] = (math.nan, math.nan)
-    disk_margin: float = 0.0
-    disk_gain_range: tuple[float, float] = (1.0, 1.0)
-    disk_phase_margin: float = 0.0
-    disk_margin_hz: float = math.nan
-    stable: bool = False
-    spectral_radius: float = math.nan
-
-    def __repr__(self) -> str:
-        return _margins.summary(self)
-
-
 @_docs(n_points=8001)
-def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
+def margins(
+    design: LQGDesign, *, plant=None, n_points: int = 8001, at: str | None = None
+) -> Margins | MultiLoopMargins:
     """Stability, then gain, phase, modulus and disk margins and the stable gain range (Hz).
 
     Stability is decided first, by the eigenvalues of the state-space loop
@@ -512,15 +512,27 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     ``L(1) = -3.51`` (a margin 0.285). Here the loop gain is evaluated on the unit circle
     from the state-space systems, and stability is decided by eigenvalues.
 
+    **Several sensors or actuators.** With one actuator the loop broken at it is SISO,
+    ``L_i = F G`` (the controller's gains over the sensors summed): its margins are all of
+    the above, a :class:`Margins` with ``at = "input (SISO: one actuator)"``; a stable
+    gain range is then one of the actuator's gain. With several actuators, or at the
+    sensors (``at="output"``), :class:`MultiLoopMargins`: the disk margins of each channel
+    alone and of all at once, as MATLAB's ``diskmargin`` (multi-loop by a D-scaling bound
+    of ``μ``, a guaranteed lower bound; :mod:`cvib._mimo`; python-control's
+    :func:`control.disk_margins` needs slycot for it).
+
     Parameters
     ----------
     %(design)s
     %(plant)s
     %(n_points)s
+    at : {"input", "output"}, optional
+        Where a design with several channels is broken: at the actuators (default) or at
+        the sensors. Ignored for a SISO design (one loop).
 
     Returns
     -------
-    Margins
+    Margins or MultiLoopMargins
 
     Examples
     --------
@@ -553,66 +565,37 @@ def margins(design: LQGDesign, *, plant=None, n_points: int = 8001) -> Margins:
     >>> twice = control.ss(m.A, 2 * m.B, m.C, 0.0, 0.005)
     >>> cvib.loop.margins(d, plant=twice)
     Margins: unstable (closed-loop radius 1.0223): no margins
+
+    One actuator, two sensors: SISO at the actuator, two loops at the sensors.
+
+    >>> P = control.ss([[0.9, 0.2], [-0.2, 0.9]], [[0.0], [1.0]], np.eye(2), 0, 0.01)
+    >>> d2 = cvib.design(P, np.eye(2), 1.0, np.eye(2), 0.1 * np.eye(2))
+    >>> mi = cvib.loop.margins(d2)
+    >>> mi.at, round(mi.disk_margin, 2), round(mi.gain_margin, 2)
+    ('input (SISO: one actuator)', 1.11, 3.5)
+    >>> print(cvib.loop.margins(d2, at="output"))
+    Margins at the outputs (y0, y1): stable (closed-loop radius 0.77104)
+      peak σ̄(S) 1.41 at 50 Hz
+      disk margin loop at a time: y0 1.85 at 9.99 Hz, y1 1.1 at 40 Hz
+      multi-loop disk margin 1.09 (at most 1.09) at 32.7 Hz:
+        gain ×[0.295, 3.39], phase ±57.2° in every channel at once
     """
     plant = _loop_plant(design, plant)
     f = _grid(design, n_points)
+    if _is_siso(design):
+        return Margins(**_margins.siso_figures(design, plant, f))
+    at = "input" if at is None else _check_at(at)
+    if at == "input" and plant.ninputs == 1:  # one actuator: a SISO loop at it
+        proxy = _mimo.input_loop(design, plant)
+        return Margins(**_margins.siso_figures(proxy, proxy.model, f), at=_mimo.ONE_ACTUATOR)
     rho = _margins.closed_loop_radius(design, plant)
-    with np.errstate(invalid="ignore"):
-        lg = loop_gain(design, f, plant=plant)
-
-    def at(x):
-        return complex(loop_gain(design, [x], plant=plant)[0])
-
-    with np.errstate(invalid="ignore"):
-        f_gc = _margins.roots(lambda x: abs(at(x)) - 1.0, f, np.abs(lg) - 1.0)
-        if rho >= 1.0:  # no margins: only the loop gain's crossovers
-            return Margins(
-                *(math.nan,) * 6,
-                gain_crossovers_hz=tuple(sorted(f_gc)),
-                phase_margins=(math.nan,) * len(f_gc),
-                spectral_radius=rho,
-            )
-        f_pc = _margins.roots(lambda x: at(x).imag, f[1:-1], lg.imag[1:-1])
-    f_pc += [float(f[k]) for k in (0, -1) if lg[k].real < 0]  # L is real at 0 and Nyquist
-    f_pc = [x for x in f_pc if np.isfinite(at(x)) and at(x).real < 0]
-    f_pc = [x for x in f_pc if abs(at(x).imag) <= 1e-6 * abs(at(x))]  # not a pole of L
-    gm, f_gm = math.inf, math.nan
-    if f_pc:
-        with np.errstate(divide="ignore"):
-            gms = np.array([1.0 / abs(at(x)) for x in f_pc])
-        k = int(np.argmin(np.abs(np.log(gms))))
-        gm, f_gm = float(gms[k]), float(f_pc[k])
-    pm, f_pm = math.inf, math.nan
-    if f_gc:
-        pms = np.array([np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0 for x in f_gc])
-        k = int(np.argmin(np.abs(pms)))
-        pm, f_pm = float(pms[k]), float(f_gc[k])
-    pms_all = tuple(
-        float(np.remainder(np.degrees(np.angle(at(x))), 360.0) - 180.0) for x in sorted(f_gc)
-    )
-    with np.errstate(divide="ignore"):
-        critical = [1.0 / abs(at(x)) for x in f_pc]
-    k_range = _margins.stable_gain_range(design, plant, critical)
-    mag = np.abs(_margins.sensitivity(design, plant, f))
-    i = int(np.argmax(mag))
-    dm, g_dm, dpm, f_dm = _margins.disk_margin(design, plant, f)
-    return Margins(
-        gain_margin=gm,
-        phase_margin=pm,
-        gain_crossover_hz=f_pm,
-        phase_crossover_hz=f_gm,
-        peak_sensitivity=float(mag[i]),
-        peak_sensitivity_hz=float(f[i]),
-        gain_crossovers_hz=tuple(sorted(f_gc)),
-        phase_margins=pms_all,
-        stable_gain_range=k_range,
-        disk_margin=dm,
-        disk_gain_range=(1.0 / g_dm, g_dm),
-        disk_phase_margin=dpm,
-        disk_margin_hz=f_dm,
-        stable=True,
-        spectral_radius=rho,
-    )
+    n = plant.ninputs if at == "input" else plant.noutputs
+    name = "u" if at == "input" else "y"
+    channels = tuple(f"{name}{j}" for j in range(n))
+    if rho >= 1.0:
+        return MultiLoopMargins(at, channels, (0.0,) * n, (math.nan,) * n, spectral_radius=rho)
+    figures = _mimo.multi_loop(design, plant, f, at)
+    return MultiLoopMargins(at=at, channels=channels, stable=True, spectral_radius=rho, **figures)
 
 
 @dataclass(frozen=True)
@@ -690,7 +673,7 @@ def bode_integral(design: LQGDesign, *, plant=None, n_points: int = 20001) -> Bo
     >>> f"{b.integral:.1e} {b.prediction:.1e}"
     '9.7e-05 9.7e-05'
     """
-    plant = _loop_plant(design, plant)
+    plant = _loop_plant(design, plant, siso=True)
     rho = _margins.closed_loop_radius(design, plant)
     if rho >= 1.0:  # the theorem is for a stable closed loop
         return BodeIntegral(math.nan, math.nan, stable=False, spectral_radius=rho)
@@ -833,7 +816,7 @@ def suppression(
     >>> round(r.open_amplitude, 6), round(r.percent)
     (20.0, 74)
     """
-    plant = _loop_plant(design, plant)
+    plant = _loop_plant(design, plant, siso=True)
     nyq = _nyquist(design.model)
     f_hz = check_positive("f_hz", f_hz)
     if f_hz >= nyq:
@@ -1157,7 +1140,7 @@ def implementation_effect(
     >>> filt.stable, filt.disk_margin < ideal.disk_margin
     (True, True)
     """
-    plant = _loop_plant(design, plant)
+    plant = _loop_plant(design, plant, siso=True)
     n = _lti.check_delay("delay_samples", delay_samples)
     if anti_alias is not None:
         anti_alias = check_system("anti_alias", anti_alias, discrete=True, siso=True)
