@@ -110,11 +110,10 @@ _DOCS = {
             actuators (then the figures are matrices, :func:`sensitivity`).""",
     "plant": """
         plant : control.StateSpace, optional
-            Discrete plant from the control input(s) to the sensor(s), the design model's
-            shape and sample time; default the design model. Pass another plant (the
-            true beam's control channel, say) to see the controller on a plant it was
-            not designed for. The
-            loop is closed behind the computation delay the design was made for
+            Discrete plant from the control input(s) to the sensor(s), of the design
+            model's shape and sample time; default the design model. Pass another plant
+            (the true beam's control channel, say) to see the controller on a plant it
+            was not designed for. The loop is closed behind the computation delay the design was made for
             (:attr:`cvib.lqg.LQGDesign.delay_samples`, :meth:`~cvib.lqg.LQGDesign.loop_plant`):
             pass the physical plant.""",
     "f_hz": """
