@@ -171,6 +171,10 @@ class BudgetDesign:
         Largest ``|pole|`` of the loop on the model, through the delay.
     check_radii : tuple of float
         The same on each of ``check_models``, in order.
+    performance_output : int
+        The sensor whose open-loop amplitude is ``a`` (0 for one sensor). With several
+        sensors, ``S`` in ``s_at_disturbance`` and ``s_peak`` is the input sensitivity
+        ``S_i = 1 / (1 + F P)`` (:func:`design_for_budget`).
     """
 
     design: LQGDesign = field(repr=False)
@@ -195,6 +199,7 @@ class BudgetDesign:
     delay_samples: int = 1
     disturbance_kind: str = "sinusoid"
     modes_hz: tuple[float, ...] = ()
+    performance_output: int = 0
     controller_radius: float = math.nan
     closed_loop_radius: float = math.nan
     check_radii: tuple[float, ...] = ()
@@ -268,6 +273,7 @@ def design_for_budget(
     estimator: str = "current",
     rho_range: tuple[float, float] = (1e-8, 1e8),
     n_points: int = 4001,
+    performance_output: int = 0,
 ) -> BudgetDesign:
     """LQG weights from a command budget and the measured noise (the module's rule).
 
@@ -284,15 +290,30 @@ def design_for_budget(
     returned design meets them all (it is the feasible end of the final bracket, 0.02 %
     wide in ρ).
 
+    **Several sensors, one actuator.** The budget is the one command's. The disturbance
+    enters with the actuator (the structure's vibration: an input disturbance ``d_u``),
+    scaled so that its open-loop amplitude at `performance_output` ``k`` is ``a``; each
+    sensor ``j`` then sees ``P_j d_u``. ``Q = Cᵀ C / a²`` weights every sensor alike (one
+    output unit), ``QN`` uses ``|P_k(f_d)|``, ``RN`` is the sensors' noise covariance. The
+    command is ``-T_i d_u - F S_o v`` (``T_i = 1 - S_i``), its noise part from ``RN``
+    (an H2 norm, exact). Every ``|S|`` here is the **input sensitivity**
+    ``S_i = 1 / (1 + F P)``: since ``P S_i = S_o P`` the disturbance is reduced by
+    ``|S_i|`` at every sensor, and ``1 / max |S_i|`` is the modulus margin of the loop
+    broken at the actuator (:func:`cvib.loop.margins`). ``check_models`` must have the
+    model's shape; a record ``disturbance`` holds every sensor's column. A SISO model
+    gives exactly what it gave before this option existed.
+
     Parameters
     ----------
     model : control.StateSpace or IdentifiedModel
-        Single-input single-output discrete plant (``dt`` > 0, in s), from the command
-        (e.g. V before the ×30 amplifier) to the sensor (e.g. µm); an identified model's
-        ``.model`` is used.
-    noise_variance : float
+        Discrete plant (``dt`` > 0, in s) from the command (e.g. V before the ×30
+        amplifier) to the sensor (e.g. µm), or to ``p`` sensors in one unit (one
+        actuator: see *Several sensors*); an identified model's ``.model`` is used.
+    noise_variance : float, or (for ``p`` sensors) p floats or a (p, p) array
         Variance of the sensor noise ``V`` (output unit squared), > 0: e.g.
-        ``residual_test(fit, u_val, y_val).residual_covariance.item()``.
+        ``residual_test(fit, u_val, y_val).residual_covariance.item()``. With several
+        sensors a number is each sensor's (independent), ``p`` numbers one per sensor,
+        a matrix their covariance (``residual_covariance`` itself).
     u_rms : float, optional
         Budget for the command's RMS (input unit), > 0.
     u_peak : float, optional
@@ -304,11 +325,11 @@ def design_for_budget(
     disturbance_amplitude : float, optional
         Open-loop amplitude ``a`` of the sinusoid at the sensor (output unit), > 0; not
         with `disturbance`.
-    disturbance : array_like, shape (N,) or (N, 1), optional
-        The sensor's record with the loop open (the disturbance the structure really has,
-        with the sensor noise), at the model's sample time, in the model's output unit,
-        offset removed, ``N >= 64``. The budget is then met by the command of this record
-        replayed through the closed loop.
+    disturbance : array_like, shape (N,) or (N, 1), or (N, p), optional
+        The sensor's (each sensor's) record with the loop open (the disturbance the
+        structure really has, with the sensor noise), at the model's sample time, in the
+        model's output unit, offset removed, ``N >= 64``. The budget is then met by the
+        command of this record replayed through the closed loop.
     modes : sequence of float, optional
         Frequencies (Hz) of the modes to damp: ``Q`` weights only the output of the
         model's modes nearest to them (each within 10 %). Default: the whole output.
@@ -349,6 +370,9 @@ def design_for_budget(
         Bracket of ``ρ`` for the bisection.
     n_points : int, default 4001
         Frequencies from 0 to Nyquist on which the peak of ``|S|`` is sought.
+    performance_output : int, default 0
+        With several sensors: the one whose open-loop amplitude the disturbance's is
+        (``disturbance_amplitude``, or the record's column).
 
     Returns
     -------
@@ -361,7 +385,8 @@ def design_for_budget(
         `model` or a check model not a state-space model or an ``IdentifiedModel``.
     ValueError
         Neither or both budgets; the disturbance given in neither or both forms;
-        non-positive values; a MIMO or continuous model; ``f_d`` outside
+        non-positive values; a model with several inputs, or continuous; a check model
+        or a record of another shape; ``f_d`` outside
         ``(0, Nyquist)``; a plant with no gain at ``f_d``; a record with a non-finite
         sample (its index named), fewer than 64 samples, several columns or no variation;
         a mode with no model mode within 10 %; a check model with another sample time; a
@@ -413,13 +438,14 @@ def design_for_budget(
         check_models=check_models,
         disturbance_model=disturbance_model,
         washout_hz=washout_hz,
+        performance_output=performance_output,
     )
     plant, f_d, a = args.plant, args.disturbance_hz, args.disturbance_amplitude
     B = np.asarray(plant.B, float)
     Cq = args.weighted_output
     Q = Cq.T @ Cq / a**2
     QN = a**2 / (2 * args.gain**2) * (B @ B.T)
-    RN = np.array([[args.noise_variance]])
+    RN = np.array([[args.noise_variance]]) if plant.noutputs == 1 else args.noise_variance
     f = np.unique(np.append(np.linspace(0.0, 0.5 / float(plant.dt), args.n_points), f_d))
     if args.disturbance_model is None:  # the internal model for a sinusoid, if feasible
         with_model = dataclasses.replace(args, disturbance_model=args.record is None)
@@ -472,6 +498,7 @@ def design_for_budget(
         controller_radius=best.controller_radius,
         closed_loop_radius=best.radius,
         check_radii=best.check_radii,
+        performance_output=args.performance_output,
     )
 
 
@@ -498,12 +525,26 @@ class _BudgetArguments:
     check_models: tuple[control.StateSpace, ...]
     disturbance_model: bool | None
     washout_hz: float | None
+    performance_output: int = 0
 
 
-def _as_plant(name, model) -> control.StateSpace:
+def _as_plant(name, model, shape=None) -> control.StateSpace:
+    """The checked plant: discrete, one actuator (and, if given, ``shape``'s sensors)."""
     if isinstance(model, IdentifiedModel):
         model = model.model
-    return check_system(name, model, discrete=True, siso=True)
+    plant = check_system(name, model, discrete=True)
+    if plant.ninputs != 1:
+        raise ValueError(
+            f"{name} must be single-input single-output or single-input with several "
+            f"sensors (the budget is one actuator's), got {plant.ninputs} inputs and "
+            f"{plant.noutputs} outputs: select the actuator, e.g. {name}[:, 0]"
+        )
+    if shape is not None and (plant.noutputs, plant.ninputs) != shape:
+        raise ValueError(
+            f"{name} must have the model's shape {shape} (outputs × inputs), got "
+            f"({plant.noutputs}, {plant.ninputs})"
+        )
+    return plant
 
 
 def _check_budget_arguments(
@@ -525,11 +566,19 @@ def _check_budget_arguments(
     check_models,
     disturbance_model,
     washout_hz,
+    performance_output=0,
 ) -> _BudgetArguments:
     """Validate :func:`design_for_budget`'s arguments (its Raises section), in its order."""
     plant = _as_plant("model", model)
     if plant.nstates < 1:
         raise ValueError("model must have at least one state, got a static gain")
+    n_out = plant.noutputs
+    k_out = check_integer("performance_output", performance_output, minimum=0)
+    if k_out >= n_out:
+        raise ValueError(
+            f"performance_output must name one of the model's {n_out} outputs "
+            f"(0 … {n_out - 1}), got {k_out}"
+        )
     if (u_rms is None) == (u_peak is None):
         raise ValueError("give exactly one budget: u_rms= or u_peak=")
     kind = "rms" if u_rms is not None else "peak"
@@ -543,10 +592,11 @@ def _check_budget_arguments(
                 "or as a record (disturbance=), not both: a record's amplitude is "
                 "sqrt(2) * its std"
             )
-        record = _check_record(disturbance)
-        a = float(math.sqrt(2.0) * np.std(record))
+        record = _check_record(disturbance, n_out)
+        column = record if n_out == 1 else record[:, k_out]
+        a = float(math.sqrt(2.0) * np.std(column))
         if disturbance_hz is None:
-            disturbance_hz = _spectral_peak_hz(record, dt)
+            disturbance_hz = _spectral_peak_hz(column, dt)
     elif disturbance_hz is None or disturbance_amplitude is None:
         raise ValueError(
             "give the disturbance: disturbance_hz= and disturbance_amplitude= (a sinusoid), "
@@ -559,7 +609,11 @@ def _check_budget_arguments(
         raise ValueError(
             f"disturbance_hz must be below the Nyquist frequency {0.5 / dt:g} Hz, got {f_d:g}"
         )
-    V = check_positive("noise_variance", noise_variance)
+    V = (
+        check_positive("noise_variance", noise_variance)
+        if n_out == 1
+        else _noise_covariance(noise_variance, n_out)
+    )
     estimator = check_choice("estimator", estimator, ("current", "predictor"))
     n_points = check_integer("n_points", n_points, minimum=16)
     lo, hi = _check_range(rho_range)
@@ -569,9 +623,13 @@ def _check_budget_arguments(
             f"max_sensitivity must exceed 1 (the Bode integral forbids |S| < 1 everywhere), "
             f"got {s_max:g}"
         )
-    gain = abs(complex(frequency_response(plant, f_d)))
+    if n_out == 1:
+        gain = abs(complex(frequency_response(plant, f_d)))
+    else:
+        gain = float(abs(frequency_response(plant, [f_d])[0, k_out, 0]))
     if not gain > 0:
-        raise ValueError(f"the plant has no gain at disturbance_hz = {f_d:g} Hz")
+        where = "" if n_out == 1 else f" at performance_output {k_out}"
+        raise ValueError(f"the plant has no gain{where} at disturbance_hz = {f_d:g} Hz")
     weighted, modes_hz = _weighted_output(plant, modes)
     delay = check_delay("delay_samples", delay_samples)
     if disturbance_model is not None and not isinstance(disturbance_model, bool):
@@ -584,7 +642,7 @@ def _check_budget_arguments(
         )
     checks = []
     for i, other in enumerate(check_models):
-        p = _as_plant(f"check_models[{i}]", other)
+        p = _as_plant(f"check_models[{i}]", other, (n_out, 1))
         if not math.isclose(float(p.dt), dt, rel_tol=1e-9):
             raise ValueError(
                 f"check_models[{i}] must have the model's sample time {dt:g} s, "
@@ -600,7 +658,7 @@ def _check_budget_arguments(
     return _BudgetArguments(
         plant, kind, budget, f_d, a, record, V, estimator, n_points, (lo, hi), s_max, gain,
         weighted, modes_hz, delay, stable_controller, tuple(checks), disturbance_model,
-        washout_hz,
+        washout_hz, k_out,
     )  # fmt: skip
 
 
@@ -652,8 +710,15 @@ def auto_washout_hz(plant, modes_hz=None, disturbance_hz=None) -> float:
     return float(min([MAX_WASHOUT_HZ, *(f / 20.0 for f in freqs if f > 0)]))
 
 
-def _check_record(disturbance) -> np.ndarray:
+def _check_record(disturbance, n_out: int = 1) -> np.ndarray:
     d = np.asarray(disturbance, dtype=float)
+    if n_out > 1:
+        if d.ndim != 2 or d.shape[1] != n_out:
+            raise ValueError(
+                f"disturbance must hold the record of each of the model's {n_out} sensors, "
+                f"shape (N, {n_out}), got shape {d.shape}"
+            )
+        return _check_columns(d)
     if d.ndim == 2 and d.shape[1] == 1:
         d = d[:, 0]
     if d.ndim != 1:
@@ -671,6 +736,45 @@ def _check_record(disturbance) -> np.ndarray:
     if not np.std(d) > 0:
         raise ValueError("disturbance is constant: no disturbance to reject")
     return d - np.mean(d)
+
+
+def _check_columns(d: np.ndarray) -> np.ndarray:
+    """A several-sensor record's checks, as :func:`_check_record`'s, naming the sensor."""
+    if len(d) < 64:
+        raise ValueError(f"disturbance must have at least 64 samples, got {len(d)}")
+    bad = np.argwhere(~np.isfinite(d))
+    if bad.size:
+        raise ValueError(
+            f"disturbance has {len(bad)} non-finite samples, the first at index {bad[0, 0]} "
+            f"of sensor {bad[0, 1]}"
+        )
+    if not np.all(np.std(d, axis=0) > 0):
+        j = int(np.flatnonzero(~(np.std(d, axis=0) > 0))[0])
+        raise ValueError(f"disturbance of sensor {j} is constant: check that sensor")
+    return d - np.mean(d, axis=0)
+
+
+def _noise_covariance(noise_variance, p: int) -> np.ndarray:
+    """``RN`` (``p × p``) from a variance for every sensor, one per sensor, or a matrix."""
+    v = np.asarray(noise_variance, dtype=float)
+    if v.ndim == 0:
+        v = np.full(p, float(v))
+    if v.ndim == 1:
+        if v.size != p:
+            raise ValueError(
+                f"noise_variance must have one variance per sensor ({p}), got {v.size}"
+            )
+        for j, x in enumerate(v):
+            check_positive(f"noise_variance[{j}]", x)
+        return np.diag(v)
+    if v.shape != (p, p) or not np.all(np.isfinite(v)) or not np.allclose(v, v.T):
+        raise ValueError(
+            f"noise_variance must be a number, {p} variances or a symmetric ({p}, {p}) "
+            f"covariance, got shape {v.shape}"
+        )
+    if np.min(np.linalg.eigvalsh(v)) <= 0:
+        raise ValueError("noise_variance must be a positive-definite covariance")
+    return v
 
 
 def _spectral_peak_hz(record: np.ndarray, dt: float) -> float:
@@ -779,7 +883,7 @@ def _evaluate(args: _BudgetArguments, Q, QN, RN, f, rho: float) -> _Trial:
     looped = d.loop_plant()
     if args.record is None:
         amp, noise_rms = _command(looped, d, args.disturbance_hz, args.disturbance_amplitude,
-                                  args.noise_variance)  # fmt: skip
+                                  args.noise_variance, args.gain)  # fmt: skip
         u_rms = math.hypot(amp / math.sqrt(2), noise_rms)
         u_peak = amp + PEAK_SIGMAS * noise_rms
     else:
@@ -858,8 +962,14 @@ def _sensitivity_magnitude(p_f, c_f, f, notch_hz) -> np.ndarray:
     a frequency of its disturbance model (``notch_hz``: its pole on the unit circle, where
     the internal model nulls ``S``), and ``inf`` (a failed constraint, never a skipped
     one) wherever else it is not finite."""
-    s = np.abs(1.0 / (1.0 + p_f * c_f))
-    at_notch = np.isin(f, np.asarray(notch_hz, dtype=float)) & ~np.isfinite(c_f)
+    if np.ndim(c_f) == 3:  # one actuator, several sensors: S_i = 1 / (1 + F P), a scalar
+        with np.errstate(invalid="ignore"):
+            s = np.abs(1.0 / (1.0 + (c_f @ p_f)[:, 0, 0]))
+        c_finite = np.all(np.isfinite(c_f), axis=(1, 2))
+    else:
+        s = np.abs(1.0 / (1.0 + p_f * c_f))
+        c_finite = np.isfinite(c_f)
+    at_notch = np.isin(f, np.asarray(notch_hz, dtype=float)) & ~c_finite
     s = np.where(at_notch, 0.0, s)
     return np.where(np.isfinite(s), s, np.inf)
 
@@ -904,10 +1014,22 @@ def _command_system(plant: control.StateSpace, d: LQGDesign) -> control.StateSpa
     return control.feedback(-d.controller, plant, sign=1)  # u = -C (v + P u)
 
 
-def _command(plant, d, f_d, a, V) -> tuple[float, float]:
-    """Amplitude of the command's sinusoid and RMS of its noise part (exact, steady)."""
+def _command(plant, d, f_d, a, V, gain=None) -> tuple[float, float]:
+    """Amplitude of the command's sinusoid and RMS of its noise part (exact, steady).
+
+    With several sensors ``V`` is their noise covariance ``RN`` and the sinusoid enters
+    at the actuator, ``a / gain`` (``gain = |P_k(f_d)|``, the performance output's), so
+    that the command is ``-F S_o P d_u = -T_i d_u``."""
     cs = _command_system(plant, d)
     A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(cs))
+    if plant.noutputs > 1:
+        h = frequency_response(cs, [f_d])[0] @ frequency_response(plant, [f_d])[0]
+        amp = float(abs(h[0, 0])) * a / gain
+        _, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+        A, B, C = A * scale[None, :] / scale[:, None], B / scale[:, None], C * scale[None, :]
+        X = scipy.linalg.solve_discrete_lyapunov(A, B @ V @ B.T)
+        var = float((C @ X @ C.T + D @ V @ D.T)[0, 0])
+        return amp, math.sqrt(max(var, 0.0))
     amp = abs(complex(frequency_response(cs, f_d))) * a
     # a diagonal scaling by powers of two first (exact): the loop's states can differ by
     # orders of magnitude in scale, which the Kronecker solve of small systems dislikes

@@ -90,6 +90,7 @@ import numpy as np
 import scipy.signal
 import scipy.stats
 
+from . import _mimo
 from ._lti import check_system, observability_rows, simulate, state_trajectory
 from ._validate import (
     check_array,
@@ -944,7 +945,9 @@ class Robustness:
     ----------
     disk_margins : numpy.ndarray, shape (n_models,)
         Balanced disk margin ``α = 1 / max |S − 1/2|`` of the loop with each member
-        (dimensionless, on a grid from 0 to Nyquist); 0 where the loop is unstable.
+        (dimensionless, on a grid from 0 to Nyquist); 0 where the loop is unstable. With
+        several sensors, at the actuator(s): ``S = S_i``, and for several actuators the
+        multi-loop ``α`` (:class:`cvib.loop.MultiLoopMargins`).
     unstable : numpy.ndarray of bool, shape (n_models,)
         The loop with the member is unstable (closed-loop spectral radius ``>= 1``).
     nominal_disk_margin : float
@@ -988,12 +991,38 @@ class Robustness:
 
 
 def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
-    """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller."""
+    """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller.
+
+    At the actuator(s): for one, the SISO ``α`` of ``S_i``; for several, the multi-loop
+    ``α`` (its guaranteed lower bound, :mod:`cvib._mimo`)."""
     closed = control.feedback(design.loop_plant(plant), design.controller)
     if np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))) >= 1.0:
         return True, 0.0
-    s = sensitivity(design, f, plant=plant)
-    return False, float(1.0 / np.max(np.abs(s - 0.5)))
+    if plant.ninputs == 1 and plant.noutputs == 1:
+        s = sensitivity(design, f, plant=plant)
+        return False, float(1.0 / np.max(np.abs(s - 0.5)))
+    s = sensitivity(design, f, plant=plant, at="input")
+    if plant.ninputs == 1:
+        return False, float(1.0 / np.max(np.abs(s[:, 0, 0] - 0.5)))
+    _, upper = _mimo.mu_bounds(s - 0.5 * np.eye(plant.ninputs))
+    return False, float(1.0 / np.max(upper))
+
+
+def _member_plant(k: int, m, design) -> control.StateSpace:
+    """Member ``k`` of a model set as a plant of the design's shape, or an error naming it."""
+    plant = m.model if isinstance(m, IdentifiedModel) else m
+    if not isinstance(plant, control.StateSpace):
+        raise TypeError(
+            f"models[{k}] must be an IdentifiedModel or a control.StateSpace, "
+            f"got {type(m).__name__}"
+        )
+    want = (design.model.noutputs, design.model.ninputs)
+    if (plant.noutputs, plant.ninputs) != want:
+        raise ValueError(
+            f"models[{k}] has shape ({plant.noutputs}, {plant.ninputs}) (outputs × inputs), "
+            f"the design's model {want}"
+        )
+    return plant
 
 
 def robustness_over(
@@ -1016,10 +1045,13 @@ def robustness_over(
     Parameters
     ----------
     design : LQGDesign
-        A single-input single-output design (:func:`cvib.lqg.design`).
+        A design (:func:`cvib.lqg.design`), SISO or with several sensors or actuators:
+        its margin is then taken at the actuator(s) (the loop broken at one actuator is
+        SISO, ``S_i = 1 / (1 + F P)``; for several, the multi-loop disk margin).
     models : ModelSet or iterable
         The plants: a :class:`ModelSet`, or :class:`~cvib.subspace.IdentifiedModel` or
-        discrete ``control.StateSpace`` objects with the design's sample time.
+        discrete ``control.StateSpace`` objects with the design's sample time and the
+        shape of its model.
     n_points : int, default 801
         Frequencies of the grid from 0 to Nyquist (``>= 2``).
 
@@ -1032,7 +1064,7 @@ def robustness_over(
     TypeError
         If ``design`` is not an LQGDesign.
     ValueError
-        If a member is not SISO or has another sample time.
+        If a member has another shape (both named) or another sample time.
 
     Examples
     --------
@@ -1059,13 +1091,7 @@ def robustness_over(
     f = np.linspace(0.0, 0.5 / design.dt, n_points)
     unstable, alphas = [], []
     for k, m in enumerate(members):
-        plant = m.model if isinstance(m, IdentifiedModel) else m
-        if not isinstance(plant, control.StateSpace):
-            raise TypeError(
-                f"models[{k}] must be an IdentifiedModel or a control.StateSpace, "
-                f"got {type(m).__name__}"
-            )
-        bad, alpha = _loop_disk_margin(design, plant, f)
+        bad, alpha = _loop_disk_margin(design, _member_plant(k, m, design), f)
         unstable.append(bad)
         alphas.append(alpha)
     _, nominal = _loop_disk_margin(design, design.model, f)
