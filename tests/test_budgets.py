@@ -409,3 +409,111 @@ def test_the_notch_on_the_grid_does_not_skip_the_bound_on_s():
     )  # fmt: skip
     assert np.isfinite(b.s_peak) and b.s_peak <= 2.5 and b.s_at_disturbance < 1e-9
     assert b.limited_by == "sensitivity"  # the bound binds: it was checked
+
+
+# ------------------------------------------------------------- one actuator, three sensors
+def beam_three_sensors(fs: float = 500.0) -> control.StateSpace:
+    """The simulated beam's control patch (V) read at three points (µm), two modes, its
+    modal states scaled to order one (a similarity transform)."""
+    from cvib.sim.beam import CantileverBeam
+
+    sys = [CantileverBeam(sensor_from_tip=s).discrete(fs, 2) for s in (0.010, 0.060, 0.120)]
+    A, B = np.asarray(sys[0].A), np.asarray(sys[0].B)[:, [1]]
+    C = np.vstack([np.asarray(s.C) for s in sys])
+    w = np.abs(np.log(np.linalg.eigvals(A)[::2])) * fs
+    scale = np.max(np.abs(C), axis=0)
+    T = np.diag([scale[0], scale[0] / w[0], scale[2], scale[2] / w[1]])
+    Ti = np.linalg.inv(T)
+    return control.ss(T @ A @ Ti, T @ B, C @ Ti, np.zeros((3, 1)), 1.0 / fs)
+
+
+def closed_loop_run_p(plant, design, d_u, noise_cov, *, seed=0):
+    """y = P (u_applied + d_u) + v (v ~ N(0, noise_cov), one column per sensor),
+    u = -C(z) y applied ``design.delay_samples`` later; (u, y) after settling."""
+    Ap, Bp, Cp, _ = (np.asarray(x, float) for x in control.ssdata(plant))
+    Ac, Bc, Cc, Dc = (np.asarray(x, float) for x in control.ssdata(design.controller))
+    n, p = d_u.size, Cp.shape[0]
+    v = np.random.default_rng(seed).multivariate_normal(np.zeros(p), noise_cov, size=n)
+    xp, xc = np.zeros(Ap.shape[0]), np.zeros(Ac.shape[0])
+    u, y = np.empty(n), np.empty((n, p))
+    delay = design.delay_samples
+    for k in range(n):
+        y[k] = Cp @ xp + v[k]
+        u[k] = -(Cc[0] @ xc + Dc[0] @ y[k])
+        applied = u[k - delay] if k >= delay else 0.0
+        xp = Ap @ xp + Bp[:, 0] * (applied + d_u[k])
+        xc = Ac @ xc + Bc @ y[k]
+    keep = slice(n // 4, n)
+    return u[keep], y[keep]
+
+
+def test_one_actuator_three_sensors_meets_its_budget_in_simulation():
+    plant, f_d, a, k = beam_three_sensors(), 32.8, 5.0, 1  # on the first mode
+    noise = np.diag([1e-3, 2e-3, 4e-3])
+    b = design_for_budget(
+        plant, u_rms=0.2, disturbance_hz=f_d, disturbance_amplitude=a, noise_variance=noise,
+        performance_output=k, disturbance_model=False,
+    )  # fmt: skip
+    assert b.limited_by == "budget" and b.u_rms == pytest.approx(0.2, rel=1e-3)
+    assert b.s_at_disturbance < 0.5
+    assert b.performance_output == k and b.s_peak <= 2.0
+    np.testing.assert_allclose(b.RN, noise)
+    np.testing.assert_allclose(b.Q, plant.C.T @ plant.C / a**2)  # every sensor alike
+    dt, n = float(plant.dt), 40_000
+    t = dt * np.arange(n)
+    G = cvib._lti.frequency_response(plant, [f_d])[0, :, 0]
+    d_u = a / abs(G[k]) * np.sin(2 * np.pi * f_d * t)  # amplitude a at sensor k, open loop
+    u, y = closed_loop_run_p(plant, b.design, d_u, noise)
+    tk = t[n // 4 :]
+    assert np.sqrt(np.mean(u**2)) == pytest.approx(b.u_rms, rel=0.03)
+    assert amplitude(tk, u, f_d) == pytest.approx(b.u_disturbance_amplitude, rel=0.02)
+    # the input disturbance is reduced by |S_i(f_d)| at every sensor
+    for j in range(3):
+        ratio = amplitude(tk, y[:, j], f_d) / (abs(G[j]) * a / abs(G[k]))
+        assert ratio == pytest.approx(b.s_at_disturbance, rel=0.05, abs=2e-3)
+    s_i = cvib.loop.sensitivity(b.design, [f_d], at="input")[0, 0, 0]
+    assert abs(s_i) == pytest.approx(b.s_at_disturbance, rel=1e-9)
+    m = cvib.loop.margins(b.design)
+    assert m.at == "input (SISO: one actuator)"
+    assert m.peak_sensitivity == pytest.approx(b.s_peak, rel=1e-3)
+
+
+def test_one_actuator_three_sensors_argument_errors():
+    plant = beam_three_sensors()
+    kw = {"u_rms": 1.0, "disturbance_hz": 25.0, "disturbance_amplitude": 1.0}
+    with pytest.raises(ValueError, match=r"one variance per sensor \(3\), got 2"):
+        design_for_budget(plant, noise_variance=[1e-3, 1e-3], **kw)
+    with pytest.raises(ValueError, match=r"noise_variance\[1\] must be > 0"):
+        design_for_budget(plant, noise_variance=[1e-3, -1.0, 1e-3], **kw)
+    with pytest.raises(ValueError, match="positive-definite"):
+        design_for_budget(plant, noise_variance=np.zeros((3, 3)), **kw)
+    with pytest.raises(ValueError, match=r"performance_output must name one of .* 3 outputs"):
+        design_for_budget(plant, noise_variance=1e-3, performance_output=3, **kw)
+    with pytest.raises(
+        ValueError, match=r"check_models\[0\] must have the model's shape \(3, 1\)"
+    ):
+        design_for_budget(plant, noise_variance=1e-3, check_models=[plant[0, :]], **kw)
+    with pytest.raises(ValueError, match=r"shape \(N, 3\), got shape \(1000,\)"):
+        design_for_budget(plant, u_rms=1.0, noise_variance=1e-3, disturbance=np.ones(1000))
+    two = control.ss(plant.A, np.hstack([plant.B, plant.B]), plant.C, np.zeros((3, 2)), plant.dt)
+    with pytest.raises(ValueError, match=r"single-input .* got 2 inputs and 3 outputs"):
+        design_for_budget(two, noise_variance=1e-3, **kw)
+
+
+def test_one_actuator_three_sensors_with_the_internal_model_and_a_record():
+    plant, noise = beam_three_sensors(), 1e-3
+    b = design_for_budget(
+        plant, u_rms=0.5, disturbance_hz=32.8, disturbance_amplitude=5.0, noise_variance=noise
+    )
+    assert b.design.disturbance_hz == (32.8,) and b.limited_by == "sensitivity"
+    assert b.s_at_disturbance < 1e-9 and b.s_peak <= 2.0 and b.u_rms <= 0.5  # the notch
+    np.testing.assert_allclose(b.RN, noise * np.eye(3))
+    # a record of the three sensors with the loop open, replayed
+    t = np.arange(20_000) * float(plant.dt)
+    gen = np.random.default_rng(4)
+    y = cvib._lti.simulate(plant, np.sin(2 * np.pi * 32.8 * t))
+    y = y + np.sqrt(noise) * gen.standard_normal(y.shape)
+    r = design_for_budget(plant, u_peak=2.0, disturbance=y, noise_variance=noise)
+    assert r.disturbance_kind == "record" and r.disturbance_hz == pytest.approx(32.8, abs=0.3)
+    assert r.u_peak <= 2.0
+    assert r.disturbance_amplitude == pytest.approx(np.sqrt(2) * np.std(y[:, 0]), rel=1e-9)
