@@ -51,6 +51,10 @@ itself. :func:`design_for_budget` turns those into weights by a stated rule:
    bound (e.g. the models of neighbouring orders,
    :func:`cvib.validation.neighbouring_models`).
 
+With one actuator and several sensors the same rule holds with the sensors' noise
+covariance, and the ``|S|`` of the checks is the input sensitivity ``S_i = 1 / (1 + F P)``
+(:func:`design_for_budget`, *Several sensors, one actuator*).
+
 The design is the most aggressive ``ρ`` that meets all of these, and the report says which
 one limits it, with the command's RMS and peak, ``|S|`` at the disturbance frequency, its
 peak over frequency, and the radii of the controller and of the loops. Check its margins

@@ -113,9 +113,9 @@ _DOCS = {
             Discrete plant from the control input(s) to the sensor(s), of the design
             model's shape and sample time; default the design model. Pass another plant
             (the true beam's control channel, say) to see the controller on a plant it
-            was not designed for. The loop is closed behind the computation delay the design was made for
-            (:attr:`cvib.lqg.LQGDesign.delay_samples`, :meth:`~cvib.lqg.LQGDesign.loop_plant`):
-            pass the physical plant.""",
+            was not designed for. The loop is closed behind the computation delay the
+            design was made for (:attr:`cvib.lqg.LQGDesign.delay_samples`,
+            :meth:`~cvib.lqg.LQGDesign.loop_plant`): pass the physical plant.""",
     "f_hz": """
         f_hz : array_like
             Frequencies in Hz, from 0 to the Nyquist frequency ``1 / (2 dt)``.""",
@@ -581,9 +581,9 @@ def margins(
     """
     plant = _loop_plant(design, plant)
     f = _grid(design, n_points)
+    at = "input" if at is None else _check_at(at)
     if _is_siso(design):
         return Margins(**_margins.siso_figures(design, plant, f))
-    at = "input" if at is None else _check_at(at)
     if at == "input" and plant.ninputs == 1:  # one actuator: a SISO loop at it
         proxy = _mimo.input_loop(design, plant)
         return Margins(**_margins.siso_figures(proxy, proxy.model, f), at=_mimo.ONE_ACTUATOR)
