@@ -293,6 +293,10 @@ class Margins:
         Whether the closed loop is stable (``spectral_radius < 1``).
     spectral_radius : float
         The closed loop's largest pole modulus (eigenvalues of the state-space loop).
+    at : str
+        Which loop: ``"SISO loop"``, or ``"input (SISO: one actuator)"`` for the loop
+        of a design with several sensors broken at its one actuator (``L = F G``, the
+        controller's gains over the sensors summed; gain factors are the actuator's).
     """
 
     gain_margin: float

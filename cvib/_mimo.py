@@ -48,6 +48,7 @@ __all__ = [
     "disk_phase",
     "input_loop",
     "loop_gain",
+    "loop_system",
     "mu_bounds",
     "multi_loop",
     "sensitivity",
