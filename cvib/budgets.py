@@ -423,6 +423,17 @@ def design_for_budget(
     >>> r = cvib.design_for_budget(plant, u_peak=1.0, disturbance=d, noise_variance=1e-4)
     >>> r.disturbance_kind, round(r.disturbance_hz), bool(r.u_peak <= 1.0)
     ('record', 30, True)
+
+    The same actuator read by a second sensor of half the gain and four times the noise:
+    the budget is the one command's, ``|S|`` the input sensitivity.
+
+    >>> two = control.ss(plant.A, plant.B, np.vstack([plant.C, 0.5 * plant.C]),
+    ...                  np.zeros((2, 1)), 0.002)
+    >>> b2 = cvib.design_for_budget(two, u_peak=1.0, disturbance_hz=30.0,
+    ...                             disturbance_amplitude=1.0, noise_variance=[1e-4, 4e-4],
+    ...                             disturbance_model=False)
+    >>> round(b2.u_peak, 4), b2.limited_by, bool(b2.s_peak <= 2), cvib.margins(b2.design).at
+    (1.0, 'budget', True, 'input (SISO: one actuator)')
     """
     args = _check_budget_arguments(
         model,

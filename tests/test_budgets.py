@@ -517,3 +517,17 @@ def test_one_actuator_three_sensors_with_the_internal_model_and_a_record():
     assert r.disturbance_kind == "record" and r.disturbance_hz == pytest.approx(32.8, abs=0.3)
     assert r.u_peak <= 2.0
     assert r.disturbance_amplitude == pytest.approx(np.sqrt(2) * np.std(y[:, 0]), rel=1e-9)
+
+
+def test_one_actuator_three_sensors_does_not_depend_on_the_state_basis():
+    plant = beam_three_sensors()
+    T = np.eye(4) + 0.3 * np.random.default_rng(7).standard_normal((4, 4))
+    Ti = np.linalg.inv(T)
+    other = control.ss(T @ plant.A @ Ti, T @ plant.B, plant.C @ Ti, plant.D, plant.dt)
+    kw = dict(u_rms=0.2, disturbance_hz=32.8, disturbance_amplitude=5.0, noise_variance=1e-3)
+    b1, b2 = (design_for_budget(p, disturbance_model=False, **kw) for p in (plant, other))
+    assert b2.rho == pytest.approx(b1.rho, rel=1e-3)  # the bisection's resolution
+    f = np.linspace(0.0, 250.0, 101)
+    h1 = cvib._lti.frequency_response(b1.design.controller, f)
+    h2 = cvib._lti.frequency_response(b2.design.controller, f)
+    np.testing.assert_allclose(h2, h1, rtol=1e-3, atol=1e-6 * np.max(np.abs(h1)))
