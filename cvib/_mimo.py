@@ -39,6 +39,7 @@ import numpy as np
 import scipy.optimize
 
 from ._lti import frequency_response
+from ._validate import counted
 
 __all__ = [
     "ONE_ACTUATOR",
@@ -65,10 +66,12 @@ def check_shapes(design, plant) -> None:
     ctrl = design.controller
     if plant.ninputs != ctrl.noutputs or plant.noutputs != ctrl.ninputs:
         raise ValueError(
-            f"plant has shape {_shape(plant)} (outputs × inputs: {plant.noutputs} sensors, "
-            f"{plant.ninputs} actuators) but the design's controller reads "
-            f"{ctrl.ninputs} and drives {ctrl.noutputs}: it needs a plant of shape "
-            f"({ctrl.ninputs}, {ctrl.noutputs}), as design.model {_shape(design.model)}"
+            f"plant has shape {_shape(plant)} (outputs × inputs: "
+            f"{counted(plant.noutputs, 'sensor')}, {counted(plant.ninputs, 'actuator')}) but "
+            f"the design's controller reads {counted(ctrl.ninputs, 'sensor')} and drives "
+            f"{counted(ctrl.noutputs, 'actuator')}: it needs a plant of shape "
+            f"({ctrl.ninputs}, {ctrl.noutputs}), as design.model {_shape(design.model)}; "
+            "select the channels the design was made for, e.g. plant[[0, 2], :]"
         )
 
 
