@@ -296,7 +296,8 @@ class Margins:
     at : str
         Which loop: ``"SISO loop"``, or ``"input (SISO: one actuator)"`` for the loop
         of a design with several sensors broken at its one actuator (``L = F G``, the
-        controller's gains over the sensors summed; gain factors are the actuator's).
+        controller's gains over the sensors summed; gain factors are the actuator's),
+        or ``"output (SISO: one sensor)"`` for one sensor and several actuators.
     """
 
     gain_margin: float

@@ -43,6 +43,7 @@ from ._validate import counted
 
 __all__ = [
     "ONE_ACTUATOR",
+    "ONE_SENSOR",
     "MultiLoopMargins",
     "balanced_gain_range",
     "check_shapes",
@@ -107,15 +108,15 @@ def sensitivity(design, plant, f, at: str) -> np.ndarray:
     return _as_3d(frequency_response(s, f), s)
 
 
-def input_loop(design, plant):
-    """The loop broken at the one actuator, as a SISO loop the SISO margins can read.
+def input_loop(design, plant, at: str = "input"):
+    """The loop broken at the one actuator (or sensor), as a SISO loop the SISO margins read.
 
     A stand-in for the design: its ``model`` is ``L_i = F P`` (the plant behind the delay,
-    then the controller), its controller a unit gain, without delay, so that the SISO
-    margin code (``loop_plant``, ``controller``, ``delay_samples``) sees the loop gain
-    ``F P`` in negative feedback with 1: the same closed-loop poles, gains scaled at the
-    actuator."""
-    return _InputLoop(loop_system(design, plant, "input"), design)
+    then the controller; ``L_o = P F`` at the one sensor), its controller a unit gain,
+    without delay, so that the SISO margin code (``loop_plant``, ``controller``,
+    ``delay_samples``) sees that loop gain in negative feedback with 1: the same
+    closed-loop poles, gains scaled where the loop is broken."""
+    return _InputLoop(loop_system(design, plant, at), design)
 
 
 class _InputLoop:
@@ -304,6 +305,8 @@ def summary(m) -> str:
 
 #: :attr:`Margins.at` of the loop broken at the one actuator of a design with several sensors.
 ONE_ACTUATOR = "input (SISO: one actuator)"
+#: The same at the one sensor of a design with several actuators.
+ONE_SENSOR = "output (SISO: one sensor)"
 
 
 @dataclass(frozen=True, repr=False)

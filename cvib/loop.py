@@ -515,7 +515,8 @@ def margins(
     ``L_i = F G`` (the controller's gains over the sensors summed): its margins are all of
     the above, a :class:`Margins` with ``at = "input (SISO: one actuator)"``; a stable
     gain range is then one of the actuator's gain. With several actuators, or at the
-    sensors (``at="output"``), :class:`MultiLoopMargins`: the disk margins of each channel
+    sensors (``at="output"``; with one sensor that loop is SISO too, ``at = "output
+    (SISO: one sensor)"``), :class:`MultiLoopMargins`: the disk margins of each channel
     alone and of all at once, as MATLAB's ``diskmargin`` (multi-loop by a D-scaling bound
     of ``μ``, a guaranteed lower bound; :mod:`cvib._mimo`; python-control's
     :func:`control.disk_margins` needs slycot for it).
@@ -584,11 +585,12 @@ def margins(
     at = "input" if at is None else _check_at(at)
     if _is_siso(design):
         return Margins(**_margins.siso_figures(design, plant, f))
-    if at == "input" and plant.ninputs == 1:  # one actuator: a SISO loop at it
-        proxy = _mimo.input_loop(design, plant)
-        return Margins(**_margins.siso_figures(proxy, proxy.model, f), at=_mimo.ONE_ACTUATOR)
-    rho = _margins.closed_loop_radius(design, plant)
     n = plant.ninputs if at == "input" else plant.noutputs
+    if n == 1:  # one actuator (or one sensor): a SISO loop there
+        proxy = _mimo.input_loop(design, plant, at)
+        where = _mimo.ONE_ACTUATOR if at == "input" else _mimo.ONE_SENSOR
+        return Margins(**_margins.siso_figures(proxy, proxy.model, f), at=where)
+    rho = _margins.closed_loop_radius(design, plant)
     name = "u" if at == "input" else "y"
     channels = tuple(f"{name}{j}" for j in range(n))
     if rho >= 1.0:

@@ -447,6 +447,7 @@ def closed_loop_run_p(plant, design, d_u, noise_cov, *, seed=0):
     return u[keep], y[keep]
 
 
+@pytest.mark.slow
 def test_one_actuator_three_sensors_meets_its_budget_in_simulation():
     plant, f_d, a, k = beam_three_sensors(), 32.8, 5.0, 1  # on the first mode
     noise = np.diag([1e-3, 2e-3, 4e-3])

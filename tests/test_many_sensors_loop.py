@@ -138,6 +138,17 @@ def test_margins_at_one_actuator_against_python_control(plant3, design3):
     np.testing.assert_allclose(Si, 1 / (1 + L(z)), rtol=1e-8)
 
 
+def test_one_sensor_and_two_actuators_is_siso_at_the_sensor():
+    plant = beam(inputs=(0, 1))[0, :]
+    d = lqg(plant)
+    m = loop.margins(d, at="output")
+    assert m.stable and m.at == "output (SISO: one sensor)"
+    L = control.series(d.controller, d.loop_plant(plant))  # P F, SISO
+    w = 2 * np.pi * np.linspace(0.0, FS / 2, 2001)
+    assert m.disk_margin == pytest.approx(control.disk_margins(L, w, skew=0.0)[0], rel=1e-3)
+    assert isinstance(loop.margins(d), loop.MultiLoopMargins)  # two actuators
+
+
 def test_multi_loop_is_at_most_loop_at_a_time(plant3, design3):
     for d, at in ((design3, "output"), (lqg(beam(inputs=(0, 1))), "input")):
         m = loop.margins(d, at=at)
