@@ -45,6 +45,7 @@ __all__ = [
     "ONE_ACTUATOR",
     "ONE_SENSOR",
     "MultiLoopMargins",
+    "actuator_disk_margin",
     "balanced_gain_range",
     "check_shapes",
     "disk_phase",
@@ -62,17 +63,17 @@ def _shape(sys) -> str:
     return f"({sys.noutputs}, {sys.ninputs})"
 
 
-def check_shapes(design, plant) -> None:
+def check_shapes(design, plant, name: str = "plant") -> None:
     """ValueError naming both shapes unless ``plant`` fits ``design.controller``."""
     ctrl = design.controller
     if plant.ninputs != ctrl.noutputs or plant.noutputs != ctrl.ninputs:
         raise ValueError(
-            f"plant has shape {_shape(plant)} (outputs × inputs: "
+            f"{name} has shape {_shape(plant)} (outputs × inputs: "
             f"{counted(plant.noutputs, 'sensor')}, {counted(plant.ninputs, 'actuator')}) but "
             f"the design's controller reads {counted(ctrl.ninputs, 'sensor')} and drives "
             f"{counted(ctrl.noutputs, 'actuator')}: it needs a plant of shape "
             f"({ctrl.ninputs}, {ctrl.noutputs}), as design.model {_shape(design.model)}; "
-            "select the channels the design was made for, e.g. plant[[0, 2], :]"
+            f"select the channels the design was made for, e.g. {name}[[0, 2], :]"
         )
 
 
@@ -106,6 +107,15 @@ def sensitivity(design, plant, f, at: str) -> np.ndarray:
     n = lo.noutputs
     s = control.feedback(_static(n, design.dt), lo)  # (I + L)^-1
     return _as_3d(frequency_response(s, f), s)
+
+
+def actuator_disk_margin(design, plant, f) -> float:
+    """The disk margin at the actuator(s) of a stable loop on the grid ``f`` (Hz): SISO
+    ``1 / max |S_i - 1/2|`` for one, the multi-loop lower bound for several."""
+    s = sensitivity(design, plant, f, "input")
+    if plant.ninputs == 1:
+        return float(1.0 / np.max(np.abs(s[:, 0, 0] - 0.5)))
+    return float(1.0 / np.max(mu_bounds(s - 0.5 * np.eye(plant.ninputs))[1]))
 
 
 def input_loop(design, plant, at: str = "input"):

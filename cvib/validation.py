@@ -991,37 +991,24 @@ class Robustness:
 
 
 def _loop_disk_margin(design, plant, f) -> tuple[bool, float]:
-    """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller.
-
-    At the actuator(s): for one, the SISO ``α`` of ``S_i``; for several, the multi-loop
-    ``α`` (its guaranteed lower bound, :mod:`cvib._mimo`)."""
+    """(unstable, α on the grid ``f``) of ``plant`` under ``design``'s controller; with
+    several sensors at the actuator(s) (:func:`cvib._mimo.actuator_disk_margin`)."""
     closed = control.feedback(design.loop_plant(plant), design.controller)
     if np.max(np.abs(np.linalg.eigvals(np.asarray(closed.A, dtype=float)))) >= 1.0:
         return True, 0.0
     if plant.ninputs == 1 and plant.noutputs == 1:
         s = sensitivity(design, f, plant=plant)
         return False, float(1.0 / np.max(np.abs(s - 0.5)))
-    s = sensitivity(design, f, plant=plant, at="input")
-    if plant.ninputs == 1:
-        return False, float(1.0 / np.max(np.abs(s[:, 0, 0] - 0.5)))
-    _, upper = _mimo.mu_bounds(s - 0.5 * np.eye(plant.ninputs))
-    return False, float(1.0 / np.max(upper))
+    return False, _mimo.actuator_disk_margin(design, plant, f)
 
 
 def _member_plant(k: int, m, design) -> control.StateSpace:
     """Member ``k`` of a model set as a plant of the design's shape, or an error naming it."""
     plant = m.model if isinstance(m, IdentifiedModel) else m
     if not isinstance(plant, control.StateSpace):
-        raise TypeError(
-            f"models[{k}] must be an IdentifiedModel or a control.StateSpace, "
-            f"got {type(m).__name__}"
-        )
-    want = (design.model.noutputs, design.model.ninputs)
-    if (plant.noutputs, plant.ninputs) != want:
-        raise ValueError(
-            f"models[{k}] has shape ({plant.noutputs}, {plant.ninputs}) (outputs × inputs), "
-            f"the design's model {want}"
-        )
+        raise TypeError(f"models[{k}] must be an IdentifiedModel or a control.StateSpace, "
+                        f"got {type(m).__name__}")  # fmt: skip
+    _mimo.check_shapes(design, plant, f"models[{k}]")
     return plant
 
 
