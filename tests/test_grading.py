@@ -17,7 +17,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from cvib.book.grading import Check, answer_key, grade, main, strip_solutions
+from cvib.book.grading import Check, answer_key, grade, strip_solutions
+from cvib.book.grading import _main as main_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 v4 = nbformat.v4
@@ -286,7 +287,7 @@ def test_the_command_line_exit_status(tmp_path, capsys):
     for name, answer in (("right", "double = 42"), ("wrong", "double = 41")):
         student = _student({"ex-a": answer, "ex-b": "total = 22", "ex-c": "square = 441"})
         nbformat.write(student, tmp_path / f"{name}.ipynb")
-    assert main([str(tmp_path / "right.ipynb"), "--key", str(tmp_path / "key.ipynb")]) == 0
+    assert main_cli([str(tmp_path / "right.ipynb"), "--key", str(tmp_path / "key.ipynb")]) == 0
     assert "score: 3 of 3" in capsys.readouterr().out
     path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     done = subprocess.run(

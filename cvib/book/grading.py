@@ -630,7 +630,7 @@ def grade(
     return GradeReport(table=table, errors=errors, warnings=notes, notebook=nb)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _main(argv: Sequence[str] | None = None) -> int:
     """The command line: grade ``STUDENT`` against ``--key``, print the table.
 
     Parameters
@@ -661,4 +661,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_main())
