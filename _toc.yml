@@ -2,7 +2,7 @@
 # continuously across the numbered parts (Jupyter Book's multitoc numbering), so a figure is
 # "Fig. 3.2" wherever it is referred to; the appendices are not numbered. Parts, in order:
 #   Warm-up (numbered: 00_one_mode), The replication (numbered: 01-03, 03b, 04, 04b, 05),
-#   Your own structure (numbered: 05b_own_structure, with 05c_many_sensors as its section 9.1),
+#   Your own structure (numbered: 05b_own_structure, with 05c_many_sensors as a section),
 #   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 06c_loop_as_it_runs,
 #   07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),

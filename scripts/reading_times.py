@@ -98,8 +98,9 @@ NUMBERED = (
     "07b_predicting_robustness",
     "08_subspace_accuracy",
 )
-# Pages that are numbered sections of a chapter (``sections:`` under it in _toc.yml), as the
-# book numbers them: the chapter's stem and the section's place in it
+# Pages that are numbered sections of a chapter (``sections:`` under it in _toc.yml): the
+# chapter's stem and the page's place among its section pages. Sphinx numbers such a page
+# after the chapter's own sections: chapter 9 with 12 sections makes its first page 9.13.
 SECTIONS = {"05c_many_sensors": ("05b_own_structure", 1)}
 
 _SOLUTION = re.compile(
@@ -210,6 +211,19 @@ def markdown_of(path: Path) -> str:
     return path.read_text(encoding="utf-8")
 
 
+def _own_sections(stem: str) -> int:
+    """How many sections (``##`` headings) a chapter's notebook has in its markdown."""
+    cells = json.loads((BOOK / f"{stem}.ipynb").read_text(encoding="utf-8"))["cells"]
+    text = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "markdown")
+    inside, count = False, 0
+    for line in text.splitlines():
+        if line.lstrip().startswith(("```", "~~~")):
+            inside = not inside
+        elif not inside and line.startswith("## "):
+            count += 1
+    return count
+
+
 @dataclass(frozen=True)
 class Chapter:
     """One page of the syllabus: its words and minutes, and its nbval run time (s)."""
@@ -226,7 +240,7 @@ class Chapter:
         stem = Path(self.file).stem
         if stem in SECTIONS:
             chapter, place = SECTIONS[stem]
-            return f"{NUMBERED.index(chapter) + 1}.{place}"
+            return f"{NUMBERED.index(chapter) + 1}.{_own_sections(chapter) + place}"
         return str(NUMBERED.index(stem) + 1) if stem in NUMBERED else None
 
     @property
