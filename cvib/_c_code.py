@@ -19,6 +19,20 @@ def _when(delay: int | float) -> str:
     return "the next tick, t[k+1]" if delay == 1 else f"t[k+{delay}]"
 
 
+#: The C's state and its reset, the same for one reading and for several
+_STATE_AND_RESET = (
+    "static double cvib_x[CVIB_N];",
+    "static int cvib_started;",
+    "",
+    "void cvib_controller_reset(void)",
+    "{",
+    "    memset(cvib_x, 0, sizeof cvib_x);",
+    "    cvib_started = 0;",
+    "}",
+    "",
+)
+
+
 def _states(n: int) -> str:
     return "no state (a static gain)" if n == 0 else counted(n, "state")
 
@@ -99,15 +113,7 @@ def _c_source(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
             vec("cvib_Baw", B_aw),
             "/* the state at rest under a constant reading y is cvib_X0 * y */",
             vec("cvib_X0", X0),
-            "static double cvib_x[CVIB_N];",
-            "static int cvib_started;",
-            "",
-            "void cvib_controller_reset(void)",
-            "{",
-            "    memset(cvib_x, 0, sizeof cvib_x);",
-            "    cvib_started = 0;",
-            "}",
-            "",
+            *_STATE_AND_RESET,
             "double cvib_controller_step(double y)",
             "{",
             "    double x_next[CVIB_N];",
@@ -262,15 +268,7 @@ def _c_source_n(A, B, C, D, dt, form, delay, B_aw, X0, washout_hz) -> str:
             "/* the state at rest under constant readings y is cvib_X0 y */",
             *matrix("cvib_X0", X0, "CVIB_N", "CVIB_NY"),
             *clip,
-            "static double cvib_x[CVIB_N];",
-            "static int cvib_started;",
-            "",
-            "void cvib_controller_reset(void)",
-            "{",
-            "    memset(cvib_x, 0, sizeof cvib_x);",
-            "    cvib_started = 0;",
-            "}",
-            "",
+            *_STATE_AND_RESET,
             "void cvib_controller_step_n(const double *y, double *u)",
             "{",
             "    double x_next[CVIB_N];",
