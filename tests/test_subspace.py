@@ -704,6 +704,13 @@ def test_diagnosis_names_each_likely_cause_and_its_fix():
     assert "horizon too short" in text
     # the suggested horizon is 2.5 periods of the resonance found (9.77 Hz: one 0.49 Hz bin)
     assert 250 <= int(text.split("pass horizon=")[1].split()[0]) <= 260
+    # on a shorter record the default's cap (samples per block row and channel), not the
+    # record, keeps the horizon short: the advice says so instead of contradicting it
+    u, y, _ = beam_record(n_samples=8000, f_hz=10.0, zeta=0.01)
+    u2, y2 = u[:, None], y[:, None]
+    sub = _projections._subspace(u2, y2, 5, "moesp", "auto", warn=False)
+    text = _diagnostics._likely_causes(sub, u2, y2, 0.001, 2, "output-error")
+    assert "the default stops at 200" in text and "or use a longer record" in text
     # order too high: order 7 for a noisy 2nd-order system
     rng = np.random.default_rng(13)
     A, B, C, D = random_stable(2, 1, 1, rng)

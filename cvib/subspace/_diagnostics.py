@@ -15,6 +15,7 @@ from .._validate import counted
 from ._model import IdentifiedModel
 from ._order import (
     HORIZON_PERIODS,
+    HORIZON_SAMPLES_PER_ROW,
     INPUT_BAND_DB,
     VALIDATION_FRACTION,
     _longest_horizon,
@@ -204,12 +205,20 @@ def _likely_causes(
     f_res = slowest_resonance(u2, y2, dt=dt)
     if f_res is not None and i * dt * f_res < 1.0:
         need = suggest_horizon(f_res, dt, periods=HORIZON_PERIODS)
+        channels = sub.rows.m + l
         longest = _longest_horizon(len(u2), sub.rows.m, l)
-        fix = (
-            f"pass horizon={need}"
-            if need <= longest
-            else f"use a longer record (this one allows at most {longest} block rows)"
-        )
+        by_rows = len(u2) // (HORIZON_SAMPLES_PER_ROW * channels)  # the default's cap
+        if need > longest:
+            fix = f"use a longer record (this one allows at most {longest} block rows)"
+        elif need <= by_rows:
+            fix = f"pass horizon={need}"
+        else:  # the default's cap, not the record, kept the horizon short
+            fix = (
+                f"pass horizon={need} (the default stops at {max(by_rows, 1)}: "
+                f"{HORIZON_SAMPLES_PER_ROW} samples per block row and channel, and "
+                f"{need} rows of {channels} channels want "
+                f"{need * HORIZON_SAMPLES_PER_ROW * channels} samples), or use a longer record"
+            )
         causes.append(
             f"horizon too short ({i} block rows span less than one period of the "
             f"{f_res:.3g} Hz resonance) — {fix}"
