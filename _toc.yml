@@ -75,6 +75,7 @@ parts:
           - file: api/export
           - file: api/certificate
           - file: api/sweeps
+          - file: api/datasets
           - file: api/sim/beam
           - file: api/sim/rig
           - file: api/sim/hil

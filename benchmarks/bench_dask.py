@@ -32,6 +32,7 @@ import dask
 import distributed
 import pandas as pd
 
+from cvib import datasets
 from cvib.book import protocol
 from cvib.sweeps import sweep
 
@@ -66,7 +67,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--empty-tasks", type=int, default=200)
     parser.add_argument("--scheduler", default=None, help="address of a running scheduler")
-    parser.add_argument("--out", default="benchmarks/results_dask.json")
+    parser.add_argument("--out", default=str(datasets.folder("benchmarks") / "results_dask.json"))
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # aliasing notes of the rig travel in the frame
 

@@ -1,8 +1,8 @@
 """cvib, sippy-unipi and nfoursid on public measured records: defaults and best settings.
 
-Records (``data/external/``, see their READMEs): the flexible robot arm (SISO, 1024 samples,
-periodic sine sweep; first 600 identify, last 424 validate) and the CD player arm (2 inputs,
-2 outputs, 2048 samples, coloured inputs, means removed; first 1200 identify, last 848
+Records (``cvib/datasets/external/``, see their READMEs): the flexible robot arm (SISO, 1024
+samples, periodic sine sweep; first 600 identify, last 424 validate) and the CD player arm (2
+inputs, 2 outputs, 2048 samples, coloured inputs, means removed; first 1200 identify, last 848
 validate).
 
 Score: the validation *simulation* fit, ``100 (1 − ‖y − ŷ‖ / ‖y − ȳ‖)`` in %, averaged over
@@ -38,9 +38,10 @@ import numpy as np
 import scipy.io
 
 import cvib
+from cvib import datasets
 from cvib._lti import observability_rows, state_trajectory
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "external"
+DATA = datasets.folder("external")
 ORDERS = range(1, 13)
 HORIZONS = (10, 15, 20, 30)
 

@@ -6,7 +6,7 @@ Two records:
   205, 575 and 1127 Hz, ζ = 1.3, 1, 1, 1 %: the truth), white noise at the exciter patch,
   12 displacement sensors from 2 to 22 cm, 4 kHz, 2·10⁴ samples, 2 % output noise (the
   plant and record of ``bench_stabilization.py``);
-- **steel subframe**: DaISy 96-013 (``data/external/daisy-flexible-structure``: 2 shakers,
+- **steel subframe**: DaISy 96-013 (``cvib/datasets/external/daisy-flexible-structure``: 2 shakers,
   28 accelerometers, 8523 samples at 1024 Hz), means removed; no truth, so the tools are
   compared with each other.
 
@@ -63,8 +63,9 @@ from bench_stabilization import beam_plant, record  # noqa: E402
 from sdypy import EMA  # noqa: E402
 
 import cvib  # noqa: E402
+from cvib import datasets  # noqa: E402
 
-DATA = HERE.parent / "data" / "external" / "daisy-flexible-structure"
+DATA = datasets.folder("external") / "daisy-flexible-structure"
 BEAM_SENSORS = tuple(float(x) for x in np.linspace(0.02, 0.22, 12))
 BEAM_SAMPLES = 20_000
 BEAM_FS = 4000.0

@@ -27,11 +27,12 @@ import sys
 import tempfile
 import time
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import scipy.optimize
 import scipy.signal
+
+from cvib import datasets
 
 HORIZON = 20
 ORDER = 4
@@ -207,7 +208,7 @@ def main() -> None:
                 f"| {r['n']:.0e} | {r['tool']} | {r['time_s']:.3g} | {r['peak_mb']:.3g} | "
                 f"{r['pole_error']:.2e} |"
             )
-    out = Path(__file__).with_name(f"results_n4sid_threads{args.threads}.json")
+    out = datasets.folder("benchmarks") / f"results_n4sid_threads{args.threads}.json"
     out.write_text(json.dumps(rows, indent=1) + "\n")
 
 

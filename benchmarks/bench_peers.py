@@ -14,8 +14,8 @@ Run from the repository's top level (peers: ``pip install -r benchmarks/requirem
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_peers.py
 
-It writes ``benchmarks/results_peers.json`` (date, machine, versions, rows), which chapter 8
-of the book reads; the book never reruns it.
+It writes ``cvib/datasets/benchmarks/results_peers.json`` (date, machine, versions,
+rows), which chapter 8 of the book reads; the book never reruns it.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ import numpy as np
 
 import cvib
 import cvib.book.studies
+from cvib import datasets
 from cvib.book import studies
 from cvib.book.protocol import nearest_mode
 
@@ -135,7 +136,7 @@ def bench(tool, label, func, n, horizon):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(HERE / "results_peers.json"))
+    parser.add_argument("--out", default=str(datasets.folder("benchmarks") / "results_peers.json"))
     args = parser.parse_args()
     import control
     import nfoursid

@@ -39,7 +39,7 @@ itself. :func:`design_for_budget` turns those into weights by a stated rule:
 4. **Robustness.** A budget alone does not keep the loop robust: with a quiet sensor and
    a generous budget the cheapest control drives the peak of ``|S|`` (the inverse of the
    modulus margin) far above 1 (above 100 for the measured robot arm of
-   ``data/external``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
+   ``cvib/datasets/external``). So ``ρ`` must also keep ``max |S| <= max_sensitivity`` (default
    :data:`MAX_SENSITIVITY` = 2, i.e. 6 dB).
 5. **Implementation.** What survives the book's chain study (chapter 13), by default:
    the design is made for one sample of **computation delay** (``delay_samples=1``: the

@@ -663,8 +663,8 @@ def load_record(
     sample time is not given, so ``dt = 1`` and frequencies are in cycles per sample):
 
     >>> import pathlib, cvib
-    >>> data = pathlib.Path(cvib.__file__).parents[1] / "data" / "external"
-    >>> rec = cvib.load_record(data / "daisy-robot-arm" / "robot_arm_dat.mat",
+    >>> from cvib import datasets
+    >>> rec = cvib.load_record(datasets.path("robot-arm"),
     ...                        u="robot_arm_dat[0]", y="robot_arm_dat[1]", dt=1.0)
     >>> rec.u.shape, rec.output_names, [round(f, 3) for f in rec.resonances_hz()]
     ((1024, 1), ('robot_arm_dat[1]',), [0.133])

@@ -1,4 +1,4 @@
-"""Precompute the Monte Carlo studies of chapters 7 and 8 into data/generated/.
+"""Precompute the Monte Carlo studies of chapters 7 and 8 into cvib/datasets/generated/.
 
 Each study is a :func:`cvib.sweeps.sweep` of a run function of :mod:`cvib.book.studies` over a
 list of settings (one factor at a time around a baseline) and seeds; the frame is written as
@@ -41,10 +41,10 @@ import pandas as pd
 
 import cvib
 import cvib.book.studies
-from cvib import sweeps
+from cvib import datasets, sweeps
 from cvib.book import studies
 
-OUT = Path(__file__).resolve().parent.parent / "data" / "generated"
+OUT = datasets.folder("generated")
 
 # ---------------------------------------------------------------- the studies' designs
 #: Chain study (chapter 7): baseline = chapter 4's experiment (60 s chirp at 200 Hz) with a

@@ -50,6 +50,16 @@ def exercise() -> None:
     assert abs(f_pub - 32.8) < 1.0, f_pub
     print(f"published model: 4 states at dt = 5 ms, light pair at {f_pub:.1f} Hz")
 
+    from cvib import datasets  # the records and studies the book reads, shipped as data
+
+    arm = cvib.load_record(
+        datasets.path("robot-arm"), u="robot_arm_dat[0]", y="robot_arm_dat[1]", dt=1.0
+    )
+    studies = datasets.studies()
+    assert len(arm) == 1024 and "chain_study" in studies, (len(arm), studies)
+    assert datasets.load_benchmark("peers")["rows"], "benchmark results not shipped"
+    print(f"shipped data: the robot arm ({len(arm)} samples), {len(studies)} stored studies")
+
     fs = 200.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # aliasing of the 2nd mode at 200 Hz

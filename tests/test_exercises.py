@@ -4,7 +4,8 @@ An exercise should be attemptable from what the page shows: its set-up may use w
 chapter defined before it, never what an earlier solution defined. Each notebook of the book
 is stripped as the student edition strips it (:func:`cvib.book.grading.strip_solutions`: the
 solution regions and the autograder checks go, every statement stays) and graded with its
-own checks (:func:`cvib.book.grading.grade`, a fresh kernel in the book's folder): no cell
+own checks (:func:`cvib.book.grading.grade`, a fresh kernel in a temporary folder outside
+the checkout, as a chapter copied anywhere runs: its data come from :mod:`cvib.datasets`): no cell
 of the stripped notebook may raise, and every check must fail, since the names it tests are
 defined by the solution only. Slow: it executes the whole book once more.
 
@@ -42,7 +43,7 @@ def test_the_solutions_are_found():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("chapter", NOTEBOOKS)
-def test_chapter_runs_without_its_solutions(chapter, monkeypatch):
+def test_chapter_runs_without_its_solutions(chapter, monkeypatch, tmp_path):
     nb = nbformat.read(BOOK / chapter, as_version=4)
     labels = exercise_labels(nb)
     if not labels:
@@ -56,7 +57,8 @@ def test_chapter_runs_without_its_solutions(chapter, monkeypatch):
 
     path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     monkeypatch.setenv("PYTHONPATH", path)  # the kernel imports this checkout's cvib
-    report = grade(stripped, key, workdir=(BOOK / chapter).parent)
+    assert ROOT not in tmp_path.parents, "the copy must run outside the checkout"
+    report = grade(stripped, key, workdir=tmp_path)  # a copied chapter: no book folder
     assert not report.warnings, report.warnings
     assert not report.errors, (
         f"{chapter} without its solutions: cells that raised (index in the stripped "

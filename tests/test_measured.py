@@ -1,11 +1,11 @@
 """cvib.n4sid's defaults on public measured records of mechanical systems.
 
-Data: ``data/external/daisy-robot-arm`` (flexible robot arm, SISO, periodic sine sweep, 1024
-samples), ``data/external/daisy-cd-player-arm`` (CD player arm, 2 inputs, 2 outputs,
-highly coloured inputs, 2048 samples) and ``data/external/daisy-flexible-structure`` (steel
-subframe, 2 shakers with white-noise forces, 28 accelerometers, 8523 samples at 1024 Hz),
-all from DaISy via SLICOT (BSD-3-Clause; see their README). Each record is split in time:
-the first part identifies, the rest validates (the model simulated from the validation
+Data: ``cvib/datasets/external/daisy-robot-arm`` (flexible robot arm, SISO, periodic sine
+sweep, 1024 samples), ``cvib/datasets/external/daisy-cd-player-arm`` (CD player arm, 2 inputs,
+2 outputs, highly coloured inputs, 2048 samples) and ``cvib/datasets/external/daisy-flexible-
+structure`` (steel subframe, 2 shakers with white-noise forces, 28 accelerometers, 8523 samples
+at 1024 Hz), all from DaISy via SLICOT (BSD-3-Clause; see their README). Each record is split
+in time: the first part identifies, the rest validates (the model simulated from the validation
 input alone, initial state fitted, ``IdentifiedModel.fit_percent``).
 
 Thresholds (the defaults' validation fits found, and the margin kept):
@@ -29,16 +29,15 @@ an unstable model on both records; the warning must name the likely cause and th
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import scipy.io
 import scipy.stats
 
 import cvib
+from cvib import datasets
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "external"
+DATA = datasets.folder("external")
 EQ8 = {"weighting": "n4sid", "estimator": "states", "feedthrough": False, "horizon": 10}
 
 

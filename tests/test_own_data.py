@@ -1,19 +1,18 @@
 """cvib.book.own_data: the explorer's computation against the core functions, bad files
 refused with a message, and the widget built and driven without a browser."""
 
-from pathlib import Path
-
 import control
 import matplotlib
 import numpy as np
 import pytest
 
 import cvib
+from cvib import datasets
 from cvib.book import own_data
 
 matplotlib.use("Agg")
 
-ROBOT = Path(__file__).parents[1] / "data" / "external" / "daisy-robot-arm" / "robot_arm_dat.mat"
+ROBOT = datasets.path("robot-arm")
 
 
 def _two_modes_csv(n=3000, seed=4):

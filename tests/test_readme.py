@@ -33,7 +33,7 @@ def test_the_block_is_at_most_a_dozen_statements_long():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     """The block executed in a temporary folder: (its namespace, its output, the folder)."""
-    code = _block().replace('"data/external/', f'"{ROOT}/data/external/')
+    code = _block()  # its data ship with cvib: it runs from any folder
     folder = tmp_path_factory.mktemp("readme")
     namespace: dict = {}
     cwd = os.getcwd()

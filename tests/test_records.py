@@ -1,7 +1,7 @@
 """cvib.records: loading CSV, NPZ and MAT files, their errors and warnings, the helpers.
 
-The vendored measured records (``data/external/daisy-*``, MATLAB files) are loaded as a user
-would; the other files are written to ``tmp_path`` by the tests themselves.
+The vendored measured records (``cvib/datasets/external/daisy-*``, MATLAB files) are
+loaded as a user would; the other files are written to ``tmp_path`` by the tests themselves.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ import scipy.io
 import scipy.signal
 
 import cvib
+from cvib import datasets
 from cvib.records import Record, as_record, load_record
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "external"
+DATA = datasets.folder("external")
 ROBOT = DATA / "daisy-robot-arm" / "robot_arm_dat.mat"
 CD = DATA / "daisy-cd-player-arm" / "CD_player_arm_dat.mat"
 

@@ -1,6 +1,6 @@
 """cvib.n4sid against SLICOT's published IB01AD / IB01BD / IB01CD example results.
 
-Data and results: ``data/external/slicot-ib01/`` (SLICOT Reference, BSD-3-Clause). The
+Data and results: ``cvib/datasets/external/slicot-ib01/`` (SLICOT Reference, BSD-3-Clause). The
 example has one input, one output, 1000 samples, 15 block rows and no mean removed.
 
 Tolerances follow from the printed precision. The singular values are printed with 4
@@ -16,14 +16,13 @@ not to 4 decimals.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import cvib
+from cvib import datasets
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "external" / "slicot-ib01"
+DATA = datasets.folder("external") / "slicot-ib01"
 
 SV_IB01AD = [
     69.8841,

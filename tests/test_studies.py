@@ -1,4 +1,4 @@
-"""Tests of cvib.book.studies and of the precomputed studies in data/generated/."""
+"""Tests of cvib.book.studies and of the precomputed studies in cvib/datasets/generated/."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import json
 import math
 import re
 import warnings
-from pathlib import Path
 
 import control
 import numpy as np
@@ -17,12 +16,12 @@ import scipy
 from scipy.signal import detrend
 
 import cvib
-from cvib import loop, lqg, signals, sweeps
+from cvib import datasets, loop, lqg, signals, sweeps
 from cvib.analysis import frequency_response
 from cvib.book import studies
 from cvib.sim import rig
 
-GENERATED = Path(__file__).resolve().parent.parent / "data" / "generated"
+GENERATED = datasets.folder("generated")
 
 
 # ----------------------------------------------------------------------------- two-mode beam
