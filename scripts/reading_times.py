@@ -401,11 +401,96 @@ def generated(page: str, times: Path | None) -> str:
     return head + render(chapters, source) + tail
 
 
+# ------------------------------------------------------------ pictures against words
+#: At most this many words of prose per figure on a chapter page (issue "a picture where
+#: words are long"): prose outside code cells, folded blocks and worked solutions.
+WORDS_PER_FIGURE = 700
+_DIRECTIVE_OPEN = re.compile(r"^\s*(?P<f>`{3,}|:{3,})\s*\{(?P<name>[\w:-]+)\}")
+_FIGURE_MARKUP = re.compile(r"^\s*(?:`{3,}|:{3,})\{(?:glue:figure|figure)\}|!\[[^\]]*\]\(", re.M)
+#: tags of a code cell whose outputs the reader does not see unfolded
+_UNSEEN = {"remove-output", "remove-cell", "hide-output", "hide-cell"}
+
+
+def unfolded(markdown: str) -> str:
+    """The markdown without its folded blocks (a directive with ``:class: dropdown``, or a
+    ``{dropdown}``/``{toggle}``): what a reader sees without a click."""
+    lines, kept, i = markdown.splitlines(), [], 0
+    while i < len(lines):
+        match = _DIRECTIVE_OPEN.match(lines[i])
+        if match:
+            j = i + 1
+            while j < len(lines) and re.match(r"^\s*:[\w-]+:", lines[j]):
+                j += 1
+            options = "\n".join(lines[i + 1 : j])
+            if match["name"] in ("dropdown", "toggle") or re.search(r":class:.*dropdown", options):
+                fence, depth, k = match["f"], 0, i + 1
+                while k < len(lines):  # to the fence that closes this directive
+                    inner = re.match(r"^\s*(`{3,}|:{3,})\s*(.*)$", lines[k])
+                    if inner and inner.group(1) == fence:
+                        if not inner.group(2):
+                            if depth == 0:
+                                break
+                            depth -= 1
+                        elif inner.group(2).startswith("{"):
+                            depth += 1
+                    k += 1
+                i = k + 1
+                continue
+        kept.append(lines[i])
+        i += 1
+    return "\n".join(kept)
+
+
+def words_and_figures(path: Path) -> tuple[int, int]:
+    """A notebook page's unfolded prose words (no code, no folded blocks, no solutions) and
+    its figures: the images its visible code cells show, and the ``{figure}``,
+    ``{glue:figure}`` and ``![…](…)`` of its unfolded markdown.
+
+    Examples
+    --------
+    >>> words, figures = words_and_figures(BOOK / "00_one_mode.ipynb")
+    >>> figures >= 1 and words / figures <= WORDS_PER_FIGURE
+    True
+    """
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    markdown = "\n\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "markdown")
+    text = unfolded(split_solutions(markdown)[0])
+    figures = len(_FIGURE_MARKUP.findall(text))
+    for cell in cells:
+        if cell["cell_type"] != "code" or _UNSEEN & set(cell.get("metadata", {}).get("tags", [])):
+            continue
+        for output in cell.get("outputs", []):
+            data = output.get("data", {})
+            figures += "image/png" in data or "image/svg+xml" in data
+    return prose_words(text), figures
+
+
+def figures_table(book: Path = BOOK) -> list[tuple[str, int, int]]:
+    """(page, words, figures) for every chapter notebook of the book (numbered pages)."""
+    rows = []
+    for stem in NUMBERED:
+        path = book / f"{stem}.ipynb"
+        if path.is_file():
+            rows.append((stem, *words_and_figures(path)))
+    for stem in SECTIONS:
+        rows.append((stem, *words_and_figures(book / f"{stem}.ipynb")))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--times", type=Path, default=TIMES, help="nbval's timing record")
     parser.add_argument("--check", action="store_true", help="compare, write nothing")
+    parser.add_argument(
+        "--figures", action="store_true", help="print each chapter's words per figure"
+    )
     args = parser.parse_args(argv)
+    if args.figures:
+        for stem, words, figures in figures_table():
+            ratio = words / figures if figures else float("inf")
+            flag = "" if ratio <= WORDS_PER_FIGURE else f"  > {WORDS_PER_FIGURE}"
+            print(f"{stem:32s} {words:6d} words {figures:3d} figures {ratio:6.0f}{flag}")
+        return 0
     page = PAGE.read_text(encoding="utf-8")
     if args.check:
         fresh = generated(page, None)  # the page's own run times: only the reading is checked
