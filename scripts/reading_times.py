@@ -97,6 +97,14 @@ NUMBERED = (
     "07_uncertainty",
     "07b_predicting_robustness",
     "08_subspace_accuracy",
+    # On your own rig: the lab walkthrough
+    "rig1_plan_the_experiment",
+    "rig2_the_actuated_channel",
+    "rig3_offsets_and_drift",
+    "rig4_validate_and_decide",
+    "rig5_design_for_the_disturbance",
+    "rig6_export_and_test",
+    "rig7_commission",
 )
 # Pages that are numbered sections of a chapter (``sections:`` under it in _toc.yml): the
 # chapter's stem and the page's place among its section pages. Sphinx numbers such a page
