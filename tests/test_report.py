@@ -137,3 +137,15 @@ def test_feasible_keeps_the_count():
         report.feasible(5, 4)
     with pytest.raises(TypeError, match="n_designs must be an integer"):
         report.feasible(1, 4.0)
+
+
+def test_source_shows_a_helpers_code_folded():
+    from cvib.book import protocol
+
+    shown = report.source(protocol.identification_trial)
+    page = shown._repr_html_()
+    assert page.startswith('<details class="cvib-source">') and page.endswith("</details>")
+    assert "protocol.identification_trial" in page and "n4sid" in shown.code
+    assert repr(shown).startswith("# protocol.identification_trial: what to adapt")
+    with pytest.raises(ValueError, match="function must be"):
+        report.source("identification_trial")

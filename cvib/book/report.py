@@ -30,6 +30,9 @@ contradicting its table.
 :func:`table` turns a :class:`pandas.DataFrame` into a captioned, numbered table: units in the
 headers, no index, readable numbers (:func:`fmt`: ``1.26 × 10¹¹``), and "—" with a note
 wherever a value is missing.
+
+:func:`source` shows, folded under the cell that calls it, the code of a book helper a
+reader would adapt to their own rig (what it runs, in core calls).
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ from .._validate import counted as _counted
 __all__ = [
     "VERDICTS",
     "Table",
+    "Source",
     "VerdictChanged",
     "by_construction",
     "claim",
@@ -59,6 +63,7 @@ __all__ = [
     "fmt",
     "ranking",
     "relative_error",
+    "source",
     "table",
     "trend",
     "verdict",
@@ -662,3 +667,71 @@ def counted(count: int, singular: str, plural: str | None = None) -> str:
     ('1 pole', '2 poles', '0 matrices')
     """
     return _counted(check_integer("count", count, minimum=0), singular, plural)
+
+
+@dataclass(frozen=True)
+class Source:
+    """The code of a function, shown folded (:func:`source`).
+
+    Parameters
+    ----------
+    name : str
+        The function's name as a chapter calls it (``"protocol.identification_trial"``).
+    code : str
+        Its source.
+    note : str
+        The text after the name in the fold's title.
+    """
+
+    name: str
+    code: str
+    note: str
+
+    def _repr_html_(self) -> str:
+        from pygments import highlight
+        from pygments.formatters import HtmlFormatter
+        from pygments.lexers import PythonLexer
+
+        code = highlight(self.code, PythonLexer(), HtmlFormatter(cssclass="highlight"))
+        return (
+            '<details class="cvib-source"><summary>The code of <code>'
+            f"{html.escape(self.name)}</code>: {html.escape(self.note)}</summary>"
+            f'<div class="highlight-python notranslate">{code}</div></details>'
+        )
+
+    def __repr__(self) -> str:
+        return f"# {self.name}: {self.note}\n{self.code.rstrip()}"
+
+
+def source(function: Callable[..., Any], note: str = "what to adapt to your rig") -> Source:
+    """A book helper's own code, to show folded where a chapter calls it.
+
+    A chapter that calls a helper of :mod:`cvib.book` to run a step (excite the virtual rig,
+    identify, design) shows with it the helper's code, so a reader who copies the chapter
+    sees the core calls to adapt to their own rig, without reading the package.
+
+    Parameters
+    ----------
+    function : callable
+        The helper, e.g. :func:`cvib.book.protocol.identification_trial`.
+    note : str
+        The text after its name in the fold's title.
+
+    Returns
+    -------
+    Source
+        Displayed as a folded, highlighted block in a notebook (its ``repr`` is the code).
+
+    Examples
+    --------
+    >>> from cvib.book import protocol, report
+    >>> shown = report.source(protocol.first_mode_hz)
+    >>> shown.name, "def first_mode_hz" in shown.code
+    ('protocol.first_mode_hz', True)
+    """
+    import inspect
+
+    if not callable(function):
+        raise ValueError(f"function must be a function of cvib.book, got {function!r}")
+    module = function.__module__.removeprefix("cvib.book.")
+    return Source(f"{module}.{function.__qualname__}", inspect.getsource(function), note)
