@@ -123,3 +123,41 @@ def test_solutions_are_counted_apart():
     assert rt.prose_words(solutions) == 6  # "The answer is four words.", "Also"
     chapter = rt.Chapter("x.ipynb", "x", 201, 0, None)
     assert (chapter.reading_min, chapter.solutions_min) == (2, 0)  # rounded up
+
+
+def test_a_figure_for_every_700_words():
+    """Every chapter page (the replication report is a MyST page of tables and is left out)
+    shows at least one figure per `rt.WORDS_PER_FIGURE` words of unfolded prose."""
+    rows = rt.figures_table()
+    assert {stem for stem, _, _ in rows} == {
+        stem for stem in (*rt.NUMBERED, *rt.SECTIONS) if (rt.BOOK / f"{stem}.ipynb").is_file()
+    }
+    heavy = [
+        f"{stem}: {words} words, {figures} figures"
+        for stem, words, figures in rows
+        if words > rt.WORDS_PER_FIGURE * figures
+    ]
+    assert not heavy, f"more than {rt.WORDS_PER_FIGURE} words per figure: {heavy}"
+
+
+def test_the_figure_count_sees_what_the_reader_sees():
+    page = "\n".join(
+        [
+            "Some words here.",
+            "```{dropdown} Folded",
+            "Hidden words ![a](b.png) and more.",
+            "```",
+            "```{glue:figure} fig-x",
+            ":name: fig-x",
+            "",
+            "A caption.",
+            "```",
+            ":::{note}",
+            ":class: dropdown",
+            "Also folded.",
+            ":::",
+        ]
+    )
+    text = rt.unfolded(page)
+    assert "Hidden" not in text and "Also folded" not in text and "A caption." in text
+    assert len(rt._FIGURE_MARKUP.findall(text)) == 1
