@@ -857,6 +857,23 @@ def _regulator_gain(Aa, Ba, Q, R) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(Kz, dtype=float), np.asarray(X, dtype=float)
 
 
+def _blind_at(model, z: complex, rtol: float = 1e-9) -> bool:
+    """Whether some input's column of the plant's response ``G(z)`` vanishes, to ``rtol`` of
+    that column's peak over the unit circle: a transmission zero that hides a disturbance
+    entering at that input from every output."""
+    A, B, C, D = (np.asarray(x, dtype=float) for x in control.ssdata(model))
+    eye = np.eye(A.shape[0])
+
+    def columns(w: complex) -> np.ndarray:
+        try:
+            return np.linalg.norm(C @ np.linalg.solve(w * eye - A, B) + D, axis=0)
+        except np.linalg.LinAlgError:  # z is a pole of the plant: its gain is unbounded
+            return np.full(B.shape[1], np.inf)
+
+    peak = np.max([columns(w) for w in np.exp(1j * np.linspace(0.0, np.pi, 257))], axis=0)
+    return bool(np.any(columns(z) <= rtol * np.maximum(peak, np.finfo(float).tiny)))
+
+
 def _estimator_noise(model, em: _EstimatorModel, QN, NN, freqs, disturbance_variance):
     """``(QN, NN, disturbance_variance)`` of the estimator model ``em``.
 
@@ -876,7 +893,16 @@ def _estimator_noise(model, em: _EstimatorModel, QN, NN, freqs, disturbance_vari
                 "has no default: give disturbance_variance > 0"
             )
     disturbance_variance = check_positive("disturbance_variance", disturbance_variance)
-    bad = _uncontrollable_modes(em.A.T, em.C.T)
+    # the rank test flags near-repeated eigenvalues in a badly scaled basis (a disturbance
+    # on a lightly damped mode of a sampled transfer function): a disturbance mode it flags
+    # is confirmed by the plant's own response there, which is basis-free
+    oscillators = np.exp(2j * np.pi * np.asarray(freqs, dtype=float) * dt)
+    bad = [
+        z
+        for z in _uncontrollable_modes(em.A.T, em.C.T)
+        if np.min(np.abs(oscillators - complex(z).real - 1j * abs(complex(z).imag))) > 1e-6
+        or _blind_at(model, complex(z))
+    ]
     if bad:
         f_bad = sorted({round(float(abs(np.angle(z))) / (2 * np.pi * dt), 6) for z in bad})
         raise ValueError(

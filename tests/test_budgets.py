@@ -159,14 +159,22 @@ def test_a_larger_budget_suppresses_more():
 
 def test_a_generous_budget_is_limited_by_the_sensitivity_peak():
     # a quiet sensor and plenty of command: the budget alone would allow a fragile loop
-    kw = {"disturbance_hz": F_D, "disturbance_amplitude": AMPLITUDE, "noise_variance": 1e-6}
+    # (a stable controller is not asked for: that constraint would bind first)
+    kw = {
+        "disturbance_hz": F_D,
+        "disturbance_amplitude": AMPLITUDE,
+        "noise_variance": 1e-6,
+        "stable_controller": False,
+    }
     free = design_for_budget(two_modes(), u_rms=0.05, max_sensitivity=None, **kw)
     assert free.limited_by == "budget" and free.s_peak > 5.0
     safe = design_for_budget(two_modes(), u_rms=0.05, **kw)
     assert safe.limited_by == "sensitivity" and safe.u_rms < 0.05
     assert safe.s_peak <= 2.0 and safe.s_peak == pytest.approx(2.0, rel=0.01)
     assert cvib.margins(safe.design).peak_sensitivity <= 2.0 * (1 + 1e-3)
-    assert safe.rho > free.rho and safe.s_at_disturbance > free.s_at_disturbance
+    assert safe.rho > free.rho
+    # both keep the disturbance model: its internal model zeroes S at f_d, whatever ρ
+    assert max(safe.s_at_disturbance, free.s_at_disturbance) < 1e-6
 
 
 def test_a_budget_that_does_not_bind_warns():
@@ -532,3 +540,18 @@ def test_one_actuator_three_sensors_does_not_depend_on_the_state_basis():
     h1 = cvib._lti.frequency_response(b1.design.controller, f)
     h2 = cvib._lti.frequency_response(b2.design.controller, f)
     np.testing.assert_allclose(h2, h1, rtol=1e-3, atol=1e-6 * np.max(np.abs(h1)))
+
+
+def test_a_disturbance_on_a_lightly_damped_mode_keeps_its_model():
+    # 30 Hz is the plant's first mode (ζ = 1 %), in a badly scaled basis (a sampled
+    # transfer function): the disturbance is as observable as it gets, and is kept
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        b = design_for_budget(
+            two_modes(), u_rms=0.5, disturbance_hz=F_D, disturbance_amplitude=AMPLITUDE,
+            noise_variance=NOISE_VAR,
+        )  # fmt: skip
+    assert b.design.disturbance_hz == (F_D,)
+    assert b.s_at_disturbance < 0.05
