@@ -1,10 +1,11 @@
-"""Drawings of the paper's two conceptual figures, made from code.
+"""Drawings of the paper's two conceptual figures, and of the loop as implemented, from code.
 
 :func:`end_effector_model` draws the paper's Fig. 3 (the end-effector of a substrate-handling
 robot reduced to a cantilever) and :func:`identification_procedure` its Fig. 7 (the off-line
-identification procedure), with the book's names for each step. Both return a
-:class:`matplotlib.figure.Figure`; nothing here computes anything. The numbers they write
-come from the rig (:data:`cvib.sim.rig.AMPLIFIER_GAIN`) and the paper
+identification procedure), with the book's names for each step; :func:`implemented_loop`
+the sampled loop with what a real rig puts into it (filter, converters, delay, limit). All
+return a :class:`matplotlib.figure.Figure`; nothing here computes anything. The numbers
+they write come from the rig (:data:`cvib.sim.rig.AMPLIFIER_GAIN`) and the paper
 (:func:`cvib.book.paper.claims`).
 """
 
@@ -13,11 +14,12 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 from matplotlib.patches import FancyArrowPatch, Polygon, Rectangle
 
+from .._validate import check_integer, check_positive
 from ..sim import rig
 from . import paper
 from .plots import _diagram
 
-__all__ = ["end_effector_model", "identification_procedure"]
+__all__ = ["end_effector_model", "identification_procedure", "implemented_loop"]
 
 
 def end_effector_model(*, free_length_mm: float = 220.0, clamped_length_mm: float = 30.0):
@@ -162,5 +164,102 @@ def identification_procedure():
         ha="center",
         va="top",
     )
+    fig.tight_layout()
+    return fig
+
+
+def implemented_loop(
+    *,
+    fs_hz: float = 200.0,
+    anti_alias_hz: float | None = 80.0,
+    anti_alias_order: int = 2,
+    delay_samples: int = 1,
+    voltage_limit_v: float | None = rig.VOLTAGE_LIMIT_V,
+):
+    """The control loop as a rig runs it: every block between the beam and its command.
+
+    Below, the measurement path: the beam's tip, the laser sensor with its moving average,
+    an analog anti-alias filter and the converter that samples ``y_k`` at ``fs_hz``. Above,
+    the command path: the controller computes ``u_k`` from ``y_k``, a computation delay of
+    ``delay_samples`` writes it at ``t_{k+delay}``, the DAC holds it for a sample, and the
+    amplifier (gain :data:`cvib.sim.rig.AMPLIFIER_GAIN`) clips it at the patch. The blocks
+    inside the dashed frame run at ``fs_hz``; the others are continuous.
+
+    Parameters
+    ----------
+    fs_hz : float, default 200.0
+        Sample rate of the converters and the controller (Hz).
+    anti_alias_hz : float or None, default 80.0
+        Cutoff of the analog Butterworth anti-alias filter (Hz); ``None`` draws the loop
+        without one.
+    anti_alias_order : int, default 2
+        Order of that filter.
+    delay_samples : int, default 1
+        Computation delay in whole samples (0: the command applied at once).
+    voltage_limit_v : float or None, default :data:`cvib.sim.rig.VOLTAGE_LIMIT_V`
+        Clip of the voltage at the patch (V, after the amplifier); ``None``: no limit.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        For a non-positive `fs_hz` or `anti_alias_hz`, or a negative `delay_samples`.
+
+    Examples
+    --------
+    >>> fig = implemented_loop(fs_hz=200.0, delay_samples=1)
+    >>> texts = [t.get_text() for t in fig.axes[0].texts]
+    >>> any("5 ms" in t for t in texts) and any("±200 V" in t for t in texts)
+    True
+    >>> plt.close(fig)
+    """
+    fs_hz = check_positive("fs_hz", fs_hz)
+    delay_samples = check_integer("delay_samples", delay_samples, minimum=0)
+    if anti_alias_hz is not None:
+        anti_alias_hz = check_positive("anti_alias_hz", anti_alias_hz)
+        anti_alias_order = check_integer("anti_alias_order", anti_alias_order, minimum=1)
+    fig, ax, box, arrow = _diagram(
+        (7.0, 2.6), (-0.15, 3.55), box_fontsize=6.8, arrow_fontsize=6.8, arrow_offset=(0, 0.04)
+    )
+    dt_ms = 1e3 / fs_hz
+    # the digital part, at fs
+    ax.add_patch(Rectangle((-0.05, 0.1), 5.37, 3.3, fc="none", ec="0.45", ls="--", lw=0.9))
+    ax.text(0.05, 3.27, f"digital, at {fs_hz:g} Hz", fontsize=7, style="italic", va="top")
+    # command path (top row, left to right)
+    box(0.1, 2.05, 1.55, 0.85, "controller\n$u_k$ from $y_k$", "#e3f1df")
+    if delay_samples:
+        delay = f"delay $z^{{-{delay_samples}}}$\n{delay_samples * dt_ms:g} ms\n(computing)"
+    else:
+        delay = "no delay\n(command\nat once)"
+    box(2.0, 2.05, 1.4, 0.85, delay, "#fbe3d6")
+    box(3.75, 2.05, 1.45, 0.85, "DAC\nzero-order hold", "#eeeeee")
+    limit = "no limit" if voltage_limit_v is None else f"clip ±{voltage_limit_v:g} V"
+    box(5.75, 2.05, 1.55, 0.85, f"amplifier ×{rig.AMPLIFIER_GAIN:g}\n{limit}", "#dbe9f6")
+    box(7.9, 1.0, 1.95, 1.1, "beam\ncontrol patch,\nexciter patch", "#dbe9f6")
+    arrow((1.7, 2.47), (1.95, 2.47))
+    arrow((3.45, 2.47), (3.7, 2.47))
+    arrow((5.25, 2.47), (5.7, 2.47), "$u(t)$", offset=(0.1, 0.04))
+    ax.plot([7.35, 8.85], [2.47, 2.47], color="0.15", lw=1.2)
+    arrow((8.85, 2.47), (8.85, 2.15), None)
+    ax.text(8.95, 2.3, "V", fontsize=6.8, va="center")
+    arrow((9.95, 3.3), (9.6, 2.15))
+    ax.text(9.9, 3.4, "disturbance", fontsize=6.8, ha="right")
+    # measurement path (bottom row, right to left)
+    box(5.75, 0.2, 1.55, 0.85, f"laser sensor\naverage of {rig.MOVING_AVERAGE}", "#eeeeee")
+    if anti_alias_hz is None:
+        aaf = "no anti-alias\nfilter"
+    else:
+        aaf = f"anti-alias filter\nButterworth {anti_alias_order}\n{anti_alias_hz:g} Hz"
+    box(3.75, 0.2, 1.45, 0.85, aaf, "#f6f0c8")
+    box(2.0, 0.2, 1.4, 0.85, "ADC\nsample $y_k$", "#eeeeee")
+    ax.plot([8.85, 8.85], [0.95, 0.62], color="0.15", lw=1.2)
+    arrow((8.85, 0.62), (7.35, 0.62), "w(L, t)")
+    arrow((5.7, 0.62), (5.25, 0.62))
+    arrow((3.7, 0.62), (3.45, 0.62))
+    ax.plot([1.95, 0.88], [0.62, 0.62], color="0.15", lw=1.2)
+    arrow((0.88, 0.62), (0.88, 2.0), "$y_k$", offset=(0.2, 0.0))
     fig.tight_layout()
     return fig
