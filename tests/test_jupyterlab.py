@@ -16,6 +16,7 @@ for the final control values (:mod:`cvib.book.views`, computed here).
 """
 
 import json
+import math
 import os
 import signal
 import socket
@@ -46,10 +47,12 @@ EXPLORERS = {
         "from cvib.book.widgets import identification_explorer\n\n"
         "identification_explorer(duration=4.0)"
     ),
+    "own_data": "from cvib.book.own_data import own_data_explorer\n\nown_data_explorer()",
 }
 
 STARTUP_S = 90  # a busy 2-core machine: the server and a kernel can take a while
 STEP_S = 30  # one update, at most
+ANALYSIS_S = 120  # one update of the own-data explorer: n4sid, a design, its checks
 
 
 def _free_port() -> int:
@@ -151,7 +154,8 @@ def _wait(driver, condition, what, timeout=STEP_S):
     return _until(driver, condition, timeout, message=f"timed out waiting for {what}")
 
 
-def _open_and_run(driver, lab, name):
+def _open_and_run(driver, lab, name, ready=None):
+    """Open a notebook, run all its cells, wait for ``ready`` (default: a figure)."""
     url, token, _ = lab
     driver.get(f"{url}/lab/workspaces/{name}/tree/{name}.ipynb?reset&token={token}")
     _wait(
@@ -169,7 +173,8 @@ def _open_and_run(driver, lab, name):
         timeout=STARTUP_S,
     )
     driver.execute_script("window.jupyterapp.commands.execute('notebook:run-all-cells')")
-    _wait(driver, lambda d: _img(d), "the explorer's figure", timeout=STARTUP_S)
+    ready = ready or (lambda d: _img(d))
+    _wait(driver, ready, "the explorer's first state", timeout=STARTUP_S)
 
 
 def _find(driver, css):
@@ -196,19 +201,19 @@ def _no_traceback(driver):
     assert not shown, f"an error reached the output: {shown}"
 
 
-def _change(driver, action, what, *, expect=None, text_changes=True):
-    """Do one thing to a control; wait for a new figure, new text and, when the change sends
-    several updates, the ``expect``-ed end state (a phrase in the text, or a predicate of
-    the text); then check the text and the log."""
+def _change(driver, action, what, *, expect=None, text_changes=True, timeout=STEP_S):
+    """Do one thing to a control; wait (each wait at most ``timeout`` s) for a new figure,
+    new text and, when the change sends several updates, the ``expect``-ed end state (a
+    phrase in the text, or a predicate of the text); then check the text and the log."""
     img, text = _img(driver), _text(driver)
     action()
-    _wait(driver, lambda d: _img(d) != img, f"a new figure after {what}")
+    _wait(driver, lambda d: _img(d) != img, f"a new figure after {what}", timeout)
     if text_changes:
-        _wait(driver, lambda d: _text(d) != text, f"new numbers after {what}")
+        _wait(driver, lambda d: _text(d) != text, f"new numbers after {what}", timeout)
     if expect is not None:
         done = (lambda t: expect in t) if isinstance(expect, str) else expect
         try:
-            _wait(driver, lambda d: done(_text(d)), f"the state after {what}")
+            _wait(driver, lambda d: done(_text(d)), f"the state after {what}", timeout)
         except TimeoutException:
             pytest.fail(f"{what}: the explorer shows {_text(driver)!r}, not the expected state")
     _no_traceback(driver)
@@ -343,3 +348,157 @@ def test_identification_explorer_in_jupyterlab(driver, lab):
     _change(driver, type_seed("-7"), "seed typed negative")
     assert _find(driver, ".widget-text input")[0].get_attribute("value") == "0"
     _no_traceback(driver)
+
+
+def _rig_csv(path):
+    """A record of the virtual rig (fixed seeds) written as a CSV file: time (s), the
+    command before the amplifier (V), the sensor (µm); 2 s at 1 kHz. Returns its bytes."""
+    import numpy as np
+
+    from cvib.sim import Rig
+
+    u = 0.1 * np.random.default_rng(3).standard_normal(2000)
+    rec = Rig(1000.0).run(u, rng=5).to_record()
+    rows = zip(rec.t, rec.u[:, 0], rec.y[:, 0], strict=True)
+    lines = ["time_s,command_V,sensor_um"] + [f"{t:.3f},{a:.9g},{b:.9g}" for t, a, b in rows]
+    content = ("\n".join(lines) + "\n").encode()
+    path.write_bytes(content)
+    return content
+
+
+def _choose_file(driver, button, path):
+    """Send a file through an ipywidgets FileUpload as its file dialog would.
+
+    The FileUpload keeps its ``<input type=file>`` out of the document and calls its
+    ``click()`` when the button is clicked, which opens the system's file dialog. Here that
+    one ``click()`` puts the input into the document instead, and the file is sent to it
+    with ``send_keys``, which fires its ``change`` event: the widget's own code then reads
+    the file and sends it to the kernel."""
+
+    def act():
+        driver.execute_script(
+            "var click = HTMLInputElement.prototype.click;"
+            "HTMLInputElement.prototype.click = function () {"
+            "  if (this.type !== 'file') return click.call(this);"
+            "  HTMLInputElement.prototype.click = click;"
+            "  this.setAttribute('data-cvib-chooser', '');"
+            "  document.body.appendChild(this);"
+            "};"
+        )
+        button.click()
+        (chooser,) = _wait(
+            driver,
+            lambda d: d.find_elements("css selector", "input[data-cvib-chooser]"),
+            "the FileUpload's file input",
+        )
+        chooser.send_keys(str(path))
+        driver.execute_script("arguments[0].removeAttribute('data-cvib-chooser')", chooser)
+
+    return act
+
+
+def _report(driver):
+    """The own-data explorer's report as the browser shows it: the summary table
+    (quantity -> value), the notes, the download links (file name -> href)."""
+    node = driver.execute_script("return window.jupyterapp.shell.currentWidget.node")
+    return driver.execute_script(
+        "var el = arguments[0].querySelector('.jp-OutputArea-output .widget-html-content');"
+        "if (!el) return null;"
+        "var rows = {}, links = {};"
+        "el.querySelectorAll('tr').forEach(function (r) {"
+        "  rows[r.cells[0].textContent] = r.cells[1].textContent; });"
+        "el.querySelectorAll('a[download]').forEach(function (a) {"
+        "  links[a.getAttribute('download')] = a.getAttribute('href'); });"
+        "var notes = Array.from(el.querySelectorAll('li'), function (li) {"
+        "  return li.textContent; });"
+        "return {rows: rows, notes: notes, links: links};",
+        node,
+    )
+
+
+@pytest.mark.slow
+def test_own_data_explorer_in_jupyterlab(driver, lab, tmp_path):
+    import base64
+    import warnings
+
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import Select
+
+    from cvib.book import own_data
+
+    csv_path = tmp_path / "rig_run.csv"
+    content = _rig_csv(csv_path)
+    _open_and_run(driver, lab, "own_data", ready=lambda d: "Upload a CSV file" in (_text(d) or ""))
+    _no_traceback(driver)
+    (upload,) = _find(driver, ".widget-upload")
+    step = {"timeout": ANALYSIS_S}
+    _change(driver, _choose_file(driver, upload, csv_path), "the CSV file uploaded", **step)
+    u_box, y_box, t_box = (Select(s) for s in _find(driver, ".widget-dropdown select"))
+    assert [o.text for o in u_box.options] == ["time_s", "command_V", "sensor_um"]
+    assert t_box.first_selected_option.text.startswith("(none")
+    # the output first: the input first would pick u == y on the way, a message
+    _change(driver, lambda: y_box.select_by_visible_text("sensor_um"), "output", **step)
+    _change(driver, lambda: u_box.select_by_visible_text("command_V"), "input", **step)
+    (fs,) = _find(driver, ".widget-text input")
+
+    def type_fs():
+        fs.send_keys(Keys.CONTROL, "a")
+        fs.send_keys("1000", Keys.ENTER)
+
+    def shows(quantity, value):
+        return lambda _t: (_report(driver) or {"rows": {}})["rows"].get(quantity) == value
+
+    _change(driver, type_fs, "fs = 1000 Hz", expect=shows("sample rate", "1000"), **step)
+    # each slider has a track to move on, beside its long description
+    for i in (0, 1):
+        track = _slider(driver, i).find_element("css selector", ".noUi-target")
+        assert track.rect["width"] >= 150, f"slider {i}: a track of {track.rect['width']} px"
+    budget = _slider(driver, 1)
+    _change(
+        driver,
+        _type_into_readout(driver, budget, "0.05"),
+        "a budget of 0.05 V",
+        expect=shows("command budget (peak)", "0.05"),
+        **step,
+    )
+    # what the explorer computes for these choices, computed here
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = own_data.record_from_csv(
+            content, u="command_V", y="sensor_um", fs=1000.0, name="rig_run.csv"
+        )
+    expected = own_data.analyse(rec, fraction=own_data.FRACTION, u_peak=0.05)
+    table = own_data.summary_table(expected).set_index("quantity")["value"].to_dict()
+    shown = _report(driver)
+    assert shown["rows"] == table
+    # the model, its checks and the margins of a loop that settles
+    assert shown["rows"]["model order (n4sid)"] == str(expected.fit.order)
+    assert shown["rows"]["closed loop"].startswith(("stable", "conditionally stable"))
+    for margin in ("gain margin", "phase margin", "disk margin"):
+        assert math.isfinite(float(shown["rows"][margin])), margin
+    # the loader's caveat (the beam's mode above fs / 4) is in the report, naming the file
+    loader = [str(w.message) for w in caught]
+    assert loader and loader[0].startswith("rig_run.csv: the sample rate 1000 Hz is too low")
+    assert shown["notes"] == list(dict.fromkeys([*loader, *expected.notes]))
+    # the exported controller, as the links download it
+    c_mime, c_data = shown["links"]["controller.c"].split(",", 1)
+    assert c_mime == "data:text/x-c;base64"
+    c_code = base64.b64decode(c_data).decode()
+    assert "cvib_controller_step" in c_code
+    spec = json.loads(base64.b64decode(shown["links"]["controller.json"].split(",", 1)[1]))
+    assert len(spec["A"]) == expected.budget.design.controller.nstates
+    # the figure is an image the browser decoded
+    (img,) = _find(driver, ".widget-image")
+    _wait(
+        driver,
+        lambda d: d.execute_script(
+            "return arguments[0].complete && arguments[0].naturalWidth > 0;", img
+        ),
+        "the figure to be decoded",
+    )
+    # and no warning or traceback reached the cell's stderr
+    node = driver.execute_script("return window.jupyterapp.shell.currentWidget.node")
+    stderr = node.find_elements(
+        "css selector", '.jp-RenderedText[data-mime-type="application/vnd.jupyter.stderr"]'
+    )
+    assert not [e.text for e in stderr]

@@ -165,3 +165,44 @@ def test_the_widget_starts_empty_with_an_instruction():
     pytest.importorskip("ipywidgets")
     box = own_data.own_data_explorer()
     assert "Upload a CSV file" in box._own_data["text"].value
+    # a long description beside a slider of the default width leaves it no track
+    # (tests/test_jupyterlab.py measures the track in the browser)
+    for slider in ("fraction", "budget"):
+        assert box._own_data[slider].layout.width == own_data.SLIDER_WIDTH
+
+
+def _rig_csv(n=2000, time=True):
+    """A record of the virtual rig as a CSV file: time (s), command (V), sensor (µm)."""
+    from cvib.sim import Rig
+
+    u = 0.1 * np.random.default_rng(3).standard_normal(n)
+    rec = Rig(1000.0).run(u, rng=5).to_record()
+    rows = zip(rec.t, rec.u[:, 0], rec.y[:, 0], strict=True)
+    lines = ["time_s,command_V,sensor_um"] + [f"{t:.3f},{a:.9g},{b:.9g}" for t, a, b in rows]
+    if not time:
+        lines = [line.split(",", 1)[1] for line in lines]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def test_a_loader_warning_names_the_upload_not_a_temporary_file():
+    content = _rig_csv()  # a mode of the beam in the upper half of the Nyquist band
+    with pytest.warns(UserWarning, match="sample rate 1000 Hz is too low") as caught:
+        own_data.record_from_csv(
+            content, u="command_V", y="sensor_um", time="time_s", name="mine.csv"
+        )
+    for w in caught:
+        assert str(w.message).startswith("mine.csv: ") and "tmp" not in str(w.message)
+
+
+@pytest.mark.slow
+def test_the_widget_shows_the_loaders_warnings_in_its_report_not_in_stderr():
+    import warnings
+
+    pytest.importorskip("ipywidgets")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        box = own_data.own_data_explorer(_rig_csv(time=False), name="rig.csv")  # fs 1 Hz
+    assert [str(w.message) for w in caught] == []  # nothing reaches the cell's stderr
+    shown = box._own_data["text"].value
+    assert "Warnings on the way" in shown and "rig.csv: the sample rate 1 Hz is too low" in shown
+    assert "controller.c" in shown

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import base64
 import csv
+import dataclasses
 import html
 import io
 import math
@@ -64,6 +65,10 @@ MAX_UPLOAD_BYTES = 20_000_000
 
 #: Points on the frequency grid of |S|, 0 to Nyquist.
 N_POINTS = 1001
+
+#: Width of the explorer's sliders, description included: at the default width a long
+#: description leaves the track a few pixels in the browser.
+SLIDER_WIDTH = "480px"
 
 
 def _clamp(name: str, value: Any, lo: float, hi: float) -> float:
@@ -168,6 +173,12 @@ def record_from_csv(
         Everything :func:`cvib.load_record` refuses, a file larger than
         :data:`MAX_UPLOAD_BYTES`, ``u == y``, neither `fs` nor `time`.
 
+    Warns
+    -----
+    UserWarning
+        What :func:`cvib.load_record` warns about (a sample rate too low for a resonance,
+        ...), naming `name` rather than the temporary file.
+
     Examples
     --------
     >>> import numpy as np
@@ -196,10 +207,15 @@ def record_from_csv(
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / stem
         path.write_bytes(content)
-        try:
-            rec = records.load_record(path, u=u, y=y, dt=dt, time=time)
-        except ValueError as exc:  # name the upload, not the temporary path
-            raise ValueError(str(exc).replace(str(path), stem)) from None
+        # name the upload, not the temporary path, in errors and warnings alike
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rec = records.load_record(path, u=u, y=y, dt=dt, time=time)
+            except ValueError as exc:
+                raise ValueError(str(exc).replace(str(path), stem)) from None
+    for w in caught:
+        warnings.warn(str(w.message).replace(str(path), stem), w.category, stacklevel=2)
     return rec
 
 
@@ -712,6 +728,7 @@ def own_data_explorer(content: bytes | None = None, name: str = "upload.csv"):
         description="identification share",
         continuous_update=False,
         style=style,
+        layout=widgets.Layout(width=SLIDER_WIDTH),
     )
     budget = widgets.FloatLogSlider(
         value=1.0,
@@ -722,6 +739,7 @@ def own_data_explorer(content: bytes | None = None, name: str = "upload.csv"):
         description="peak command budget (u)",
         continuous_update=False,
         style=style,
+        layout=widgets.Layout(width=SLIDER_WIDTH),
     )
     image = widgets.Image(format="png")
     text = widgets.HTML()
@@ -739,18 +757,24 @@ def own_data_explorer(content: bytes | None = None, name: str = "upload.csv"):
             return
         try:
             time = None if t_col.index == 0 else t_col.value
-            rec = record_from_csv(
-                state["content"],
-                u=u_col.value,
-                y=y_col.value,
-                fs=None if time else fs.value,
-                time=time,
-                name=state["name"],
-            )
-            result = analyse(rec, fraction=frac.value, u_peak=budget.value)
-            fig = figure(result)
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=80)
+            # the loader's warnings go into the report with the analysis' own: a reader
+            # in a notebook sees them next to the numbers, not in the cell's stderr
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                rec = record_from_csv(
+                    state["content"],
+                    u=u_col.value,
+                    y=y_col.value,
+                    fs=None if time else fs.value,
+                    time=time,
+                    name=state["name"],
+                )
+                result = analyse(rec, fraction=frac.value, u_peak=budget.value)
+                fig = figure(result)
+                buf = io.BytesIO()
+                fig.savefig(buf, format="png", dpi=80)
+            notes = dict.fromkeys([*(str(w.message) for w in caught), *result.notes])
+            result = dataclasses.replace(result, notes=tuple(notes))
             image.value = buf.getvalue()
             text.value = report_html(result)
         except Exception as exc:  # shown to the reader, never raised into the log
@@ -810,6 +834,7 @@ def own_data_explorer(content: bytes | None = None, name: str = "upload.csv"):
         "y": y_col,
         "time": t_col,
         "fs": fs,
+        "fraction": frac,
         "budget": budget,
     }
     return box
