@@ -5,8 +5,9 @@ token, its own config/runtime/settings/workspace directories) and stopped by PID
 process group) when the tests end. Each explorer gets a small notebook, written into a
 temporary directory: the import cell and the explorer cell, as the chapters have them.
 Every control is changed (selects chosen, sliders moved with the keyboard, buttons and
-boxes clicked, values typed); after each change the figure (the ``<img>`` source) and
-the text must change, and no traceback may appear in the output.
+boxes clicked, values typed, a CSV file sent through the own-data explorer's FileUpload);
+after each change the figure (the ``<img>`` source) and the text must change, and no
+traceback may appear in the output.
 
 Nothing waits for a fixed time or for a quiet period: each step waits for a condition.
 A change that sends one update is done when the figure and the text have changed; one that
