@@ -348,9 +348,10 @@ def sine(
 # ---------------------------------------------------------------------------------------
 
 #: Frequency lines an H1 estimate needs inside a mode's half-power band ``2 ζ f`` (Hz) to
-#: resolve its peak and width: with a Hann window (main lobe four lines wide, −3 dB width
-#: 1.44 lines) five lines keep the window's broadening of the band below 5 %.
-LINES_PER_BANDWIDTH = 5
+#: resolve its peak and width: a Hann window's −3 dB lobe is 1.44 lines wide, and the
+#: half-power band it measures is about the Voigt width of the mode's Lorentzian and that
+#: lobe, 3 % too wide with 8 lines (8 % with 5), before the peak falls between two lines.
+LINES_PER_BANDWIDTH = 8
 #: Fewest independent Welch averages the plan allows: an incoherent line then reads a
 #: coherence of about ``1 / n_d <= 0.125``, well below the 0.5 the resonance search needs.
 MIN_AVERAGES = 8
@@ -388,9 +389,19 @@ class ExperimentPlan:
     duration : float
         Record length in s (``n_samples / fs``).
     nperseg : int
-        Welch segment length in samples for :func:`cvib.h1_estimate`.
+        Welch segment length in samples for :func:`cvib.h1_estimate` (for the chirp, its
+        period).
+    window : str
+        Window for those segments: ``"boxcar"`` for the periodic chirp (each segment is
+        one whole period, so the rectangular window has no leakage), ``"hann"`` otherwise.
+    overlap : float
+        Overlap of the segments: 0 for the chirp, 0.5 otherwise.
+    settle : int
+        Samples to drop at the start before estimating (the chirp's first period, while
+        the response settles into its periodic steady state); 0 otherwise.
     n_averages : float
-        Independent averages the record gives with those segments (Hann, 50 % overlap).
+        Independent averages the record gives with those segments (Hann with 50 % overlap:
+        ``K / 1.06`` from ``K`` segments).
     horizon : int
         Block rows for :func:`cvib.n4sid` at `fs` (:func:`cvib.subspace.suggest_horizon`
         of the slowest mode of interest).
@@ -418,6 +429,9 @@ class ExperimentPlan:
     fs: float
     duration: float
     nperseg: int
+    window: str
+    overlap: float
+    settle: int
     n_averages: float
     horizon: int
     prbs_chip: int
@@ -465,6 +479,35 @@ class ExperimentPlan:
         return (
             f"ExperimentPlan({self.kind} {self.band_hz[0]:.4g}–{self.band_hz[1]:.4g} Hz, "
             f"amplitude {self.amplitude:.3g}, fs {self.fs:.4g} Hz, {self.duration:.4g} s)"
+        )
+
+    def h1(self, record: Any) -> Any:
+        """The H1 estimate of a record taken by this plan, with the plan's segments.
+
+        Parameters
+        ----------
+        record : Record or object with ``to_record()``
+            The record that followed the plan (one input, one output).
+
+        Returns
+        -------
+        cvib.analysis.FRFEstimate
+            :func:`cvib.h1_estimate` of the record after `settle` samples, with `nperseg`,
+            `window` and `overlap`.
+        """
+        from .analysis import h1_estimate
+        from .records import as_record
+
+        rec = as_record(record, name="record")
+        if not self.kind:
+            raise ValueError("this plan has no experiment: " + " ".join(self.warnings))
+        return h1_estimate(
+            rec.u[self.settle :, 0],
+            rec.y[self.settle :, 0],
+            dt=rec.dt,
+            nperseg=self.nperseg,
+            window=self.window,
+            overlap=self.overlap,
         )
 
     def excitation(self, rng: np.random.Generator | int | None = None) -> np.ndarray:
@@ -520,6 +563,9 @@ def _no_plan(message: str, reasons: dict[str, str], modes=(), zetas=()) -> Exper
         fs=nan,
         duration=nan,
         nperseg=0,
+        window="hann",
+        overlap=0.5,
+        settle=0,
         n_averages=nan,
         horizon=0,
         prbs_chip=1,
@@ -589,13 +635,15 @@ def plan_experiment(
        at every mode of interest, and never above `u_max`.
     6. **Record length.** The frequency resolution must put
        :data:`LINES_PER_BANDWIDTH` lines in the narrowest half-power band ``2 ζ f`` of the
-       modes of interest: ``Δf = 2 ζ f / 5`` and a Welch segment of ``1 / Δf`` s (rounded
-       up to two significant digits of samples; it then lasts ``5 π ≈ 16`` decay times
+       modes of interest: ``Δf = 2 ζ f / 8`` and a Welch segment of ``1 / Δf`` s (rounded
+       up to two significant digits of samples; it then lasts ``8 π ≈ 25`` decay times
        ``1 / (2π ζ f)``, so leakage does not bias the peak). The averages ``n_d`` follow
        from the random error of ``|H1|`` (Bendat & Piersol),
        ``ε = √(1 − γ²) / (|γ| √(2 n_d))`` with ``γ² = SNR / (1 + SNR)``, i.e.
        ``n_d = 1 / (2 ε² SNR)``, at least :data:`MIN_AVERAGES`; Hann segments with 50 %
-       overlap give ``K / 1.06`` of them from ``K`` segments.
+       overlap give ``K / 1.06`` of them from ``K`` segments. The periodic chirp is estimated
+       instead with a rectangular window over whole periods, no overlap, after one period
+       to settle (:meth:`ExperimentPlan.h1` does it): ``n_d`` periods, plus that one.
 
     Parameters
     ----------
@@ -655,7 +703,7 @@ def plan_experiment(
     >>> plan = signals.plan_experiment(Record.from_arrays(u, y, dt=0.002), u_max=1.0)
     >>> [round(f, 1) for f in plan.modes_hz], plan.kind, plan.fs
     ([30.0], 'prbs', 120.0)
-    >>> bool(plan.amplitude <= 1.0), plan.nperseg / plan.fs >= 5 / (2 * 0.01 * 30.0)
+    >>> bool(plan.amplitude <= 1.0), plan.nperseg / plan.fs >= 8 / (2 * 0.01 * 30.0)
     (True, True)
     """
     from .analysis import _welch_averages
@@ -787,7 +835,9 @@ def plan_experiment(
         + (
             "; forced by kind"
             if kind
-            else "; the largest wins, the actuator's limit being on the peak"
+            else f"; the chirp unless another is {CHIRP_PREFERENCE_DB:g} dB denser (the "
+            "actuator's limit is on the peak; a chirp leaves the modes above its band "
+            "unexcited)"
         )
         + (
             f"; PRBS chip of {chip} samples (useful to {PRBS_BAND * fs / chip:.4g} Hz)"
@@ -820,7 +870,7 @@ def plan_experiment(
         amplitude = float(u_max)
         got = 10 * math.log10(snr_unit.min() * amplitude**2)
         notes.append(
-            f"u_max = {u_max:g} caps the amplitude below the {a_need:.3g} that "
+            f"u_max = {u_max:.3g} caps the amplitude below the {a_need:.3g} that "
             f"{snr_db:g} dB needs: {got:.3g} dB at the weakest mode; the plan makes up "
             "with more averages (a longer record)"
         )
@@ -829,7 +879,7 @@ def plan_experiment(
         f"noise density (what a {2 * f_all.size}-state model of the first record leaves, "
         f"{math.sqrt(float(np.median(s_ee))):.3g} output unit/√Hz typical) at the half-power "
         f"points of every mode of interest; {a_need:.3g} needed"
-        + (f", u_max = {u_max:g}" if u_max is not None else ", no u_max given")
+        + (f", u_max = {u_max:.3g}" if u_max is not None else ", no u_max given")
     )
     snr = snr_unit * amplitude**2
     snr_modes = 10 * np.log10(np.minimum(snr[: f_i.size], snr[f_i.size :]))
@@ -841,17 +891,27 @@ def plan_experiment(
     nperseg = int(_round_up(fs / df))
     worst = float(snr.min())
     n_d = max(MIN_AVERAGES, math.ceil(1 / (2 * error**2 * worst)))
-    n_seg = n_d
-    while _welch_averages(n_seg, nperseg, nperseg // 2, "hann") < n_d:
-        n_seg += 1
-    n_total = nperseg * (n_seg + 1) // 2
-    eps = math.sqrt(1 / (2 * worst * _welch_averages(n_seg, nperseg, nperseg // 2, "hann")))
+    if chosen == "chirp":  # one period per segment, rectangular, no overlap
+        window, overlap, settle = "boxcar", 0.0, nperseg
+        n_seg = n_d
+        n_avg = float(n_seg)
+        n_total = settle + nperseg * n_seg
+        how = f"{n_seg} periods of the chirp after one to settle, rectangular window, no overlap"
+    else:
+        window, overlap, settle = "hann", 0.5, 0
+        n_seg = n_d
+        while _welch_averages(n_seg, nperseg, nperseg // 2, "hann") < n_d:
+            n_seg += 1
+        n_avg = _welch_averages(n_seg, nperseg, nperseg // 2, "hann")
+        n_total = nperseg * (n_seg + 1) // 2
+        how = f"{n_seg} Hann segments with 50 % overlap"
+    eps = math.sqrt(1 / (2 * worst * n_avg))
     reasons["duration"] = (
         f"{n_total / fs:.4g} s: {LINES_PER_BANDWIDTH} lines in the half-power band "
         f"2ζf = {bw[k_narrow]:.3g} Hz of {f_i[k_narrow]:.4g} Hz give Δf ≤ {df:.3g} Hz, "
         f"segments of {nperseg} samples ({nperseg / fs:.3g} s); {n_d} averages for "
         f"ε = {100 * error:.2g} % at {10 * math.log10(worst):.3g} dB (at least "
-        f"{MIN_AVERAGES}), {n_seg} segments with 50 % overlap"
+        f"{MIN_AVERAGES}): {how}"
     )
     for note in notes:
         warnings.warn(note, stacklevel=2)
@@ -862,7 +922,10 @@ def plan_experiment(
         fs=float(fs),
         duration=n_total / fs,
         nperseg=int(nperseg),
-        n_averages=float(_welch_averages(n_seg, nperseg, nperseg // 2, "hann")),
+        window=window,
+        overlap=overlap,
+        settle=int(settle),
+        n_averages=float(n_avg),
         horizon=int(horizon),
         prbs_chip=int(chip) if chosen == "prbs" else 1,
         modes_hz=tuple(float(f) for f in f_all),

@@ -61,7 +61,7 @@ def test_the_record_resolves_the_half_power_band(plan):
     df = plan.fs / plan.nperseg
     assert df <= 2 * ZETA1 * F1 / signals.LINES_PER_BANDWIDTH * 1.15
     assert plan.n_averages >= signals.MIN_AVERAGES
-    assert plan.duration * plan.fs >= plan.nperseg * (plan.n_averages + 1) / 2
+    assert plan.n_samples >= plan.settle + plan.nperseg * (plan.n_averages + 1) / 2
     assert plan.error <= 0.05 + 1e-12
 
 
@@ -104,7 +104,8 @@ def test_following_the_plan_identifies_the_first_mode(plan):
     assert mode["frequency_hz"] == pytest.approx(F1, rel=0.005)
     assert mode["damping"] == pytest.approx(ZETA1, rel=0.1)
     # the planned H1 puts its peak within one line of the mode (inside the excited band)
-    est = h1_estimate(rec.u, rec.y, dt=rec.dt, nperseg=plan.nperseg)
+    est = plan.h1(rec)
+    assert est.nperseg == plan.nperseg
     band = (est.f_hz >= plan.band_hz[0]) & (est.f_hz <= plan.band_hz[1])
     peak = est.f_hz[band][np.argmax(np.abs(est.response[band]))]
     assert abs(peak - F1) <= plan.fs / plan.nperseg
@@ -177,3 +178,32 @@ def test_a_synthetic_mode_gets_the_resolution_its_damping_needs():
         df = plan.fs / plan.nperseg
         assert df <= 2 * zeta * 40.0 / signals.LINES_PER_BANDWIDTH * 1.2, (zeta, df)
         assert df >= 2 * zeta * 40.0 / signals.LINES_PER_BANDWIDTH * 0.5, (zeta, df)
+
+
+def _half_power_zeta(f, h, near_hz):
+    """Damping ratio of the peak nearest `near_hz` by the half-power method."""
+    g2 = np.abs(h) ** 2
+    window = np.abs(f - near_hz) < 0.3 * near_hz
+    k = np.flatnonzero(window)[np.argmax(g2[window])]
+    half = g2[k] / 2
+    lo = k - np.argmax(g2[k::-1] < half)
+    hi = k + np.argmax(g2[k:] < half)
+    f_a = np.interp(half, [g2[lo], g2[lo + 1]], [f[lo], f[lo + 1]])
+    f_b = np.interp(half, [g2[hi], g2[hi - 1]], [f[hi], f[hi - 1]])
+    return (f_b - f_a) / (2 * f[k])
+
+
+@pytest.mark.parametrize("kind", ["chirp", "prbs"])
+def test_the_planned_h1_resolves_the_damping(first_record, kind):
+    plan = signals.plan_experiment(first_record, u_max=1.0, kind=kind)
+    rec = rig.Rig(plan.fs).run(plan.excitation(rng=0), rng=2)
+    est = plan.h1(rec)
+    assert _half_power_zeta(est.f_hz, est.response, F1) == pytest.approx(ZETA1, rel=0.1)
+    # the same record with one line in the half-power band overestimates it
+    short = h1_estimate(
+        rec.u[plan.settle :],
+        rec.y[plan.settle :],
+        dt=rec.dt,
+        nperseg=plan.nperseg // signals.LINES_PER_BANDWIDTH,
+    )
+    assert _half_power_zeta(short.f_hz, short.response, F1) > 1.2 * ZETA1
