@@ -632,7 +632,9 @@ def plan_experiment(
        found; model error counts as noise, which errs on the safe side). At a mode's
        half-power points the response density is ``|G|² S_uu``; the amplitude is the
        smallest (rounded up to two digits) giving ``|G|² S_uu / S_ee >= 10^(snr_db/10)``
-       at every mode of interest, and never above `u_max`.
+       at every mode of interest, and never above `u_max`. The noise density measured at
+       the first record's rate is taken to hold at the planned one: true of a sensor whose
+       noise its own filter band-limits (an anti-alias filter, the rig's moving average).
     6. **Record length.** The frequency resolution must put
        :data:`LINES_PER_BANDWIDTH` lines in the narrowest half-power band ``2 ζ f`` of the
        modes of interest: ``Δf = 2 ζ f / 8`` and a Welch segment of ``1 / Δf`` s (rounded
