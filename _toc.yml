@@ -6,6 +6,8 @@
 #   Beyond the paper (numbered: 06_disturbance_model, 06b_implementation, 06c_loop_as_it_runs,
 #   07_uncertainty,
 #   07b_predicting_robustness, 08_subspace_accuracy),
+#   On your own rig: the lab walkthrough (numbered: rig1_plan_the_experiment ... rig7_commission,
+#   the seven steps of a lab on its own rig),
 #   Labs (not numbered: the overview, five lab sheets on a seeded mystery rig in labs/, the
 #   capstone brief),
 #   Appendices (not numbered: course map, hardware, theory, notation, glossary, api,
@@ -43,6 +45,16 @@ parts:
       - file: 07_uncertainty
       - file: 07b_predicting_robustness
       - file: 08_subspace_accuracy
+  - caption: "On your own rig: the lab walkthrough"
+    numbered: true
+    chapters:
+      - file: rig1_plan_the_experiment
+      - file: rig2_the_actuated_channel
+      - file: rig3_offsets_and_drift
+      - file: rig4_validate_and_decide
+      - file: rig5_design_for_the_disturbance
+      - file: rig6_export_and_test
+      - file: rig7_commission
   - caption: Labs
     chapters:
       - file: labs/overview

@@ -77,7 +77,21 @@ SYLLABUS: tuple[tuple[int, str, tuple[str, ...]], ...] = (
         "Uncertainty and robustness",
         ("07_uncertainty.ipynb", "07b_predicting_robustness.ipynb"),
     ),
-    (10, "Project: your own structure", ("05b_own_structure.ipynb", "05c_many_sensors.ipynb")),
+    (
+        10,
+        "Project: your own structure, step by step",
+        (
+            "05b_own_structure.ipynb",
+            "05c_many_sensors.ipynb",
+            "rig1_plan_the_experiment.ipynb",
+            "rig2_the_actuated_channel.ipynb",
+            "rig3_offsets_and_drift.ipynb",
+            "rig4_validate_and_decide.ipynb",
+            "rig5_design_for_the_disturbance.ipynb",
+            "rig6_export_and_test.ipynb",
+            "rig7_commission.ipynb",
+        ),
+    ),
 )
 
 # Chapter numbers as the book shows them (multitoc numbering over the numbered parts)
