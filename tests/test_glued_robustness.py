@@ -52,6 +52,16 @@ LOOP_FIGURES: dict[str, dict[str, str]] = {
     },
     # the own-structure chapter's controller with one sample of computation delay
     "05b_own_structure": {"late_speak": "late_rho"},
+    # the walkthrough's designs on the rig's true beam (one sample of delay)
+    "rig5_design_for_the_disturbance": {
+        "r5_real_s35_rec": "r5_rho_rec",
+        "r5_nolimit_k": "r5_rho_nolimit",
+        "r5_nolimit_k0": "r5_rho_nolimit",
+        "r5_z1_first": "r5_rho_first",
+        "r5_z2_first": "r5_rho_first",
+        "r5_z1_second": "r5_rho_second",
+        "r5_z2_second": "r5_rho_second",
+    },
 }
 
 #: A NaN printed where a number belongs: "nan", "-nan", "NaN" as a word (pandas' HTML too).
