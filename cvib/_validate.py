@@ -170,7 +170,9 @@ def check_symmetric_psd(
 ) -> np.ndarray:
     """Return a symmetric positive semi-definite (or ``definite``) matrix, else raise."""
     arr = check_square(name, value, size)
-    scale = max(1.0, float(np.max(np.abs(arr))))
+    # relative to the matrix's own size: a weight of 1e-13 (R for a budget of hundreds of
+    # volts) is as definite as one of 1
+    scale = float(np.max(np.abs(arr))) if arr.size else 0.0
     if not np.allclose(arr, arr.T, rtol=1e-10, atol=1e-12 * scale):
         raise ValueError(f"{name} must be symmetric")
     eig_min = float(np.min(np.linalg.eigvalsh((arr + arr.T) / 2)))

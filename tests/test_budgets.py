@@ -555,3 +555,14 @@ def test_a_disturbance_on_a_lightly_damped_mode_keeps_its_model():
         )  # fmt: skip
     assert b.design.disturbance_hz == (F_D,)
     assert b.s_at_disturbance < 0.05
+
+
+def test_a_budget_of_hundreds_of_volts_is_accepted():
+    # R = rho / u_b² is tiny for a large budget: as definite as any, never "R must be
+    # positive definite" for a weight the caller did not give
+    b = design_for_budget(
+        two_modes(), u_peak=200.0, disturbance_model=False, disturbance_hz=F_D,
+        disturbance_amplitude=AMPLITUDE, noise_variance=NOISE_VAR,
+    )  # fmt: skip
+    assert b.limited_by == "sensitivity" and b.u_peak < 200.0  # |S| <= 2 binds first
+    assert b.s_peak == pytest.approx(2.0, rel=0.01)

@@ -678,3 +678,16 @@ def test_design_for_budget_passes_a_fractional_delay_through():
     for bad in (-0.5, float("nan")):
         with pytest.raises(ValueError, match="delay_samples must be"):
             cvib.design_for_budget(plant, delay_samples=bad, **kw)
+
+
+def test_a_tiny_weight_is_still_a_weight():
+    # definiteness is judged relative to the matrix's own size, not against 1e-12
+    m = published()
+    Q, R, W, V = weights(m)
+    small = lqg.design(m, 1e-14 * Q, 1e-14 * R, W, V)
+    plain = lqg.design(m, Q, R, W, V)
+    # the same controller up to the Riccati solver's accuracy, which is not quite
+    # scale-invariant (6e-4 relative measured at this scaling)
+    np.testing.assert_allclose(small.K, plain.K, rtol=3e-3)
+    with pytest.raises(ValueError, match="R must be positive definite"):
+        lqg.design(m, Q, 0.0, W, V)

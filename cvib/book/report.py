@@ -52,8 +52,8 @@ from .._validate import counted as _counted
 
 __all__ = [
     "VERDICTS",
-    "Table",
     "Source",
+    "Table",
     "VerdictChanged",
     "by_construction",
     "claim",

@@ -1,6 +1,6 @@
 """The data that ship with cvib: measured records, the book's stored studies and benchmarks.
 
-Everything here is package data, found with :mod:`importlib.resources`, so a chapter of the
+Everything here is package data, found with ``importlib.resources``, so a chapter of the
 book (or a script of yours) copied to any folder finds it: no path relative to a checkout.
 
 - ``external/``: measured records copied unchanged from public archives, each folder with
