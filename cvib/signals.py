@@ -704,7 +704,7 @@ def plan_experiment(
     >>> y = y + 0.002 * np.random.default_rng(1).standard_normal(u.size)
     >>> plan = signals.plan_experiment(Record.from_arrays(u, y, dt=0.002), u_max=1.0)
     >>> [round(f, 1) for f in plan.modes_hz], plan.kind, plan.fs
-    ([30.0], 'prbs', 120.0)
+    ([30.0], 'chirp', 120.0)
     >>> bool(plan.amplitude <= 1.0), plan.nperseg / plan.fs >= 8 / (2 * 0.01 * 30.0)
     (True, True)
     """
