@@ -146,6 +146,6 @@ def test_source_shows_a_helpers_code_folded():
     page = shown._repr_html_()
     assert page.startswith('<details class="cvib-source">') and page.endswith("</details>")
     assert "protocol.identification_trial" in page and "n4sid" in shown.code
-    assert repr(shown).startswith("# protocol.identification_trial: what to adapt")
+    assert repr(shown).startswith("The code of protocol.identification_trial (what to adapt")
     with pytest.raises(ValueError, match="function must be"):
         report.source("identification_trial")

@@ -700,7 +700,8 @@ class Source:
         )
 
     def __repr__(self) -> str:
-        return f"# {self.name}: {self.note}\n{self.code.rstrip()}"
+        lines = len(self.code.rstrip().splitlines())
+        return f"The code of {self.name} ({self.note}): {lines} lines, in .code"
 
 
 def source(function: Callable[..., Any], note: str = "what to adapt to your rig") -> Source:
@@ -720,7 +721,7 @@ def source(function: Callable[..., Any], note: str = "what to adapt to your rig"
     Returns
     -------
     Source
-        Displayed as a folded, highlighted block in a notebook (its ``repr`` is the code).
+        Displayed as a folded, highlighted block in a notebook; its ``code`` is the text.
 
     Examples
     --------
